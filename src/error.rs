@@ -1,0 +1,16 @@
+//! The crate's error type. Each module has its own `thiserror` enum; this one folds them.
+
+/// Any error of the dexgrasp library.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Loading or validating a mesh failed.
+    #[error(transparent)]
+    Mesh(#[from] crate::geometry::mesh_io::MeshError),
+    /// Loading or using a hand model failed.
+    #[error(transparent)]
+    Hand(#[from] crate::hand::HandError),
+}
+
+/// `Result` with the crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,1 @@
+//! The built-in catalogue of the six YCB objects (helper A owns this).

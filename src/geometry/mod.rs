@@ -1,0 +1,14 @@
+//! Object geometry: meshes, the YCB catalogue, signed distance, surface sampling, rest poses.
+
+pub mod catalogue;
+pub mod mesh;
+pub mod mesh_io;
+pub mod object;
+pub mod primitives;
+pub mod rest_pose;
+pub mod sample;
+pub mod sdf;
+pub mod topology;
+
+pub use mesh::Mesh;
+pub use object::Object;

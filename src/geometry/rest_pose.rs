@@ -1,0 +1,1 @@
+//! Stable rest poses on a table (helper C owns this).

@@ -1,0 +1,1 @@
+//! Surface sampling with normals (helper B owns this).

@@ -1,0 +1,18 @@
+//! # dexgrasp
+//!
+//! Diverse, physically certified grasps for a multi-fingered hand from an object's point cloud,
+//! after *Learning Diverse and Physically Feasible Dexterous Grasps with Generative Model and
+//! Bilevel Optimization* (CoRL 2022).
+//!
+//! | module | concept |
+//! |---|---|
+//! | [`geometry`] | meshes, the YCB catalogue, signed distance, surface sampling, rest poses |
+//! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
+//! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
+
+pub mod error;
+pub mod geometry;
+pub mod hand;
+pub mod math;
+
+pub use error::{Error, Result};
