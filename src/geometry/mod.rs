@@ -1,9 +1,11 @@
 //! Object geometry: meshes, the YCB catalogue, signed distance, surface sampling, rest poses.
 
 pub mod catalogue;
+pub mod field;
 pub mod mesh;
 pub mod mesh_io;
 pub mod object;
+pub mod point_grid;
 pub mod primitives;
 pub mod rest_pose;
 pub mod sample;

@@ -1,0 +1,55 @@
+//! The signed-distance interface that collision and optimisation code is written against.
+//!
+//! [`ObjectSdf`] (a mesh) implements it; so do the analytic [`SphereField`] and
+//! [`HalfSpaceField`], which give closed-form references for tests.
+
+use super::sdf::{ObjectSdf, SdfQuery};
+use crate::math::{Point3, Real, Vec3};
+
+/// A signed distance field: negative inside, positive outside, with closest point and
+/// outward unit normal (the field's gradient).
+pub trait SignedDistanceField: Send + Sync {
+    /// Signed distance, closest surface point and outward normal at `p`.
+    fn query(&self, p: &Point3) -> SdfQuery;
+}
+
+impl SignedDistanceField for ObjectSdf {
+    #[inline]
+    fn query(&self, p: &Point3) -> SdfQuery {
+        ObjectSdf::query(self, p)
+    }
+}
+
+/// The exact signed distance of a ball.
+#[derive(Clone, Copy, Debug)]
+pub struct SphereField {
+    /// Centre.
+    pub center: Point3,
+    /// Radius, metres.
+    pub radius: Real,
+}
+
+impl SignedDistanceField for SphereField {
+    fn query(&self, p: &Point3) -> SdfQuery {
+        let v = p - self.center;
+        let r = v.norm();
+        let normal = if r > 0.0 { v / r } else { Vec3::z() };
+        SdfQuery { distance: r - self.radius, closest: self.center + normal * self.radius, normal }
+    }
+}
+
+/// The exact signed distance of the half-space `n · x ≤ offset` (unit `n` points outward).
+#[derive(Clone, Copy, Debug)]
+pub struct HalfSpaceField {
+    /// Outward unit normal.
+    pub normal: Vec3,
+    /// Plane offset: the plane is `n · x = offset`.
+    pub offset: Real,
+}
+
+impl SignedDistanceField for HalfSpaceField {
+    fn query(&self, p: &Point3) -> SdfQuery {
+        let d = self.normal.dot(&p.coords) - self.offset;
+        SdfQuery { distance: d, closest: p - self.normal * d, normal: self.normal }
+    }
+}

@@ -1,0 +1,325 @@
+//! Signed distances between the hand's collision shapes and the object or the table, with
+//! witness points and gradients with respect to q.
+//!
+//! # What is computed
+//! For each hand shape `S` (URDF boxes and spheres) and obstacle `O` the clearance
+//! φ(q) = signed distance between `S(q)` and `O`: positive when apart, negative when they
+//! overlap. Its gradient is with respect to the increment δ of [`super::config`].
+//!
+//! - **Table** (`z ≤ table_height`): exact. A box's clearance is its lowest corner's height, a
+//!   sphere's is its centre's height minus its radius.
+//! - **Sphere vs object**: exact given the object's signed distance field: φ = D(c) − r.
+//! - **Box vs object**: two one-sided tests whose minimum is taken.
+//!   1. *Object into box*: the analytic box signed distance at dense object-surface samples
+//!      (held in a [`PointGrid`]). Whenever a box overlaps a solid without lying wholly
+//!      inside it, the solid's surface crosses the box, so some surface point lies inside.
+//!   2. *Box into object*: the object's field D at probe points on the box's corners and edges
+//!      (a convex box first enters a smooth surface with a corner or an edge). A box wholly
+//!      inside the object shows here too, since its corners are inside.
+//!
+//!   The sampled minimum can miss an overlap thinner than about half the sample spacing;
+//!   `ClearanceConfig` sets both spacings. Beyond `margin` from the object a box is not
+//!   refined: the answer D(centre) − (bounding radius) is then a lower bound that is itself
+//!   ≥ margin, so no constraint near zero is affected.
+//!
+//! # Gradients
+//! For a witness pair (`h` on the hand, `o` on the obstacle) with unit normal `n` pointing from
+//! the obstacle towards the hand, φ changes to first order by `nᵀ · J_h · δ`, where `J_h` is
+//! the point Jacobian of the hand's material point at `h` ([`Kinematics::point_jacobian`]).
+//! This is exact wherever the witness pair is unique (the envelope theorem).
+
+use super::kinematics::Kinematics;
+use super::model::{CollisionGeometry, HandModel};
+use crate::geometry::field::SignedDistanceField;
+use crate::geometry::point_grid::PointGrid;
+use crate::math::{Iso3, Point3, Real, Vec3};
+use nalgebra::DVector;
+
+/// Sampling and refinement settings of the box-vs-object test.
+#[derive(Clone, Copy, Debug)]
+pub struct ClearanceConfig {
+    /// Spacing of the probe points along box edges, metres.
+    pub probe_spacing: Real,
+    /// Distance beyond which a box is not refined, metres.
+    pub margin: Real,
+    /// Height of the table top (world z).
+    pub table_height: Real,
+}
+
+impl Default for ClearanceConfig {
+    fn default() -> Self {
+        Self { probe_spacing: 0.003, margin: 0.02, table_height: 0.0 }
+    }
+}
+
+/// One collision primitive of the hand, with what the tests need precomputed.
+#[derive(Clone, Debug)]
+pub struct HandShape {
+    /// The link carrying it.
+    pub link: usize,
+    /// Its frame in the link frame.
+    pub origin: Iso3,
+    /// The primitive.
+    pub geometry: CollisionGeometry,
+    /// `Some(i)` when this sphere is planner fingertip `i` (an index into
+    /// `HandModel::fingertips`): such a tip is meant to touch the object, so only its table
+    /// clearance counts.
+    pub planner_tip: Option<usize>,
+    /// Box corner and edge probe points in the shape frame (empty for spheres).
+    probes: Vec<Point3>,
+}
+
+/// The obstacle a clearance was measured against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Obstacle {
+    /// The grasped object.
+    Object,
+    /// The table top.
+    Table,
+}
+
+/// The clearance of one hand shape to one obstacle.
+#[derive(Clone, Debug)]
+pub struct ShapeClearance {
+    /// Index into [`HandCollider::shapes`].
+    pub shape: usize,
+    /// What it was measured against.
+    pub obstacle: Obstacle,
+    /// Signed distance, metres (negative: overlap depth).
+    pub distance: Real,
+    /// Witness point on the hand (world).
+    pub on_hand: Point3,
+    /// Witness point on the obstacle (world).
+    pub on_obstacle: Point3,
+    /// Unit normal from the obstacle towards the hand.
+    pub normal: Vec3,
+    /// ∂φ/∂δ, length 6 + n.
+    pub gradient: DVector<Real>,
+}
+
+/// An object placed in the world for collision tests: its field (body frame), its pose and
+/// dense surface samples.
+pub struct ObjectCollider<'a> {
+    field: &'a dyn SignedDistanceField,
+    body_to_world: Iso3,
+    samples: PointGrid,
+}
+
+impl<'a> ObjectCollider<'a> {
+    /// `surface_points` are in the body frame; use a spacing of 1–2 mm (for example the
+    /// mesh vertices plus Poisson-disk samples).
+    pub fn new(field: &'a dyn SignedDistanceField, body_to_world: Iso3, surface_points: &[Point3]) -> Self {
+        let world: Vec<Point3> = surface_points.iter().map(|p| body_to_world * p).collect();
+        Self { field, body_to_world, samples: PointGrid::new(world, 0.01) }
+    }
+
+    /// The field queried at a world point, answered in the world frame.
+    pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
+        let q = self.field.query(&self.body_to_world.inverse_transform_point(p));
+        (q.distance, self.body_to_world * q.closest, self.body_to_world.rotation * q.normal)
+    }
+}
+
+/// The hand's collision shapes and the clearance tests over them.
+#[derive(Clone, Debug)]
+pub struct HandCollider {
+    /// Every collision primitive of the hand.
+    pub shapes: Vec<HandShape>,
+    /// Test settings.
+    pub config: ClearanceConfig,
+}
+
+impl HandCollider {
+    /// Collects every link's collision shapes. A sphere on a planner fingertip's link is
+    /// marked as that tip.
+    pub fn new(model: &HandModel, config: ClearanceConfig) -> Self {
+        let mut shapes = Vec::new();
+        for (l, link) in model.links.iter().enumerate() {
+            for c in &link.collision {
+                let planner_tip = match c.geometry {
+                    CollisionGeometry::Sphere { .. } => model
+                        .planner_fingers
+                        .iter()
+                        .copied()
+                        .find(|&t| model.fingertips[t].link == l),
+                    CollisionGeometry::Box { .. } => None,
+                };
+                let probes = match c.geometry {
+                    CollisionGeometry::Box { half_extents } => box_probes(&half_extents, config.probe_spacing),
+                    CollisionGeometry::Sphere { .. } => Vec::new(),
+                };
+                shapes.push(HandShape { link: l, origin: c.origin, geometry: c.geometry, planner_tip, probes });
+            }
+        }
+        Self { shapes, config }
+    }
+
+    /// World pose of shape `s`.
+    #[inline]
+    pub fn shape_pose(&self, kin: &Kinematics, s: usize) -> Iso3 {
+        kin.link_pose(self.shapes[s].link) * self.shapes[s].origin
+    }
+
+    fn clearance(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        s: usize,
+        obstacle: Obstacle,
+        distance: Real,
+        on_hand: Point3,
+        on_obstacle: Point3,
+        normal: Vec3,
+    ) -> ShapeClearance {
+        let jac = kin.point_jacobian(model, self.shapes[s].link, &on_hand);
+        let gradient = DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| normal.dot(&c)));
+        ShapeClearance { shape: s, obstacle, distance, on_hand, on_obstacle, normal, gradient }
+    }
+
+    /// Clearance of shape `s` to the table (exact).
+    pub fn table_clearance(&self, model: &HandModel, kin: &Kinematics, s: usize) -> ShapeClearance {
+        let pose = self.shape_pose(kin, s);
+        let h = self.config.table_height;
+        let (low, reach) = match self.shapes[s].geometry {
+            CollisionGeometry::Sphere { radius } => (Point3::from(pose.translation.vector), radius),
+            CollisionGeometry::Box { half_extents } => {
+                let lowest = box_corners(&half_extents)
+                    .map(|c| pose * c)
+                    .into_iter()
+                    .min_by(|a, b| a.z.total_cmp(&b.z))
+                    .expect("a box has corners");
+                (lowest, 0.0)
+            }
+        };
+        let on_hand = low - Vec3::z() * reach;
+        let on_table = Point3::new(on_hand.x, on_hand.y, h);
+        self.clearance(model, kin, s, Obstacle::Table, on_hand.z - h, on_hand, on_table, Vec3::z())
+    }
+
+    /// Clearance of shape `s` to the object; `None` for a planner fingertip.
+    pub fn object_clearance(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        object: &ObjectCollider,
+        s: usize,
+    ) -> Option<ShapeClearance> {
+        let shape = &self.shapes[s];
+        if shape.planner_tip.is_some() {
+            return None;
+        }
+        let pose = self.shape_pose(kin, s);
+        let center = Point3::from(pose.translation.vector);
+        let (d_center, closest, n_center) = object.query_world(&center);
+        let half_extents = match shape.geometry {
+            CollisionGeometry::Sphere { radius } => {
+                let on_hand = center - n_center * radius;
+                return Some(self.clearance(model, kin, s, Obstacle::Object, d_center - radius, on_hand, closest, n_center));
+            }
+            CollisionGeometry::Box { half_extents } => half_extents,
+        };
+        let bound = half_extents.norm();
+        let margin = self.config.margin;
+        if d_center - bound >= margin {
+            let on_hand = center - n_center * bound;
+            return Some(self.clearance(model, kin, s, Obstacle::Object, d_center - bound, on_hand, closest, n_center));
+        }
+
+        // Best witness so far: (distance, on_hand, on_obstacle, normal).
+        let mut best = (Real::INFINITY, center, closest, n_center);
+
+        // 1. Object surface samples against the analytic box.
+        let reach = Vec3::repeat(bound + margin);
+        object.samples.for_each_near(&(center - reach), &(center + reach), |_, x| {
+            let local = pose.inverse_transform_point(x);
+            let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
+            if d < best.0 {
+                best = (d, pose * on_box, *x, -(pose.rotation * n_local));
+            }
+        });
+
+        // 2. Box probes against the object's field.
+        for p in &shape.probes {
+            let y = pose * p;
+            let (d, on_obj, n) = object.query_world(&y);
+            if d < best.0 {
+                best = (d, y, on_obj, n);
+            }
+        }
+        let (d, on_hand, on_obstacle, normal) = best;
+        Some(self.clearance(model, kin, s, Obstacle::Object, d, on_hand, on_obstacle, normal))
+    }
+
+    /// Every shape's clearance to the object (when given) and to the table (when `table`).
+    pub fn evaluate(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        object: Option<&ObjectCollider>,
+        table: bool,
+    ) -> Vec<ShapeClearance> {
+        let mut out = Vec::with_capacity(2 * self.shapes.len());
+        for s in 0..self.shapes.len() {
+            if let Some(obj) = object {
+                out.extend(self.object_clearance(model, kin, obj, s));
+            }
+            if table {
+                out.push(self.table_clearance(model, kin, s));
+            }
+        }
+        out
+    }
+}
+
+/// The smallest clearance of a set, if any.
+pub fn min_clearance(entries: &[ShapeClearance]) -> Option<&ShapeClearance> {
+    entries.iter().min_by(|a, b| a.distance.total_cmp(&b.distance))
+}
+
+fn box_corners(h: &Vec3) -> [Point3; 8] {
+    std::array::from_fn(|i| {
+        Point3::new(
+            if i & 1 == 0 { -h.x } else { h.x },
+            if i & 2 == 0 { -h.y } else { h.y },
+            if i & 4 == 0 { -h.z } else { h.z },
+        )
+    })
+}
+
+/// Corners plus points along the 12 edges, at most `spacing` apart.
+fn box_probes(h: &Vec3, spacing: Real) -> Vec<Point3> {
+    let corners = box_corners(h);
+    let mut probes = corners.to_vec();
+    for i in 0..8 {
+        for axis in 0..3 {
+            let j = i | (1 << axis);
+            if j == i {
+                continue;
+            }
+            let (a, b) = (corners[i], corners[j]);
+            let n = ((b - a).norm() / spacing).ceil().max(1.0) as usize;
+            probes.extend((1..n).map(|k| a + (b - a) * (k as Real / n as Real)));
+        }
+    }
+    probes
+}
+
+/// Signed distance from `p` (box frame) to the box with half-extents `h`: the distance, the
+/// closest point on the box surface, and the unit outward normal (the field's gradient).
+pub fn box_signed_distance(h: &Vec3, p: &Point3) -> (Real, Point3, Vec3) {
+    let q = p.coords.abs() - h;
+    if q.iter().any(|&c| c > 0.0) {
+        let on = Point3::from(p.coords.zip_zip_map(h, &-h, |x, hi, lo| x.clamp(lo, hi)));
+        let v = p - on;
+        let d = v.norm();
+        (d, on, v / d)
+    } else {
+        let axis = q.imax();
+        let sign = if p[axis] >= 0.0 { 1.0 } else { -1.0 };
+        let mut on = *p;
+        on[axis] = sign * h[axis];
+        let mut n = Vec3::zeros();
+        n[axis] = sign;
+        (q[axis], on, n)
+    }
+}

@@ -1,0 +1,218 @@
+//! The only user of `urdf_rs`: turns a parsed URDF into the flat [`super::model`] description.
+
+use super::model::{CollisionGeometry, CollisionShape, JointKind, Link};
+use super::HandError;
+use crate::math::{iso_from_xyz_rpy, Iso3, Real, Vec3};
+use std::collections::HashMap;
+
+/// A URDF reduced to what the planner needs: links in topological order (root first), each
+/// with its parent joint, plus the actuated joints' names and limits in URDF order.
+pub(super) struct ParsedUrdf {
+    pub links: Vec<Link>,
+    pub joints: Vec<(String, usize, Real, Real)>,
+}
+
+/// Parses URDF text. `path` only labels errors.
+pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, HandError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| HandError::UrdfParse {
+        path: path.to_string(),
+        message: e.to_string(),
+    })?;
+    let invalid = |field: String, message: String| HandError::Invalid {
+        path: path.to_string(),
+        field,
+        message,
+    };
+    let urdf_links: HashMap<&str, &urdf_rs::Link> =
+        robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    if !urdf_links.contains_key(root) {
+        return Err(invalid(
+            format!("root link `{root}`"),
+            format!(
+                "no such link; the URDF has {}; set `root_link` in the fingertip spec",
+                list(robot.links.iter().map(|l| l.name.as_str()))
+            ),
+        ));
+    }
+    let mut child_joints: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
+    let mut has_parent: HashMap<&str, &str> = HashMap::new();
+    for j in &robot.joints {
+        for end in [&j.parent.link, &j.child.link] {
+            if !urdf_links.contains_key(end.as_str()) {
+                return Err(invalid(
+                    format!("joint {}", j.name),
+                    format!("refers to link `{end}`, which the URDF does not define"),
+                ));
+            }
+        }
+        if let Some(other) = has_parent.insert(j.child.link.as_str(), j.name.as_str()) {
+            return Err(invalid(
+                format!("link {}", j.child.link),
+                format!("has two parent joints, `{other}` and `{}`; a URDF must be a tree", j.name),
+            ));
+        }
+        child_joints.entry(j.parent.link.as_str()).or_default().push(j);
+    }
+    if let Some(j) = has_parent.get(root) {
+        return Err(invalid(
+            format!("root link `{root}`"),
+            format!("has parent joint `{j}`; the root must be the top of the tree"),
+        ));
+    }
+
+    let mut links = vec![Link {
+        name: root.to_string(),
+        parent: None,
+        origin: Iso3::identity(),
+        joint: JointKind::Fixed,
+        joint_name: String::new(),
+        collision: collision_shapes(urdf_links[root], path)?,
+    }];
+    // Actuated joints keep their URDF order in q, whatever the tree's shape.
+    let actuated = |j: &urdf_rs::Joint| {
+        matches!(
+            j.joint_type,
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic
+        )
+    };
+    let q_index: HashMap<&str, usize> = robot
+        .joints
+        .iter()
+        .filter(|j| actuated(j))
+        .enumerate()
+        .map(|(i, j)| (j.name.as_str(), i))
+        .collect();
+    let mut joints: Vec<Option<(String, usize, Real, Real)>> = vec![None; q_index.len()];
+    // Breadth-first from the root keeps every parent before its children.
+    let mut k = 0;
+    while k < links.len() {
+        let parent_name = links[k].name.clone();
+        for j in child_joints.get(parent_name.as_str()).into_iter().flatten() {
+            let origin = iso_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
+            let axis = Vec3::from(j.axis.xyz.0);
+            let field = || format!("joint {}", j.name);
+            let unit_axis = || {
+                let n = axis.norm();
+                if !(n.is_finite() && n > 1e-9) {
+                    return Err(invalid(field(), "has a zero or non-finite <axis>".into()));
+                }
+                Ok(axis / n)
+            };
+            let joint = match j.joint_type {
+                urdf_rs::JointType::Fixed => JointKind::Fixed,
+                urdf_rs::JointType::Revolute
+                | urdf_rs::JointType::Continuous
+                | urdf_rs::JointType::Prismatic => {
+                    if j.mimic.is_some() {
+                        return Err(invalid(
+                            field(),
+                            "mimic joints are not supported; make it an independent joint".into(),
+                        ));
+                    }
+                    let (lo, hi) = match j.joint_type {
+                        urdf_rs::JointType::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
+                        _ => (j.limit.lower, j.limit.upper),
+                    };
+                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                        return Err(invalid(
+                            format!("joint {} <limit>", j.name),
+                            format!("lower = {lo}, upper = {hi}: give finite limits with lower ≤ upper"),
+                        ));
+                    }
+                    let index = q_index[j.name.as_str()];
+                    joints[index] = Some((j.name.clone(), links.len(), lo, hi));
+                    let axis = unit_axis()?;
+                    if matches!(j.joint_type, urdf_rs::JointType::Prismatic) {
+                        JointKind::Prismatic { axis, index }
+                    } else {
+                        JointKind::Revolute { axis, index }
+                    }
+                }
+                _ => {
+                    return Err(invalid(
+                        field(),
+                        format!(
+                            "type {:?} is not supported; use revolute, continuous, prismatic or fixed",
+                            j.joint_type
+                        ),
+                    ))
+                }
+            };
+            if !origin.translation.vector.iter().all(|x| x.is_finite()) {
+                return Err(invalid(format!("joint {} <origin>", j.name), "non-finite xyz".into()));
+            }
+            links.push(Link {
+                name: j.child.link.clone(),
+                parent: Some(k),
+                origin,
+                joint,
+                joint_name: j.name.clone(),
+                collision: collision_shapes(urdf_links[j.child.link.as_str()], path)?,
+            });
+        }
+        k += 1;
+    }
+    let reached = joints.iter().filter(|j| j.is_some()).count();
+    if reached != joints.len() {
+        return Err(invalid(
+            "joints".into(),
+            format!(
+                "{} actuated joints are not below root link `{root}`; every joint must hang from the root",
+                joints.len() - reached
+            ),
+        ));
+    }
+    Ok(ParsedUrdf { links, joints: joints.into_iter().flatten().collect() })
+}
+
+fn collision_shapes(link: &urdf_rs::Link, path: &str) -> Result<Vec<CollisionShape>, HandError> {
+    let mut shapes = Vec::new();
+    for c in &link.collision {
+        let origin = iso_from_xyz_rpy(c.origin.xyz.0, c.origin.rpy.0);
+        let geometry = match &c.geometry {
+            urdf_rs::Geometry::Box { size } => CollisionGeometry::Box {
+                half_extents: Vec3::from(size.0) * 0.5,
+            },
+            urdf_rs::Geometry::Sphere { radius } => CollisionGeometry::Sphere { radius: *radius },
+            urdf_rs::Geometry::Capsule { radius, length } | urdf_rs::Geometry::Cylinder { radius, length } => {
+                // The bounding box of a cylinder or capsule contains it, so it can only
+                // over-report collisions, never miss one.
+                tracing::warn!(
+                    "{path}: link {}: cylinder/capsule collision replaced by its bounding box",
+                    link.name
+                );
+                let half_len = 0.5 * length
+                    + if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) { *radius } else { 0.0 };
+                CollisionGeometry::Box { half_extents: Vec3::new(*radius, *radius, half_len) }
+            }
+            urdf_rs::Geometry::Mesh { filename, .. } => {
+                tracing::warn!(
+                    "{path}: link {}: mesh collision geometry `{filename}` is ignored; \
+                     give the link a <box> or <sphere> collision element",
+                    link.name
+                );
+                continue;
+            }
+        };
+        let ok = match &geometry {
+            CollisionGeometry::Box { half_extents } => {
+                half_extents.iter().all(|h| h.is_finite() && *h > 0.0)
+            }
+            CollisionGeometry::Sphere { radius } => radius.is_finite() && *radius > 0.0,
+        };
+        if !ok {
+            return Err(HandError::Invalid {
+                path: path.to_string(),
+                field: format!("link {} <collision>", link.name),
+                message: "collision geometry must have positive, finite size".into(),
+            });
+        }
+        shapes.push(CollisionShape { origin, geometry });
+    }
+    Ok(shapes)
+}
+
+fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    let v: Vec<&str> = names.collect();
+    format!("links [{}]", v.join(", "))
+}
