@@ -65,6 +65,15 @@ pub fn iso_from_xyz_rpy(xyz: [Real; 3], rpy: [Real; 3]) -> Iso3 {
     )
 }
 
+/// nalgebra isometry → parry pose.
+pub fn iso_to_parry(iso: &Iso3) -> parry3d_f64::math::Pose {
+    let q = iso.rotation.quaternion();
+    parry3d_f64::math::Pose::from_parts(
+        vec_to_glam(&iso.translation.vector),
+        parry3d_f64::math::Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
 /// True when every component is finite.
 #[inline]
 pub fn is_finite3(v: &Vec3) -> bool {

@@ -7,12 +7,19 @@ use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
 
 fn in_root(model: &HandModel, joints: &[(&str, Real)], tip: &str) -> Point3 {
-    let mut q = HandConfig { wrist: Iso3::identity(), joints: vec![0.0; model.joints.len()] };
+    let mut q = HandConfig {
+        wrist: Iso3::identity(),
+        joints: vec![0.0; model.joints.len()],
+    };
     for (name, v) in joints {
         q.joints[model.joint_index(name).unwrap()] = *v;
     }
     let kin = Kinematics::new(model, &q);
-    let t = model.fingertips.iter().position(|t| model.links[t.link].name == tip).unwrap();
+    let t = model
+        .fingertips
+        .iter()
+        .position(|t| model.links[t.link].name == tip)
+        .unwrap();
     kin.fingertip_center(model, t)
 }
 
@@ -30,15 +37,31 @@ fn builtin_allegro_matches_reference_tip_positions() {
     let want: Vec<String> = (0..16).map(|i| format!("joint_{i}")).collect();
     assert_eq!(names, want, "q keeps the URDF joint order");
     // Reference values are given to 0.01 mm.
-    assert_close(&in_root(&m, &[], "link_3_tip"), [0.0, 0.05531, 0.22844], 1e-5);
+    assert_close(
+        &in_root(&m, &[], "link_3_tip"),
+        [0.0, 0.05531, 0.22844],
+        1e-5,
+    );
     assert_close(&in_root(&m, &[], "link_7_tip"), [0.0, 0.0, 0.2312], 1e-5);
-    assert_close(&in_root(&m, &[], "link_11_tip"), [0.0, -0.05531, 0.22844], 1e-5);
-    assert_close(&in_root(&m, &[("joint_12", 0.263)], "link_15_tip"), [0.02596, 0.16123, 0.0095], 1e-5);
+    assert_close(
+        &in_root(&m, &[], "link_11_tip"),
+        [0.0, -0.05531, 0.22844],
+        1e-5,
+    );
+    assert_close(
+        &in_root(&m, &[("joint_12", 0.263)], "link_15_tip"),
+        [0.02596, 0.16123, 0.0095],
+        1e-5,
+    );
     let fingers: Vec<&str> = m.planner_tips().map(|t| t.finger.as_str()).collect();
     assert_eq!(fingers, ["thumb", "index", "middle"]);
     assert!(m.planner_tips().all(|t| t.radius == 0.012));
     // The ring finger is held, the thumb's rotation has lower limit 0.263.
-    let held: Vec<&str> = m.held_joints.iter().map(|(j, _)| m.joints[*j].name.as_str()).collect();
+    let held: Vec<&str> = m
+        .held_joints
+        .iter()
+        .map(|(j, _)| m.joints[*j].name.as_str())
+        .collect();
     assert_eq!(held, ["joint_8", "joint_9", "joint_10", "joint_11"]);
     let j12 = &m.joints[m.joint_index("joint_12").unwrap()];
     assert_eq!((j12.lower, j12.upper), (0.263, 1.396));
@@ -62,7 +85,12 @@ fn drake_urdf_gives_the_same_kinematics_as_the_builtin_model() {
     assert_eq!(drake.joints.len(), 16);
     for j in &builtin.joints {
         let d = &drake.joints[drake.joint_index(&j.name).unwrap()];
-        assert_eq!((j.lower, j.upper), (d.lower, d.upper), "limits of {}", j.name);
+        assert_eq!(
+            (j.lower, j.upper),
+            (d.lower, d.upper),
+            "limits of {}",
+            j.name
+        );
     }
     // Random configurations in the limits, with a non-trivial wrist pose.
     let mut s = 0.123_f64;
@@ -75,23 +103,46 @@ fn drake_urdf_gives_the_same_kinematics_as_the_builtin_model() {
             Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd()),
             Vec3::new(rnd() * 3.0 - 1.5, rnd() * 3.0 - 1.5, rnd() * 3.0 - 1.5),
         );
-        let joints: Vec<Real> = builtin.joints.iter().map(|j| j.lower + rnd() * (j.upper - j.lower)).collect();
-        let qb = HandConfig { wrist, joints: joints.clone() };
-        let mut qd = HandConfig { wrist, joints: vec![0.0; 16] };
+        let joints: Vec<Real> = builtin
+            .joints
+            .iter()
+            .map(|j| j.lower + rnd() * (j.upper - j.lower))
+            .collect();
+        let qb = HandConfig {
+            wrist,
+            joints: joints.clone(),
+        };
+        let mut qd = HandConfig {
+            wrist,
+            joints: vec![0.0; 16],
+        };
         for (j, v) in builtin.joints.iter().zip(&joints) {
             qd.joints[drake.joint_index(&j.name).unwrap()] = *v;
         }
         let (kb, kd) = (Kinematics::new(&builtin, &qb), Kinematics::new(&drake, &qd));
         for (l, link) in builtin.links.iter().enumerate() {
-            let ld = drake.link_index(&link.name).unwrap_or_else(|| panic!("{} missing", link.name));
+            let ld = drake
+                .link_index(&link.name)
+                .unwrap_or_else(|| panic!("{} missing", link.name));
             let (a, b) = (kb.link_pose(l), kd.link_pose(ld));
-            assert!((a.translation.vector - b.translation.vector).norm() < 1e-12, "{}", link.name);
+            assert!(
+                (a.translation.vector - b.translation.vector).norm() < 1e-12,
+                "{}",
+                link.name
+            );
             assert!(a.rotation.angle_to(&b.rotation) < 1e-12, "{}", link.name);
             // Same collision geometry, in the same place.
-            assert_eq!(link.collision.len(), drake.links[ld].collision.len(), "{}", link.name);
+            assert_eq!(
+                link.collision.len(),
+                drake.links[ld].collision.len(),
+                "{}",
+                link.name
+            );
             for (ca, cb) in link.collision.iter().zip(&drake.links[ld].collision) {
                 assert_eq!(ca.geometry, cb.geometry, "{}", link.name);
-                assert!((ca.origin.translation.vector - cb.origin.translation.vector).norm() < 1e-12);
+                assert!(
+                    (ca.origin.translation.vector - cb.origin.translation.vector).norm() < 1e-12
+                );
             }
         }
     }
@@ -103,7 +154,12 @@ fn point_and_angular_jacobians_match_central_differences() {
     let m = HandModel::allegro_right();
     let base = HandConfig {
         wrist: Iso3::new(Vec3::new(0.05, -0.1, 0.2), Vec3::new(0.7, -0.4, 1.9)),
-        joints: m.joints.iter().enumerate().map(|(i, j)| j.lower + (0.2 + 0.04 * i as Real) * (j.upper - j.lower)).collect(),
+        joints: m
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| j.lower + (0.2 + 0.04 * i as Real) * (j.upper - j.lower))
+            .collect(),
     };
     let kin = Kinematics::new(&m, &base);
     let h = 1e-6;
@@ -122,12 +178,20 @@ fn point_and_angular_jacobians_match_central_differences() {
             let fd = (kp.link_pose(l) * local - km.link_pose(l) * local) / (2.0 * h);
             let col = jac.column(i);
             let err = (fd - col).norm();
-            assert!(err <= 1e-6 * fd.norm().max(col.norm()).max(1e-3), "{} column {i}: {err}", link.name);
+            assert!(
+                err <= 1e-6 * fd.norm().max(col.norm()).max(1e-3),
+                "{} column {i}: {err}",
+                link.name
+            );
             let rp = kp.link_pose(l).rotation;
             let rm = km.link_pose(l).rotation;
             let fd_w = (rp * rm.inverse()).scaled_axis() / (2.0 * h);
             let err = (fd_w - ang.column(i)).norm();
-            assert!(err <= 1e-6 * fd_w.norm().max(1e-3), "{} angular column {i}: {err}", link.name);
+            assert!(
+                err <= 1e-6 * fd_w.norm().max(1e-3),
+                "{} angular column {i}: {err}",
+                link.name
+            );
         }
     }
 }
@@ -139,25 +203,57 @@ fn bad_urdf_and_spec_get_errors_that_name_the_problem() {
     )
     .unwrap();
     let urdf = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/hands/allegro_right/allegro_right.urdf"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/hands/allegro_right/allegro_right.urdf"),
     )
     .unwrap();
-    let err = |u: &str, s: &str| HandModel::from_strings(u, "u.urdf", s, "h.toml").unwrap_err().to_string();
+    let err = |u: &str, s: &str| {
+        HandModel::from_strings(u, "u.urdf", s, "h.toml")
+            .unwrap_err()
+            .to_string()
+    };
 
     assert!(err("<robot name=\"x\"><link", &spec).contains("malformed URDF"));
     assert!(err(&urdf, "name = ").contains("malformed fingertip spec"));
     let e = err(&urdf, &spec.replace("link_15_tip", "link_99_tip"));
-    assert!(e.contains("fingertips[0].link") && e.contains("link_99_tip"), "{e}");
-    let e = err(&urdf, &spec.replace("radius = 0.012\n\n[[fingertips]]\nfinger = \"index\"", "radius = 12.0\n\n[[fingertips]]\nfinger = \"index\""));
+    assert!(
+        e.contains("fingertips[0].link") && e.contains("link_99_tip"),
+        "{e}"
+    );
+    let e = err(
+        &urdf,
+        &spec.replace(
+            "radius = 0.012\n\n[[fingertips]]\nfinger = \"index\"",
+            "radius = 12.0\n\n[[fingertips]]\nfinger = \"index\"",
+        ),
+    );
     assert!(e.contains("radius") && e.contains("metres"), "{e}");
-    let e = err(&urdf, &spec.replace("root_link = \"hand_root\"", "root_link = \"wrist\""));
+    let e = err(
+        &urdf,
+        &spec.replace("root_link = \"hand_root\"", "root_link = \"wrist\""),
+    );
     assert!(e.contains("root link `wrist`"), "{e}");
     let e = err(&urdf.replace("lower=\"0.263\"", "lower=\"nan\""), &spec);
     assert!(e.contains("joint_12") && e.contains("limit"), "{e}");
-    let e = err(&urdf.replace("<child link=\"link_1\"/>", "<child link=\"link_0\"/>"), &spec);
-    assert!(e.contains("two parent joints") || e.contains("link_1"), "{e}");
+    let e = err(
+        &urdf.replace("<child link=\"link_1\"/>", "<child link=\"link_0\"/>"),
+        &spec,
+    );
+    assert!(
+        e.contains("two parent joints") || e.contains("link_1"),
+        "{e}"
+    );
     let e = err(&urdf, &spec.replace("joint_8 = 0.0", "joint_8 = 3.0"));
-    assert!(e.contains("held_joints.joint_8") && e.contains("outside"), "{e}");
-    let e = err(&urdf, &spec.replace("planner_fingers = [\"thumb\", \"index\", \"middle\"]", "planner_fingers = [\"thumb\", \"index\"]"));
+    assert!(
+        e.contains("held_joints.joint_8") && e.contains("outside"),
+        "{e}"
+    );
+    let e = err(
+        &urdf,
+        &spec.replace(
+            "planner_fingers = [\"thumb\", \"index\", \"middle\"]",
+            "planner_fingers = [\"thumb\", \"index\"]",
+        ),
+    );
     assert!(e.contains("exactly 3"), "{e}");
 }

@@ -34,7 +34,11 @@ impl SignedDistanceField for SphereField {
         let v = p - self.center;
         let r = v.norm();
         let normal = if r > 0.0 { v / r } else { Vec3::z() };
-        SdfQuery { distance: r - self.radius, closest: self.center + normal * self.radius, normal }
+        SdfQuery {
+            distance: r - self.radius,
+            closest: self.center + normal * self.radius,
+            normal,
+        }
     }
 }
 
@@ -50,6 +54,10 @@ pub struct HalfSpaceField {
 impl SignedDistanceField for HalfSpaceField {
     fn query(&self, p: &Point3) -> SdfQuery {
         let d = self.normal.dot(&p.coords) - self.offset;
-        SdfQuery { distance: d, closest: p - self.normal * d, normal: self.normal }
+        SdfQuery {
+            distance: d,
+            closest: p - self.normal * d,
+            normal: self.normal,
+        }
     }
 }

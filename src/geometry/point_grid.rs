@@ -20,18 +20,42 @@ pub struct PointGrid {
 impl PointGrid {
     /// Buckets `points` into cells of side `cell` metres (> 0). Non-finite points are dropped.
     pub fn new(points: Vec<Point3>, cell: Real) -> Self {
-        let points: Vec<Point3> =
-            points.into_iter().filter(|p| p.coords.iter().all(|x| x.is_finite())).collect();
-        let cell = if cell.is_finite() && cell > 0.0 { cell } else { 0.01 };
+        let points: Vec<Point3> = points
+            .into_iter()
+            .filter(|p| p.coords.iter().all(|x| x.is_finite()))
+            .collect();
+        let cell = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            0.01
+        };
         let (lo, hi) = points.iter().fold(
-            (Point3::new(Real::MAX, Real::MAX, Real::MAX), Point3::new(Real::MIN, Real::MIN, Real::MIN)),
+            (
+                Point3::new(Real::MAX, Real::MAX, Real::MAX),
+                Point3::new(Real::MIN, Real::MIN, Real::MIN),
+            ),
             |(lo, hi), p| (lo.inf(p), hi.sup(p)),
         );
-        let origin = if points.is_empty() { Point3::origin() } else { lo };
-        let extent = if points.is_empty() { Vec3::zeros() } else { hi - lo };
+        let origin = if points.is_empty() {
+            Point3::origin()
+        } else {
+            lo
+        };
+        let extent = if points.is_empty() {
+            Vec3::zeros()
+        } else {
+            hi - lo
+        };
         let dims = [0, 1, 2].map(|k| ((extent[k] / cell).floor() as usize + 1).min(1 << 10));
         let n_cells = dims[0] * dims[1] * dims[2];
-        let mut grid = Self { points, origin, cell, dims, cell_start: vec![0; n_cells + 1], order: Vec::new() };
+        let mut grid = Self {
+            points,
+            origin,
+            cell,
+            dims,
+            cell_start: vec![0; n_cells + 1],
+            order: Vec::new(),
+        };
         let cells: Vec<usize> = grid.points.iter().map(|p| grid.cell_of(p)).collect();
         for &c in &cells {
             grid.cell_start[c + 1] += 1;

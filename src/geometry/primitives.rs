@@ -39,7 +39,10 @@ pub fn box_mesh(source: &str, h: [Real; 3]) -> Mesh {
 /// increasing z, with `segments` around. The ends are closed by a centre vertex, so a
 /// first or last radius of zero gives a pointed end.
 pub fn revolve(source: &str, profile: &[(Real, Real)], segments: usize) -> Mesh {
-    assert!(profile.len() >= 2 && segments >= 3, "revolve needs ≥2 profile points and ≥3 segments");
+    assert!(
+        profile.len() >= 2 && segments >= 3,
+        "revolve needs ≥2 profile points and ≥3 segments"
+    );
     let n = segments;
     let mut vertices = Vec::with_capacity(profile.len() * n + 2);
     for &(r, z) in profile {
@@ -74,7 +77,11 @@ pub fn revolve(source: &str, profile: &[(Real, Real)], segments: usize) -> Mesh 
 
 /// A cylinder of `radius` and `height` along z, centred at the origin.
 pub fn cylinder_mesh(source: &str, radius: Real, height: Real, segments: usize) -> Mesh {
-    revolve(source, &[(radius, -0.5 * height), (radius, 0.5 * height)], segments)
+    revolve(
+        source,
+        &[(radius, -0.5 * height), (radius, 0.5 * height)],
+        segments,
+    )
 }
 
 /// An icosphere-free UV sphere of `radius`, `segments` around and `segments / 2` rings.

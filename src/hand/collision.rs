@@ -48,8 +48,22 @@ pub struct ClearanceConfig {
 
 impl Default for ClearanceConfig {
     fn default() -> Self {
-        Self { probe_spacing: 0.003, margin: 0.02, table_height: 0.0 }
+        Self {
+            probe_spacing: 0.003,
+            margin: 0.02,
+            table_height: 0.0,
+        }
     }
+}
+
+/// A witness pair and the signed distance between its points.
+#[derive(Clone, Copy, Debug)]
+struct Witness {
+    distance: Real,
+    on_hand: Point3,
+    on_obstacle: Point3,
+    /// Unit normal from the obstacle towards the hand.
+    normal: Vec3,
 }
 
 /// One collision primitive of the hand, with what the tests need precomputed.
@@ -108,15 +122,29 @@ pub struct ObjectCollider<'a> {
 impl<'a> ObjectCollider<'a> {
     /// `surface_points` are in the body frame; use a spacing of 1–2 mm (for example the
     /// mesh vertices plus Poisson-disk samples).
-    pub fn new(field: &'a dyn SignedDistanceField, body_to_world: Iso3, surface_points: &[Point3]) -> Self {
+    pub fn new(
+        field: &'a dyn SignedDistanceField,
+        body_to_world: Iso3,
+        surface_points: &[Point3],
+    ) -> Self {
         let world: Vec<Point3> = surface_points.iter().map(|p| body_to_world * p).collect();
-        Self { field, body_to_world, samples: PointGrid::new(world, 0.01) }
+        Self {
+            field,
+            body_to_world,
+            samples: PointGrid::new(world, 0.01),
+        }
     }
 
     /// The field queried at a world point, answered in the world frame.
     pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
-        let q = self.field.query(&self.body_to_world.inverse_transform_point(p));
-        (q.distance, self.body_to_world * q.closest, self.body_to_world.rotation * q.normal)
+        let q = self
+            .field
+            .query(&self.body_to_world.inverse_transform_point(p));
+        (
+            q.distance,
+            self.body_to_world * q.closest,
+            self.body_to_world.rotation * q.normal,
+        )
     }
 }
 
@@ -145,10 +173,18 @@ impl HandCollider {
                     CollisionGeometry::Box { .. } => None,
                 };
                 let probes = match c.geometry {
-                    CollisionGeometry::Box { half_extents } => box_probes(&half_extents, config.probe_spacing),
+                    CollisionGeometry::Box { half_extents } => {
+                        box_probes(&half_extents, config.probe_spacing)
+                    }
                     CollisionGeometry::Sphere { .. } => Vec::new(),
                 };
-                shapes.push(HandShape { link: l, origin: c.origin, geometry: c.geometry, planner_tip, probes });
+                shapes.push(HandShape {
+                    link: l,
+                    origin: c.origin,
+                    geometry: c.geometry,
+                    planner_tip,
+                    probes,
+                });
             }
         }
         Self { shapes, config }
@@ -160,20 +196,27 @@ impl HandCollider {
         kin.link_pose(self.shapes[s].link) * self.shapes[s].origin
     }
 
+    /// Turns a witness pair into a clearance with its gradient `nᵀ J_h`.
     fn clearance(
         &self,
         model: &HandModel,
         kin: &Kinematics,
         s: usize,
         obstacle: Obstacle,
-        distance: Real,
-        on_hand: Point3,
-        on_obstacle: Point3,
-        normal: Vec3,
+        w: Witness,
     ) -> ShapeClearance {
-        let jac = kin.point_jacobian(model, self.shapes[s].link, &on_hand);
-        let gradient = DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| normal.dot(&c)));
-        ShapeClearance { shape: s, obstacle, distance, on_hand, on_obstacle, normal, gradient }
+        let jac = kin.point_jacobian(model, self.shapes[s].link, &w.on_hand);
+        let gradient =
+            DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| w.normal.dot(&c)));
+        ShapeClearance {
+            shape: s,
+            obstacle,
+            distance: w.distance,
+            on_hand: w.on_hand,
+            on_obstacle: w.on_obstacle,
+            normal: w.normal,
+            gradient,
+        }
     }
 
     /// Clearance of shape `s` to the table (exact).
@@ -193,7 +236,18 @@ impl HandCollider {
         };
         let on_hand = low - Vec3::z() * reach;
         let on_table = Point3::new(on_hand.x, on_hand.y, h);
-        self.clearance(model, kin, s, Obstacle::Table, on_hand.z - h, on_hand, on_table, Vec3::z())
+        self.clearance(
+            model,
+            kin,
+            s,
+            Obstacle::Table,
+            Witness {
+                distance: on_hand.z - h,
+                on_hand,
+                on_obstacle: on_table,
+                normal: Vec3::z(),
+            },
+        )
     }
 
     /// Clearance of shape `s` to the object; `None` for a planner fingertip.
@@ -214,7 +268,18 @@ impl HandCollider {
         let half_extents = match shape.geometry {
             CollisionGeometry::Sphere { radius } => {
                 let on_hand = center - n_center * radius;
-                return Some(self.clearance(model, kin, s, Obstacle::Object, d_center - radius, on_hand, closest, n_center));
+                return Some(self.clearance(
+                    model,
+                    kin,
+                    s,
+                    Obstacle::Object,
+                    Witness {
+                        distance: d_center - radius,
+                        on_hand,
+                        on_obstacle: closest,
+                        normal: n_center,
+                    },
+                ));
             }
             CollisionGeometry::Box { half_extents } => half_extents,
         };
@@ -222,32 +287,58 @@ impl HandCollider {
         let margin = self.config.margin;
         if d_center - bound >= margin {
             let on_hand = center - n_center * bound;
-            return Some(self.clearance(model, kin, s, Obstacle::Object, d_center - bound, on_hand, closest, n_center));
+            return Some(self.clearance(
+                model,
+                kin,
+                s,
+                Obstacle::Object,
+                Witness {
+                    distance: d_center - bound,
+                    on_hand,
+                    on_obstacle: closest,
+                    normal: n_center,
+                },
+            ));
         }
 
-        // Best witness so far: (distance, on_hand, on_obstacle, normal).
-        let mut best = (Real::INFINITY, center, closest, n_center);
+        let mut best = Witness {
+            distance: Real::INFINITY,
+            on_hand: center,
+            on_obstacle: closest,
+            normal: n_center,
+        };
 
         // 1. Object surface samples against the analytic box.
         let reach = Vec3::repeat(bound + margin);
-        object.samples.for_each_near(&(center - reach), &(center + reach), |_, x| {
-            let local = pose.inverse_transform_point(x);
-            let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
-            if d < best.0 {
-                best = (d, pose * on_box, *x, -(pose.rotation * n_local));
-            }
-        });
+        object
+            .samples
+            .for_each_near(&(center - reach), &(center + reach), |_, x| {
+                let local = pose.inverse_transform_point(x);
+                let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
+                if d < best.distance {
+                    best = Witness {
+                        distance: d,
+                        on_hand: pose * on_box,
+                        on_obstacle: *x,
+                        normal: -(pose.rotation * n_local),
+                    };
+                }
+            });
 
         // 2. Box probes against the object's field.
         for p in &shape.probes {
             let y = pose * p;
             let (d, on_obj, n) = object.query_world(&y);
-            if d < best.0 {
-                best = (d, y, on_obj, n);
+            if d < best.distance {
+                best = Witness {
+                    distance: d,
+                    on_hand: y,
+                    on_obstacle: on_obj,
+                    normal: n,
+                };
             }
         }
-        let (d, on_hand, on_obstacle, normal) = best;
-        Some(self.clearance(model, kin, s, Obstacle::Object, d, on_hand, on_obstacle, normal))
+        Some(self.clearance(model, kin, s, Obstacle::Object, best))
     }
 
     /// Every shape's clearance to the object (when given) and to the table (when `table`).
@@ -273,7 +364,9 @@ impl HandCollider {
 
 /// The smallest clearance of a set, if any.
 pub fn min_clearance(entries: &[ShapeClearance]) -> Option<&ShapeClearance> {
-    entries.iter().min_by(|a, b| a.distance.total_cmp(&b.distance))
+    entries
+        .iter()
+        .min_by(|a, b| a.distance.total_cmp(&b.distance))
 }
 
 fn box_corners(h: &Vec3) -> [Point3; 8] {

@@ -30,7 +30,10 @@ pub struct HandConfig {
 impl HandConfig {
     /// A configuration with the given wrist pose and the model's neutral joints.
     pub fn neutral(model: &HandModel, wrist: Iso3) -> Self {
-        Self { wrist, joints: model.neutral_joints() }
+        Self {
+            wrist,
+            joints: model.neutral_joints(),
+        }
     }
 
     /// Checks that the joint count fits `model` and every value is finite.
@@ -43,24 +46,45 @@ impl HandConfig {
             )));
         }
         let w = &self.wrist;
-        if !(w.translation.vector.iter().chain(w.rotation.coords.iter()).all(|x| x.is_finite())) {
+        if !(w
+            .translation
+            .vector
+            .iter()
+            .chain(w.rotation.coords.iter())
+            .all(|x| x.is_finite()))
+        {
             return Err(HandError::Config("the wrist pose is not finite".into()));
         }
         if let Some((j, v)) = self.joints.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(HandError::Config(format!("joint {} = {v} is not finite", model.joints[j].name)));
+            return Err(HandError::Config(format!(
+                "joint {} = {v} is not finite",
+                model.joints[j].name
+            )));
         }
         Ok(())
     }
 
     /// The retraction q ⊕ δ (see the module docs); `delta.len()` must be 6 + n.
     pub fn retract(&self, delta: &[Real]) -> Self {
-        assert_eq!(delta.len(), 6 + self.joints.len(), "increment has the wrong dimension");
+        assert_eq!(
+            delta.len(),
+            6 + self.joints.len(),
+            "increment has the wrong dimension"
+        );
         let dp = Vec3::new(delta[0], delta[1], delta[2]);
         let dw = Vec3::new(delta[3], delta[4], delta[5]);
         let rotation = UnitQuat::from_scaled_axis(dw) * self.wrist.rotation;
         let translation = Translation3::from(self.wrist.translation.vector + dp);
-        let joints = self.joints.iter().zip(&delta[6..]).map(|(q, d)| q + d).collect();
-        Self { wrist: Iso3::from_parts(translation, rotation), joints }
+        let joints = self
+            .joints
+            .iter()
+            .zip(&delta[6..])
+            .map(|(q, d)| q + d)
+            .collect();
+        Self {
+            wrist: Iso3::from_parts(translation, rotation),
+            joints,
+        }
     }
 
     /// The increment δ with `base ⊕ δ = self` (the inverse of [`Self::retract`]).

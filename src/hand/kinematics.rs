@@ -35,7 +35,10 @@ impl Kinematics {
     /// Forward kinematics of `config`. The joint count must match the model (see
     /// [`HandConfig::check`]).
     pub fn new(model: &HandModel, config: &HandConfig) -> Self {
-        let mut k = Self { link_poses: Vec::with_capacity(model.links.len()), wrist_position: Point3::origin() };
+        let mut k = Self {
+            link_poses: Vec::with_capacity(model.links.len()),
+            wrist_position: Point3::origin(),
+        };
         k.update(model, config);
         k
     }
@@ -58,9 +61,10 @@ impl Kinematics {
                     Translation3::identity(),
                     UnitQuat::from_scaled_axis(axis * config.joints[index]),
                 ),
-                JointKind::Prismatic { axis, index } => {
-                    Iso3::from_parts(Translation3::from(axis * config.joints[index]), UnitQuat::identity())
-                }
+                JointKind::Prismatic { axis, index } => Iso3::from_parts(
+                    Translation3::from(axis * config.joints[index]),
+                    UnitQuat::identity(),
+                ),
             };
             self.link_poses.push(parent * link.origin * motion);
         }
@@ -80,7 +84,11 @@ impl Kinematics {
 
     /// The planner fingers' tip centres, in contact order (thumb, index, middle for Allegro).
     pub fn planner_tip_centers(&self, model: &HandModel) -> Vec<Point3> {
-        model.planner_fingers.iter().map(|&t| self.fingertip_center(model, t)).collect()
+        model
+            .planner_fingers
+            .iter()
+            .map(|&t| self.fingertip_center(model, t))
+            .collect()
     }
 
     /// ∂x/∂δ (3 × (6+n)) for the world point `x` moving rigidly with link `link`.
@@ -91,10 +99,17 @@ impl Kinematics {
     }
 
     /// [`Self::point_jacobian`] into a caller-owned 3 × (6+n) matrix (overwritten).
-    pub fn point_jacobian_into(&self, model: &HandModel, link: usize, x: &Point3, jac: &mut Matrix3xX<f64>) {
+    pub fn point_jacobian_into(
+        &self,
+        model: &HandModel,
+        link: usize,
+        x: &Point3,
+        jac: &mut Matrix3xX<f64>,
+    ) {
         jac.fill(0.0);
         jac.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();
-        jac.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&(x - self.wrist_position))));
+        jac.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-skew(&(x - self.wrist_position))));
         let mut k = link;
         while let Some(parent) = model.links[k].parent {
             let pose = &self.link_poses[k];

@@ -125,14 +125,22 @@ impl HandModel {
     /// The built-in Allegro right hand: fingers thumb (`link_15_tip`), index (`link_3_tip`) and
     /// middle (`link_7_tip`), tip spheres r = 0.012 m, ring finger held straight.
     pub fn allegro_right() -> Self {
-        Self::from_strings(ALLEGRO_URDF, "builtin:allegro_right", ALLEGRO_SPEC, "builtin:allegro_right/hand.toml")
-            .expect("the built-in Allegro model is valid (tested)")
+        Self::from_strings(
+            ALLEGRO_URDF,
+            "builtin:allegro_right",
+            ALLEGRO_SPEC,
+            "builtin:allegro_right/hand.toml",
+        )
+        .expect("the built-in Allegro model is valid (tested)")
     }
 
     /// Loads a hand from a URDF file and a fingertip-spec file.
     pub fn from_files(urdf_path: &Path, spec_path: &Path) -> Result<Self, HandError> {
         let read = |p: &Path| {
-            std::fs::read_to_string(p).map_err(|source| HandError::Io { path: p.to_path_buf(), source })
+            std::fs::read_to_string(p).map_err(|source| HandError::Io {
+                path: p.to_path_buf(),
+                source,
+            })
         };
         let urdf_text = read(urdf_path)?;
         let spec_text = read(spec_path)?;
@@ -146,8 +154,10 @@ impl HandModel {
 
     /// Loads a hand from a fingertip spec whose `urdf` field names the URDF (relative to it).
     pub fn from_spec_file(spec_path: &Path) -> Result<Self, HandError> {
-        let text = std::fs::read_to_string(spec_path)
-            .map_err(|source| HandError::Io { path: spec_path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(spec_path).map_err(|source| HandError::Io {
+            path: spec_path.to_path_buf(),
+            source,
+        })?;
         let label = spec_path.display().to_string();
         let spec = FingertipSpec::parse(&text, &label)?;
         let urdf = spec.urdf.as_ref().ok_or_else(|| HandError::Invalid {
@@ -174,27 +184,49 @@ impl HandModel {
             message,
         };
         let link_names = || {
-            parsed.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ")
+            parsed
+                .links
+                .iter()
+                .map(|l| l.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         };
         let mut fingertips = Vec::new();
         for (k, f) in spec.fingertips.iter().enumerate() {
-            let link = parsed.links.iter().position(|l| l.name == f.link).ok_or_else(|| {
-                invalid(
-                    format!("fingertips[{k}].link"),
-                    format!("`{}` is not a link reachable from the root; links: {}", f.link, link_names()),
-                )
-            })?;
+            let link = parsed
+                .links
+                .iter()
+                .position(|l| l.name == f.link)
+                .ok_or_else(|| {
+                    invalid(
+                        format!("fingertips[{k}].link"),
+                        format!(
+                            "`{}` is not a link reachable from the root; links: {}",
+                            f.link,
+                            link_names()
+                        ),
+                    )
+                })?;
             if !(f.radius.is_finite() && f.radius > 0.0 && f.radius < 0.1) {
                 return Err(invalid(
                     format!("fingertips[{k}].radius"),
-                    format!("{} m: give the tip sphere radius in metres (0 < r < 0.1)", f.radius),
+                    format!(
+                        "{} m: give the tip sphere radius in metres (0 < r < 0.1)",
+                        f.radius
+                    ),
                 ));
             }
             if !f.offset.iter().all(|x| x.is_finite()) {
-                return Err(invalid(format!("fingertips[{k}].offset"), "must be finite".into()));
+                return Err(invalid(
+                    format!("fingertips[{k}].offset"),
+                    "must be finite".into(),
+                ));
             }
             if fingertips.iter().any(|t: &Fingertip| t.finger == f.finger) {
-                return Err(invalid(format!("fingertips[{k}].finger"), format!("`{}` listed twice", f.finger)));
+                return Err(invalid(
+                    format!("fingertips[{k}].finger"),
+                    format!("`{}` listed twice", f.finger),
+                ));
             }
             fingertips.push(Fingertip {
                 finger: f.finger.clone(),
@@ -205,18 +237,24 @@ impl HandModel {
         }
         let mut planner_fingers = Vec::new();
         for (k, name) in spec.planner_fingers.iter().enumerate() {
-            let idx = fingertips.iter().position(|t| &t.finger == name).ok_or_else(|| {
-                invalid(
-                    format!("planner_fingers[{k}]"),
-                    format!("`{name}` has no [[fingertips]] entry"),
-                )
-            })?;
+            let idx = fingertips
+                .iter()
+                .position(|t| &t.finger == name)
+                .ok_or_else(|| {
+                    invalid(
+                        format!("planner_fingers[{k}]"),
+                        format!("`{name}` has no [[fingertips]] entry"),
+                    )
+                })?;
             planner_fingers.push(idx);
         }
         if planner_fingers.len() != 3 {
             return Err(invalid(
                 "planner_fingers".into(),
-                format!("lists {} fingers; the planner uses exactly 3", planner_fingers.len()),
+                format!(
+                    "lists {} fingers; the planner uses exactly 3",
+                    planner_fingers.len()
+                ),
             ));
         }
         let joints: Vec<Joint> = parsed
@@ -232,13 +270,19 @@ impl HandModel {
         let mut held_joints = Vec::new();
         for (name, &value) in &spec.held_joints {
             let j = joints.iter().position(|j| &j.name == name).ok_or_else(|| {
-                invalid(format!("held_joints.{name}"), "no actuated joint of that name in the URDF".into())
+                invalid(
+                    format!("held_joints.{name}"),
+                    "no actuated joint of that name in the URDF".into(),
+                )
             })?;
             let jt = &joints[j];
             if !(value >= jt.lower && value <= jt.upper) {
                 return Err(invalid(
                     format!("held_joints.{name}"),
-                    format!("{value} is outside the joint limits [{}, {}]", jt.lower, jt.upper),
+                    format!(
+                        "{value} is outside the joint limits [{}, {}]",
+                        jt.lower, jt.upper
+                    ),
                 ));
             }
             held_joints.push((j, value));
@@ -278,7 +322,11 @@ impl HandModel {
     /// A neutral joint vector: held joints at their held value, the others at 0 clamped into
     /// their limits.
     pub fn neutral_joints(&self) -> Vec<Real> {
-        let mut q: Vec<Real> = self.joints.iter().map(|j| 0.0f64.clamp(j.lower, j.upper)).collect();
+        let mut q: Vec<Real> = self
+            .joints
+            .iter()
+            .map(|j| 0.0f64.clamp(j.lower, j.upper))
+            .collect();
         for &(j, v) in &self.held_joints {
             q[j] = v;
         }

@@ -48,10 +48,16 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
         if let Some(other) = has_parent.insert(j.child.link.as_str(), j.name.as_str()) {
             return Err(invalid(
                 format!("link {}", j.child.link),
-                format!("has two parent joints, `{other}` and `{}`; a URDF must be a tree", j.name),
+                format!(
+                    "has two parent joints, `{other}` and `{}`; a URDF must be a tree",
+                    j.name
+                ),
             ));
         }
-        child_joints.entry(j.parent.link.as_str()).or_default().push(j);
+        child_joints
+            .entry(j.parent.link.as_str())
+            .or_default()
+            .push(j);
     }
     if let Some(j) = has_parent.get(root) {
         return Err(invalid(
@@ -72,7 +78,9 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
     let actuated = |j: &urdf_rs::Joint| {
         matches!(
             j.joint_type,
-            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic
+            urdf_rs::JointType::Revolute
+                | urdf_rs::JointType::Continuous
+                | urdf_rs::JointType::Prismatic
         )
     };
     let q_index: HashMap<&str, usize> = robot
@@ -110,13 +118,17 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
                         ));
                     }
                     let (lo, hi) = match j.joint_type {
-                        urdf_rs::JointType::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
+                        urdf_rs::JointType::Continuous => {
+                            (-std::f64::consts::PI, std::f64::consts::PI)
+                        }
                         _ => (j.limit.lower, j.limit.upper),
                     };
                     if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                         return Err(invalid(
                             format!("joint {} <limit>", j.name),
-                            format!("lower = {lo}, upper = {hi}: give finite limits with lower ≤ upper"),
+                            format!(
+                                "lower = {lo}, upper = {hi}: give finite limits with lower ≤ upper"
+                            ),
                         ));
                     }
                     let index = q_index[j.name.as_str()];
@@ -132,14 +144,17 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
                     return Err(invalid(
                         field(),
                         format!(
-                            "type {:?} is not supported; use revolute, continuous, prismatic or fixed",
-                            j.joint_type
-                        ),
+                        "type {:?} is not supported; use revolute, continuous, prismatic or fixed",
+                        j.joint_type
+                    ),
                     ))
                 }
             };
             if !origin.translation.vector.iter().all(|x| x.is_finite()) {
-                return Err(invalid(format!("joint {} <origin>", j.name), "non-finite xyz".into()));
+                return Err(invalid(
+                    format!("joint {} <origin>", j.name),
+                    "non-finite xyz".into(),
+                ));
             }
             links.push(Link {
                 name: j.child.link.clone(),
@@ -162,7 +177,10 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
             ),
         ));
     }
-    Ok(ParsedUrdf { links, joints: joints.into_iter().flatten().collect() })
+    Ok(ParsedUrdf {
+        links,
+        joints: joints.into_iter().flatten().collect(),
+    })
 }
 
 fn collision_shapes(link: &urdf_rs::Link, path: &str) -> Result<Vec<CollisionShape>, HandError> {
@@ -174,7 +192,8 @@ fn collision_shapes(link: &urdf_rs::Link, path: &str) -> Result<Vec<CollisionSha
                 half_extents: Vec3::from(size.0) * 0.5,
             },
             urdf_rs::Geometry::Sphere { radius } => CollisionGeometry::Sphere { radius: *radius },
-            urdf_rs::Geometry::Capsule { radius, length } | urdf_rs::Geometry::Cylinder { radius, length } => {
+            urdf_rs::Geometry::Capsule { radius, length }
+            | urdf_rs::Geometry::Cylinder { radius, length } => {
                 // The bounding box of a cylinder or capsule contains it, so it can only
                 // over-report collisions, never miss one.
                 tracing::warn!(
@@ -182,8 +201,14 @@ fn collision_shapes(link: &urdf_rs::Link, path: &str) -> Result<Vec<CollisionSha
                     link.name
                 );
                 let half_len = 0.5 * length
-                    + if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) { *radius } else { 0.0 };
-                CollisionGeometry::Box { half_extents: Vec3::new(*radius, *radius, half_len) }
+                    + if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) {
+                        *radius
+                    } else {
+                        0.0
+                    };
+                CollisionGeometry::Box {
+                    half_extents: Vec3::new(*radius, *radius, half_len),
+                }
             }
             urdf_rs::Geometry::Mesh { filename, .. } => {
                 tracing::warn!(

@@ -1,0 +1,251 @@
+//! Hand clearance against independent references: parry's exact convex queries for boxes and
+//! balls, the closed-form table distance, and central differences for the gradients.
+
+use dexgrasp::geometry::field::SphereField;
+use dexgrasp::hand::collision::{
+    box_signed_distance, ClearanceConfig, HandCollider, ObjectCollider, Obstacle,
+};
+use dexgrasp::hand::model::CollisionGeometry;
+use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
+use dexgrasp::math::{iso_to_parry, to_glam, Iso3, Point3, Real, Vec3};
+use parry3d_f64::query::{self, PointQuery};
+use parry3d_f64::shape::{Ball, Cuboid, HalfSpace};
+
+/// Points on a sphere, ~`spacing` apart (Fibonacci lattice).
+fn sphere_points(c: &Point3, r: Real, spacing: Real) -> Vec<Point3> {
+    let n = (4.0 * std::f64::consts::PI * r * r / (spacing * spacing)).ceil() as usize;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as Real + 0.5) / n as Real;
+            let rho = (1.0 - z * z).sqrt();
+            let t = golden * i as Real;
+            c + Vec3::new(rho * t.cos(), rho * t.sin(), z) * r
+        })
+        .collect()
+}
+
+#[test]
+fn box_signed_distance_matches_parry_cuboid_projection() {
+    let h = Vec3::new(0.01, 0.015, 0.03);
+    let cuboid = Cuboid::new(dexgrasp::math::vec_to_glam(&h));
+    let mut s = 0.77_f64;
+    for _ in 0..2000 {
+        let mut r = || {
+            s = (s * 7919.0 + 0.123).fract();
+            s - 0.5
+        };
+        let p = Point3::new(r() * 0.06, r() * 0.08, r() * 0.12);
+        let (d, on, n) = box_signed_distance(&h, &p);
+        let proj = cuboid.project_local_point(to_glam(&p), false);
+        let dist = (proj.point - to_glam(&p)).length();
+        let want = if proj.is_inside { -dist } else { dist };
+        assert!((d - want).abs() < 1e-12, "{p:?}: {d} vs {want}");
+        assert!((to_glam(&on) - proj.point).length() < 1e-12);
+        assert!((n.norm() - 1.0).abs() < 1e-12);
+        // The normal is the gradient: stepping along it changes d at unit rate.
+        let (d2, _, _) = box_signed_distance(&h, &(p + n * 1e-7));
+        assert!(((d2 - d) / 1e-7 - 1.0).abs() < 1e-5);
+    }
+}
+
+fn test_scene() -> (HandModel, HandConfig, SphereField) {
+    let model = HandModel::allegro_right();
+    // Palm facing +x, tilted so that no clearance ties between symmetric features.
+    let wrist = Iso3::new(Vec3::new(0.0, 0.0, 0.02), Vec3::new(0.05, -0.2, 0.03));
+    let mut q = HandConfig::neutral(&model, wrist);
+    for (i, v) in q.joints.iter_mut().enumerate() {
+        *v += 0.05 * ((i * 7 % 5) as Real - 2.0);
+    }
+    q.clamp_to_limits(&model);
+    let ball = SphereField {
+        center: Point3::new(0.06, 0.01, 0.09),
+        radius: 0.04,
+    };
+    (model, q, ball)
+}
+
+#[test]
+fn box_and_sphere_clearances_agree_with_parry_exact_distances() {
+    let (model, q, ball) = test_scene();
+    let kin = Kinematics::new(&model, &q);
+    let collider = HandCollider::new(&model, ClearanceConfig::default());
+    let samples = sphere_points(&ball.center, ball.radius, 0.0015);
+    let (mut overlapping, mut apart) = (0, 0);
+    // Move the ball along x to sweep the gap from overlap to clear separation.
+    for shift in [
+        -0.06, -0.05, -0.045, -0.04, -0.035, -0.03, -0.025, -0.02, -0.01, 0.0,
+    ] {
+        let body_to_world = Iso3::translation(shift, 0.0, 0.0);
+        let obj = ObjectCollider::new(&ball, body_to_world, &samples);
+        let center = body_to_world * ball.center;
+        let parry_ball = Ball::new(ball.radius);
+        let ball_pose = iso_to_parry(&Iso3::translation(center.x, center.y, center.z));
+        for (s, shape) in collider.shapes.iter().enumerate() {
+            let Some(c) = collider.object_clearance(&model, &kin, &obj, s) else {
+                assert!(shape.planner_tip.is_some());
+                continue;
+            };
+            let pose = iso_to_parry(&collider.shape_pose(&kin, s));
+            let want = match shape.geometry {
+                CollisionGeometry::Box { half_extents } => {
+                    let cub = Cuboid::new(dexgrasp::math::vec_to_glam(&half_extents));
+                    query::contact(&pose, &cub, &ball_pose, &parry_ball, 1.0)
+                        .unwrap()
+                        .unwrap()
+                        .dist
+                }
+                CollisionGeometry::Sphere { radius } => {
+                    query::contact(&pose, &Ball::new(radius), &ball_pose, &parry_ball, 1.0)
+                        .unwrap()
+                        .unwrap()
+                        .dist
+                }
+            };
+            if want > ClearanceConfig::default().margin {
+                // Far from the object the answer is coarse, but never near contact.
+                assert!(
+                    c.distance > ClearanceConfig::default().margin - 5e-4,
+                    "shape {s}: {} vs {want}",
+                    c.distance
+                );
+                continue;
+            }
+            // Separation: sampled from both sides, so within a fraction of the spacings.
+            // Overlap: the sampled depth may be shallower than the exact translational depth,
+            // but never reports a clear gap.
+            let tol = if want >= 0.0 {
+                5e-4
+            } else {
+                0.5 * want.abs() + 5e-4
+            };
+            assert!(
+                (c.distance - want).abs() < tol,
+                "shape {s} shift {shift}: {} vs {want}",
+                c.distance
+            );
+            assert_eq!(
+                c.distance < 0.0,
+                want < 0.0,
+                "shape {s} shift {shift}: sign {} vs {want}",
+                c.distance
+            );
+            // Witness points: the hand one lies on the shape, the obstacle one on the ball.
+            let on_ball = (c.on_obstacle - center).norm() - ball.radius;
+            if c.distance >= 0.0 {
+                assert!(
+                    on_ball.abs() < 1e-9
+                        || (c.on_hand - c.on_obstacle).norm() - c.distance.abs() < 1e-9
+                );
+            }
+            if want < 0.0 {
+                overlapping += 1;
+            } else {
+                apart += 1;
+            }
+        }
+    }
+    assert!(
+        overlapping >= 4 && apart >= 4,
+        "the sweep must cover both ({overlapping}, {apart})"
+    );
+}
+
+#[test]
+fn table_clearance_matches_parry_half_space() {
+    let (model, mut q, _) = test_scene();
+    q.wrist = Iso3::new(Vec3::new(0.01, 0.02, 0.03), Vec3::new(1.2, 0.3, -0.4));
+    let kin = Kinematics::new(&model, &q);
+    let collider = HandCollider::new(&model, ClearanceConfig::default());
+    let plane = HalfSpace::new(parry3d_f64::math::Vector::Z);
+    let mut below = 0;
+    for (s, shape) in collider.shapes.iter().enumerate() {
+        let c = collider.table_clearance(&model, &kin, s);
+        assert_eq!(c.obstacle, Obstacle::Table);
+        let pose = iso_to_parry(&collider.shape_pose(&kin, s));
+        let want = match shape.geometry {
+            CollisionGeometry::Box { half_extents } => {
+                let cub = Cuboid::new(dexgrasp::math::vec_to_glam(&half_extents));
+                query::contact(&iso_to_parry(&Iso3::identity()), &plane, &pose, &cub, 10.0)
+                    .unwrap()
+                    .unwrap()
+                    .dist
+            }
+            CollisionGeometry::Sphere { radius } => {
+                query::contact(
+                    &iso_to_parry(&Iso3::identity()),
+                    &plane,
+                    &pose,
+                    &Ball::new(radius),
+                    10.0,
+                )
+                .unwrap()
+                .unwrap()
+                .dist
+            }
+        };
+        assert!(
+            (c.distance - want).abs() < 1e-9,
+            "shape {s}: {} vs {want}",
+            c.distance
+        );
+        below += usize::from(want < 0.0);
+    }
+    assert!(
+        below > 0,
+        "the pose must put part of the hand under the table"
+    );
+}
+
+/// ∇φ against central differences of φ(q ⊕ h eᵢ), for every shape near the ball or table.
+#[test]
+fn clearance_gradients_match_central_differences() {
+    let (model, q, ball) = test_scene();
+    let collider = HandCollider::new(&model, ClearanceConfig::default());
+    let samples = sphere_points(&ball.center, ball.radius, 0.0015);
+    let obj = ObjectCollider::new(&ball, Iso3::translation(-0.008, 0.0, 0.0), &samples);
+    let kin = Kinematics::new(&model, &q);
+    let h = 1e-7;
+    let mut checked = 0;
+    for s in 0..collider.shapes.len() {
+        let eval = |q: &HandConfig| {
+            let k = Kinematics::new(&model, q);
+            (
+                collider
+                    .object_clearance(&model, &k, &obj, s)
+                    .map(|c| c.distance),
+                collider.table_clearance(&model, &k, s).distance,
+            )
+        };
+        let obj_c = collider.object_clearance(&model, &kin, &obj, s);
+        let table_c = collider.table_clearance(&model, &kin, s);
+        for i in 0..model.dof() {
+            let mut d = vec![0.0; model.dof()];
+            d[i] = h;
+            let (op, tp) = eval(&q.retract(&d));
+            d[i] = -h;
+            let (om, tm) = eval(&q.retract(&d));
+            let fd_t = (tp - tm) / (2.0 * h);
+            assert!(
+                (fd_t - table_c.gradient[i]).abs() < 1e-5,
+                "table shape {s} dir {i}: {fd_t} vs {}",
+                table_c.gradient[i]
+            );
+            if let (Some(c), Some(p), Some(m)) = (&obj_c, op, om) {
+                // Analytic sphere-vs-ball is smooth; for boxes the witness is a sample, so
+                // compare only where it did not switch within ±h.
+                let fd = (p - m) / (2.0 * h);
+                let smooth = ((p - c.distance) - (c.distance - m)).abs() < 1e-10;
+                if smooth {
+                    assert!(
+                        (fd - c.gradient[i]).abs() < 1e-4,
+                        "object shape {s} dir {i}: {fd} vs {}",
+                        c.gradient[i]
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 100, "gradient checks ran: {checked}");
+}
