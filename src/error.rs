@@ -7,6 +7,12 @@ pub enum Error {
     /// Loading or validating a mesh failed.
     #[error(transparent)]
     Mesh(#[from] crate::geometry::mesh_io::MeshError),
+    /// An object name is not in the catalogue.
+    #[error(transparent)]
+    Catalogue(#[from] crate::geometry::catalogue::CatalogueError),
+    /// Building an object (mesh, name or mass) failed.
+    #[error(transparent)]
+    Object(#[from] crate::geometry::object::ObjectError),
     /// Loading or using a hand model failed.
     #[error(transparent)]
     Hand(#[from] crate::hand::HandError),

@@ -22,14 +22,22 @@ pub struct Mesh {
 impl Mesh {
     /// Builds a mesh from its parts without validating it.
     pub fn new(source: impl Into<String>, vertices: Vec<Point3>, faces: Vec<[u32; 3]>) -> Self {
-        Self { source: source.into(), vertices, faces }
+        Self {
+            source: source.into(),
+            vertices,
+            faces,
+        }
     }
 
     /// The three corners of triangle `f`.
     #[inline]
     pub fn triangle(&self, f: usize) -> [Point3; 3] {
         let [a, b, c] = self.faces[f];
-        [self.vertices[a as usize], self.vertices[b as usize], self.vertices[c as usize]]
+        [
+            self.vertices[a as usize],
+            self.vertices[b as usize],
+            self.vertices[c as usize],
+        ]
     }
 
     /// Area-weighted normal `(b − a) × (c − a)` of triangle `f`: twice its area in length.
@@ -42,14 +50,18 @@ impl Mesh {
     /// Axis-aligned bounding box `(min, max)`; `None` for a mesh without vertices.
     pub fn aabb(&self) -> Option<(Point3, Point3)> {
         let first = *self.vertices.first()?;
-        Some(self.vertices.iter().fold((first, first), |(lo, hi), p| {
-            (lo.inf(p), hi.sup(p))
-        }))
+        Some(
+            self.vertices
+                .iter()
+                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
+        )
     }
 
     /// Total surface area in m².
     pub fn area(&self) -> Real {
-        (0..self.faces.len()).map(|f| 0.5 * self.face_cross(f).norm()).sum()
+        (0..self.faces.len())
+            .map(|f| 0.5 * self.face_cross(f).norm())
+            .sum()
     }
 
     /// Enclosed volume in m³ by the divergence theorem (exact for a closed, outward mesh).

@@ -1,17 +1,467 @@
-//! Loading meshes from OBJ / STL / PLY files, with validation (helper A owns this).
+//! Loading meshes from OBJ / STL / PLY files, validating them, and writing OBJ.
+//!
+//! Every loader reads positions and triangles only: normals, texture coordinates, colours and
+//! materials are ignored, so a textured scan whose `.mtl` or images are missing still loads.
+//! [`load_mesh`] always ends with [`validate`], so a mesh that reaches the planner is non-empty,
+//! finite, correctly indexed and plausibly in metres.
 
-use std::path::PathBuf;
+use super::mesh::Mesh;
+use super::topology::{analyze, TopologyReport};
+use crate::math::{Point3, Real};
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
 
-/// Why a mesh could not be loaded or was rejected.
+/// Largest bounding-box extent accepted as metres; a larger object is almost surely in mm or cm.
+pub const MAX_EXTENT: Real = 2.0;
+/// Smallest bounding-box extent accepted as metres; a hand cannot grasp anything smaller.
+pub const MIN_EXTENT: Real = 0.005;
+/// Extent a suggested `--scale` aims for: a typical graspable object.
+const TYPICAL_EXTENT: Real = 0.2;
+
+/// Why a mesh could not be loaded or was rejected. Every message names the file or mesh, what
+/// was wrong, and how to fix it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum MeshError {
-    /// The file could not be read.
-    #[error("{path}: cannot read mesh file: {source}")]
+    /// The file could not be opened, read or written.
+    #[error("{path}: cannot access mesh file: {source}; check the path and its permissions")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The file is not valid in the format its extension names.
+    #[error("{path}: not a valid {format} file: {message}; re-export it as a triangle mesh")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// `OBJ`, `STL` or `PLY`.
+        format: &'static str,
+        /// What the parser reported.
+        message: String,
+    },
+    /// The extension is none of `obj`, `stl`, `ply`.
+    #[error("{path}: unsupported mesh format `{ext}`; convert it to .obj, .stl or .ply")]
+    UnsupportedFormat {
+        /// The file.
+        path: PathBuf,
+        /// The extension found (empty when there is none).
+        ext: String,
+    },
+    /// The scale factor is zero, negative or not finite (a negative one would turn the mesh
+    /// inside out).
+    #[error("{path}: invalid scale {scale}; pass a positive factor such as --scale 0.001 for mm")]
+    InvalidScale {
+        /// The file.
+        path: PathBuf,
+        /// The factor given.
+        scale: Real,
+    },
+    /// The mesh has no vertices or no triangles.
+    #[error("{mesh}: mesh is empty ({vertices} vertices, {faces} triangles); export the object's surface with its faces")]
+    Empty {
+        /// The mesh source.
+        mesh: String,
+        /// Vertex count.
+        vertices: usize,
+        /// Triangle count.
+        faces: usize,
+    },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("{mesh}: vertex {vertex} has non-finite {axis} coordinate {value}; repair or remove that vertex")]
+    NonFinite {
+        /// The mesh source.
+        mesh: String,
+        /// Index of the vertex (0-based).
+        vertex: usize,
+        /// `x`, `y` or `z`.
+        axis: char,
+        /// The offending value.
+        value: Real,
+    },
+    /// A triangle refers to a vertex that does not exist.
+    #[error("{mesh}: face {face} refers to vertex {index} but the mesh has {count} vertices; repair the face list")]
+    IndexOutOfRange {
+        /// The mesh source.
+        mesh: String,
+        /// Index of the face (0-based, in the file's face order).
+        face: usize,
+        /// The offending vertex index.
+        index: i64,
+        /// Number of vertices.
+        count: usize,
+    },
+    /// All vertices coincide, so the mesh has no size.
+    #[error("{mesh}: all vertices coincide (zero extent); the file holds no usable surface")]
+    Degenerate {
+        /// The mesh source.
+        mesh: String,
+    },
+    /// The largest bounding-box extent is implausible in metres.
+    #[error("{mesh}: largest bounding-box extent is {extent} m, outside {MIN_EXTENT}–{MAX_EXTENT} m; the file is probably not in metres: load it with --scale {suggestion}")]
+    Units {
+        /// The mesh source.
+        mesh: String,
+        /// Largest bounding-box side in file units times the scale given.
+        extent: Real,
+        /// A power of ten that brings the extent near 0.2 m.
+        suggestion: Real,
+    },
+}
+
+/// Loads a triangle mesh from `.obj`, `.stl` or `.ply` (case-insensitive extension), multiplies
+/// every vertex by `scale` (e.g. 0.001 for a file in millimetres), and validates it.
+///
+/// Polygons are triangulated by fan. The mesh's `source` is the path.
+pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(MeshError::InvalidScale {
+            path: path.to_owned(),
+            scale,
+        });
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let loader: fn(&Path, File) -> Result<Mesh, MeshError> = match ext.as_str() {
+        "obj" => load_obj,
+        "stl" => load_stl,
+        "ply" => load_ply,
+        _ => {
+            return Err(MeshError::UnsupportedFormat {
+                path: path.to_owned(),
+                ext,
+            })
+        }
+    };
+    let io = |source| MeshError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let file = File::open(path).map_err(io)?;
+    if file.metadata().map_err(io)?.len() == 0 {
+        return Err(MeshError::Empty {
+            mesh: path.display().to_string(),
+            vertices: 0,
+            faces: 0,
+        });
+    }
+    let mut mesh = loader(path, file)?;
+    for p in &mut mesh.vertices {
+        p.coords *= scale;
+    }
+    validate(&mesh)?;
+    Ok(mesh)
+}
+
+/// Checks what the planner relies on and returns the mesh's topology.
+///
+/// Errors: no vertices or triangles, a non-finite coordinate, a vertex index out of range,
+/// zero extent, or a largest bounding-box side outside [`MIN_EXTENT`]–[`MAX_EXTENT`] m (wrong
+/// units). Holes, non-manifold edges, flipped neighbours and degenerate triangles are only
+/// logged as a warning: real scans have them and signed distance copes.
+pub fn validate(mesh: &Mesh) -> Result<TopologyReport, MeshError> {
+    let name = || mesh.source.clone();
+    if mesh.vertices.is_empty() || mesh.faces.is_empty() {
+        return Err(MeshError::Empty {
+            mesh: name(),
+            vertices: mesh.vertices.len(),
+            faces: mesh.faces.len(),
+        });
+    }
+    for (vertex, p) in mesh.vertices.iter().enumerate() {
+        for (axis, &value) in ['x', 'y', 'z'].into_iter().zip(p.coords.iter()) {
+            if !value.is_finite() {
+                return Err(MeshError::NonFinite {
+                    mesh: name(),
+                    vertex,
+                    axis,
+                    value,
+                });
+            }
+        }
+    }
+    let count = mesh.vertices.len();
+    for (face, f) in mesh.faces.iter().enumerate() {
+        if let Some(&index) = f.iter().find(|&&i| i as usize >= count) {
+            return Err(MeshError::IndexOutOfRange {
+                mesh: name(),
+                face,
+                index: i64::from(index),
+                count,
+            });
+        }
+    }
+    let extent = largest_extent(mesh);
+    if extent <= 0.0 {
+        return Err(MeshError::Degenerate { mesh: name() });
+    }
+    if !(MIN_EXTENT..=MAX_EXTENT).contains(&extent) {
+        return Err(MeshError::Units {
+            mesh: name(),
+            extent,
+            suggestion: scale_suggestion(extent),
+        });
+    }
+    let report = analyze(mesh);
+    if !report.is_watertight_manifold() || report.degenerate_faces > 0 {
+        tracing::warn!(
+            mesh = %mesh.source,
+            boundary_edges = report.boundary_edges,
+            non_manifold_edges = report.non_manifold_edges,
+            inconsistent_edges = report.inconsistent_edges,
+            degenerate_faces = report.degenerate_faces,
+            "mesh is not a clean closed surface; signed distance may be unreliable near the defects"
+        );
+    }
+    Ok(report)
+}
+
+/// Writes `mesh` as OBJ (positions and triangles, full `f64` precision), atomically: into a
+/// temporary file in the same folder, then renamed over `path`, so a reader never sees half a file.
+pub fn save_obj(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
+    let io = |source| MeshError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{file_name}.{}.tmp", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        writeln!(
+            w,
+            "# {} vertices, {} triangles, from {}",
+            mesh.vertices.len(),
+            mesh.faces.len(),
+            mesh.source
+        )?;
+        for p in &mesh.vertices {
+            writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
+        }
+        for f in &mesh.faces {
+            writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+        }
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+/// Largest side of the axis-aligned bounding box (0 for a mesh without vertices).
+fn largest_extent(mesh: &Mesh) -> Real {
+    mesh.aabb().map(|(lo, hi)| (hi - lo).max()).unwrap_or(0.0)
+}
+
+/// The power of ten that maps `extent` closest (in log scale) to [`TYPICAL_EXTENT`].
+fn scale_suggestion(extent: Real) -> Real {
+    let k = (extent / TYPICAL_EXTENT).log10().round() as i32;
+    // Integer powers of ten are exact, and 1/10^k rounds to the nearest double of 10^-k.
+    if k >= 0 {
+        1.0 / 10f64.powi(k)
+    } else {
+        10f64.powi(-k)
+    }
+}
+
+fn parse_error(path: &Path, format: &'static str, message: impl ToString) -> MeshError {
+    MeshError::Parse {
+        path: path.to_owned(),
+        format,
+        message: message.to_string(),
+    }
+}
+
+fn load_obj(path: &Path, file: File) -> Result<Mesh, MeshError> {
+    let options = tobj::LoadOptions {
+        single_index: false,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    // Materials are never read: a textured scan without its .mtl still loads.
+    let (models, _) = tobj::load_obj_buf(&mut BufReader::new(file), &options, |_| {
+        Err(tobj::LoadError::GenericFailure)
+    })
+    .map_err(|e| parse_error(path, "OBJ", e))?;
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for model in &models {
+        let base = vertices.len() as u32;
+        let m = &model.mesh;
+        vertices.extend(
+            m.positions
+                .chunks_exact(3)
+                .map(|c| Point3::new(c[0].into(), c[1].into(), c[2].into())),
+        );
+        faces.extend(
+            m.indices
+                .chunks_exact(3)
+                .map(|c| [c[0] + base, c[1] + base, c[2] + base]),
+        );
+    }
+    Ok(Mesh::new(path.display().to_string(), vertices, faces))
+}
+
+fn load_stl(path: &Path, file: File) -> Result<Mesh, MeshError> {
+    let stl =
+        stl_io::read_stl(&mut BufReader::new(file)).map_err(|e| parse_error(path, "STL", e))?;
+    let vertices = stl
+        .vertices
+        .iter()
+        .map(|v| Point3::new(v.0[0].into(), v.0[1].into(), v.0[2].into()))
+        .collect();
+    let mut faces = Vec::with_capacity(stl.faces.len());
+    for t in &stl.faces {
+        let idx = t.vertices.map(|i| u32::try_from(i).unwrap_or(u32::MAX));
+        faces.push(idx);
+    }
+    Ok(Mesh::new(path.display().to_string(), vertices, faces))
+}
+
+fn load_ply(path: &Path, file: File) -> Result<Mesh, MeshError> {
+    use ply_rs_bw::parser::Parser;
+    use ply_rs_bw::ply::{DefaultElement, Property};
+
+    let ply = Parser::<DefaultElement>::new()
+        .read_ply(&mut BufReader::new(file))
+        .map_err(|e| parse_error(path, "PLY", e))?;
+    let source = path.display().to_string();
+    let scalar = |p: Option<&Property>| -> Option<Real> {
+        match *p? {
+            Property::Float(x) => Some(x.into()),
+            Property::Double(x) => Some(x),
+            Property::Char(x) => Some(x.into()),
+            Property::UChar(x) => Some(x.into()),
+            Property::Short(x) => Some(x.into()),
+            Property::UShort(x) => Some(x.into()),
+            Property::Int(x) => Some(x.into()),
+            Property::UInt(x) => Some(x.into()),
+            _ => None,
+        }
+    };
+    let mut vertices = Vec::new();
+    for (i, v) in ply
+        .payload
+        .get("vertex")
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+    {
+        match (scalar(v.get("x")), scalar(v.get("y")), scalar(v.get("z"))) {
+            (Some(x), Some(y), Some(z)) => vertices.push(Point3::new(x, y, z)),
+            _ => {
+                return Err(parse_error(
+                    path,
+                    "PLY",
+                    format!("vertex {i} lacks a numeric x, y or z"),
+                ))
+            }
+        }
+    }
+    let list = |p: Option<&Property>| -> Option<Vec<i64>> {
+        Some(match p? {
+            Property::ListChar(v) => v.iter().map(|&i| i.into()).collect(),
+            Property::ListUChar(v) => v.iter().map(|&i| i.into()).collect(),
+            Property::ListShort(v) => v.iter().map(|&i| i.into()).collect(),
+            Property::ListUShort(v) => v.iter().map(|&i| i.into()).collect(),
+            Property::ListInt(v) => v.iter().map(|&i| i.into()).collect(),
+            Property::ListUInt(v) => v.iter().map(|&i| i.into()).collect(),
+            _ => return None,
+        })
+    };
+    let count = vertices.len();
+    let mut faces = Vec::new();
+    for (face, f) in ply
+        .payload
+        .get("face")
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+    {
+        let Some(poly) = list(f.get("vertex_indices")).or_else(|| list(f.get("vertex_index")))
+        else {
+            return Err(parse_error(
+                path,
+                "PLY",
+                format!("face {face} lacks an integer list `vertex_indices` or `vertex_index`"),
+            ));
+        };
+        if poly.len() < 3 {
+            return Err(parse_error(
+                path,
+                "PLY",
+                format!("face {face} has only {} vertices", poly.len()),
+            ));
+        }
+        let mut idx = Vec::with_capacity(poly.len());
+        for &index in &poly {
+            match u32::try_from(index) {
+                Ok(i) if (i as usize) < count => idx.push(i),
+                _ => {
+                    return Err(MeshError::IndexOutOfRange {
+                        mesh: source,
+                        face,
+                        index,
+                        count,
+                    });
+                }
+            }
+        }
+        faces.extend((1..idx.len() - 1).map(|k| [idx[0], idx[k], idx[k + 1]]));
+    }
+    Ok(Mesh::new(source, vertices, faces))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::box_mesh;
+
+    #[test]
+    fn scale_suggestion_is_the_fixing_power_of_ten() {
+        assert_eq!(scale_suggestion(200.0), 0.001);
+        assert_eq!(scale_suggestion(25.0), 0.01);
+        assert_eq!(scale_suggestion(0.0002), 1000.0);
+        assert_eq!(scale_suggestion(0.2), 1.0);
+    }
+
+    #[test]
+    fn validate_accepts_a_box_and_reports_clean_topology() {
+        let m = box_mesh("b", [0.05, 0.02, 0.01]);
+        assert_eq!(validate(&m).unwrap(), TopologyReport::default());
+    }
+
+    #[test]
+    fn validate_rejects_zero_extent_and_bad_units() {
+        let mut m = box_mesh("b", [0.05, 0.02, 0.01]);
+        m.vertices
+            .iter_mut()
+            .for_each(|p| *p = Point3::new(1.0, 1.0, 1.0));
+        assert!(matches!(validate(&m), Err(MeshError::Degenerate { .. })));
+        let tiny = box_mesh("t", [0.001, 0.001, 0.001]);
+        match validate(&tiny) {
+            Err(MeshError::Units {
+                extent, suggestion, ..
+            }) => {
+                assert!((extent - 0.002).abs() < 1e-12);
+                assert_eq!(suggestion, 100.0);
+            }
+            other => panic!("expected Units, got {other:?}"),
+        }
+    }
 }

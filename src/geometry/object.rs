@@ -1,4 +1,139 @@
 //! An object to grasp: its mesh in the body frame, mass, centre of mass and signed distance.
+//!
+//! Everything downstream (contacts, wrenches, rest poses) works in the body frame, so the mesh
+//! is stored already transformed; `mesh_to_body` is kept to map scan-frame data (e.g. point
+//! clouds rendered from the original file) the same way.
 
-/// An object to grasp (helper A owns this).
-pub struct Object;
+use super::catalogue::{find, CatalogueError};
+use super::mesh::Mesh;
+use super::mesh_io::{load_mesh, MeshError};
+use super::sdf::ObjectSdf;
+use crate::math::{Iso3, Point3, Real};
+use std::path::Path;
+
+/// Mass given to a user mesh when none is stated: a typical one-hand YCB object (0.1–0.6 kg).
+pub const DEFAULT_MASS: Real = 0.3;
+
+/// Why an object could not be built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ObjectError {
+    /// Its mesh could not be loaded or failed validation.
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// Its catalogue name is unknown.
+    #[error(transparent)]
+    Catalogue(#[from] CatalogueError),
+    /// The mass is zero, negative or not finite.
+    #[error("object `{name}`: invalid mass {mass} kg; give a positive mass such as --mass 0.3")]
+    InvalidMass {
+        /// The object.
+        name: String,
+        /// The mass given.
+        mass: Real,
+    },
+}
+
+/// An object to grasp, everything in its body frame.
+pub struct Object {
+    /// The object's name: the catalogue name or the file stem.
+    pub name: String,
+    /// Surface mesh in the body frame.
+    pub mesh: Mesh,
+    /// Mesh (file) frame → body frame.
+    pub mesh_to_body: Iso3,
+    /// Mass in kg.
+    pub mass: Real,
+    /// Centre of mass in the body frame, at uniform density.
+    pub com: Point3,
+    /// Signed distance to `mesh`.
+    pub sdf: ObjectSdf,
+}
+
+impl std::fmt::Debug for Object {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Object")
+            .field("name", &self.name)
+            .field("mesh", &self.mesh.source)
+            .field("vertices", &self.mesh.vertices.len())
+            .field("faces", &self.mesh.faces.len())
+            .field("mass", &self.mass)
+            .field("com", &self.com)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Object {
+    /// Builds an object from a mesh already in the body frame. The mass is taken as given;
+    /// the centre of mass is the mesh's uniform-density centroid.
+    pub fn from_mesh(
+        name: impl Into<String>,
+        mesh_body: Mesh,
+        mesh_to_body: Iso3,
+        mass: Real,
+    ) -> Object {
+        let com = mesh_body.center_of_mass();
+        let sdf = ObjectSdf::new(&mesh_body);
+        Object {
+            name: name.into(),
+            mesh: mesh_body,
+            mesh_to_body,
+            mass,
+            com,
+            sdf,
+        }
+    }
+
+    /// A catalogue object: the real scan from `ycb_dir` when given, else the built-in shape of
+    /// true dimensions (no files needed). Mass and body frame come from the catalogue.
+    pub fn from_catalogue(name: &str, ycb_dir: Option<&Path>) -> Result<Object, ObjectError> {
+        let entry = find(name)?;
+        let mesh = match ycb_dir {
+            Some(dir) => entry.load_scan(dir)?,
+            None => entry.builtin_mesh(),
+        };
+        Ok(Object::from_mesh(
+            entry.name,
+            mesh,
+            entry.mesh_to_body,
+            entry.mass,
+        ))
+    }
+
+    /// A user mesh file (see [`load_mesh`] for formats and `scale`), its file frame taken as
+    /// the body frame. `mass` defaults to [`DEFAULT_MASS`].
+    pub fn from_file(path: &Path, scale: Real, mass: Option<Real>) -> Result<Object, ObjectError> {
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| path.display().to_string());
+        let mass = mass.unwrap_or(DEFAULT_MASS);
+        if !(mass.is_finite() && mass > 0.0) {
+            return Err(ObjectError::InvalidMass { name, mass });
+        }
+        let mesh = load_mesh(path, scale)?;
+        Ok(Object::from_mesh(name, mesh, Iso3::identity(), mass))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_cracker_box_has_catalogue_mass_and_central_com() {
+        let o = Object::from_catalogue("003_cracker_box", None).unwrap();
+        assert_eq!(o.mass, 0.411);
+        assert_eq!(o.mesh.source, "builtin:003_cracker_box");
+        assert!(o.com.coords.norm() < 1e-12, "{:?}", o.com);
+        assert!((o.mesh.volume() - 0.159 * 0.2084 * 0.0668).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_mass_and_unknown_name_are_errors() {
+        let e = Object::from_file(Path::new("x.obj"), 1.0, Some(-1.0)).unwrap_err();
+        assert!(matches!(e, ObjectError::InvalidMass { .. }), "{e}");
+        let e = Object::from_catalogue("nope", None).unwrap_err();
+        assert!(matches!(e, ObjectError::Catalogue(_)), "{e}");
+    }
+}

@@ -39,19 +39,30 @@ pub fn box_mesh(source: &str, h: [Real; 3]) -> Mesh {
 /// increasing z, with `segments` around. The ends are closed by a centre vertex, so a
 /// first or last radius of zero gives a pointed end.
 pub fn revolve(source: &str, profile: &[(Real, Real)], segments: usize) -> Mesh {
-    assert!(profile.len() >= 2 && segments >= 3, "revolve needs ≥2 profile points and ≥3 segments");
+    let elliptic: Vec<(Real, Real, Real)> = profile.iter().map(|&(r, z)| (r, r, z)).collect();
+    revolve_elliptic(source, &elliptic, segments)
+}
+
+/// Like [`revolve`] but each ring is an ellipse: a profile of `(half_x, half_y, z)` triples,
+/// ordered by increasing z. Flat bottles and cans (elliptical cross-sections) need this; an
+/// anisotropic scale of a round solid would also flatten a round cap.
+pub fn revolve_elliptic(source: &str, profile: &[(Real, Real, Real)], segments: usize) -> Mesh {
+    assert!(
+        profile.len() >= 2 && segments >= 3,
+        "revolve needs ≥2 profile points and ≥3 segments"
+    );
     let n = segments;
     let mut vertices = Vec::with_capacity(profile.len() * n + 2);
-    for &(r, z) in profile {
+    for &(rx, ry, z) in profile {
         for k in 0..n {
             let a = TAU * k as Real / n as Real;
-            vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+            vertices.push(Point3::new(rx * a.cos(), ry * a.sin(), z));
         }
     }
     let bottom = vertices.len() as u32;
-    vertices.push(Point3::new(0.0, 0.0, profile[0].1));
+    vertices.push(Point3::new(0.0, 0.0, profile[0].2));
     let top = vertices.len() as u32;
-    vertices.push(Point3::new(0.0, 0.0, profile[profile.len() - 1].1));
+    vertices.push(Point3::new(0.0, 0.0, profile[profile.len() - 1].2));
     let idx = |ring: usize, k: usize| (ring * n + k % n) as u32;
     let mut faces = Vec::new();
     for ring in 0..profile.len() - 1 {
@@ -74,7 +85,11 @@ pub fn revolve(source: &str, profile: &[(Real, Real)], segments: usize) -> Mesh 
 
 /// A cylinder of `radius` and `height` along z, centred at the origin.
 pub fn cylinder_mesh(source: &str, radius: Real, height: Real, segments: usize) -> Mesh {
-    revolve(source, &[(radius, -0.5 * height), (radius, 0.5 * height)], segments)
+    revolve(
+        source,
+        &[(radius, -0.5 * height), (radius, 0.5 * height)],
+        segments,
+    )
 }
 
 /// An icosphere-free UV sphere of `radius`, `segments` around and `segments / 2` rings.

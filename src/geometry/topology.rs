@@ -74,10 +74,7 @@ pub fn analyze(mesh: &Mesh) -> TopologyReport {
             _ => report.non_manifold_edges += 1,
         }
     }
-    let scale = mesh
-        .aabb()
-        .map(|(lo, hi)| (hi - lo).norm())
-        .unwrap_or(0.0);
+    let scale = mesh.aabb().map(|(lo, hi)| (hi - lo).norm()).unwrap_or(0.0);
     let area_eps = 1e-14 * scale * scale;
     report.degenerate_faces = mesh
         .faces
