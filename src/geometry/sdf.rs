@@ -22,9 +22,7 @@ pub struct ObjectSdf {
 impl ObjectSdf {
     /// Builds the acceleration structures for `mesh`.
     pub fn new(mesh: &Mesh) -> Self {
-        Self {
-            _mesh: mesh.clone(),
-        }
+        Self { _mesh: mesh.clone() }
     }
 
     /// Signed distance, closest point and outward normal at `p`.
