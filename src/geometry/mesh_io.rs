@@ -74,7 +74,8 @@ pub enum MeshError {
     NonFinite {
         /// The mesh source.
         mesh: String,
-        /// Index of the vertex (0-based).
+        /// Index of the vertex (0-based, in the loaded mesh: for OBJ that is tobj's order of
+        /// first use by a face, which matches the file when faces use vertices in order).
         vertex: usize,
         /// `x`, `y` or `z`.
         axis: char,

@@ -56,7 +56,8 @@ pub fn revolve_elliptic(source: &str, profile: &[(Real, Real, Real)], segments: 
     for &(rx, ry, z) in profile {
         for k in 0..n {
             let a = TAU * k as Real / n as Real;
-            vertices.push(Point3::new(rx * a.cos(), ry * a.sin(), z));
+            // `+ 0.0` turns −0.0 into +0.0, so zero-radius rings weld by exact bits.
+            vertices.push(Point3::new(rx * a.cos() + 0.0, ry * a.sin() + 0.0, z));
         }
     }
     let bottom = vertices.len() as u32;
