@@ -101,7 +101,7 @@ pub enum MeshError {
         mesh: String,
     },
     /// The largest bounding-box extent is implausible in metres.
-    #[error("{mesh}: largest bounding-box extent is {extent} m, outside {MIN_EXTENT}–{MAX_EXTENT} m; the file is probably not in metres: load it with --scale {suggestion}")]
+    #[error("{mesh}: largest bounding-box extent is {extent:.4} m, outside {MIN_EXTENT}–{MAX_EXTENT} m; the file is probably not in metres: load it with --scale {suggestion}")]
     Units {
         /// The mesh source.
         mesh: String,
