@@ -10,6 +10,7 @@
 //! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
 
+pub mod cli;
 pub mod error;
 pub mod geometry;
 pub mod hand;

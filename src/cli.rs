@@ -1,0 +1,125 @@
+//! Argument groups shared by the binaries, and the small amount of glue that turns them into
+//! library objects. The binaries themselves only parse and call.
+
+use crate::geometry::object::{Object, ObjectError};
+use crate::hand::{HandError, HandModel};
+use crate::math::Real;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Which object to grasp.
+#[derive(Args, Debug, Clone)]
+pub struct ObjectArgs {
+    /// A catalogue object: 003_cracker_box, 004_sugar_box, 005_tomato_soup_can,
+    /// 006_mustard_bottle, 009_gelatin_box or 010_potted_meat_can (short names such as
+    /// `mustard_bottle` work too). Without --ycb-dir a built-in shape of the object's true
+    /// dimensions is used.
+    #[arg(long, default_value = "006_mustard_bottle", conflicts_with = "mesh")]
+    pub object: String,
+    /// Folder of real YCB scans `NAME_textured.obj` (e.g. ../shared/assets/ycb/meshes).
+    #[arg(long, value_name = "DIR")]
+    pub ycb_dir: Option<PathBuf>,
+    /// Any triangle mesh (OBJ, STL or PLY) instead of a catalogue object; its file frame is
+    /// the body frame.
+    #[arg(long, value_name = "FILE")]
+    pub mesh: Option<PathBuf>,
+    /// Factor applied to --mesh coordinates to get metres (0.001 for a mesh in millimetres).
+    #[arg(long, default_value_t = 1.0, requires = "mesh")]
+    pub scale: Real,
+    /// Mass of a --mesh object in kg.
+    #[arg(long, requires = "mesh")]
+    pub mass: Option<Real>,
+}
+
+impl ObjectArgs {
+    /// Loads the selected object.
+    pub fn load(&self) -> Result<Object, ObjectError> {
+        match &self.mesh {
+            Some(path) => Object::from_file(path, self.scale, self.mass),
+            None => Object::from_catalogue(&self.object, self.ycb_dir.as_deref()),
+        }
+    }
+}
+
+/// Which hand to plan for.
+#[derive(Args, Debug, Clone)]
+pub struct HandArgs {
+    /// A fingertip spec (TOML) whose `urdf` field names the hand's URDF; default: the
+    /// built-in Allegro right hand.
+    #[arg(long, value_name = "SPEC")]
+    pub hand: Option<PathBuf>,
+    /// A URDF to use with --hand instead of the one the spec names.
+    #[arg(long, value_name = "FILE", requires = "hand")]
+    pub urdf: Option<PathBuf>,
+}
+
+impl HandArgs {
+    /// Loads the selected hand.
+    pub fn load(&self) -> Result<HandModel, HandError> {
+        match (&self.hand, &self.urdf) {
+            (Some(spec), Some(urdf)) => HandModel::from_files(urdf, spec),
+            (Some(spec), None) => HandModel::from_spec_file(spec),
+            (None, _) => Ok(HandModel::allegro_right()),
+        }
+    }
+}
+
+/// Sets up `tracing` on stderr; `RUST_LOG` overrides the default `info` level.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}
+
+/// A short description of a loaded object: source, size, mass, centre of mass.
+pub fn describe_object(object: &Object) -> String {
+    let (lo, hi) = object.mesh.aabb().unwrap_or_default();
+    let size = hi - lo;
+    format!(
+        "object {}: {} ({} vertices, {} triangles), {:.1} × {:.1} × {:.1} cm, {:.3} kg, \
+         centre of mass ({:.4}, {:.4}, {:.4}) m in the body frame",
+        object.name,
+        object.mesh.source,
+        object.mesh.vertices.len(),
+        object.mesh.faces.len(),
+        100.0 * size.x,
+        100.0 * size.y,
+        100.0 * size.z,
+        object.mass,
+        object.com.x,
+        object.com.y,
+        object.com.z
+    )
+}
+
+/// A short description of a loaded hand: name, URDF, degrees of freedom, planner fingers.
+pub fn describe_hand(hand: &HandModel) -> String {
+    let fingers: Vec<String> = hand
+        .planner_tips()
+        .map(|t| format!("{} ({}, r = {} m)", t.finger, hand.links[t.link].name, t.radius))
+        .collect();
+    format!(
+        "hand {}: {}, q ∈ R^{} (wrist 6 + {} joints), planner fingers {}",
+        hand.name,
+        hand.urdf_source,
+        hand.dof(),
+        hand.joints.len(),
+        fingers.join(", ")
+    )
+}
+
+/// The rest poses as a table: index, probability, COM height, facet normal, world pose.
+pub fn rest_pose_table(poses: &[crate::geometry::rest_pose::RestPose]) -> String {
+    let mut s = format!("{} stable rest poses (table top at z = 0):\n", poses.len());
+    s.push_str("  K  probability  com_height_m  facet_normal_body         pose: x y z  qw qx qy qz\n");
+    for (k, p) in poses.iter().enumerate() {
+        let t = p.body_to_world.translation.vector;
+        let q = p.body_to_world.rotation.quaternion();
+        let n = p.facet_normal_body;
+        s.push_str(&format!(
+            "  {k}  {:>11.3}  {:>12.4}  ({:>6.3}, {:>6.3}, {:>6.3})  {:.4} {:.4} {:.4}  {:.4} {:.4} {:.4} {:.4}\n",
+            p.probability, p.com_height, n.x, n.y, n.z, t.x, t.y, t.z, q.w, q.i, q.j, q.k
+        ));
+    }
+    s
+}
