@@ -1,1 +1,939 @@
-//! Stable rest poses on a table (helper C owns this).
+//! Stable rest poses of a rigid object on a horizontal table, by quasi-static analysis.
+//!
+//! The table top is the plane z = 0 and gravity points along −z. A convex object resting on a
+//! table touches it with its convex hull, so the analysis runs on the hull of the mesh vertices.
+//!
+//! # Facets
+//!
+//! The hull triangles are grouped into *facets* by region growing over edge-adjacent triangles:
+//! a triangle joins a facet when its normal is within [`RestPoseConfig::coplanar_angle`] of
+//! the facet's current area-weighted mean normal. On an exact polyhedron this recovers its
+//! polygonal faces. On a noisy scan a flat side is many hull triangles whose normals scatter by
+//! a degree or two, and the looser angle gathers them into one facet; a curved surface is cut
+//! into patches about `2 · coplanar_angle` wide. A facet f has
+//!
+//! - the unit normal n_f, the normalised sum of its triangles' area vectors;
+//! - the supporting plane n_f · x = h_f with h_f = max_v n_f · v over the hull vertices, which is
+//!   the table plane when the object rests on f;
+//! - the polygon P_f, the 2-D convex hull of its triangles' vertices projected onto that plane,
+//!   and its area A_f.
+//!
+//! # Stability
+//!
+//! With the centre of mass c, resting on f puts c at height d_f = h_f − n_f · c. The pose is
+//! stable when the foot of c on the plane, c + d_f n_f, lies inside P_f deeper than
+//! [`RestPoseConfig::stability_margin`] (relative to the hull diameter): the gravity torque
+//! about every polygon edge then presses the object onto the table.
+//!
+//! # Probabilities
+//!
+//! The standard quasi-static model (Moll & Erdmann, *Manipulation of pose distributions*, 2002;
+//! Wiegley, Goldberg, Peshkin & Brokowski, *A complete algorithm for designing passive fences to
+//! orient parts*, 1996): a dropped object first lands on facet f with probability Ω_f / 4π,
+//! where Ω_f is the solid angle f subtends from c (Σ_f Ω_f = 4π since c is inside the hull).
+//! Ω_f is summed over f's hull triangles with the Van Oosterom–Strackee formula
+//! tan(Ω/2) = a·(b×c) / (|a||b||c| + (a·b)|c| + (a·c)|b| + (b·c)|a|), with a, b, c the corners
+//! relative to c.
+//!
+//! An unstable facet topples across the polygon edge nearest the foot of c: the object turns
+//! about that edge's line, the table's direction in the body frame sweeping from n_f towards the
+//! edge's outward direction u as d(φ) = cos φ n_f + sin φ u, until the first hull vertex off
+//! the pivot line touches the table, at φ* = min_v atan2(−(v − a)·n_f, (v − a)·u) with a on
+//! the pivot line. It lands on the facet g ≠ f whose normal is closest to d(φ*) among the facets
+//! with a lower centre of mass (on an exact polyhedron n_g = d(φ*) and d_g < d_f). This repeats
+//! until a stable facet. Since d strictly decreases along the way no chain can cycle. A stable
+//! facet's probability is Σ Ω_f / 4π over all facets whose chain ends at it.
+//!
+//! # Merging and output
+//!
+//! Stable facets that give the same posed object up to yaw (rotation about the vertical
+//! through c) and up to the object's symmetry are one rest pose. They are recognised by a
+//! yaw-invariant signature of the posed hull: the COM height, the total height, the largest
+//! distance of a hull vertex from the vertical axis through c, and three moments of the hull
+//! *surface* (uniform area density, so that uneven vertex sampling of a scan does not matter):
+//! the standard deviation of its height, its RMS distance from the vertical through c, and
+//! the horizontal offset of its centroid from that vertical. They are compared with a
+//! tolerance of [`RestPoseConfig::merge_tolerance`] times the hull diameter. The signature is
+//! mirror-invariant in height (it has no mean height), so the two opposite sides of a
+//! symmetric box merge. It leaves out the facet area on purpose: on a scan the area depends
+//! on how the hull triangles clustered (the patches of a scanned can's side differ fivefold),
+//! while the posed shape does not. Merged probabilities add; the member with the largest own
+//! probability represents the pose, and its facet area is the one reported.
+//!
+//! Poses below [`RestPoseConfig::min_probability`] are dropped and the rest renormalised to
+//! sum to 1; this also absorbs the rare mass of a noisy facet that has no lower facet to fall
+//! to. If no pose reaches the threshold, the most probable one alone is kept.
+//!
+//! Each pose rotates its facet normal onto −z by the minimal rotation (which fixes the yaw),
+//! then translates the object so that c lies on the z axis and the lowest vertex on z = 0.
+
+use super::mesh::Mesh;
+use crate::math::{is_finite3, to_glam, vec_from_glam, Iso3, Mat3, Point3, Real, UnitQuat, Vec3};
+use nalgebra as na;
+use parry3d_f64::transformation::{try_convex_hull, ConvexHullError};
+use std::collections::{HashMap, HashSet};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Tolerances of [`stable_rest_poses`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestPoseConfig {
+    /// Largest angle (rad) between a hull triangle's normal and its facet's mean normal.
+    /// The default 0.035 (2°) keeps exact primitives' faces apart (a 64-gon's sides differ by
+    /// 5.6°) and gathers the near-coplanar hull triangles of a scanned flat side.
+    pub coplanar_angle: Real,
+    /// Depth, relative to the hull diameter, by which the foot of the centre of mass must lie
+    /// inside a facet polygon for the facet to be stable.
+    pub stability_margin: Real,
+    /// Tolerance of the merging signature, relative to the hull diameter.
+    pub merge_tolerance: Real,
+    /// Poses less likely than this are dropped before renormalising.
+    pub min_probability: Real,
+}
+
+impl Default for RestPoseConfig {
+    fn default() -> Self {
+        Self {
+            coplanar_angle: 0.035,
+            stability_margin: 1e-6,
+            merge_tolerance: 0.02,
+            min_probability: 0.005,
+        }
+    }
+}
+
+/// Why [`stable_rest_poses`] found no poses.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RestPoseError {
+    /// A vertex, the centre of mass or a tolerance is NaN or infinite.
+    #[error("non-finite {0}")]
+    NonFinite(&'static str),
+    /// A tolerance is out of its range.
+    #[error("invalid rest-pose configuration: {0}")]
+    InvalidConfig(&'static str),
+    /// Fewer than four distinct vertices.
+    #[error("need at least 4 distinct vertices, got {0}")]
+    TooFewPoints(usize),
+    /// All vertices lie on a plane (or a line), so there is no solid hull.
+    #[error("the vertices are coplanar: no solid convex hull")]
+    Coplanar,
+    /// The centre of mass lies outside the hull or on its boundary; `distance` is its largest
+    /// signed distance to a hull plane (positive outside).
+    #[error("centre of mass outside the convex hull (signed distance {distance:.3e} m)")]
+    ComOutsideHull {
+        /// Largest signed distance to a hull plane, in metres.
+        distance: Real,
+    },
+    /// parry's quickhull failed.
+    #[error("convex hull failed: {0}")]
+    Hull(#[from] ConvexHullError),
+}
+
+/// One stable rest pose on the table z = 0.
+#[derive(Clone, Debug)]
+pub struct RestPose {
+    /// Body frame → world: the facet on z = 0, the centre of mass on the z axis.
+    pub body_to_world: Iso3,
+    /// Probability of ending in this pose (the returned set sums to 1).
+    pub probability: Real,
+    /// Height of the centre of mass above the table.
+    pub com_height: Real,
+    /// Outward unit normal of the supporting facet in the body frame (mapped to −z).
+    pub facet_normal_body: Vec3,
+    /// Area of the supporting facet polygon in m².
+    pub facet_area: Real,
+}
+
+/// The stable rest poses of `mesh` (body frame) with centre of mass `com` (body frame), most
+/// likely first, probabilities summing to 1. See the [module docs](self) for the model.
+pub fn stable_rest_poses(
+    mesh: &Mesh,
+    com: &Point3,
+    config: &RestPoseConfig,
+) -> Result<Vec<RestPose>, RestPoseError> {
+    validate_config(config)?;
+    if !is_finite3(&com.coords) {
+        return Err(RestPoseError::NonFinite("centre of mass"));
+    }
+    let points = distinct_points(mesh)?;
+    let scale = check_solid(&points)?;
+    let hull = Hull::new(&points, scale)?;
+    let c = com.coords;
+    let inside = hull.max_plane_distance(&c);
+    if inside > -1e-9 * hull.diameter {
+        return Err(RestPoseError::ComOutsideHull { distance: inside });
+    }
+    let facets = build_facets(&hull, &c, config);
+    let own = flow_probabilities(&hull, &facets, &c);
+    let groups = merge_symmetric(&hull, &facets, &own, &c, config);
+    let mut poses: Vec<RestPose> = groups
+        .into_iter()
+        .map(|(rep, p)| place(mesh, &facets[rep], &c, p))
+        .collect();
+    poses.sort_by(|a, b| {
+        b.probability
+            .total_cmp(&a.probability)
+            .then(a.com_height.total_cmp(&b.com_height))
+    });
+    let kept = poses
+        .iter()
+        .take_while(|p| p.probability >= config.min_probability)
+        .count()
+        .max(1);
+    poses.truncate(kept);
+    let total: Real = poses.iter().map(|p| p.probability).sum();
+    if total > 0.0 {
+        poses.iter_mut().for_each(|p| p.probability /= total);
+    }
+    Ok(poses)
+}
+
+fn validate_config(config: &RestPoseConfig) -> Result<(), RestPoseError> {
+    let RestPoseConfig {
+        coplanar_angle,
+        stability_margin,
+        merge_tolerance,
+        min_probability,
+    } = *config;
+    if ![
+        coplanar_angle,
+        stability_margin,
+        merge_tolerance,
+        min_probability,
+    ]
+    .iter()
+    .all(|x| x.is_finite())
+    {
+        return Err(RestPoseError::NonFinite("configuration value"));
+    }
+    if !(0.0..FRAC_PI_2).contains(&coplanar_angle) {
+        return Err(RestPoseError::InvalidConfig(
+            "coplanar_angle must be in [0, π/2)",
+        ));
+    }
+    if stability_margin < 0.0 || merge_tolerance < 0.0 {
+        return Err(RestPoseError::InvalidConfig(
+            "tolerances must be non-negative",
+        ));
+    }
+    if !(0.0..1.0).contains(&min_probability) {
+        return Err(RestPoseError::InvalidConfig(
+            "min_probability must be in [0, 1)",
+        ));
+    }
+    Ok(())
+}
+
+/// The mesh vertices without exact duplicates (quickhull rejects duplicates).
+fn distinct_points(mesh: &Mesh) -> Result<Vec<Vec3>, RestPoseError> {
+    let mut seen = HashSet::with_capacity(mesh.vertices.len());
+    let mut out = Vec::with_capacity(mesh.vertices.len());
+    for p in &mesh.vertices {
+        if !is_finite3(&p.coords) {
+            return Err(RestPoseError::NonFinite("vertex"));
+        }
+        // `+ 0.0` folds −0 into +0 so that equal positions hash equal.
+        let key = [p.x + 0.0, p.y + 0.0, p.z + 0.0].map(f64::to_bits);
+        if seen.insert(key) {
+            out.push(p.coords);
+        }
+    }
+    if out.len() < 4 {
+        return Err(RestPoseError::TooFewPoints(out.len()));
+    }
+    Ok(out)
+}
+
+/// Checks that the points span 3-D space and returns their extent along the first axis found.
+fn check_solid(points: &[Vec3]) -> Result<Real, RestPoseError> {
+    let p0 = points[0];
+    let farthest = |key: &dyn Fn(&Vec3) -> Real| {
+        points
+            .iter()
+            .copied()
+            .max_by(|a, b| key(a).total_cmp(&key(b)))
+            .unwrap_or(p0)
+    };
+    let p1 = farthest(&|p| (p - p0).norm_squared());
+    let scale = (p1 - p0).norm();
+    let axis = (p1 - p0) / scale;
+    let off_line = |p: &Vec3| (p - p0 - axis * axis.dot(&(p - p0))).norm();
+    let p2 = farthest(&off_line);
+    if off_line(&p2) <= 1e-9 * scale {
+        return Err(RestPoseError::Coplanar);
+    }
+    let normal = axis.cross(&(p2 - p0)).normalize();
+    let off_plane = |p: &Vec3| normal.dot(&(p - p0)).abs();
+    if off_plane(&farthest(&off_plane)) <= 1e-9 * scale {
+        return Err(RestPoseError::Coplanar);
+    }
+    Ok(scale)
+}
+
+/// The convex hull: vertices, CCW triangles and their area vectors.
+struct Hull {
+    points: Vec<Vec3>,
+    /// `points` as plain arrays, for the hot loops (nalgebra is slow unoptimised).
+    flat: Vec<[Real; 3]>,
+    tris: Vec<[u32; 3]>,
+    /// `(b − a) × (c − a)` per triangle.
+    cross: Vec<Vec3>,
+    /// Unit outward normal, `None` for a (near) zero-area triangle.
+    normal: Vec<Option<Vec3>>,
+    /// Edge-adjacent triangles per triangle.
+    neighbours: Vec<Vec<usize>>,
+    diameter: Real,
+}
+
+impl Hull {
+    fn new(points: &[Vec3], scale: Real) -> Result<Self, RestPoseError> {
+        let glam: Vec<_> = points.iter().map(|p| to_glam(&Point3::from(*p))).collect();
+        let (verts, tris) = try_convex_hull(&glam)?;
+        let points: Vec<Vec3> = verts.into_iter().map(vec_from_glam).collect();
+        let (lo, hi) = points.iter().fold(
+            (
+                Vec3::repeat(Real::INFINITY),
+                Vec3::repeat(Real::NEG_INFINITY),
+            ),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        );
+        let diameter = (hi - lo).norm().max(scale);
+        let area_eps = 1e-14 * diameter * diameter;
+        let cross: Vec<Vec3> = tris
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| points[i as usize]);
+                (b - a).cross(&(c - a))
+            })
+            .collect();
+        let normal: Vec<Option<Vec3>> = cross
+            .iter()
+            .map(|x| (x.norm() > area_eps).then(|| x.normalize()))
+            .collect();
+        if normal.iter().flatten().count() < 4 {
+            return Err(RestPoseError::Coplanar);
+        }
+        let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::with_capacity(tris.len() * 2);
+        for (t, tri) in tris.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                edges.entry((a.min(b), a.max(b))).or_default().push(t);
+            }
+        }
+        let mut neighbours = vec![Vec::new(); tris.len()];
+        for shared in edges.values() {
+            for &t in shared {
+                neighbours[t].extend(shared.iter().copied().filter(|&s| s != t));
+            }
+        }
+        // Sorted, so that the facets do not depend on the hash map's order.
+        neighbours.iter_mut().for_each(|n| n.sort_unstable());
+        let flat = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        Ok(Self {
+            points,
+            flat,
+            tris,
+            cross,
+            normal,
+            neighbours,
+            diameter,
+        })
+    }
+
+    /// max_v n · v over the hull vertices.
+    fn support(&self, n: &Vec3) -> Real {
+        let n = [n.x, n.y, n.z];
+        self.flat
+            .iter()
+            .map(|p| dot3(p, &n))
+            .fold(Real::NEG_INFINITY, Real::max)
+    }
+
+    /// Largest signed distance from `c` to the planes of the hull triangles (negative inside).
+    fn max_plane_distance(&self, c: &Vec3) -> Real {
+        self.tris
+            .iter()
+            .zip(&self.normal)
+            .filter_map(|(t, n)| n.map(|n| n.dot(&(c - self.points[t[0] as usize]))))
+            .fold(Real::NEG_INFINITY, Real::max)
+    }
+
+    /// Solid angle of triangle `t` seen from `c` (Van Oosterom–Strackee).
+    fn solid_angle(&self, t: usize, c: &Vec3) -> Real {
+        let [a, b, d] = self.tris[t].map(|i| self.points[i as usize] - c);
+        let (la, lb, ld) = (a.norm(), b.norm(), d.norm());
+        let num = a.dot(&b.cross(&d)).abs();
+        let den = la * lb * ld + a.dot(&b) * ld + a.dot(&d) * lb + b.dot(&d) * la;
+        2.0 * num.atan2(den)
+    }
+}
+
+#[inline]
+fn dot3(a: &[Real; 3], b: &[Real; 3]) -> Real {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// A facet: coplanar (within tolerance) hull triangles and their supporting plane.
+struct Facet {
+    tris: Vec<usize>,
+    /// Outward unit normal n.
+    normal: Vec3,
+    /// Height of the centre of mass above the supporting plane, d = h − n · c.
+    com_height: Real,
+    /// Orthonormal in-plane basis with `e1 × e2 = n`.
+    basis: [Vec3; 2],
+    /// Polygon corners, CCW about n, in `basis` coordinates about the foot of the COM.
+    polygon: Vec<na::Vector2<Real>>,
+    area: Real,
+    stable: bool,
+}
+
+/// Groups the hull triangles into facets and measures each one.
+fn build_facets(hull: &Hull, c: &Vec3, config: &RestPoseConfig) -> Vec<Facet> {
+    let cos_tol = config.coplanar_angle.cos();
+    let mut order: Vec<usize> = (0..hull.tris.len())
+        .filter(|&t| hull.normal[t].is_some())
+        .collect();
+    order.sort_by(|&a, &b| hull.cross[b].norm().total_cmp(&hull.cross[a].norm()));
+    let mut label: Vec<Option<usize>> = vec![None; hull.tris.len()];
+    let mut facets = Vec::new();
+    for &seed in &order {
+        if label[seed].is_some() {
+            continue;
+        }
+        let id = facets.len();
+        label[seed] = Some(id);
+        let mut sum = hull.cross[seed];
+        let mut members = vec![seed];
+        let mut next = 0;
+        while next < members.len() {
+            let t = members[next];
+            next += 1;
+            for &s in &hull.neighbours[t] {
+                let Some(ns) = hull.normal[s] else { continue };
+                if label[s].is_none() && ns.dot(&sum.normalize()) >= cos_tol {
+                    label[s] = Some(id);
+                    sum += hull.cross[s];
+                    members.push(s);
+                }
+            }
+        }
+        facets.push(measure_facet(hull, members, sum.normalize(), c, config));
+    }
+    facets
+}
+
+fn measure_facet(
+    hull: &Hull,
+    tris: Vec<usize>,
+    normal: Vec3,
+    c: &Vec3,
+    config: &RestPoseConfig,
+) -> Facet {
+    let com_height = hull.support(&normal) - normal.dot(c);
+    let e1 = normal.cross(&least_aligned_axis(&normal)).normalize();
+    let e2 = normal.cross(&e1);
+    let mut corners: Vec<u32> = tris.iter().flat_map(|&t| hull.tris[t]).collect();
+    corners.sort_unstable();
+    corners.dedup();
+    let projected: Vec<_> = corners
+        .iter()
+        .map(|&i| {
+            let w = hull.points[i as usize] - c;
+            na::Vector2::new(w.dot(&e1), w.dot(&e2))
+        })
+        .collect();
+    let polygon = convex_polygon(projected);
+    let area = polygon_area(&polygon);
+    let depth = if polygon.len() >= 3 {
+        (0..polygon.len())
+            .map(|i| {
+                let (a, b) = (polygon[i], polygon[(i + 1) % polygon.len()]);
+                let e = b - a;
+                e.perp(&(-a)) / e.norm()
+            })
+            .fold(Real::INFINITY, Real::min)
+    } else {
+        Real::NEG_INFINITY
+    };
+    let stable = area > 0.0 && depth > config.stability_margin * hull.diameter;
+    Facet {
+        tris,
+        normal,
+        com_height,
+        basis: [e1, e2],
+        polygon,
+        area,
+        stable,
+    }
+}
+
+/// The coordinate axis least aligned with `n`, to seed a perpendicular basis.
+fn least_aligned_axis(n: &Vec3) -> Vec3 {
+    let a = n.abs();
+    if a.x <= a.y && a.x <= a.z {
+        Vec3::x()
+    } else if a.y <= a.z {
+        Vec3::y()
+    } else {
+        Vec3::z()
+    }
+}
+
+/// Convex hull of 2-D points, counter-clockwise, by Andrew's monotone chain.
+fn convex_polygon(mut pts: Vec<na::Vector2<Real>>) -> Vec<na::Vector2<Real>> {
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let turn = |o: &na::Vector2<Real>, a: &na::Vector2<Real>, b: &na::Vector2<Real>| {
+        (a - o).perp(&(b - o))
+    };
+    let mut hull: Vec<na::Vector2<Real>> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &na::Vector2<Real>>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for p in iter {
+            while hull.len() >= start + 2
+                && turn(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Shoelace area of a CCW polygon (0 below three corners).
+fn polygon_area(poly: &[na::Vector2<Real>]) -> Real {
+    if poly.len() < 3 {
+        return 0.0;
+    }
+    0.5 * (0..poly.len())
+        .map(|i| poly[i].perp(&poly[(i + 1) % poly.len()]))
+        .sum::<Real>()
+}
+
+/// The facet an unstable facet `f` topples onto, if any facet lies lower.
+fn topple_target(
+    hull: &Hull,
+    facets: &[Facet],
+    normals: &[[Real; 3]],
+    f: usize,
+    c: &Vec3,
+) -> Option<usize> {
+    let facet = &facets[f];
+    let poly = &facet.polygon;
+    let [e1, e2] = facet.basis;
+    let lift = |v: na::Vector2<Real>| e1 * v.x + e2 * v.y;
+    // Pivot line through `a2` with outward in-plane direction `u2`, in polygon coordinates.
+    let (a2, u2) = if poly.len() >= 3 && facet.area > 0.0 {
+        let foot = na::Vector2::zeros();
+        let mut best: Option<(Real, Real, usize)> = None;
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let e = b - a;
+            let t = ((foot - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+            let dist = (a + e * t - foot).norm();
+            let outside = -e.perp(&(foot - a)) / e.norm();
+            let better = match best {
+                None => true,
+                Some((d, o, _)) => dist < d - 1e-12 * hull.diameter || (dist <= d && outside > o),
+            };
+            if better {
+                best = Some((dist, outside, i));
+            }
+        }
+        let i = best.map_or(0, |b| b.2);
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        let e = (b - a).normalize();
+        (a, na::Vector2::new(e.y, -e.x))
+    } else {
+        let centroid = poly.iter().sum::<na::Vector2<Real>>() / poly.len().max(1) as Real;
+        let away = -centroid;
+        let u = if away.norm() > 1e-12 * hull.diameter {
+            away.normalize()
+        } else {
+            na::Vector2::x()
+        };
+        (centroid, u)
+    };
+    let n = facet.normal;
+    let a = c + lift(a2) + n * facet.com_height;
+    let u = lift(u2);
+    let on_line = 1e-9 * hull.diameter;
+    let (n3, u3) = ([n.x, n.y, n.z], [u.x, u.y, u.z]);
+    let (an, au) = (n.dot(&a), u.dot(&a));
+    let phi = hull
+        .flat
+        .iter()
+        .filter_map(|v| {
+            let (x, y) = (dot3(v, &n3) - an, dot3(v, &u3) - au);
+            (x.hypot(y) > on_line).then(|| (-x).atan2(y).clamp(0.0, PI))
+        })
+        .fold(PI, Real::min);
+    let down = n * phi.cos() + u * phi.sin();
+    let down = [down.x, down.y, down.z];
+    let lower = facet.com_height - 1e-12 * hull.diameter;
+    (0..facets.len())
+        .filter(|&g| g != f && facets[g].com_height < lower)
+        .map(|g| (g, dot3(&normals[g], &down)))
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .map(|(g, _)| g)
+}
+
+/// Each facet's own probability: the solid angle of every facet toppling into it over 4π.
+/// Unstable facets get 0; mass without a stable sink is lost (renormalised later).
+fn flow_probabilities(hull: &Hull, facets: &[Facet], c: &Vec3) -> Vec<Real> {
+    let normals: Vec<[Real; 3]> = facets
+        .iter()
+        .map(|f| [f.normal.x, f.normal.y, f.normal.z])
+        .collect();
+    let next: Vec<Option<usize>> = (0..facets.len())
+        .map(|f| {
+            if facets[f].stable {
+                Some(f)
+            } else {
+                topple_target(hull, facets, &normals, f, c)
+            }
+        })
+        .collect();
+    let mut own = vec![0.0; facets.len()];
+    for (f, facet) in facets.iter().enumerate() {
+        let omega: Real = facet.tris.iter().map(|&t| hull.solid_angle(t, c)).sum();
+        let mut at = f;
+        // Heights strictly decrease along a chain, so it ends within `facets.len()` steps.
+        for _ in 0..=facets.len() {
+            match next[at] {
+                Some(g) if g == at => {
+                    own[at] += omega / (4.0 * PI);
+                    break;
+                }
+                Some(g) => at = g,
+                None => break,
+            }
+        }
+    }
+    own
+}
+
+/// Yaw- and height-mirror-invariant description of the object posed on a facet (see the
+/// module docs), all in metres.
+struct Signature([Real; 6]);
+
+/// Area-weighted first and second moments of the hull surface about `c`: the mean of x − c
+/// and of (x − c)(x − c)ᵀ over the surface. Each triangle contributes exactly
+/// ∫ x dA = A s / 3 and ∫ x xᵀ dA = A (a aᵀ + b bᵀ + d dᵀ + s sᵀ) / 12 with s = a + b + d,
+/// so the moments do not depend on how the hull is triangulated.
+fn surface_moments(hull: &Hull, c: &Vec3) -> (Vec3, Mat3) {
+    let (mut area, mut first, mut second) = (0.0, Vec3::zeros(), Mat3::zeros());
+    for (t, x) in hull.tris.iter().zip(&hull.cross) {
+        let [a, b, d] = t.map(|i| hull.points[i as usize] - c);
+        let s = a + b + d;
+        let da = 0.5 * x.norm();
+        area += da;
+        first += s * (da / 3.0);
+        second += (a * a.transpose() + b * b.transpose() + d * d.transpose() + s * s.transpose())
+            * (da / 12.0);
+    }
+    (first / area, second / area)
+}
+
+/// The posed object's COM height, total height, largest vertex distance from the vertical
+/// through the COM, and the surface's vertical spread, RMS distance from that vertical and
+/// centroid offset from it.
+fn signature(hull: &Hull, facet: &Facet, c: &Vec3, moments: &(Vec3, Mat3)) -> Signature {
+    let n = facet.normal;
+    let (mut zmax, mut rmax): (Real, Real) = (0.0, 0.0);
+    for p in &hull.points {
+        let w = p - c;
+        let along = w.dot(&n);
+        zmax = zmax.max(facet.com_height - along);
+        rmax = rmax.max((w - n * along).norm());
+    }
+    let (mean, second) = moments;
+    let vertical = n.dot(&(second * n));
+    let along = n.dot(mean);
+    Signature([
+        facet.com_height,
+        zmax,
+        rmax,
+        (vertical - along * along).max(0.0).sqrt(),
+        (second.trace() - vertical).max(0.0).sqrt(),
+        (mean - n * along).norm(),
+    ])
+}
+
+impl Signature {
+    fn matches(&self, other: &Self, tol: Real) -> bool {
+        self.0
+            .iter()
+            .zip(&other.0)
+            .all(|(a, b)| (a - b).abs() <= tol)
+    }
+}
+
+/// Groups the stable facets into distinct poses: `(representative, summed probability)`.
+fn merge_symmetric(
+    hull: &Hull,
+    facets: &[Facet],
+    own: &[Real],
+    c: &Vec3,
+    config: &RestPoseConfig,
+) -> Vec<(usize, Real)> {
+    let mut stable: Vec<usize> = (0..facets.len())
+        .filter(|&f| facets[f].stable && own[f] > 0.0)
+        .collect();
+    stable.sort_by(|&a, &b| own[b].total_cmp(&own[a]));
+    let length_tol = config.merge_tolerance * hull.diameter;
+    let moments = surface_moments(hull, c);
+    let mut groups: Vec<(usize, Signature, Real)> = Vec::new();
+    for f in stable {
+        let sig = signature(hull, &facets[f], c, &moments);
+        match groups
+            .iter_mut()
+            .find(|(_, s, _)| s.matches(&sig, length_tol))
+        {
+            Some(group) => group.2 += own[f],
+            None => groups.push((f, sig, own[f])),
+        }
+    }
+    groups.into_iter().map(|(f, _, p)| (f, p)).collect()
+}
+
+/// The pose resting on `facet`: minimal rotation of its normal onto −z, COM on the z axis,
+/// lowest vertex on z = 0.
+fn place(mesh: &Mesh, facet: &Facet, c: &Vec3, probability: Real) -> RestPose {
+    let down = -Vec3::z();
+    let rotation = UnitQuat::rotation_between(&facet.normal, &down)
+        .unwrap_or_else(|| UnitQuat::from_axis_angle(&Vec3::x_axis(), PI));
+    let rc = rotation * c;
+    let zmin = mesh
+        .vertices
+        .iter()
+        .map(|p| (rotation * p).z)
+        .fold(Real::INFINITY, Real::min);
+    let translation = na::Translation3::new(-rc.x, -rc.y, -zmin);
+    RestPose {
+        body_to_world: Iso3::from_parts(translation, rotation),
+        probability,
+        com_height: rc.z - zmin,
+        facet_normal_body: facet.normal,
+        facet_area: facet.area,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::primitives::{box_mesh, cylinder_mesh};
+
+    fn poses(mesh: &Mesh, com: Point3) -> Vec<RestPose> {
+        stable_rest_poses(mesh, &com, &RestPoseConfig::default()).unwrap()
+    }
+
+    #[test]
+    fn cube_faces_merge_into_one_pose() {
+        let mesh = box_mesh("cube", [0.05; 3]);
+        let p = poses(&mesh, Point3::origin());
+        assert_eq!(p.len(), 1, "{p:#?}");
+        assert!((p[0].probability - 1.0).abs() < 1e-12);
+        assert!((p[0].com_height - 0.05).abs() < 1e-12);
+        assert!((p[0].facet_area - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn box_probabilities_follow_solid_angles() {
+        let h = [0.03, 0.05, 0.08];
+        let mesh = box_mesh("box", h);
+        let p = poses(&mesh, Point3::origin());
+        assert_eq!(p.len(), 3);
+        // Every face is stable, so each pose owns the solid angle of its two faces.
+        let hull = Hull::new(&distinct_points(&mesh).unwrap(), 1.0).unwrap();
+        let c = Vec3::zeros();
+        let omega: Real = (0..hull.tris.len()).map(|t| hull.solid_angle(t, &c)).sum();
+        assert!((omega - 4.0 * PI).abs() < 1e-12);
+        for pose in &p {
+            let axis = pose.facet_normal_body.iamax();
+            let mut want = 0.0;
+            for t in 0..hull.tris.len() {
+                if hull.normal[t].unwrap()[axis].abs() > 0.5 {
+                    want += hull.solid_angle(t, &c) / (4.0 * PI);
+                }
+            }
+            assert!(
+                (pose.probability - want).abs() < 1e-12,
+                "{pose:?} want {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn off_centre_com_splits_opposite_faces() {
+        let h = [0.03, 0.05, 0.08];
+        let mesh = box_mesh("box", h);
+        // Shifted along y: resting on −y or +y are no longer the same pose.
+        let p = poses(&mesh, Point3::new(0.0, 0.01, 0.0));
+        assert_eq!(p.len(), 4, "{p:#?}");
+        for want in [0.03, 0.04, 0.06, 0.08] {
+            assert!(
+                p.iter().any(|q| (q.com_height - want).abs() < 1e-12),
+                "{p:#?}"
+            );
+        }
+        // Shifted along every axis: six distinct poses, the lowest COM the likeliest side.
+        let p = poses(&mesh, Point3::new(0.005, 0.01, 0.02));
+        assert_eq!(p.len(), 6, "{p:#?}");
+        assert!((p[0].com_height - 0.025).abs() < 1e-12, "{p:#?}");
+    }
+
+    /// A box of half-extents `h` sheared by x += `shear` · z (a leaning tower).
+    fn leaning_box(h: [Real; 3], shear: Real) -> Mesh {
+        let mut mesh = box_mesh("leaning", h);
+        mesh.vertices.iter_mut().for_each(|v| v.x += shear * v.z);
+        mesh
+    }
+
+    #[test]
+    fn leaning_tower_falls_over() {
+        let h = [0.02, 0.03, 0.1];
+        let on_end = |p: &[RestPose]| p.iter().any(|q| q.facet_normal_body.z.abs() > 0.99);
+        // A mild lean keeps the COM over the 4 × 6 cm base ...
+        let mild = leaning_box(h, 0.1);
+        let p = poses(&mild, mild.center_of_mass());
+        assert!(on_end(&p), "{p:#?}");
+        // ... a strong one puts it 6 cm past the base's edge, so the ends topple onto sides.
+        let strong = leaning_box(h, 0.8);
+        let com = strong.center_of_mass();
+        assert!(com.coords.norm() < 1e-12);
+        let p = poses(&strong, com);
+        assert!(!on_end(&p), "{p:#?}");
+        assert!(!p.is_empty());
+        let total: Real = p.iter().map(|q| q.probability).sum();
+        assert!((total - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn poses_rest_on_the_table_with_com_on_the_axis() {
+        let mesh = cylinder_mesh("cyl", 0.04, 0.05, 48);
+        let com = Point3::new(0.0, 0.0, 0.004);
+        for p in poses(&mesh, com) {
+            let zmin = mesh
+                .vertices
+                .iter()
+                .map(|v| (p.body_to_world * v).z)
+                .fold(Real::INFINITY, Real::min);
+            assert!(zmin.abs() < 1e-12);
+            let c = p.body_to_world * com;
+            assert!(c.x.abs() < 1e-12 && c.y.abs() < 1e-12);
+            assert!((c.z - p.com_height).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn degenerate_input_is_an_error_not_a_panic() {
+        let cfg = RestPoseConfig::default();
+        let o = Point3::origin();
+        let flat = Mesh::new(
+            "flat",
+            (0..10)
+                .map(|i| Point3::new(i as Real, (i * i) as Real, 0.0))
+                .collect(),
+            vec![],
+        );
+        assert!(matches!(
+            stable_rest_poses(&flat, &o, &cfg),
+            Err(RestPoseError::Coplanar)
+        ));
+        let line = Mesh::new(
+            "line",
+            (0..10).map(|i| Point3::new(i as Real, 0.0, 0.0)).collect(),
+            vec![],
+        );
+        assert!(matches!(
+            stable_rest_poses(&line, &o, &cfg),
+            Err(RestPoseError::Coplanar)
+        ));
+        let three = Mesh::new(
+            "3",
+            vec![
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+                Point3::new(0.0, 0.0, 1.0),
+                Point3::new(1.0, 0.0, 0.0),
+            ],
+            vec![],
+        );
+        assert!(matches!(
+            stable_rest_poses(&three, &o, &cfg),
+            Err(RestPoseError::TooFewPoints(3))
+        ));
+        let empty = Mesh::new("empty", vec![], vec![]);
+        assert!(matches!(
+            stable_rest_poses(&empty, &o, &cfg),
+            Err(RestPoseError::TooFewPoints(0))
+        ));
+        let cube = box_mesh("cube", [0.05; 3]);
+        let out = Point3::new(0.2, 0.0, 0.0);
+        assert!(matches!(
+            stable_rest_poses(&cube, &out, &cfg),
+            Err(RestPoseError::ComOutsideHull { .. })
+        ));
+        let on_face = Point3::new(0.05, 0.0, 0.0);
+        assert!(matches!(
+            stable_rest_poses(&cube, &on_face, &cfg),
+            Err(RestPoseError::ComOutsideHull { .. })
+        ));
+        let nan = Point3::new(Real::NAN, 0.0, 0.0);
+        assert!(matches!(
+            stable_rest_poses(&cube, &nan, &cfg),
+            Err(RestPoseError::NonFinite(_))
+        ));
+        let mut bad = cube.clone();
+        bad.vertices[3].y = Real::INFINITY;
+        assert!(matches!(
+            stable_rest_poses(&bad, &o, &cfg),
+            Err(RestPoseError::NonFinite(_))
+        ));
+        let silly = RestPoseConfig {
+            min_probability: 1.5,
+            ..cfg.clone()
+        };
+        assert!(matches!(
+            stable_rest_poses(&cube, &o, &silly),
+            Err(RestPoseError::InvalidConfig(_))
+        ));
+        let silly = RestPoseConfig {
+            coplanar_angle: Real::NAN,
+            ..cfg
+        };
+        assert!(matches!(
+            stable_rest_poses(&cube, &o, &silly),
+            Err(RestPoseError::NonFinite(_))
+        ));
+    }
+
+    #[test]
+    fn polygon_hull_is_counter_clockwise() {
+        let pts = [
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+            (1.0, 0.5),
+        ]
+        .map(|(x, y)| na::Vector2::new(x, y))
+        .to_vec();
+        let poly = convex_polygon(pts);
+        assert_eq!(poly.len(), 4);
+        assert!((polygon_area(&poly) - 1.0).abs() < 1e-15);
+    }
+}
