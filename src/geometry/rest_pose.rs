@@ -25,6 +25,12 @@
 //! [`RestPoseConfig::stability_margin`] (relative to the hull diameter): the gravity torque
 //! about every polygon edge then presses the object onto the table.
 //!
+//! On a scan, a rounded or bevelled edge is cut into narrow patches, and one whose plane
+//! happens to hold the foot of c counts as stable although the barrier to tip off it is tiny
+//! (the discrete counterpart of a curved surface's unstable equilibrium). Such tilted poses
+//! show up with a probability of one or two percent on the YCB boxes; `min_probability`
+//! decides whether they are kept.
+//!
 //! # Probabilities
 //!
 //! The standard quasi-static model (Moll & Erdmann, *Manipulation of pose distributions*, 2002;
@@ -57,8 +63,9 @@
 //! mirror-invariant in height (it has no mean height), so the two opposite sides of a
 //! symmetric box merge. It leaves out the facet area on purpose: on a scan the area depends
 //! on how the hull triangles clustered (the patches of a scanned can's side differ fivefold),
-//! while the posed shape does not. Merged probabilities add; the member with the largest own
-//! probability represents the pose, and its facet area is the one reported.
+//! while the posed shape does not. Facets are taken in decreasing own probability and join
+//! the first pose whose representative matches. Merged probabilities add; the member with the
+//! largest own probability represents the pose, and its facet area is the one reported.
 //!
 //! Poses below [`RestPoseConfig::min_probability`] are dropped and the rest renormalised to
 //! sum to 1; this also absorbs the rare mass of a noisy facet that has no lower facet to fall
