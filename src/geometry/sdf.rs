@@ -190,9 +190,9 @@ impl ObjectSdf {
         let n = mesh.vertices.len();
         let keep: Vec<u32> = (0..mesh.faces.len() as u32)
             .filter(|&f| {
-                mesh.faces[f as usize]
-                    .iter()
-                    .all(|&v| (v as usize) < n && mesh.vertices[v as usize].iter().all(|x| x.is_finite()))
+                mesh.faces[f as usize].iter().all(|&v| {
+                    (v as usize) < n && mesh.vertices[v as usize].iter().all(|x| x.is_finite())
+                })
             })
             .collect();
         if keep.len() < mesh.faces.len() {
@@ -212,13 +212,25 @@ impl ObjectSdf {
         if mesh.faces.is_empty() {
             return Err(SdfError::Empty { mesh: name() });
         }
-        if let Some(vertex) = mesh.vertices.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
-            return Err(SdfError::NonFinite { mesh: name(), vertex });
+        if let Some(vertex) = mesh
+            .vertices
+            .iter()
+            .position(|p| !p.iter().all(|x| x.is_finite()))
+        {
+            return Err(SdfError::NonFinite {
+                mesh: name(),
+                vertex,
+            });
         }
         let count = mesh.vertices.len();
         for (face, f) in mesh.faces.iter().enumerate() {
             if let Some(&vertex) = f.iter().find(|&&v| v as usize >= count) {
-                return Err(SdfError::IndexOutOfRange { mesh: name(), face, vertex, count });
+                return Err(SdfError::IndexOutOfRange {
+                    mesh: name(),
+                    face,
+                    vertex,
+                    count,
+                });
             }
         }
         let keep: Vec<u32> = (0..mesh.faces.len() as u32).collect();
@@ -240,8 +252,9 @@ impl ObjectSdf {
             })
             .map_or(0.0, |(lo, hi)| (hi - lo).norm());
         let (features, defects) = pseudo_normals(&sub);
-        let triangles: Vec<[GVec; 3]> =
-            (0..sub.faces.len()).map(|f| sub.triangle(f).map(|p| to_glam(&p))).collect();
+        let triangles: Vec<[GVec; 3]> = (0..sub.faces.len())
+            .map(|f| sub.triangle(f).map(|p| to_glam(&p)))
+            .collect();
         let trimesh = if sub.faces.is_empty() {
             None
         } else {
@@ -299,7 +312,10 @@ impl ObjectSdf {
             return (SdfQuery::nan(), SignSource::Surface);
         }
         let Some(tm) = self.trimesh.as_ref() else {
-            let none = SdfQuery { distance: Real::INFINITY, ..SdfQuery::nan() };
+            let none = SdfQuery {
+                distance: Real::INFINITY,
+                ..SdfQuery::nan()
+            };
             return (none, SignSource::Surface);
         };
         match tm.project_local_point_and_get_location_with_max_dist(q, false, Real::MAX) {
@@ -333,7 +349,11 @@ impl ObjectSdf {
                 (if inside { -1.0 } else { 1.0 }, SignSource::WindingNumber)
             }
         };
-        let normal = if dist > self.normal_eps { diff * (sign / dist) } else { pn };
+        let normal = if dist > self.normal_eps {
+            diff * (sign / dist)
+        } else {
+            pn
+        };
         let out = SdfQuery {
             distance: sign * dist,
             closest: point_from_glam(c),
@@ -379,14 +399,21 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
     let edges = edge_faces(mesh, &weld);
     let nf = mesh.faces.len();
     let nv = mesh.vertices.len();
-    let wf: Vec<[u32; 3]> = mesh.faces.iter().map(|f| f.map(|v| weld[v as usize])).collect();
+    let wf: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| f.map(|v| weld[v as usize]))
+        .collect();
 
     let mut face_n = vec![GVec::ZERO; nf];
     let mut degenerate = vec![false; nf];
     for f in 0..nf {
         let [a, b, c] = mesh.triangle(f).map(|p| to_glam(&p));
         let cross = (b - a).cross(c - a);
-        let lmax2 = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+        let lmax2 = (b - a)
+            .length_squared()
+            .max((c - b).length_squared())
+            .max((a - c).length_squared());
         let w = wf[f];
         degenerate[f] = w[0] == w[1]
             || w[1] == w[2]
@@ -416,7 +443,8 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
 
     // Corners `3f + k` joined across manifold edges: one class per fan around a vertex.
     let mut parent: Vec<u32> = (0..3 * nf as u32).collect();
-    let corner = |f: u32, v: u32| 3 * f + wf[f as usize].iter().position(|&w| w == v).unwrap_or(0) as u32;
+    let corner =
+        |f: u32, v: u32| 3 * f + wf[f as usize].iter().position(|&w| w == v).unwrap_or(0) as u32;
     let mut edge_info: std::collections::HashMap<(u32, u32), (GVec, bool)> =
         std::collections::HashMap::with_capacity(edges.len());
     for (&(lo, hi), uses) in &edges {
@@ -437,7 +465,10 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         } else {
             let (f0, f1) = (uses[0].0, uses[1].0);
             for v in [lo, hi] {
-                let (r0, r1) = (find(&mut parent, corner(f0, v)), find(&mut parent, corner(f1, v)));
+                let (r0, r1) = (
+                    find(&mut parent, corner(f0, v)),
+                    find(&mut parent, corner(f1, v)),
+                );
                 parent[r0 as usize] = r1;
             }
         }
@@ -488,16 +519,21 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         }
         // A feature without a direction borrows one for the on-surface normal; its sign
         // already comes from the winding number (it is flagged).
-        let fallback = [normals[0], normals[4], normals[5], normals[6], normals[1], normals[2], normals[3]]
-            .into_iter()
-            .find(|n| *n != GVec::ZERO)
-            .unwrap_or(GVec::Z);
+        let fallback = [
+            normals[0], normals[4], normals[5], normals[6], normals[1], normals[2], normals[3],
+        ]
+        .into_iter()
+        .find(|n| *n != GVec::ZERO)
+        .unwrap_or(GVec::Z);
         for n in &mut normals {
             if *n == GVec::ZERO {
                 *n = fallback;
             }
         }
-        features.push(FaceFeatures { normals, unreliable });
+        features.push(FaceFeatures {
+            normals,
+            unreliable,
+        });
     }
 
     let mut counted = vec![false; nv];
@@ -540,7 +576,10 @@ mod tests {
         let (q, src) = sdf.query_traced(&inside);
         assert_eq!(src, SignSource::PseudoNormal);
         assert!((q.distance + 0.1).abs() < 1e-12, "{q:?}");
-        assert!((q.normal - Vec3::new(-1.0, 0.0, 0.0)).norm() < 1e-12, "{q:?}");
+        assert!(
+            (q.normal - Vec3::new(-1.0, 0.0, 0.0)).norm() < 1e-12,
+            "{q:?}"
+        );
         // Beyond vertex (1,0,0): closest is the vertex itself.
         let q = sdf.query(&Point3::new(2.0, -0.5, -0.5));
         assert!((q.closest - Point3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
@@ -584,14 +623,25 @@ mod tests {
         let sdf = ObjectSdf::new(&tetra());
         let q = sdf.query(&Point3::new(Real::NAN, 0.0, 0.0));
         assert!(q.distance.is_nan());
-        assert!(sdf.query_with_max_distance(&Point3::new(Real::INFINITY, 0.0, 0.0), 1.0).is_none());
+        assert!(sdf
+            .query_with_max_distance(&Point3::new(Real::INFINITY, 0.0, 0.0), 1.0)
+            .is_none());
         let empty = Mesh::new("empty", vec![], vec![]);
-        assert!(matches!(ObjectSdf::try_new(&empty), Err(SdfError::Empty { .. })));
+        assert!(matches!(
+            ObjectSdf::try_new(&empty),
+            Err(SdfError::Empty { .. })
+        ));
         let sdf = ObjectSdf::new(&empty);
         assert_eq!(sdf.signed_distance(&Point3::origin()), Real::INFINITY);
         let bad = Mesh::new("bad", vec![Point3::origin()], vec![[0, 1, 2]]);
-        assert!(matches!(ObjectSdf::try_new(&bad), Err(SdfError::IndexOutOfRange { .. })));
-        assert_eq!(ObjectSdf::new(&bad).signed_distance(&Point3::origin()), Real::INFINITY);
+        assert!(matches!(
+            ObjectSdf::try_new(&bad),
+            Err(SdfError::IndexOutOfRange { .. })
+        ));
+        assert_eq!(
+            ObjectSdf::new(&bad).signed_distance(&Point3::origin()),
+            Real::INFINITY
+        );
     }
 
     #[test]
