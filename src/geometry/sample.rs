@@ -125,7 +125,7 @@ impl<'m> AreaSampler<'m> {
                 acc
             })
             .collect();
-        if !(acc > 0.0) || !acc.is_finite() {
+        if acc <= 0.0 || !acc.is_finite() {
             return Err(SampleError::ZeroArea { mesh: name() });
         }
         Ok(Self { mesh, cdf })
@@ -216,7 +216,7 @@ pub fn sample_poisson_disk(
     max_points: Option<usize>,
     seed: u64,
 ) -> Result<Vec<SurfaceSample>, SampleError> {
-    if !(min_spacing > 0.0) || !min_spacing.is_finite() {
+    if min_spacing <= 0.0 || !min_spacing.is_finite() {
         return Err(SampleError::BadSpacing(min_spacing));
     }
     let sampler = AreaSampler::new(mesh)?;

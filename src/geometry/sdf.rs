@@ -418,7 +418,7 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         degenerate[f] = w[0] == w[1]
             || w[1] == w[2]
             || w[0] == w[2]
-            || !(cross.length() > DEGENERATE_SIN * lmax2);
+            || cross.length() <= DEGENERATE_SIN * lmax2;
         if !degenerate[f] {
             face_n[f] = cross.normalize();
         }
@@ -458,7 +458,7 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
             bad = true;
             uses.iter().for_each(|&(f, _)| face_bad[f as usize] = true);
         }
-        bad |= !(sum.length() > FOLD_NORM * PI);
+        bad |= sum.length() <= FOLD_NORM * PI;
         if bad {
             vert_bad[lo as usize] = true;
             vert_bad[hi as usize] = true;
@@ -475,9 +475,9 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         edge_info.insert((lo, hi), (sum.normalize_or_zero(), bad));
     }
     let mut fan = vec![u32::MAX; nv];
-    for f in 0..nf {
-        for k in 0..3 {
-            let v = wf[f][k] as usize;
+    for (f, w) in wf.iter().enumerate() {
+        for (k, &v) in w.iter().enumerate() {
+            let v = v as usize;
             let root = find(&mut parent, (3 * f + k) as u32);
             if fan[v] == u32::MAX {
                 fan[v] = root;
@@ -488,7 +488,7 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
     }
     let mut vert_n = vec![GVec::ZERO; nv];
     for v in 0..nv {
-        if !(vert_sum[v].length() > FOLD_NORM) {
+        if vert_sum[v].length() <= FOLD_NORM {
             vert_bad[v] = true;
         }
         vert_n[v] = vert_sum[v].normalize_or_zero();
