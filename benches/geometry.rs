@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_count};
-use dexgrasp::geometry::sdf::ObjectSdf;
+use dexgrasp::geometry::sdf::{ObjectSdf, SignSource};
 use dexgrasp::geometry::Mesh;
 use dexgrasp::math::{Point3, Real, Vec3};
 use rand::{Rng, SeedableRng};
@@ -110,7 +110,12 @@ fn bench_sdf(c: &mut Criterion) {
     ];
     for (name, points) in &regimes {
         let qps = queries_per_second(&sdf, points, Duration::from_secs(2));
+        let fallback = points
+            .iter()
+            .filter(|p| sdf.query_traced(p).1 == SignSource::WindingNumber)
+            .count();
         println!("sdf_queries_per_second: {qps:.0} ({name})");
+        println!("sdf_winding_fallback: {fallback}/{} ({name})", points.len());
     }
     let mut group = c.benchmark_group("sdf_mustard");
     for (name, points) in &regimes {
