@@ -30,10 +30,17 @@ struct Scene {
 
 fn scene() -> Scene {
     let entry = catalogue::find("006_mustard_bottle").expect("catalogue entry");
-    let mesh = entry.load_scan(&ycb_dir()).expect("real mustard scan in ../shared/assets");
+    let mesh = entry
+        .load_scan(&ycb_dir())
+        .expect("real mustard scan in ../shared/assets");
     let sdf = ObjectSdf::new(&mesh);
     let mut samples: Vec<Point3> = mesh.vertices.clone();
-    samples.extend(sample_poisson_disk(&mesh, 0.0015, None, 7).expect("sampling").iter().map(|s| s.point));
+    samples.extend(
+        sample_poisson_disk(&mesh, 0.0015, None, 7)
+            .expect("sampling")
+            .iter()
+            .map(|s| s.point),
+    );
     // Body y is the bottle's axis: stand it up (y → z).
     let body_to_world = Iso3::from_parts(
         nalgebra::Translation3::new(0.0, 0.0, 0.1),
@@ -47,7 +54,13 @@ fn scene() -> Scene {
         *v += 0.3 * ((j % 4) as Real) * 0.5;
     }
     config.clamp_to_limits(&model);
-    Scene { model, config, sdf, samples, body_to_world }
+    Scene {
+        model,
+        config,
+        sdf,
+        samples,
+        body_to_world,
+    }
 }
 
 fn rate(mut f: impl FnMut(), min_seconds: f64) -> f64 {
@@ -76,21 +89,41 @@ fn bench(c: &mut Criterion) {
             black_box(&jac);
         }
     };
-    c.bench_function("fk_plus_3_tip_jacobians", |b| b.iter(|| fk_jac(&mut kin, black_box(&s.config))));
+    c.bench_function("fk_plus_3_tip_jacobians", |b| {
+        b.iter(|| fk_jac(&mut kin, black_box(&s.config)))
+    });
 
     let collider = HandCollider::new(model, ClearanceConfig::default());
     let object = ObjectCollider::new(&s.sdf, s.body_to_world, &s.samples);
     let kin0 = Kinematics::new(model, &s.config);
     let near = collider.evaluate(model, &kin0, Some(&object), true);
-    let min = near.iter().map(|c| c.distance).fold(Real::INFINITY, Real::min);
-    println!("scene: {} shapes, {} clearances, min clearance {:.4} m", collider.shapes.len(), near.len(), min);
+    let min = near
+        .iter()
+        .map(|c| c.distance)
+        .fold(Real::INFINITY, Real::min);
+    println!(
+        "scene: {} shapes, {} clearances, min clearance {:.4} m",
+        collider.shapes.len(),
+        near.len(),
+        min
+    );
     c.bench_function("full_hand_clearance_object_and_table", |b| {
         b.iter(|| black_box(collider.evaluate(model, &kin0, Some(&object), true)))
     });
 
     let fk_rate = rate(|| fk_jac(&mut kin, &s.config), 1.0);
     println!("fk_jacobian_per_second: {fk_rate:.0}   (FK of all links + 3 fingertip Jacobians)");
-    let cl_rate = rate(|| drop(black_box(collider.evaluate(model, &kin0, Some(&object), true))), 2.0);
+    let cl_rate = rate(
+        || {
+            drop(black_box(collider.evaluate(
+                model,
+                &kin0,
+                Some(&object),
+                true,
+            )))
+        },
+        2.0,
+    );
     println!("clearance_evals_per_second: {cl_rate:.0}   (every hand shape vs object and table, with gradients)");
 }
 
@@ -98,5 +131,7 @@ criterion_group!(benches, bench);
 
 fn main() {
     benches();
-    criterion::Criterion::default().configure_from_args().final_summary();
+    criterion::Criterion::default()
+        .configure_from_args()
+        .final_summary();
 }

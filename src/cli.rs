@@ -68,7 +68,11 @@ impl HandArgs {
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
 }
 
 /// A short description of a loaded object: source, size, mass, centre of mass.
@@ -96,7 +100,12 @@ pub fn describe_object(object: &Object) -> String {
 pub fn describe_hand(hand: &HandModel) -> String {
     let fingers: Vec<String> = hand
         .planner_tips()
-        .map(|t| format!("{} ({}, r = {} m)", t.finger, hand.links[t.link].name, t.radius))
+        .map(|t| {
+            format!(
+                "{} ({}, r = {} m)",
+                t.finger, hand.links[t.link].name, t.radius
+            )
+        })
         .collect();
     format!(
         "hand {}: {}, q ∈ R^{} (wrist 6 + {} joints), planner fingers {}",
@@ -111,7 +120,9 @@ pub fn describe_hand(hand: &HandModel) -> String {
 /// The rest poses as a table: index, probability, COM height, facet normal, world pose.
 pub fn rest_pose_table(poses: &[crate::geometry::rest_pose::RestPose]) -> String {
     let mut s = format!("{} stable rest poses (table top at z = 0):\n", poses.len());
-    s.push_str("  K  probability  com_height_m  facet_normal_body         pose: x y z  qw qx qy qz\n");
+    s.push_str(
+        "  K  probability  com_height_m  facet_normal_body         pose: x y z  qw qx qy qz\n",
+    );
     for (k, p) in poses.iter().enumerate() {
         let t = p.body_to_world.translation.vector;
         let q = p.body_to_world.rotation.quaternion();
