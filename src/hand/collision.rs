@@ -79,8 +79,8 @@ pub struct HandShape {
     /// `HandModel::fingertips`): such a tip is meant to touch the object, so only its table
     /// clearance counts.
     pub planner_tip: Option<usize>,
-    /// Box corner and edge probe points in the shape frame (empty for spheres).
-    probes: Vec<Point3>,
+    /// The box's 12 edges in the shape frame, walked by the probes (empty for spheres).
+    probe_edges: Vec<[Point3; 2]>,
 }
 
 /// The obstacle a clearance was measured against.
@@ -172,10 +172,8 @@ impl HandCollider {
                         .find(|&t| model.fingertips[t].link == l),
                     CollisionGeometry::Box { .. } => None,
                 };
-                let probes = match c.geometry {
-                    CollisionGeometry::Box { half_extents } => {
-                        box_probes(&half_extents, config.probe_spacing)
-                    }
+                let probe_edges = match c.geometry {
+                    CollisionGeometry::Box { half_extents } => box_edges(&half_extents),
                     CollisionGeometry::Sphere { .. } => Vec::new(),
                 };
                 shapes.push(HandShape {
@@ -183,7 +181,7 @@ impl HandCollider {
                     origin: c.origin,
                     geometry: c.geometry,
                     planner_tip,
-                    probes,
+                    probe_edges,
                 });
             }
         }
@@ -308,11 +306,38 @@ impl HandCollider {
             normal: n_center,
         };
 
-        // 1. Object surface samples against the analytic box.
-        let reach = Vec3::repeat(bound + margin);
+        // 1. Box probes against the object's field, walking each edge. D is 1-Lipschitz, so
+        //    after a probe at distance d every probe within d − t of it (t the lower of the best
+        //    so far and the margin) is at least t away and cannot improve the answer.
+        for [a, b] in &shape.probe_edges {
+            let (a, b) = (pose * a, pose * b);
+            let n = ((b - a).norm() / self.config.probe_spacing).ceil().max(1.0) as usize;
+            let step = (b - a).norm() / n as Real;
+            let mut k = 0;
+            while k <= n {
+                let y = a + (b - a) * (k as Real / n as Real);
+                let (d, on_obj, normal) = object.query_world(&y);
+                if d < best.distance {
+                    best = Witness {
+                        distance: d,
+                        on_hand: y,
+                        on_obstacle: on_obj,
+                        normal,
+                    };
+                }
+                let threshold = best.distance.min(margin);
+                k += 1 + ((d - threshold).max(0.0) / step).floor() as usize;
+            }
+        }
+
+        // 2. Object surface samples against the analytic box: only those within the best
+        //    distance so far of the box can improve it.
+        let inflate = best.distance.clamp(0.0, margin);
+        let world_half = pose.rotation.to_rotation_matrix().matrix().abs() * half_extents
+            + Vec3::repeat(inflate);
         object
             .samples
-            .for_each_near(&(center - reach), &(center + reach), |_, x| {
+            .for_each_near(&(center - world_half), &(center + world_half), |_, x| {
                 let local = pose.inverse_transform_point(x);
                 let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
                 if d < best.distance {
@@ -324,20 +349,6 @@ impl HandCollider {
                     };
                 }
             });
-
-        // 2. Box probes against the object's field.
-        for p in &shape.probes {
-            let y = pose * p;
-            let (d, on_obj, n) = object.query_world(&y);
-            if d < best.distance {
-                best = Witness {
-                    distance: d,
-                    on_hand: y,
-                    on_obstacle: on_obj,
-                    normal: n,
-                };
-            }
-        }
         Some(self.clearance(model, kin, s, Obstacle::Object, best))
     }
 
@@ -379,22 +390,19 @@ fn box_corners(h: &Vec3) -> [Point3; 8] {
     })
 }
 
-/// Corners plus points along the 12 edges, at most `spacing` apart.
-fn box_probes(h: &Vec3, spacing: Real) -> Vec<Point3> {
+/// The 12 edges of the box as corner pairs.
+fn box_edges(h: &Vec3) -> Vec<[Point3; 2]> {
     let corners = box_corners(h);
-    let mut probes = corners.to_vec();
-    for i in 0..8 {
+    let mut edges = Vec::with_capacity(12);
+    for (i, a) in corners.iter().enumerate() {
         for axis in 0..3 {
             let j = i | (1 << axis);
-            if j == i {
-                continue;
+            if j != i {
+                edges.push([*a, corners[j]]);
             }
-            let (a, b) = (corners[i], corners[j]);
-            let n = ((b - a).norm() / spacing).ceil().max(1.0) as usize;
-            probes.extend((1..n).map(|k| a + (b - a) * (k as Real / n as Real)));
         }
     }
-    probes
+    edges
 }
 
 /// Signed distance from `p` (box frame) to the box with half-extents `h`: the distance, the
