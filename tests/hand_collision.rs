@@ -249,3 +249,74 @@ fn clearance_gradients_match_central_differences() {
     }
     assert!(checked > 100, "gradient checks ran: {checked}");
 }
+
+/// On the real mustard scan, separated box clearances match parry's exact cuboid-to-mesh
+/// distance, and overlaps are reported as overlaps.
+#[test]
+fn box_clearance_on_the_real_mustard_scan_matches_parry_mesh_distance() {
+    use dexgrasp::geometry::{catalogue, sample::sample_poisson_disk, sdf::ObjectSdf};
+    let ycb =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/ycb/meshes");
+    let mesh = catalogue::find("006_mustard_bottle")
+        .unwrap()
+        .load_scan(&ycb)
+        .unwrap();
+    let sdf = ObjectSdf::new(&mesh);
+    let mut samples = mesh.vertices.clone();
+    samples.extend(
+        sample_poisson_disk(&mesh, 0.0015, None, 3)
+            .unwrap()
+            .iter()
+            .map(|s| s.point),
+    );
+    let trimesh = parry3d_f64::shape::TriMesh::new(
+        mesh.vertices.iter().map(to_glam).collect(),
+        mesh.faces.clone(),
+    )
+    .unwrap();
+
+    let model = HandModel::allegro_right();
+    let collider = HandCollider::new(&model, ClearanceConfig::default());
+    let (mut apart, mut overlapping) = (0, 0);
+    // The palm (+x of hand_root) sweeps towards the bottle's broad side (body z).
+    for gap in [-0.03, -0.015, -0.005, 0.002, 0.006, 0.012] {
+        let wrist = Iso3::new(
+            Vec3::new(0.0, 0.0, -0.0412 - gap),
+            Vec3::new(0.0, -std::f64::consts::FRAC_PI_2, 0.0),
+        ) * Iso3::new(Vec3::new(0.0, 0.0, -0.05), Vec3::new(0.0, 0.0, 0.1));
+        let q = HandConfig::neutral(&model, wrist);
+        let kin = Kinematics::new(&model, &q);
+        let obj = ObjectCollider::new(&sdf, Iso3::identity(), &samples);
+        for (s, shape) in collider.shapes.iter().enumerate() {
+            let CollisionGeometry::Box { half_extents } = shape.geometry else {
+                continue;
+            };
+            let c = collider.object_clearance(&model, &kin, &obj, s).unwrap();
+            let pose = iso_to_parry(&collider.shape_pose(&kin, s));
+            let cub = Cuboid::new(dexgrasp::math::vec_to_glam(&half_extents));
+            let exact = query::distance(&pose, &cub, &iso_to_parry(&Iso3::identity()), &trimesh)
+                .unwrap()
+                .distance;
+            if exact > 0.0 && exact < 0.015 {
+                assert!(
+                    (c.distance - exact).abs() < 5e-4,
+                    "shape {s} gap {gap}: {} vs {exact}",
+                    c.distance
+                );
+                apart += 1;
+            } else if exact == 0.0 {
+                // parry's mesh is a hollow shell: zero means the box touches the surface.
+                assert!(
+                    c.distance < 5e-4,
+                    "shape {s} gap {gap}: overlap reported as {}",
+                    c.distance
+                );
+                overlapping += 1;
+            }
+        }
+    }
+    assert!(
+        apart >= 3 && overlapping >= 3,
+        "sweep must cover both ({apart}, {overlapping})"
+    );
+}

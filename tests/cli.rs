@@ -1,0 +1,109 @@
+//! The binaries, run as a user would.
+
+use std::process::Command;
+
+fn run(bin: &str, args: &[&str]) -> (bool, String, String) {
+    let exe = match bin {
+        "infer" => env!("CARGO_BIN_EXE_infer"),
+        "train" => env!("CARGO_BIN_EXE_train"),
+        _ => env!("CARGO_BIN_EXE_gen_dataset"),
+    };
+    let out = Command::new(exe).args(args).output().expect("binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn every_binary_explains_itself() {
+    for (bin, word) in [
+        ("infer", "--list-rest-poses"),
+        ("train", "--dataset"),
+        ("gen_dataset", "--shard"),
+    ] {
+        let (ok, out, _) = run(bin, &["--help"]);
+        assert!(
+            ok && out.contains(word) && out.contains("Usage"),
+            "{bin}: {out}"
+        );
+    }
+}
+
+#[test]
+fn infer_lists_rest_poses_of_the_builtin_default() {
+    let (ok, out, err) = run("infer", &["--list-rest-poses"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("006_mustard_bottle") && out.contains("q ∈ R^22"),
+        "{out}"
+    );
+    let n: usize = out
+        .lines()
+        .find_map(|l| l.strip_suffix(" stable rest poses (table top at z = 0):"))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("a count line");
+    assert!(n >= 2, "{out}");
+    // Probabilities are listed most probable first and sum to one.
+    let probs: Vec<f64> = out
+        .lines()
+        .skip_while(|l| !l.contains("probability"))
+        .skip(1)
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse().ok())
+        .collect();
+    assert_eq!(probs.len(), n);
+    assert!(probs.windows(2).all(|w| w[0] >= w[1]), "{probs:?}");
+    assert!((probs.iter().sum::<f64>() - 1.0).abs() < 2e-3, "{probs:?}");
+}
+
+#[test]
+fn bad_input_gets_an_error_that_names_it() {
+    let (ok, _, err) = run("infer", &["--object", "007_banana", "--list-rest-poses"]);
+    assert!(
+        !ok && err.contains("007_banana") && err.contains("006_mustard_bottle"),
+        "{err}"
+    );
+
+    let (ok, _, err) = run(
+        "infer",
+        &["--mesh", "/nonexistent/cup.obj", "--list-rest-poses"],
+    );
+    assert!(!ok && err.contains("/nonexistent/cup.obj"), "{err}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("mm.obj");
+    std::fs::write(
+        &big,
+        "v 0 0 0\nv 100 0 0\nv 0 100 0\nv 0 0 100\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .unwrap();
+    let (ok, _, err) = run(
+        "infer",
+        &["--mesh", big.to_str().unwrap(), "--list-rest-poses"],
+    );
+    assert!(!ok && err.contains("--scale 0.001"), "{err}");
+    let (ok, out, err) = run(
+        "infer",
+        &[
+            "--mesh",
+            big.to_str().unwrap(),
+            "--scale",
+            "0.001",
+            "--list-rest-poses",
+        ],
+    );
+    assert!(ok && out.contains("stable rest poses"), "{err}");
+
+    let (ok, _, err) = run(
+        "infer",
+        &["--hand", "/nonexistent/hand.toml", "--list-rest-poses"],
+    );
+    assert!(!ok && err.contains("/nonexistent/hand.toml"), "{err}");
+}
+
+#[test]
+fn unfinished_stages_say_so_and_fail() {
+    let (ok, _, err) = run("gen_dataset", &[]);
+    assert!(!ok && err.contains("not part of this release"), "{err}");
+}
