@@ -6,6 +6,7 @@
 //! loop over the same points.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use dexgrasp::geometry::mesh_io::load_mesh;
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_count};
 use dexgrasp::geometry::sdf::{ObjectSdf, SignSource};
 use dexgrasp::geometry::Mesh;
@@ -16,46 +17,11 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-/// Minimal OBJ reader: `v x y z` and `f a/b/c …` (first index of each corner, fan-triangulated).
-fn load_obj(path: &std::path::Path) -> Mesh {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<Real> = it
-                    .take(3)
-                    .map(|x| x.parse().expect("vertex coordinate"))
-                    .collect();
-                vertices.push(Point3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = it
-                    .map(|t| {
-                        t.split('/')
-                            .next()
-                            .unwrap()
-                            .parse::<u32>()
-                            .expect("face index")
-                            - 1
-                    })
-                    .collect();
-                for k in 1..idx.len() - 1 {
-                    faces.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    Mesh::new(path.display().to_string(), vertices, faces)
-}
-
+/// The real mustard-bottle scan in its own (scan) frame.
 fn mustard() -> Mesh {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/assets/ycb/meshes/006_mustard_bottle_textured.obj");
-    load_obj(&path)
+    load_mesh(&path, 1.0).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Surface samples moved along their normal by U(−2 cm, 2 cm).

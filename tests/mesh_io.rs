@@ -4,7 +4,7 @@ mod common;
 
 use dexgrasp::geometry::mesh_io::{load_mesh, save_obj, validate, MeshError};
 use dexgrasp::geometry::primitives::box_mesh;
-use dexgrasp::geometry::Mesh;
+use dexgrasp::geometry::{Mesh, MeshDefect};
 use dexgrasp::math::Point3;
 use std::path::{Path, PathBuf};
 
@@ -181,11 +181,11 @@ fn empty_files_are_empty_errors_in_every_format() {
         assert!(
             matches!(
                 err,
-                MeshError::Empty {
+                MeshError::Structure(MeshDefect::Empty {
                     vertices: 0,
                     faces: 0,
                     ..
-                }
+                })
             ),
             "{name}: {err}"
         );
@@ -193,7 +193,13 @@ fn empty_files_are_empty_errors_in_every_format() {
     }
     // Vertices but no faces.
     let err = load_mesh(&write(dir.path(), "pts.obj", b"v 0 0 0\nv 1 0 0\n"), 1.0).unwrap_err();
-    assert!(matches!(err, MeshError::Empty { faces: 0, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            MeshError::Structure(MeshDefect::Empty { faces: 0, .. })
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -202,12 +208,12 @@ fn nan_vertex_is_named_with_index_and_value() {
     let text = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 nan\nf 1 2 3\nf 1 2 4\n";
     let err = load_mesh(&write(dir.path(), "nan.obj", text.as_bytes()), 1.0).unwrap_err();
     match &err {
-        MeshError::NonFinite {
+        MeshError::Structure(MeshDefect::NonFinite {
             vertex,
             axis,
             value,
             ..
-        } => {
+        }) => {
             assert_eq!((*vertex, *axis), (3, 'z'));
             assert!(value.is_nan());
         }
@@ -225,11 +231,11 @@ fn nan_vertex_is_named_with_index_and_value() {
     assert!(
         matches!(
             err,
-            MeshError::NonFinite {
+            MeshError::Structure(MeshDefect::NonFinite {
                 vertex: 3,
                 axis: 'y',
                 ..
-            }
+            })
         ),
         "{err}"
     );
@@ -243,12 +249,12 @@ fn out_of_range_index_names_face_and_index() {
     assert!(
         matches!(
             err,
-            MeshError::IndexOutOfRange {
+            MeshError::Structure(MeshDefect::IndexOutOfRange {
                 face: 5,
                 index: 8,
                 count: 8,
                 ..
-            }
+            })
         ),
         "{err}"
     );
@@ -263,11 +269,11 @@ fn out_of_range_index_names_face_and_index() {
     assert!(
         matches!(
             err,
-            MeshError::IndexOutOfRange {
+            MeshError::Structure(MeshDefect::IndexOutOfRange {
                 face: 0,
                 index: -1,
                 ..
-            }
+            })
         ),
         "{err}"
     );

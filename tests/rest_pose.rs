@@ -2,55 +2,18 @@
 
 mod common;
 
+use dexgrasp::geometry::catalogue;
 use dexgrasp::geometry::primitives::{box_mesh, cylinder_mesh};
 use dexgrasp::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig};
 use dexgrasp::geometry::Mesh;
-use dexgrasp::math::{iso_from_xyz_rpy, Point3, Real};
+use dexgrasp::math::{Point3, Real};
 
-/// Reads `v x y z` and `f a/b/c ...` lines (first index of each corner, fans polygons).
-fn read_obj(name: &str) -> Mesh {
-    let path = common::ycb_dir().join(format!("{name}_textured.obj"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    for line in text.lines() {
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("v") => {
-                let c: Vec<Real> = words.take(3).map(|w| w.parse().unwrap()).collect();
-                vertices.push(Point3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = words
-                    .map(|w| w.split('/').next().unwrap().parse::<u32>().unwrap() - 1)
-                    .collect();
-                for k in 1..idx.len() - 1 {
-                    faces.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    Mesh::new(path.display().to_string(), vertices, faces)
-}
-
-/// The visual pose (scan frame in the body frame) of each scan, `x y z roll pitch yaw`.
-fn visual_pose(name: &str) -> ([Real; 3], [Real; 3]) {
-    match name {
-        "003_cracker_box" => ([-0.014, 0.103, 0.013], [1.57, -1.57, 0.0]),
-        "004_sugar_box" => ([-0.018, 0.088, 0.0039], [-0.77, -1.52, 2.36]),
-        "005_tomato_soup_can" => ([-0.0018, 0.051, -0.084], [1.57, 0.13, 0.0]),
-        "006_mustard_bottle" => ([0.0049, 0.092, 0.027], [1.57, -0.40, 0.0]),
-        "009_gelatin_box" => ([-0.0029, 0.024, -0.015], [-0.0085, -0.002, 1.34]),
-        "010_potted_meat_can" => ([0.034, 0.039, 0.025], [1.57, 0.052, 0.0]),
-        _ => panic!("unknown object {name}"),
-    }
-}
-
-/// The scan in its body frame.
+/// The real scan `NAME` in its body frame (the catalogue's SDFormat visual pose).
 fn body_mesh(name: &str) -> Mesh {
-    let (xyz, rpy) = visual_pose(name);
-    read_obj(name).transformed(&iso_from_xyz_rpy(xyz, rpy))
+    let entry = catalogue::find(name).unwrap_or_else(|e| panic!("{e}"));
+    entry
+        .load_scan(&common::ycb_dir())
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Checks what every pose set must satisfy: sorted, summing to 1, resting on z = 0.
@@ -204,7 +167,7 @@ fn other_scans_have_plausible_poses() {
 #[test]
 fn every_scan_analyses() {
     for name in common::YCB_NAMES {
-        let mesh = read_obj(name);
+        let mesh = common::ycb_scan(name);
         let com = mesh.center_of_mass();
         let raw = stable_rest_poses(&mesh, &com, &RestPoseConfig::default()).unwrap();
         check_placement(&mesh, &com, &raw);

@@ -8,45 +8,7 @@ use dexgrasp::geometry::sample::{
     sample_area_weighted, sample_poisson_count, sample_poisson_disk, SurfaceSample,
 };
 use dexgrasp::geometry::sdf::ObjectSdf;
-use dexgrasp::geometry::Mesh;
 use dexgrasp::math::{Point3, Real};
-use std::path::Path;
-
-/// Minimal OBJ reader: `v x y z` and `f a/b/c …` (first index of each corner, fan-triangulated).
-fn load_obj(path: &Path) -> Mesh {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<Real> = it
-                    .take(3)
-                    .map(|x| x.parse().expect("vertex coordinate"))
-                    .collect();
-                vertices.push(Point3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = it
-                    .map(|t| {
-                        t.split('/')
-                            .next()
-                            .unwrap()
-                            .parse::<u32>()
-                            .expect("face index")
-                            - 1
-                    })
-                    .collect();
-                for k in 1..idx.len() - 1 {
-                    faces.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    Mesh::new(path.display().to_string(), vertices, faces)
-}
 
 fn min_pairwise(s: &[SurfaceSample]) -> Real {
     let mut best = Real::INFINITY;
@@ -88,7 +50,7 @@ fn area_weighted_samples_lie_on_the_surface_with_outward_normals() {
     let shapes = [
         box_mesh("box", [0.02, 0.03, 0.05]),
         cylinder_mesh("cyl", 0.03, 0.1, 48),
-        load_obj(&common::ycb_dir().join("006_mustard_bottle_textured.obj")),
+        common::ycb_scan("006_mustard_bottle"),
     ];
     for m in &shapes {
         let sdf = ObjectSdf::new(m);
@@ -178,7 +140,7 @@ fn poisson_disk_keeps_its_spacing_and_covers_the_box() {
 
 #[test]
 fn poisson_disk_on_a_real_scan() {
-    let m = load_obj(&common::ycb_dir().join("005_tomato_soup_can_textured.obj"));
+    let m = common::ycb_scan("005_tomato_soup_can");
     let r = 0.01;
     let s = sample_poisson_disk(&m, r, None, 1).unwrap();
     assert!(min_pairwise(&s) >= r);

@@ -5,8 +5,53 @@
 //! non-empty, finite, indices in range, sane units. Topology defects (holes, non-manifold
 //! edges, degenerate triangles) are reported in a [`TopologyReport`] and logged as a warning
 //! naming the mesh; signed distance stays robust on such meshes (see `sdf`).
+//!
+//! [`Mesh::check_structure`] is the one structural check (non-empty, finite, indices in range)
+//! that loading, signed distance and sampling share; each wraps its [`MeshDefect`].
 
 use crate::math::{Point3, Real, Vec3};
+
+/// A structural defect that makes a mesh unusable: found by [`Mesh::check_structure`]. Every
+/// message names the mesh, the vertex or face at fault, and how to fix it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MeshDefect {
+    /// The mesh has no vertices or no triangles.
+    #[error("{mesh}: mesh is empty ({vertices} vertices, {faces} triangles); export the object's surface with its faces")]
+    Empty {
+        /// The mesh source.
+        mesh: String,
+        /// Vertex count.
+        vertices: usize,
+        /// Triangle count.
+        faces: usize,
+    },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("{mesh}: vertex {vertex} has non-finite {axis} coordinate {value}; repair or remove that vertex")]
+    NonFinite {
+        /// The mesh source.
+        mesh: String,
+        /// Index of the vertex (0-based, in the loaded mesh: for OBJ that is tobj's order of
+        /// first use by a face, which matches the file when faces use vertices in order).
+        vertex: usize,
+        /// `x`, `y` or `z`.
+        axis: char,
+        /// The offending value.
+        value: Real,
+    },
+    /// A triangle refers to a vertex that does not exist.
+    #[error("{mesh}: face {face} refers to vertex {index} but the mesh has {count} vertices; repair the face list")]
+    IndexOutOfRange {
+        /// The mesh source.
+        mesh: String,
+        /// Index of the face (0-based, in the file's face order).
+        face: usize,
+        /// The offending vertex index (negative only as read from a file).
+        index: i64,
+        /// Number of vertices.
+        count: usize,
+    },
+}
 
 /// An indexed triangle mesh in metres.
 #[derive(Clone, Debug)]
@@ -27,6 +72,44 @@ impl Mesh {
             vertices,
             faces,
         }
+    }
+
+    /// Checks what every consumer of a mesh relies on, in this order: at least one vertex and
+    /// one triangle, every coordinate finite, every face index in range. Reports the first
+    /// defect found.
+    pub fn check_structure(&self) -> Result<(), MeshDefect> {
+        let mesh = || self.source.clone();
+        if self.vertices.is_empty() || self.faces.is_empty() {
+            return Err(MeshDefect::Empty {
+                mesh: mesh(),
+                vertices: self.vertices.len(),
+                faces: self.faces.len(),
+            });
+        }
+        for (vertex, p) in self.vertices.iter().enumerate() {
+            for (axis, &value) in ['x', 'y', 'z'].into_iter().zip(p.coords.iter()) {
+                if !value.is_finite() {
+                    return Err(MeshDefect::NonFinite {
+                        mesh: mesh(),
+                        vertex,
+                        axis,
+                        value,
+                    });
+                }
+            }
+        }
+        let count = self.vertices.len();
+        for (face, f) in self.faces.iter().enumerate() {
+            if let Some(&index) = f.iter().find(|&&i| i as usize >= count) {
+                return Err(MeshDefect::IndexOutOfRange {
+                    mesh: mesh(),
+                    face,
+                    index: i64::from(index),
+                    count,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The three corners of triangle `f`.

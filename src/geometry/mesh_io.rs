@@ -5,7 +5,7 @@
 //! [`load_mesh`] always ends with [`validate`], so a mesh that reaches the planner is non-empty,
 //! finite, correctly indexed and plausibly in metres.
 
-use super::mesh::Mesh;
+use super::mesh::{Mesh, MeshDefect};
 use super::topology::{analyze, TopologyReport};
 use crate::math::{Point3, Real};
 use std::fs::File;
@@ -59,41 +59,9 @@ pub enum MeshError {
         /// The factor given.
         scale: Real,
     },
-    /// The mesh has no vertices or no triangles.
-    #[error("{mesh}: mesh is empty ({vertices} vertices, {faces} triangles); export the object's surface with its faces")]
-    Empty {
-        /// The mesh source.
-        mesh: String,
-        /// Vertex count.
-        vertices: usize,
-        /// Triangle count.
-        faces: usize,
-    },
-    /// A vertex coordinate is NaN or infinite.
-    #[error("{mesh}: vertex {vertex} has non-finite {axis} coordinate {value}; repair or remove that vertex")]
-    NonFinite {
-        /// The mesh source.
-        mesh: String,
-        /// Index of the vertex (0-based, in the loaded mesh: for OBJ that is tobj's order of
-        /// first use by a face, which matches the file when faces use vertices in order).
-        vertex: usize,
-        /// `x`, `y` or `z`.
-        axis: char,
-        /// The offending value.
-        value: Real,
-    },
-    /// A triangle refers to a vertex that does not exist.
-    #[error("{mesh}: face {face} refers to vertex {index} but the mesh has {count} vertices; repair the face list")]
-    IndexOutOfRange {
-        /// The mesh source.
-        mesh: String,
-        /// Index of the face (0-based, in the file's face order).
-        face: usize,
-        /// The offending vertex index.
-        index: i64,
-        /// Number of vertices.
-        count: usize,
-    },
+    /// The mesh is empty, has a non-finite vertex, or a face index out of range.
+    #[error(transparent)]
+    Structure(#[from] MeshDefect),
     /// All vertices coincide, so the mesh has no size.
     #[error("{mesh}: all vertices coincide (zero extent); the file holds no usable surface")]
     Degenerate {
@@ -144,11 +112,12 @@ pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
     };
     let file = File::open(path).map_err(io)?;
     if file.metadata().map_err(io)?.len() == 0 {
-        return Err(MeshError::Empty {
+        return Err(MeshDefect::Empty {
             mesh: path.display().to_string(),
             vertices: 0,
             faces: 0,
-        });
+        }
+        .into());
     }
     let mut mesh = loader(path, file)?;
     for p in &mut mesh.vertices {
@@ -160,42 +129,13 @@ pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
 
 /// Checks what the planner relies on and returns the mesh's topology.
 ///
-/// Errors: no vertices or triangles, a non-finite coordinate, a vertex index out of range,
-/// zero extent, or a largest bounding-box side outside [`MIN_EXTENT`]–[`MAX_EXTENT`] m (wrong
+/// Errors: a structural defect ([`Mesh::check_structure`]: no vertices or triangles, a
+/// non-finite coordinate, a vertex index out of range), zero extent, or a largest bounding-box side outside [`MIN_EXTENT`]–[`MAX_EXTENT`] m (wrong
 /// units). Holes, non-manifold edges, flipped neighbours and degenerate triangles are only
 /// logged as a warning: real scans have them and signed distance copes.
 pub fn validate(mesh: &Mesh) -> Result<TopologyReport, MeshError> {
+    mesh.check_structure()?;
     let name = || mesh.source.clone();
-    if mesh.vertices.is_empty() || mesh.faces.is_empty() {
-        return Err(MeshError::Empty {
-            mesh: name(),
-            vertices: mesh.vertices.len(),
-            faces: mesh.faces.len(),
-        });
-    }
-    for (vertex, p) in mesh.vertices.iter().enumerate() {
-        for (axis, &value) in ['x', 'y', 'z'].into_iter().zip(p.coords.iter()) {
-            if !value.is_finite() {
-                return Err(MeshError::NonFinite {
-                    mesh: name(),
-                    vertex,
-                    axis,
-                    value,
-                });
-            }
-        }
-    }
-    let count = mesh.vertices.len();
-    for (face, f) in mesh.faces.iter().enumerate() {
-        if let Some(&index) = f.iter().find(|&&i| i as usize >= count) {
-            return Err(MeshError::IndexOutOfRange {
-                mesh: name(),
-                face,
-                index: i64::from(index),
-                count,
-            });
-        }
-    }
     let extent = largest_extent(mesh);
     if extent <= 0.0 {
         return Err(MeshError::Degenerate { mesh: name() });
@@ -414,12 +354,13 @@ fn load_ply(path: &Path, file: File) -> Result<Mesh, MeshError> {
             match u32::try_from(index) {
                 Ok(i) if (i as usize) < count => idx.push(i),
                 _ => {
-                    return Err(MeshError::IndexOutOfRange {
+                    return Err(MeshDefect::IndexOutOfRange {
                         mesh: source,
                         face,
                         index,
                         count,
-                    });
+                    }
+                    .into());
                 }
             }
         }

@@ -12,5 +12,5 @@ pub mod sample;
 pub mod sdf;
 pub mod topology;
 
-pub use mesh::Mesh;
+pub use mesh::{Mesh, MeshDefect};
 pub use object::Object;

@@ -108,6 +108,19 @@ pub fn sphere_mesh(source: &str, radius: Real, segments: usize) -> Mesh {
     revolve(source, &full, segments)
 }
 
+/// The tetrahedron on the origin and the three unit axes, outward, source `tetra`: the
+/// smallest closed mesh, for unit tests.
+#[cfg(test)]
+pub(crate) fn tetra() -> Mesh {
+    let v = vec![
+        Point3::new(0.0, 0.0, 0.0),
+        Point3::new(1.0, 0.0, 0.0),
+        Point3::new(0.0, 1.0, 0.0),
+        Point3::new(0.0, 0.0, 1.0),
+    ];
+    Mesh::new("tetra", v, vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+}
+
 /// Collapses zero-radius rings (pointed ends) so that no triangle is degenerate.
 fn drop_degenerate_rings(mesh: &mut Mesh) {
     let weld = super::topology::weld_map(mesh);

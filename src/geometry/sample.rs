@@ -19,7 +19,7 @@
 //! The normal of a sample is its face's unit normal, outward for an outward mesh. Every
 //! random number comes from a `ChaCha8Rng` seeded with the caller's `seed`.
 
-use super::mesh::Mesh;
+use super::mesh::{Mesh, MeshDefect};
 use crate::math::{Point3, Real, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,37 +40,14 @@ pub struct SurfaceSample {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SampleError {
-    /// The mesh has no triangles.
-    #[error("{mesh}: no triangles to sample")]
-    Empty {
-        /// The mesh's source.
-        mesh: String,
-    },
+    /// The mesh is empty, has a non-finite vertex, or a face index out of range.
+    #[error(transparent)]
+    Structure(#[from] MeshDefect),
     /// Every triangle has zero area.
     #[error("{mesh}: the surface has zero area")]
     ZeroArea {
         /// The mesh's source.
         mesh: String,
-    },
-    /// A face refers to a vertex that does not exist.
-    #[error("{mesh}: face {face} refers to vertex {vertex} of {count}")]
-    IndexOutOfRange {
-        /// The mesh's source.
-        mesh: String,
-        /// The face.
-        face: usize,
-        /// The bad index.
-        vertex: u32,
-        /// How many vertices there are.
-        count: usize,
-    },
-    /// A vertex has a NaN or infinite coordinate.
-    #[error("{mesh}: vertex {vertex} is not finite")]
-    NonFinite {
-        /// The mesh's source.
-        mesh: String,
-        /// The vertex.
-        vertex: usize,
     },
     /// The Poisson-disk spacing is not a positive finite length.
     #[error("Poisson-disk spacing must be positive and finite, got {0}")]
@@ -93,31 +70,7 @@ struct AreaSampler<'m> {
 
 impl<'m> AreaSampler<'m> {
     fn new(mesh: &'m Mesh) -> Result<Self, SampleError> {
-        let name = || mesh.source.clone();
-        if mesh.faces.is_empty() {
-            return Err(SampleError::Empty { mesh: name() });
-        }
-        if let Some(vertex) = mesh
-            .vertices
-            .iter()
-            .position(|p| !p.iter().all(|x| x.is_finite()))
-        {
-            return Err(SampleError::NonFinite {
-                mesh: name(),
-                vertex,
-            });
-        }
-        let count = mesh.vertices.len();
-        for (face, f) in mesh.faces.iter().enumerate() {
-            if let Some(&vertex) = f.iter().find(|&&v| v as usize >= count) {
-                return Err(SampleError::IndexOutOfRange {
-                    mesh: name(),
-                    face,
-                    vertex,
-                    count,
-                });
-            }
-        }
+        mesh.check_structure()?;
         let mut acc = 0.0;
         let cdf: Vec<Real> = (0..mesh.faces.len())
             .map(|f| {
@@ -126,7 +79,9 @@ impl<'m> AreaSampler<'m> {
             })
             .collect();
         if acc <= 0.0 || !acc.is_finite() {
-            return Err(SampleError::ZeroArea { mesh: name() });
+            return Err(SampleError::ZeroArea {
+                mesh: mesh.source.clone(),
+            });
         }
         Ok(Self { mesh, cdf })
     }
@@ -325,7 +280,7 @@ mod tests {
         let empty = Mesh::new("e", vec![], vec![]);
         assert!(matches!(
             sample_area_weighted(&empty, 3, 0),
-            Err(SampleError::Empty { .. })
+            Err(SampleError::Structure(MeshDefect::Empty { .. }))
         ));
         let flat = Mesh::new("flat", vec![Point3::origin(); 3], vec![[0, 1, 2]]);
         assert!(matches!(
@@ -335,7 +290,7 @@ mod tests {
         let bad = Mesh::new("bad", vec![Point3::origin()], vec![[0, 0, 7]]);
         assert!(matches!(
             sample_area_weighted(&bad, 1, 0),
-            Err(SampleError::IndexOutOfRange { .. })
+            Err(SampleError::Structure(MeshDefect::IndexOutOfRange { .. }))
         ));
         let b = box_mesh("b", [0.1, 0.1, 0.1]);
         assert!(matches!(

@@ -51,7 +51,7 @@
 //! Points within `10⁻¹² × diagonal` of the surface are reported with `d = +|p − c|`
 //! without a sign test: the sign of a zero distance carries no information.
 
-use super::mesh::Mesh;
+use super::mesh::{Mesh, MeshDefect};
 use super::topology::{edge_faces, weld_map};
 use crate::math::{point_from_glam, to_glam, vec_from_glam, GVec, Point3, Real, Vec3};
 use parry3d_f64::query::PointQueryWithLocation;
@@ -94,32 +94,9 @@ pub enum SignSource {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SdfError {
-    /// The mesh has no triangles.
-    #[error("{mesh}: no triangles to take a distance to")]
-    Empty {
-        /// The mesh's source.
-        mesh: String,
-    },
-    /// A face refers to a vertex that does not exist.
-    #[error("{mesh}: face {face} refers to vertex {vertex} of {count}")]
-    IndexOutOfRange {
-        /// The mesh's source.
-        mesh: String,
-        /// The face.
-        face: usize,
-        /// The bad index.
-        vertex: u32,
-        /// How many vertices there are.
-        count: usize,
-    },
-    /// A vertex has a NaN or infinite coordinate.
-    #[error("{mesh}: vertex {vertex} is not finite")]
-    NonFinite {
-        /// The mesh's source.
-        mesh: String,
-        /// The vertex.
-        vertex: usize,
-    },
+    /// The mesh is empty, has a non-finite vertex, or a face index out of range.
+    #[error(transparent)]
+    Structure(#[from] MeshDefect),
 }
 
 /// Counts of the features whose sign falls back to the winding number.
@@ -206,34 +183,10 @@ impl ObjectSdf {
         Self::build(mesh, &keep)
     }
 
-    /// Like [`ObjectSdf::new`], but rejects an empty mesh, out-of-range indices and
-    /// non-finite vertices.
+    /// Like [`ObjectSdf::new`], but rejects a mesh that fails [`Mesh::check_structure`]: empty,
+    /// out-of-range indices or non-finite vertices.
     pub fn try_new(mesh: &Mesh) -> Result<Self, SdfError> {
-        let name = || mesh.source.clone();
-        if mesh.faces.is_empty() {
-            return Err(SdfError::Empty { mesh: name() });
-        }
-        if let Some(vertex) = mesh
-            .vertices
-            .iter()
-            .position(|p| !p.iter().all(|x| x.is_finite()))
-        {
-            return Err(SdfError::NonFinite {
-                mesh: name(),
-                vertex,
-            });
-        }
-        let count = mesh.vertices.len();
-        for (face, f) in mesh.faces.iter().enumerate() {
-            if let Some(&vertex) = f.iter().find(|&&v| v as usize >= count) {
-                return Err(SdfError::IndexOutOfRange {
-                    mesh: name(),
-                    face,
-                    vertex,
-                    count,
-                });
-            }
-        }
+        mesh.check_structure()?;
         let keep: Vec<u32> = (0..mesh.faces.len() as u32).collect();
         Ok(Self::build(mesh, &keep))
     }
@@ -557,17 +510,7 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::primitives::box_mesh;
-
-    fn tetra() -> Mesh {
-        let v = vec![
-            Point3::new(0.0, 0.0, 0.0),
-            Point3::new(1.0, 0.0, 0.0),
-            Point3::new(0.0, 1.0, 0.0),
-            Point3::new(0.0, 0.0, 1.0),
-        ];
-        Mesh::new("tetra", v, vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
-    }
+    use crate::geometry::primitives::{box_mesh, tetra};
 
     #[test]
     fn closed_tetrahedron_has_no_defects_and_right_signs() {
@@ -630,14 +573,14 @@ mod tests {
         let empty = Mesh::new("empty", vec![], vec![]);
         assert!(matches!(
             ObjectSdf::try_new(&empty),
-            Err(SdfError::Empty { .. })
+            Err(SdfError::Structure(MeshDefect::Empty { .. }))
         ));
         let sdf = ObjectSdf::new(&empty);
         assert_eq!(sdf.signed_distance(&Point3::origin()), Real::INFINITY);
         let bad = Mesh::new("bad", vec![Point3::origin()], vec![[0, 1, 2]]);
         assert!(matches!(
             ObjectSdf::try_new(&bad),
-            Err(SdfError::IndexOutOfRange { .. })
+            Err(SdfError::Structure(MeshDefect::IndexOutOfRange { .. }))
         ));
         assert_eq!(
             ObjectSdf::new(&bad).signed_distance(&Point3::origin()),

@@ -91,18 +91,7 @@ pub fn analyze(mesh: &Mesh) -> TopologyReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::Point3;
-
-    fn tetra() -> Mesh {
-        let v = vec![
-            Point3::new(0.0, 0.0, 0.0),
-            Point3::new(1.0, 0.0, 0.0),
-            Point3::new(0.0, 1.0, 0.0),
-            Point3::new(0.0, 0.0, 1.0),
-        ];
-        let f = vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
-        Mesh::new("tetra", v, f)
-    }
+    use crate::geometry::primitives::tetra;
 
     #[test]
     fn closed_tetrahedron_is_clean() {

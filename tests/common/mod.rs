@@ -1,6 +1,8 @@
 //! Shared helpers for the integration tests.
 #![allow(dead_code)]
 
+use dexgrasp::geometry::mesh_io::load_mesh;
+use dexgrasp::geometry::Mesh;
 use std::path::PathBuf;
 
 /// The reference assets: `$DEXGRASP_ASSETS`, else `../shared/assets` beside the repository.
@@ -19,6 +21,13 @@ pub fn assets_dir() -> PathBuf {
 /// The folder of real YCB scans, `NAME_textured.obj`.
 pub fn ycb_dir() -> PathBuf {
     assets_dir().join("ycb/meshes")
+}
+
+/// The real scan `ycb_dir()/NAME_textured.obj` in its own (scan) frame, loaded and validated
+/// by the library. For the body frame use `catalogue::find(NAME)?.load_scan(&ycb_dir())`.
+pub fn ycb_scan(name: &str) -> Mesh {
+    let path = ycb_dir().join(format!("{name}_textured.obj"));
+    load_mesh(&path, 1.0).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The Drake Allegro right-hand URDF.
