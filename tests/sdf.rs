@@ -7,51 +7,9 @@ use dexgrasp::geometry::primitives::{box_mesh, sphere_mesh};
 use dexgrasp::geometry::sample::sample_area_weighted;
 use dexgrasp::geometry::sdf::{ObjectSdf, SignSource};
 use dexgrasp::geometry::topology::{edge_faces, weld_map};
-use dexgrasp::geometry::Mesh;
 use dexgrasp::math::{Point3, Real, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::path::Path;
-
-/// Minimal OBJ reader: `v x y z` and `f a/b/c …` (first index of each corner, fan-triangulated).
-fn load_obj(path: &Path) -> Mesh {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<Real> = it
-                    .take(3)
-                    .map(|x| x.parse().expect("vertex coordinate"))
-                    .collect();
-                vertices.push(Point3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = it
-                    .map(|t| {
-                        t.split('/')
-                            .next()
-                            .unwrap()
-                            .parse::<u32>()
-                            .expect("face index")
-                            - 1
-                    })
-                    .collect();
-                for k in 1..idx.len() - 1 {
-                    faces.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    Mesh::new(path.display().to_string(), vertices, faces)
-}
-
-fn scan(name: &str) -> Mesh {
-    load_obj(&common::ycb_dir().join(format!("{name}_textured.obj")))
-}
 
 /// Closed-form signed distance and gradient of an origin-centred box.
 fn box_sdf(h: Vec3, p: &Point3) -> (Real, Option<Vec3>) {
@@ -174,7 +132,7 @@ fn winding_sign(sdf: &ObjectSdf, p: &Point3) -> Real {
 
 /// Checks one real scan and prints a summary line.
 fn check_scan(name: &str) {
-    let mesh = scan(name);
+    let mesh = common::ycb_scan(name);
     let sdf = ObjectSdf::new(&mesh);
     let defects = sdf.defects();
     let samples = sample_area_weighted(&mesh, 150, 42).expect("scan has area");

@@ -2,6 +2,7 @@
 //!
 //! Every loader reads positions and triangles only: normals, texture coordinates, colours and
 //! materials are ignored, so a textured scan whose `.mtl` or images are missing still loads.
+//! OBJ coordinates are parsed at full `f64` precision.
 //! [`load_mesh`] always ends with [`validate`], so a mesh that reaches the planner is non-empty,
 //! finite, correctly indexed and plausibly in metres.
 
@@ -245,7 +246,7 @@ fn load_obj(path: &Path, file: File) -> Result<Mesh, MeshError> {
         vertices.extend(
             m.positions
                 .chunks_exact(3)
-                .map(|c| Point3::new(c[0].into(), c[1].into(), c[2].into())),
+                .map(|c| Point3::new(c[0], c[1], c[2])),
         );
         faces.extend(
             m.indices
