@@ -25,7 +25,7 @@
 //! # Robustness on real scans
 //!
 //! The theorem needs a closed manifold around `c`. Every face, edge and vertex is flagged
-//! *unreliable* at build time when it touches a defect: a boundary edge (one face), a
+//! *unreliable* at build time when its triangle touches a defect: a boundary edge (one face), a
 //! non-manifold edge (three or more faces), an edge whose two faces traverse it in the same
 //! direction, a degenerate face, a vertex whose faces form more than one fan (a pinch), or a
 //! pseudo-normal that nearly cancels (a fold). A query whose closest feature is unreliable, or
@@ -470,6 +470,12 @@ fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
             if vert_bad[w[k] as usize] {
                 unreliable |= 1 << (4 + k);
             }
+        }
+        // Every feature of a triangle that touches a defect is distrusted: near a pinch or a
+        // fold a face's own normal can face the wrong sheet (seen on the f32-rounded mustard
+        // scan, where a point 0.3 mm off a four-face edge projected onto a neighbouring face).
+        if unreliable != 0 {
+            unreliable = 0x7f;
         }
         // A feature without a direction borrows one for the on-surface normal; its sign
         // already comes from the winding number (it is flagged).
