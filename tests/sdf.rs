@@ -132,7 +132,12 @@ fn winding_sign(sdf: &ObjectSdf, p: &Point3) -> Real {
 
 /// Checks one real scan and prints a summary line.
 fn check_scan(name: &str) {
-    let mesh = common::ycb_scan(name);
+    check_mesh(common::ycb_scan(name));
+}
+
+fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
+    let name = mesh.source.clone();
+    let name = name.as_str();
     let sdf = ObjectSdf::new(&mesh);
     let defects = sdf.defects();
     let samples = sample_area_weighted(&mesh, 150, 42).expect("scan has area");
@@ -315,6 +320,17 @@ fn scan_009_gelatin_box() {
 #[test]
 fn scan_010_potted_meat_can() {
     check_scan("010_potted_meat_can");
+}
+
+/// Regression: read at f32 precision (tobj's default), the mustard scan gains a four-face
+/// edge whose neighbouring face once gave a point 0.3 mm off it the wrong sign.
+#[test]
+fn scan_006_mustard_bottle_rounded_to_f32() {
+    let mut mesh = common::ycb_scan("006_mustard_bottle");
+    for v in &mut mesh.vertices {
+        *v = v.map(|x| x as f32 as f64);
+    }
+    check_mesh(mesh);
 }
 
 #[test]
