@@ -15,5 +15,6 @@ pub mod error;
 pub mod geometry;
 pub mod hand;
 pub mod math;
+pub mod wrench;
 
 pub use error::{Error, Result};
