@@ -62,11 +62,21 @@ pub struct WrenchConfig {
 impl WrenchConfig {
     /// The dataset filter of the original code: μ = 0.4, f_min = 1 N, exact cone.
     pub fn dataset(torque_length: Real) -> Self {
-        Self { mu: 0.4, f_min: 1.0, friction: FrictionModel::Circular, torque_length }
+        Self {
+            mu: 0.4,
+            f_min: 1.0,
+            friction: FrictionModel::Circular,
+            torque_length,
+        }
     }
 
     /// Grasp refinement in the original code: μ = 0.3, f_min = 1 N, exact cone.
     pub fn refinement(torque_length: Real) -> Self {
-        Self { mu: 0.3, f_min: 1.0, friction: FrictionModel::Circular, torque_length }
+        Self {
+            mu: 0.3,
+            f_min: 1.0,
+            friction: FrictionModel::Circular,
+            torque_length,
+        }
     }
 }
