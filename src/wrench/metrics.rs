@@ -406,11 +406,20 @@ impl Bits {
     fn and(&self, o: &Self) -> Self {
         Self(self.0.iter().zip(&o.0).map(|(a, b)| a & b).collect())
     }
-    fn count(&self) -> u32 {
-        self.0.iter().map(|w| w.count_ones()).sum()
+    /// |self ∩ o|, without allocating.
+    fn count_and(&self, o: &Self) -> u32 {
+        self.0
+            .iter()
+            .zip(&o.0)
+            .map(|(a, b)| (a & b).count_ones())
+            .sum()
     }
-    fn contains(&self, o: &Self) -> bool {
-        self.0.iter().zip(&o.0).all(|(a, b)| b & !a == 0)
+    /// Whether self ⊇ a ∩ b, without allocating.
+    fn contains_and(&self, a: &Self, b: &Self) -> bool {
+        self.0
+            .iter()
+            .zip(a.0.iter().zip(&b.0))
+            .all(|(s, (x, y))| x & y & !s == 0)
     }
 }
 
@@ -440,19 +449,20 @@ fn add_constraint(rays: Vec<Ray>, row: &DVector<Real>, index: usize, big_d: usiz
     }
     for &i in &plus {
         for &j in &minus {
-            let common = rays[i].zero.and(&rays[j].zero);
+            let (zi, zj) = (&rays[i].zero, &rays[j].zero);
             // Adjacent iff the common face has dimension 2 in the D-dim cone and no other
             // ray lies on it.
-            if common.count() + 2 < big_d as u32 {
+            if zi.count_and(zj) + 2 < big_d as u32 {
                 continue;
             }
             let blocked = rays
                 .iter()
                 .enumerate()
-                .any(|(k, r)| k != i && k != j && r.zero.contains(&common));
+                .any(|(k, r)| k != i && k != j && r.zero.contains_and(zi, zj));
             if blocked {
                 continue;
             }
+            let common = zi.and(zj);
             let v = &rays[j].v * values[i] - &rays[i].v * values[j];
             let norm = v.norm();
             if norm == 0.0 {
