@@ -62,11 +62,83 @@ pub struct WrenchConfig {
 impl WrenchConfig {
     /// The dataset filter of the original code: μ = 0.4, f_min = 1 N, exact cone.
     pub fn dataset(torque_length: Real) -> Self {
-        Self { mu: 0.4, f_min: 1.0, friction: FrictionModel::Circular, torque_length }
+        Self {
+            mu: 0.4,
+            f_min: 1.0,
+            friction: FrictionModel::Circular,
+            torque_length,
+        }
     }
 
     /// Grasp refinement in the original code: μ = 0.3, f_min = 1 N, exact cone.
     pub fn refinement(torque_length: Real) -> Self {
-        Self { mu: 0.3, f_min: 1.0, friction: FrictionModel::Circular, torque_length }
+        Self {
+            mu: 0.3,
+            f_min: 1.0,
+            friction: FrictionModel::Circular,
+            torque_length,
+        }
     }
+}
+
+/// Errors of the wrench QP and its gradient: bad input is reported, never a panic.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum WrenchError {
+    /// Wrench closure with point contacts needs at least 3 contacts.
+    #[error("need at least 3 contacts, got {got}")]
+    TooFewContacts {
+        /// Contacts given.
+        got: usize,
+    },
+    /// A reusable solver was built for a different number of contacts.
+    #[error("solver built for {expected} contacts, got {got}")]
+    ContactCountMismatch {
+        /// Contacts the solver was built for.
+        expected: usize,
+        /// Contacts given.
+        got: usize,
+    },
+    /// A contact point or the centre of mass is not finite.
+    #[error("contact {index}: point is not finite")]
+    NonFinitePoint {
+        /// Contact index (the contact count for the centre of mass).
+        index: usize,
+    },
+    /// A normal is zero, not finite, or not of unit length (within 1e-6).
+    #[error("contact {index}: normal must be a finite unit vector, got norm {norm}")]
+    BadNormal {
+        /// Contact index.
+        index: usize,
+        /// The normal's length.
+        norm: Real,
+    },
+    /// Two contact points coincide (closer than 1e-9 L).
+    #[error("contacts {i} and {j} coincide")]
+    CoincidentPoints {
+        /// First contact.
+        i: usize,
+        /// Second contact.
+        j: usize,
+    },
+    /// μ, f_min or L is not finite and positive, or a pyramid has fewer than 3 faces.
+    #[error("bad parameter {name} = {value}")]
+    BadParameter {
+        /// Which parameter.
+        name: &'static str,
+        /// Its value.
+        value: Real,
+    },
+    /// A reference axis is parallel to its normal or not finite.
+    #[error("contact {index}: reference axis is parallel to the normal or not finite")]
+    BadReferenceAxis {
+        /// Contact index.
+        index: usize,
+    },
+    /// Slices passed together have different lengths or shapes.
+    #[error("dimension mismatch: {0}")]
+    DimensionMismatch(String),
+    /// clarabel refused the problem data or a data update.
+    #[error("clarabel: {0}")]
+    Solver(String),
 }
