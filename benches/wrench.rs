@@ -1,1 +1,120 @@
-fn main() {}
+//! Eq. (5) hot path: µs per J + ∇J with the reused solver, and the cold one-shot solve.
+//!
+//! `cargo bench --bench wrench` prints criterion's figures and, for quoting, plain lines
+//! `wrench_j_grad_us: MODEL X` (reused solver), `wrench_cold_us: MODEL X` (setup included),
+//! and `wrench_clarabel_solve_us: MODEL X` (clarabel's own `solve_time`, its floor).
+//! Contacts: 3 random points on an ellipsoid with semi-axes 5, 4 and 8 cm, L = 5 cm.
+
+use criterion::{criterion_group, Criterion};
+use dexgrasp::math::{Point3, Real, Vec3};
+use dexgrasp::wrench::qp::{solve_wrench, WrenchQp};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+use std::time::Instant;
+
+fn contact_sets(n: usize) -> Vec<Vec<Contact>> {
+    let ax = Vec3::new(0.05, 0.04, 0.08);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    (0..n)
+        .map(|_| {
+            (0..3)
+                .map(|_| {
+                    let z: Real = rng.random_range(-1.0..1.0);
+                    let (th, ph) = (z.acos(), rng.random_range(0.0..std::f64::consts::TAU));
+                    let p = Vec3::new(
+                        ax.x * th.sin() * ph.cos(),
+                        ax.y * th.sin() * ph.sin(),
+                        ax.z * th.cos(),
+                    );
+                    let n = p.component_div(&ax.component_mul(&ax)).normalize();
+                    Contact {
+                        point: Point3::from(p),
+                        normal: n,
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Mean µs per call of `f(i)` over the sets, timed for at least `min_seconds`.
+fn mean_us(n_sets: usize, min_seconds: f64, mut f: impl FnMut(usize)) -> f64 {
+    let mut n = 0usize;
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < min_seconds {
+        for i in 0..n_sets {
+            f(i);
+        }
+        n += n_sets;
+    }
+    start.elapsed().as_secs_f64() * 1e6 / n as f64
+}
+
+fn bench(c: &mut Criterion) {
+    let sets = contact_sets(256);
+    let com = Point3::origin();
+    let models = [
+        ("circular", FrictionModel::Circular),
+        ("inscribed8", FrictionModel::InscribedPyramid { faces: 8 }),
+    ];
+    let mut lines = Vec::new();
+    for (name, model) in models {
+        let config = WrenchConfig {
+            friction: model,
+            ..WrenchConfig::refinement(0.05)
+        };
+        let mut qp = WrenchQp::new(3, config).expect("valid config");
+        let mut i = 0;
+        c.bench_function(&format!("wrench_j_grad_reused_{name}"), |b| {
+            b.iter(|| {
+                i = (i + 1) % sets.len();
+                black_box(qp.solve(black_box(&sets[i]), &com).expect("valid contacts"))
+            })
+        });
+        c.bench_function(&format!("wrench_cold_one_shot_{name}"), |b| {
+            b.iter(|| {
+                i = (i + 1) % sets.len();
+                black_box(solve_wrench(black_box(&sets[i]), &com, &config).expect("valid"))
+            })
+        });
+        let (mut iters, mut clarabel_s, mut closures) = (0u64, 0.0, 0usize);
+        for s in &sets {
+            let sol = qp.solve(s, &com).expect("valid contacts");
+            iters += u64::from(sol.iterations);
+            clarabel_s += sol.solve_time_s;
+            closures += usize::from(sol.is_closure());
+        }
+        let warm = mean_us(sets.len(), 1.0, |i| {
+            black_box(qp.solve(&sets[i], &com).expect("valid contacts"));
+        });
+        let cold = mean_us(sets.len(), 1.0, |i| {
+            black_box(solve_wrench(&sets[i], &com, &config).expect("valid"));
+        });
+        let n = sets.len() as f64;
+        lines.push(format!("wrench_j_grad_us: {name} {warm:.1}"));
+        lines.push(format!("wrench_cold_us: {name} {cold:.1}"));
+        lines.push(format!(
+            "wrench_clarabel_solve_us: {name} {:.1}",
+            clarabel_s * 1e6 / n
+        ));
+        lines.push(format!(
+            "wrench_iterations: {name} {:.1}   closures {closures}/{}",
+            iters as f64 / n,
+            sets.len()
+        ));
+    }
+    for l in lines {
+        println!("{l}");
+    }
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    benches();
+    criterion::Criterion::default()
+        .configure_from_args()
+        .final_summary();
+}

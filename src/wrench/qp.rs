@@ -25,7 +25,11 @@
 //!
 //! # clarabel settings
 //! `presolve_enable = false` and `input_sparse_dropzeros = false` (needed by `update_P`,
-//! `update_A`, `update_b`), `verbose = false`, and the tolerances of [`QpSettings`].
+//! `update_A`, `update_b`), `verbose = false`, `iterative_refinement_enable = false` (the
+//! 24-row KKT system is well conditioned after equilibration; refinement cost about 30% of
+//! the solve and changed no test result), and the tolerances of [`QpSettings`]
+//! (gap and feasibility 1e-8, at most 50 iterations; about 8 are taken).
+//! Equilibration stays on: a reused solver keeps the scaling computed at construction.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -61,6 +65,8 @@ pub struct WrenchSolution {
     pub solver_status: SolverStatus,
     /// Interior-point iterations taken.
     pub iterations: u32,
+    /// Wall time of clarabel's `solve()` call alone (no data update, no gradient), seconds.
+    pub solve_time_s: Real,
     /// Σ fᵢ, newtons.
     pub net_force: Vec3,
     /// Σ (pᵢ − c) × fᵢ, newton-metres (not divided by L).
@@ -118,6 +124,7 @@ impl QpSettings {
             tol_gap_abs: self.tol,
             tol_gap_rel: self.tol,
             tol_feas: self.tol,
+            iterative_refinement_enable: false,
             ..DefaultSettings::default()
         }
     }
@@ -309,7 +316,9 @@ impl WrenchQp {
     }
 
     fn solve_loaded(&mut self, contacts: &[Contact], com: &Point3) -> WrenchSolution {
+        let t0 = std::time::Instant::now();
         self.solver.solve();
+        let solve_time_s = t0.elapsed().as_secs_f64();
         let sol = &self.solver.solution;
         let cfg = &self.config;
         let k = self.k;
@@ -372,6 +381,7 @@ impl WrenchQp {
             status,
             solver_status,
             iterations: sol.iterations,
+            solve_time_s,
             net_force,
             net_torque,
             duals: z.clone(),
