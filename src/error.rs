@@ -16,6 +16,12 @@ pub enum Error {
     /// Loading or using a hand model failed.
     #[error(transparent)]
     Hand(#[from] crate::hand::HandError),
+    /// The wrench QP got bad input or failed.
+    #[error(transparent)]
+    Wrench(#[from] crate::wrench::WrenchError),
+    /// A grasp-quality metric got bad input.
+    #[error(transparent)]
+    Metric(#[from] crate::wrench::metrics::MetricError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -10,10 +10,12 @@
 //! - [`contact`]: contacts of fingertip spheres on an object, with how point and normal move
 //!   with the tip centre.
 //! - [`metrics`]: force and torque ratios, Ferrari–Canny ε (Q1).
+//! - [`hand_j`]: J(q) and ∇_q J for a hand configuration.
 
 pub mod cone;
 pub mod contact;
 pub mod gradient;
+pub mod hand_j;
 pub mod metrics;
 pub mod qp;
 

@@ -1,0 +1,71 @@
+//! J(q): Eq. (5) for the planner fingertips of a hand configuration, with ∇_q J — the
+//! lower-level value and gradient that the upper level of Eq. (6) constrains.
+//!
+//! # Math
+//! For each planner fingertip i with centre Kᵢ(q) (forward kinematics), the contact is the
+//! closest object-surface point pᵢ(Kᵢ) with outward normal n̂ᵢ(Kᵢ) ([`tip_contact`]). Then
+//! J(q) = J(p(q), n̂(q)) from [`WrenchQp`], and by the chain rule
+//!
+//! ```text
+//!   ∇_q J = Σᵢ J_Kᵢᵀ ( ∂pᵢ/∂Kᵢᵀ ∇_{pᵢ}J + ∂n̂ᵢ/∂Kᵢᵀ ∇_{n̂ᵢ}J ),
+//! ```
+//!
+//! with J_Kᵢ the tip-centre Jacobian in the increment directions δ of
+//! [`crate::hand::config`], ∇_{pᵢ}J and ∇_{n̂ᵢ}J from the envelope theorem
+//! ([`crate::wrench::gradient`]), and ∂pᵢ/∂Kᵢ, ∂n̂ᵢ/∂Kᵢ from the local geometry of the mesh
+//! feature the closest point lies on ([`crate::wrench::contact`]).
+
+use crate::hand::{HandModel, Kinematics};
+use crate::math::{Iso3, Mat3, Point3, Real};
+use crate::wrench::contact::{tip_contact, ContactField, TipContact};
+use crate::wrench::gradient::chain_to_q;
+use crate::wrench::qp::{WrenchQp, WrenchSolution};
+use crate::wrench::WrenchError;
+use nalgebra::{DVector, Matrix3xX};
+
+/// J(q) with everything it was computed from.
+#[derive(Clone, Debug)]
+pub struct HandWrench {
+    /// The planner fingertips' contacts, in contact order (thumb, index, middle for Allegro).
+    pub tips: Vec<TipContact>,
+    /// The solution of Eq. (5) at those contacts.
+    pub solution: WrenchSolution,
+    /// ∇_q J in the increment directions δ = (δp, δω, δθ), length 6 + n.
+    pub grad_q: DVector<Real>,
+}
+
+/// Evaluates J(q) and ∇_q J for the configuration whose kinematics is `kin`, on an object
+/// with field `field` (body frame) at `body_to_world`, with centre of mass `com_world`.
+/// `qp` must be built for as many contacts as the hand has planner fingers.
+pub fn hand_wrench<F: ContactField + ?Sized>(
+    qp: &mut WrenchQp,
+    model: &HandModel,
+    kin: &Kinematics,
+    field: &F,
+    body_to_world: &Iso3,
+    com_world: &Point3,
+) -> Result<HandWrench, WrenchError> {
+    let mut tips = Vec::with_capacity(model.planner_fingers.len());
+    let mut jacobians: Vec<Matrix3xX<Real>> = Vec::with_capacity(model.planner_fingers.len());
+    for &t in &model.planner_fingers {
+        let center = kin.fingertip_center(model, t);
+        tips.push(tip_contact(field, body_to_world, &center));
+        jacobians.push(kin.point_jacobian(model, model.fingertips[t].link, &center));
+    }
+    let contacts: Vec<_> = tips.iter().map(|t| t.contact).collect();
+    let solution = qp.solve(&contacts, com_world)?;
+    let dp: Vec<Mat3> = tips.iter().map(|t| t.dpoint_dtip).collect();
+    let dn: Vec<Mat3> = tips.iter().map(|t| t.dnormal_dtip).collect();
+    let grad_q = chain_to_q(
+        &solution.grad_points,
+        &solution.grad_normals,
+        &dp,
+        &dn,
+        &jacobians,
+    )?;
+    Ok(HandWrench {
+        tips,
+        solution,
+        grad_q,
+    })
+}

@@ -1,0 +1,79 @@
+//! Two independent answers to "is this grasp in wrench closure?": the QP of Eq. (5) (J ≈ 0)
+//! and the Ferrari–Canny ε from an exact convex hull in R⁶ (Q1 > 0). With the same friction
+//! polyhedron (the 8-face inscribed pyramid, whose 8 edges are Q1's primitive forces) they must
+//! agree on every random contact set, up to the QP tolerance.
+
+use dexgrasp::math::{Point3, Real, Vec3};
+use dexgrasp::wrench::cone::{reference_axis, TangentBasis};
+use dexgrasp::wrench::metrics::{ferrari_canny_wrenches, primitive_wrenches};
+use dexgrasp::wrench::qp::{solve_wrench, WrenchStatus};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_contacts(rng: &mut ChaCha8Rng, k: usize) -> Vec<Contact> {
+    let ax = Vec3::new(0.05, 0.035, 0.08);
+    (0..k)
+        .map(|_| {
+            let z: Real = rng.random_range(-1.0..1.0);
+            let (th, ph) = (z.acos(), rng.random_range(0.0..std::f64::consts::TAU));
+            let p = Vec3::new(
+                ax.x * th.sin() * ph.cos(),
+                ax.y * th.sin() * ph.sin(),
+                ax.z * th.cos(),
+            );
+            Contact {
+                point: Point3::from(p),
+                normal: p.component_div(&ax.component_mul(&ax)).normalize(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn j_is_zero_exactly_when_q1_is_positive() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let com = Point3::origin();
+    let (length, mu) = (0.05, 0.5);
+    let config = WrenchConfig {
+        friction: FrictionModel::InscribedPyramid { faces: 8 },
+        ..WrenchConfig::dataset(length)
+    };
+    let config = WrenchConfig { mu, ..config };
+    let (mut closure, mut open, mut borderline) = (0, 0, 0);
+    for _ in 0..400 {
+        let contacts = random_contacts(&mut rng, 3);
+        let s = solve_wrench(&contacts, &com, &config).unwrap();
+        // The QP's face k has normal angle 2πk/8, so its edges lie at 2πk/8 + π/8: rotate Q1's
+        // first tangent by π/8 so that both use the same eight edges.
+        let wrenches: Vec<_> = contacts
+            .iter()
+            .flat_map(|c| {
+                let b = TangentBasis::with_axis(&c.normal, &reference_axis(&c.normal)).unwrap();
+                let a = std::f64::consts::PI / 8.0;
+                let t1 = b.t1 * a.cos() + b.t2 * a.sin();
+                primitive_wrenches(c, &t1, mu, &com, length)
+            })
+            .collect();
+        let q1 = ferrari_canny_wrenches(&wrenches).unwrap().epsilon;
+        assert!(
+            !matches!(s.status, WrenchStatus::SolverFailed(_)),
+            "solver failed"
+        );
+        // Near the boundary of closure both answers are numerically zero; skip those.
+        if q1 > 1e-4 {
+            assert!(s.j < 1e-7, "Q1 = {q1} but J = {}", s.j);
+            closure += 1;
+        } else if s.j > 1e-4 {
+            assert_eq!(q1, 0.0, "J = {} but Q1 = {q1}", s.j);
+            open += 1;
+        } else {
+            borderline += 1;
+        }
+    }
+    assert!(
+        closure >= 20 && open >= 20,
+        "closure {closure}, open {open}, borderline {borderline}"
+    );
+    assert!(borderline <= 40, "too many borderline cases: {borderline}");
+}
