@@ -77,3 +77,57 @@ fn j_is_zero_exactly_when_q1_is_positive() {
     );
     assert!(borderline <= 40, "too many borderline cases: {borderline}");
 }
+
+#[test]
+fn certificate_accepts_a_balanced_grasp_and_names_what_fails() {
+    use dexgrasp::wrench::certificate::{certify_wrench, WrenchTolerances};
+    let com = Point3::origin();
+    let ring = |tilt: Real| -> Vec<Contact> {
+        (0..3)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as Real / 3.0;
+                let n = Vec3::new(a.cos() * tilt.cos(), a.sin() * tilt.cos(), tilt.sin());
+                Contact {
+                    point: Point3::from(n * 0.04),
+                    normal: n,
+                }
+            })
+            .collect()
+    };
+    let tol = WrenchTolerances::default();
+    let good = certify_wrench(&ring(0.0), &com, &WrenchConfig::dataset(0.04), &tol).unwrap();
+    assert!(good.certified(), "{:?}", good.failures);
+    assert!(good.q1 > 0.0 && good.force_ratio < 1e-3 && good.torque_ratio < 1e-3);
+
+    // All normals tilted 40° up: no friction force at μ = 0.4 can hold it.
+    let bad = certify_wrench(&ring(0.7), &com, &WrenchConfig::dataset(0.04), &tol).unwrap();
+    assert!(!bad.certified() && bad.q1 == 0.0);
+    assert!(
+        bad.failures.iter().any(|f| f.starts_with("J = ")),
+        "{:?}",
+        bad.failures
+    );
+    assert!(
+        bad.failures.iter().any(|f| f.starts_with("force ratio")),
+        "{:?}",
+        bad.failures
+    );
+
+    // The paper's pyramid never certifies, even where the exact cone would.
+    let paper = WrenchConfig {
+        friction: FrictionModel::PaperPyramid,
+        ..WrenchConfig::dataset(0.04)
+    };
+    let p = certify_wrench(&ring(0.0), &com, &paper, &tol).unwrap();
+    assert!(
+        p.failures.iter().any(|f| f.contains("circumscribes")),
+        "{:?}",
+        p.failures
+    );
+
+    // Degenerate input is an error, not a panic.
+    let mut nan = ring(0.0);
+    nan[1].normal = Vec3::new(Real::NAN, 0.0, 0.0);
+    assert!(certify_wrench(&nan, &com, &WrenchConfig::dataset(0.04), &tol).is_err());
+    assert!(certify_wrench(&ring(0.0)[..2], &com, &WrenchConfig::dataset(0.04), &tol).is_err());
+}

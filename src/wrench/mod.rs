@@ -11,7 +11,9 @@
 //!   with the tip centre.
 //! - [`metrics`]: force and torque ratios, Ferrari–Canny ε (Q1).
 //! - [`hand_j`]: J(q) and ∇_q J for a hand configuration.
+//! - [`certificate`]: the recomputed wrench certificate (J, ratios, true cone, Q1).
 
+pub mod certificate;
 pub mod cone;
 pub mod contact;
 pub mod gradient;
