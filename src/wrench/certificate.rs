@@ -79,20 +79,20 @@ pub fn certify_wrench(
     if let WrenchStatus::SolverFailed(s) = solution.status {
         failures.push(format!("wrench QP did not solve ({s:?})"));
     }
-    if !(solution.j <= tol.max_j) {
+    if !within(solution.j, tol.max_j) {
         failures.push(format!(
             "J = {:.3e} N² > ε = {:.1e} N²",
             solution.j, tol.max_j
         ));
     }
-    if !(fr <= tol.max_force_ratio) {
+    if !within(fr, tol.max_force_ratio) {
         failures.push(format!(
             "force ratio {:.2}% > {:.2}%",
             100.0 * fr,
             100.0 * tol.max_force_ratio
         ));
     }
-    if !(tr <= tol.max_torque_ratio) {
+    if !within(tr, tol.max_torque_ratio) {
         failures.push(format!(
             "torque ratio {:.2}% > {:.2}%",
             100.0 * tr,
@@ -115,7 +115,7 @@ pub fn certify_wrench(
         .zip(contacts)
         .map(|(f, c)| -f.dot(&c.normal))
         .enumerate()
-        .find(|(_, f_n)| !(*f_n >= config.f_min - tol.force_tol))
+        .find(|(_, f_n)| !within(config.f_min - tol.force_tol, *f_n))
     {
         failures.push(format!(
             "contact {i} pushes {f:.3} N < f_min = {} N",
@@ -129,4 +129,9 @@ pub fn certify_wrench(
         q1,
         failures,
     })
+}
+
+/// `x ≤ max`, false for NaN: a metric that cannot be computed does not pass.
+fn within(x: Real, max: Real) -> bool {
+    x <= max
 }
