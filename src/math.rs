@@ -74,6 +74,19 @@ pub fn iso_to_parry(iso: &Iso3) -> parry3d_f64::math::Pose {
     )
 }
 
+/// The coordinate axis least aligned with `n` (smallest |n_k|, lowest k on ties): the seed of
+/// a tangent basis, at least √(2/3) away from parallel to a unit `n`.
+pub fn least_aligned_axis(n: &Vec3) -> Vec3 {
+    let a = n.abs();
+    if a.x <= a.y && a.x <= a.z {
+        Vec3::x()
+    } else if a.y <= a.z {
+        Vec3::y()
+    } else {
+        Vec3::z()
+    }
+}
+
 /// True when every component is finite.
 #[inline]
 pub fn is_finite3(v: &Vec3) -> bool {

@@ -438,7 +438,9 @@ fn measure_facet(
     config: &RestPoseConfig,
 ) -> Facet {
     let com_height = hull.support(&normal) - normal.dot(c);
-    let e1 = normal.cross(&least_aligned_axis(&normal)).normalize();
+    let e1 = normal
+        .cross(&crate::math::least_aligned_axis(&normal))
+        .normalize();
     let e2 = normal.cross(&e1);
     let mut corners: Vec<u32> = tris.iter().flat_map(|&t| hull.tris[t]).collect();
     corners.sort_unstable();
@@ -472,18 +474,6 @@ fn measure_facet(
         polygon,
         area,
         stable,
-    }
-}
-
-/// The coordinate axis least aligned with `n`, to seed a perpendicular basis.
-fn least_aligned_axis(n: &Vec3) -> Vec3 {
-    let a = n.abs();
-    if a.x <= a.y && a.x <= a.z {
-        Vec3::x()
-    } else if a.y <= a.z {
-        Vec3::y()
-    } else {
-        Vec3::z()
     }
 }
 

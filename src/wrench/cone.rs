@@ -39,17 +39,8 @@ pub struct TangentBasis {
     pub dt2_dn: Mat3,
 }
 
-/// The coordinate axis least aligned with `n` (smallest |n_k|, lowest k on ties).
-pub fn reference_axis(n: &Vec3) -> Vec3 {
-    let a = n.abs();
-    if a.x <= a.y && a.x <= a.z {
-        Vec3::x()
-    } else if a.y <= a.z {
-        Vec3::y()
-    } else {
-        Vec3::z()
-    }
-}
+/// The reference axis of a tangent basis: the coordinate axis least aligned with `n`.
+pub use crate::math::least_aligned_axis as reference_axis;
 
 impl TangentBasis {
     /// The basis at normal `n` with the axis from [`reference_axis`].

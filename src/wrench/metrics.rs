@@ -180,15 +180,7 @@ pub fn torque_ratio(contacts: &[Contact], forces: &[Vec3], com: &Point3) -> Real
 /// `t̂₁ × t̂₂ = n̂`. `t̂₁ = n × a / ‖n × a‖` with `a` the coordinate axis least aligned with
 /// `n`; not smooth in `n` (it need not be for Q1).
 pub fn tangent_basis(n: &Vec3) -> (Vec3, Vec3) {
-    let a = n.abs();
-    let axis = if a.x <= a.y && a.x <= a.z {
-        Vec3::x()
-    } else if a.y <= a.z {
-        Vec3::y()
-    } else {
-        Vec3::z()
-    };
-    let t1 = n.cross(&axis).normalize();
+    let t1 = n.cross(&crate::math::least_aligned_axis(n)).normalize();
     (t1, n.cross(&t1))
 }
 
