@@ -2,11 +2,15 @@
 //!
 //! `cargo bench --bench wrench` prints criterion's figures and, for quoting, plain lines
 //! `wrench_j_grad_us: MODEL X` (reused solver), `wrench_cold_us: MODEL X` (setup included),
-//! and `wrench_clarabel_solve_us: MODEL X` (clarabel's own `solve_time`, its floor).
+//! and `wrench_clarabel_solve_us: MODEL X` (clarabel's own `solve_time`, its floor); the dense
+//! interior-point solver of [`dexgrasp::wrench::dense`] prints `wrench_j_grad_us: dense_MODEL X`
+//! and its cold one-shot `wrench_cold_us: dense_MODEL X`. `wrench_j_grad_median_us: [dense_]MODEL X`
+//! is the median over single calls (each timed alone) for both solvers.
 //! Contacts: 3 random points on an ellipsoid with semi-axes 5, 4 and 8 cm, L = 5 cm.
 
 use criterion::{criterion_group, Criterion};
 use dexgrasp::math::{Point3, Real, Vec3};
+use dexgrasp::wrench::dense::{solve_wrench_dense, DenseWrenchQp};
 use dexgrasp::wrench::qp::{solve_wrench, WrenchQp};
 use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
 use rand::{Rng, SeedableRng};
@@ -52,6 +56,20 @@ fn mean_us(n_sets: usize, min_seconds: f64, mut f: impl FnMut(usize)) -> f64 {
     start.elapsed().as_secs_f64() * 1e6 / n as f64
 }
 
+/// Median µs of single calls of `f(i)`, each timed alone, over `rounds` passes over the sets.
+fn median_us(n_sets: usize, rounds: usize, mut f: impl FnMut(usize)) -> f64 {
+    let mut t = Vec::with_capacity(n_sets * rounds);
+    for _ in 0..rounds {
+        for i in 0..n_sets {
+            let t0 = Instant::now();
+            f(i);
+            t.push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
 fn bench(c: &mut Criterion) {
     let sets = contact_sets(256);
     let com = Point3::origin();
@@ -92,8 +110,48 @@ fn bench(c: &mut Criterion) {
         let cold = mean_us(sets.len(), 1.0, |i| {
             black_box(solve_wrench(&sets[i], &com, &config).expect("valid"));
         });
+        let median = median_us(sets.len(), 20, |i| {
+            black_box(qp.solve(&sets[i], &com).expect("valid contacts"));
+        });
+        let mut dense = DenseWrenchQp::new(3, config).expect("valid config");
+        c.bench_function(&format!("wrench_j_grad_reused_dense_{name}"), |b| {
+            b.iter(|| {
+                i = (i + 1) % sets.len();
+                black_box(
+                    dense
+                        .solve(black_box(&sets[i]), &com)
+                        .expect("valid contacts"),
+                )
+            })
+        });
+        let dense_warm = mean_us(sets.len(), 1.0, |i| {
+            black_box(dense.solve(&sets[i], &com).expect("valid contacts"));
+        });
+        let dense_median = median_us(sets.len(), 20, |i| {
+            black_box(dense.solve(&sets[i], &com).expect("valid contacts"));
+        });
+        let dense_cold = mean_us(sets.len(), 1.0, |i| {
+            black_box(solve_wrench_dense(&sets[i], &com, &config).expect("valid"));
+        });
+        let (mut dense_iters, mut dense_closures) = (0u64, 0usize);
+        for s in &sets {
+            let sol = dense.solve(s, &com).expect("valid contacts");
+            dense_iters += u64::from(sol.iterations);
+            dense_closures += usize::from(sol.is_closure());
+        }
         let n = sets.len() as f64;
         lines.push(format!("wrench_j_grad_us: {name} {warm:.1}"));
+        lines.push(format!("wrench_j_grad_us: dense_{name} {dense_warm:.1}"));
+        lines.push(format!("wrench_j_grad_median_us: {name} {median:.1}"));
+        lines.push(format!(
+            "wrench_j_grad_median_us: dense_{name} {dense_median:.1}"
+        ));
+        lines.push(format!("wrench_cold_us: dense_{name} {dense_cold:.1}"));
+        lines.push(format!(
+            "wrench_iterations: dense_{name} {:.1}   closures {dense_closures}/{}",
+            dense_iters as f64 / n,
+            sets.len()
+        ));
         lines.push(format!("wrench_cold_us: {name} {cold:.1}"));
         lines.push(format!(
             "wrench_clarabel_solve_us: {name} {:.1}",

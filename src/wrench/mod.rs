@@ -13,6 +13,7 @@
 
 pub mod cone;
 pub mod contact;
+pub mod dense;
 pub mod gradient;
 pub mod metrics;
 pub mod qp;

@@ -320,77 +320,114 @@ impl WrenchQp {
         self.solver.solve();
         let solve_time_s = t0.elapsed().as_secs_f64();
         let sol = &self.solver.solution;
-        let cfg = &self.config;
-        let k = self.k;
-        let forces: Vec<Vec3> = (0..k)
-            .map(|i| Vec3::new(sol.x[3 * i], sol.x[3 * i + 1], sol.x[3 * i + 2]))
-            .collect();
-        let net_force: Vec3 = forces.iter().sum();
-        let net_torque: Vec3 = contacts
-            .iter()
-            .zip(&forces)
-            .map(|(c, f)| (c.point - com).cross(f))
-            .sum();
-        let l = cfg.torque_length;
-        let j = net_force.norm_squared() + net_torque.norm_squared() / (l * l);
-        let (grad_points, grad_com) = grad_points(&forces, &net_torque, l);
-        let z = &sol.z;
-        let nf = self.faces.len();
-        let mut dj_df_min = 0.0;
-        let grad_normals: Vec<Vec3> = (0..k)
-            .map(|i| {
-                let n = contacts[i].normal;
-                if cfg.friction == FrictionModel::Circular {
-                    let zs = [
-                        z[k + 4 * i],
-                        z[k + 4 * i + 1],
-                        z[k + 4 * i + 2],
-                        z[k + 4 * i + 3],
-                    ];
-                    dj_df_min += z[i];
-                    grad_normal_circular(&n, &forces[i], cfg.mu, z[i], &zs)
-                } else {
-                    let base = i * (1 + nf);
-                    dj_df_min += z[base];
-                    grad_normal_pyramid(
-                        &n,
-                        &forces[i],
-                        cfg.mu,
-                        z[base],
-                        &z[base + 1..base + 1 + nf],
-                        &self.faces,
-                        &self.bases[i],
-                    )
-                }
-            })
-            .collect();
-        let solver_status = sol.status;
-        let status = match solver_status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                if j <= self.settings.closure_tol * cfg.f_min * cfg.f_min {
-                    WrenchStatus::Closure
-                } else {
-                    WrenchStatus::NoClosure
-                }
+        assemble(
+            &self.config,
+            &self.settings,
+            &self.faces,
+            &self.bases,
+            contacts,
+            com,
+            RawSolve {
+                x: &sol.x,
+                z: &sol.z,
+                solver_status: sol.status,
+                iterations: sol.iterations,
+                solve_time_s,
+            },
+        )
+    }
+}
+
+/// A backend's raw result: forces x = (f₁, …, f_k) and duals z in the row order of the module
+/// docs, with its status, iterations and solve time.
+pub(crate) struct RawSolve<'a> {
+    pub(crate) x: &'a [Real],
+    pub(crate) z: &'a [Real],
+    pub(crate) solver_status: SolverStatus,
+    pub(crate) iterations: u32,
+    pub(crate) solve_time_s: Real,
+}
+
+/// J, net wrench, envelope gradients and status from a backend's raw result.
+pub(crate) fn assemble(
+    cfg: &WrenchConfig,
+    settings: &QpSettings,
+    faces: &[FaceRow],
+    bases: &[TangentBasis],
+    contacts: &[Contact],
+    com: &Point3,
+    raw: RawSolve<'_>,
+) -> WrenchSolution {
+    let k = contacts.len();
+    let x = raw.x;
+    let forces: Vec<Vec3> = (0..k)
+        .map(|i| Vec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]))
+        .collect();
+    let net_force: Vec3 = forces.iter().sum();
+    let net_torque: Vec3 = contacts
+        .iter()
+        .zip(&forces)
+        .map(|(c, f)| (c.point - com).cross(f))
+        .sum();
+    let l = cfg.torque_length;
+    let j = net_force.norm_squared() + net_torque.norm_squared() / (l * l);
+    let (grad_points, grad_com) = grad_points(&forces, &net_torque, l);
+    let z = raw.z;
+    let nf = faces.len();
+    let mut dj_df_min = 0.0;
+    let grad_normals: Vec<Vec3> = (0..k)
+        .map(|i| {
+            let n = contacts[i].normal;
+            if cfg.friction == FrictionModel::Circular {
+                let zs = [
+                    z[k + 4 * i],
+                    z[k + 4 * i + 1],
+                    z[k + 4 * i + 2],
+                    z[k + 4 * i + 3],
+                ];
+                dj_df_min += z[i];
+                grad_normal_circular(&n, &forces[i], cfg.mu, z[i], &zs)
+            } else {
+                let base = i * (1 + nf);
+                dj_df_min += z[base];
+                grad_normal_pyramid(
+                    &n,
+                    &forces[i],
+                    cfg.mu,
+                    z[base],
+                    &z[base + 1..base + 1 + nf],
+                    faces,
+                    &bases[i],
+                )
             }
-            s => WrenchStatus::SolverFailed(s),
-        };
-        WrenchSolution {
-            j,
-            forces,
-            status,
-            solver_status,
-            iterations: sol.iterations,
-            solve_time_s,
-            net_force,
-            net_torque,
-            duals: z.clone(),
-            dj_df_min,
-            grad_points,
-            grad_normals,
-            grad_com,
-            reference_axes: self.bases.iter().map(|b| b.axis).collect(),
+        })
+        .collect();
+    let solver_status = raw.solver_status;
+    let status = match solver_status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            if j <= settings.closure_tol * cfg.f_min * cfg.f_min {
+                WrenchStatus::Closure
+            } else {
+                WrenchStatus::NoClosure
+            }
         }
+        s => WrenchStatus::SolverFailed(s),
+    };
+    WrenchSolution {
+        j,
+        forces,
+        status,
+        solver_status,
+        iterations: raw.iterations,
+        solve_time_s: raw.solve_time_s,
+        net_force,
+        net_torque,
+        duals: z.to_vec(),
+        dj_df_min,
+        grad_points,
+        grad_normals,
+        grad_com,
+        reference_axes: bases.iter().map(|b| b.axis).collect(),
     }
 }
 
@@ -404,7 +441,7 @@ pub fn solve_wrench(
     Ok(qp.solve_loaded(contacts, com))
 }
 
-fn validate_config(c: &WrenchConfig) -> Result<(), WrenchError> {
+pub(crate) fn validate_config(c: &WrenchConfig) -> Result<(), WrenchError> {
     let positive = |name: &'static str, value: Real| {
         if value.is_finite() && value > 0.0 {
             Ok(())
@@ -426,7 +463,11 @@ fn validate_config(c: &WrenchConfig) -> Result<(), WrenchError> {
     Ok(())
 }
 
-fn validate_contacts(contacts: &[Contact], com: &Point3, l: Real) -> Result<(), WrenchError> {
+pub(crate) fn validate_contacts(
+    contacts: &[Contact],
+    com: &Point3,
+    l: Real,
+) -> Result<(), WrenchError> {
     if !is_finite3(&com.coords) {
         return Err(WrenchError::NonFinitePoint {
             index: contacts.len(),
@@ -573,7 +614,7 @@ fn fill(
 }
 
 /// k contacts evenly spaced on a circle of radius L in a tilted plane, normals radial.
-fn reference_contacts(k: usize, l: Real) -> Vec<Contact> {
+pub(crate) fn reference_contacts(k: usize, l: Real) -> Vec<Contact> {
     let rot = UnitQuat::from_scaled_axis(Vec3::new(0.3, 0.5, 0.2));
     (0..k)
         .map(|i| {
