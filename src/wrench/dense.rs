@@ -28,8 +28,8 @@
 //!   contact's rows have rank 3 and W⁻² ≻ 0, while P is only PSD); it is factored by Cholesky
 //!   with each pivot floored at ε times its diagonal entry. Near the optimum W⁻² spans ~20
 //!   orders of magnitude, so the reduced solve alone leaves dz inaccurate; each direction takes
-//!   two steps of iterative refinement on the full Newton system (residuals of all three
-//!   equations, the same factor).
+//!   up to two steps of iterative refinement on the full Newton system (residuals of all
+//!   three equations, the same factor), skipped once those residuals are below 1e-12.
 //! - Mehrotra predictor–corrector: the affine step (d_s = −λ∘λ) gives the longest feasible
 //!   step α_a and σ = (1 − α_a)³; the combined step has d_s = −λ∘λ − (W⁻¹ds_a)∘(W dz_a) + σμe,
 //!   μ = sᵀz/ν (ν: linear rows plus cones). Steps go 0.99 of the way to the boundary, at most 1.
@@ -307,9 +307,14 @@ impl Step {
     }
 }
 
-/// Steps of iterative refinement on the full Newton system per direction (one leaves the
-/// dual residual above 1e-8 on about 0.1% of random pyramid problems; two on none of 2000).
+/// At most this many steps of iterative refinement on the full Newton system per direction
+/// (one leaves the dual residual above 1e-8 on about 0.1% of random pyramid problems; two on
+/// none of 2000).
 const REFINE_STEPS: usize = 2;
+
+/// Refinement stops once every residual of the full Newton system is at most this
+/// (normalised units; the quantities are O(1)).
+const REFINE_BELOW: Real = 1e-12;
 
 /// The problem data in normalised units.
 struct Prob {
@@ -332,13 +337,14 @@ struct Prob {
 impl Prob {
     /// out = A x.
     fn a_mul(&self, x: &[Vec3], out: &mut Rows) {
-        for i in 0..self.k {
-            for r in 0..self.nl {
-                out.l[i * self.nl + r] = self.lin[i * self.nl + r].dot(&x[i]);
+        let rows = self.lin.chunks_exact(self.nl);
+        for ((o, a), xi) in out.l.chunks_exact_mut(self.nl).zip(rows).zip(x) {
+            for (o, a) in o.iter_mut().zip(a) {
+                *o = a.dot(xi);
             }
         }
-        for (i, c) in self.cone.iter().enumerate() {
-            out.c[i] = c * x[i];
+        for ((o, c), xi) in out.c.iter_mut().zip(&self.cone).zip(x) {
+            *o = c * xi;
         }
     }
 
@@ -646,6 +652,10 @@ impl Ipm {
             sc.w_mul(&step.dz, &mut step.tdz);
             w.bu.axpy(-1.0, &step.tds);
             w.bu.axpy(-1.0, &step.tdz);
+            let err = w.bx.iter().fold(0.0, |m: Real, v| m.max(v.amax()));
+            if err.max(w.bz.norm_inf()).max(w.bu.norm_inf()) <= REFINE_BELOW {
+                break;
+            }
             kkt_solve(p, sc, kkt, w, &mut self.corr);
             for (x, d) in step.dx.iter_mut().zip(&self.corr.dx) {
                 *x += d;
@@ -724,7 +734,7 @@ impl Ipm {
             }
             self.newton(true);
             let alpha = (0.99 * self.max_step(&self.cmb)).min(1.0);
-            if !(alpha > 1e-10) {
+            if alpha.is_nan() || alpha <= 1e-10 {
                 failure = SolverStatus::InsufficientProgress;
                 break;
             }
@@ -783,7 +793,7 @@ struct Kkt {
     n: usize,
     p: Vec<Real>,
     h: Vec<Real>,
-    l: Vec<Real>,
+    u: Vec<Real>,
     rhs: Vec<Real>,
     sol: Vec<Real>,
 }
@@ -794,7 +804,7 @@ impl Kkt {
             n,
             p: vec![0.0; n * n],
             h: vec![0.0; n * n],
-            l: vec![0.0; n * n],
+            u: vec![0.0; n * n],
             rhs: vec![0.0; n],
             sol: vec![0.0; n],
         }
@@ -835,13 +845,11 @@ impl Kkt {
                 }
             }
         }
-        self.l.copy_from_slice(&self.h);
-        let l = &mut self.l;
+        // Right-looking upper Cholesky H = UᵀU on the upper triangle of a copy.
+        self.u.copy_from_slice(&self.h);
+        let u = &mut self.u;
         for j in 0..n {
-            let mut d = l[j * n + j];
-            for p in 0..j {
-                d -= l[j * n + p] * l[j * n + p];
-            }
+            let d = u[j * n + j];
             if !d.is_finite() {
                 return false;
             }
@@ -849,13 +857,18 @@ impl Kkt {
                 .max(Real::EPSILON * self.h[j * n + j])
                 .max(Real::MIN_POSITIVE)
                 .sqrt();
-            l[j * n + j] = d;
-            for i in j + 1..n {
-                let mut v = l[i * n + j];
-                for p in 0..j {
-                    v -= l[i * n + p] * l[j * n + p];
+            u[j * n + j] = d;
+            for v in &mut u[j * n + j + 1..(j + 1) * n] {
+                *v /= d;
+            }
+            let (head, tail) = u.split_at_mut((j + 1) * n);
+            let uj = &head[j * n..];
+            for r in j + 1..n {
+                let f = uj[r];
+                let row = &mut tail[(r - j - 1) * n..(r - j) * n];
+                for (a, b) in row[r..].iter_mut().zip(&uj[r..]) {
+                    *a -= f * b;
                 }
-                l[i * n + j] = v / d;
             }
         }
         true
@@ -864,25 +877,29 @@ impl Kkt {
     /// sol = H⁻¹ rhs.
     fn solve(&mut self) {
         self.sol.copy_from_slice(&self.rhs);
-        chol_solve(&self.l, self.n, &mut self.sol);
+        chol_solve(&self.u, self.n, &mut self.sol);
     }
 }
 
-/// Solves LLᵀy = b in place (L lower-triangular, row-major).
-fn chol_solve(l: &[Real], n: usize, b: &mut [Real]) {
-    for i in 0..n {
-        let mut v = b[i];
-        for j in 0..i {
-            v -= l[i * n + j] * b[j];
+/// Solves UᵀUy = b in place (U upper-triangular, row-major): the forward sweep in column
+/// (axpy) form, the backward sweep as row dot products, both on contiguous rows of U.
+fn chol_solve(u: &[Real], n: usize, b: &mut [Real]) {
+    for j in 0..n {
+        let row = &u[j * n..(j + 1) * n];
+        let v = b[j] / row[j];
+        b[j] = v;
+        for (bi, uji) in b[j + 1..].iter_mut().zip(&row[j + 1..]) {
+            *bi -= uji * v;
         }
-        b[i] = v / l[i * n + i];
     }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for j in i + 1..n {
-            v -= l[j * n + i] * b[j];
-        }
-        b[i] = v / l[i * n + i];
+    for j in (0..n).rev() {
+        let row = &u[j * n..(j + 1) * n];
+        let dot: Real = row[j + 1..]
+            .iter()
+            .zip(&b[j + 1..])
+            .map(|(a, x)| a * x)
+            .sum();
+        b[j] = (b[j] - dot) / row[j];
     }
 }
 
