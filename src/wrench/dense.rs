@@ -42,7 +42,8 @@
 //!
 //! # Cost
 //! No heap allocation in the iteration (workspaces are sized at construction); the result's
-//! `Vec`s are the only allocations of a solve. About 10–15 iterations per solve.
+//! `Vec`s are the only allocations of a solve. About 8 iterations per solve on random grasps
+//! (at most 15 seen), as clarabel.
 
 use clarabel::solver::SolverStatus;
 

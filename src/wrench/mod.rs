@@ -5,6 +5,7 @@
 //!   and the smooth tangent basis t̂(n̂).
 //! - [`qp`]: J = min ‖Σ fᵢ‖² + ‖Σ (pᵢ − c) × fᵢ‖² / L², solved with clarabel, with a reusable
 //!   solver.
+//! - [`dense`]: the same problem with a dedicated dense interior-point method (≈3× faster).
 //! - [`gradient`]: ∇J with respect to contact points and normals by the envelope theorem, and
 //!   its chain to ∇_q J.
 //! - [`contact`]: contacts of fingertip spheres on an object, with how point and normal move

@@ -48,7 +48,7 @@ pub enum WrenchStatus {
     Closure,
     /// Solved and J > `closure_tol`·f_min²: no balancing forces; J and ∇J are valid.
     NoClosure,
-    /// clarabel stopped without a solution; J, forces and gradients are not reliable.
+    /// The solver stopped without a solution; J, forces and gradients are not reliable.
     SolverFailed(SolverStatus),
 }
 
@@ -61,17 +61,19 @@ pub struct WrenchSolution {
     pub forces: Vec<Vec3>,
     /// Closure, no closure, or solver failure.
     pub status: WrenchStatus,
-    /// clarabel's own status.
+    /// The backend's status: clarabel's own, or the dense solver's in clarabel's terms
+    /// ([`crate::wrench::dense`]).
     pub solver_status: SolverStatus,
     /// Interior-point iterations taken.
     pub iterations: u32,
-    /// Wall time of clarabel's `solve()` call alone (no data update, no gradient), seconds.
+    /// Wall time of the backend's solve alone (clarabel's `solve()` or the dense interior-point
+    /// iteration; no data update, no gradient), seconds.
     pub solve_time_s: Real,
     /// Σ fᵢ, newtons.
     pub net_force: Vec3,
     /// Σ (pᵢ − c) × fᵢ, newton-metres (not divided by L).
     pub net_torque: Vec3,
-    /// clarabel's duals z, in the row order of the module docs.
+    /// The duals z, in the row order of the module docs (both backends).
     pub duals: Vec<Real>,
     /// ∂J/∂f_min = Σ (duals of the minimum-force rows) = 2J/f_min, in N.
     pub dj_df_min: Real,
