@@ -9,9 +9,10 @@ use dexgrasp::geometry::sdf::ObjectSdf;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
 use dexgrasp::wrench::contact::ContactField;
+use dexgrasp::wrench::dense::DenseWrenchQp;
 use dexgrasp::wrench::hand_j::hand_wrench;
 use dexgrasp::wrench::qp::WrenchQp;
-use dexgrasp::wrench::{FrictionModel, WrenchConfig};
+use dexgrasp::wrench::{FrictionModel, WrenchConfig, WrenchSolver};
 
 fn grasp_config(model: &HandModel) -> HandConfig {
     let mut q = HandConfig::neutral(
@@ -40,13 +41,12 @@ fn check_gradient<F: ContactField + ?Sized>(
     field: &F,
     body_to_world: &Iso3,
     com: &Point3,
-    config: WrenchConfig,
+    qp: &mut dyn WrenchSolver,
     rel_tol: Real,
 ) -> usize {
-    let mut qp = WrenchQp::new(3, config).unwrap();
     let mut j_at = |q: &HandConfig| {
         hand_wrench(
-            &mut qp,
+            qp,
             model,
             &Kinematics::new(model, q),
             field,
@@ -110,12 +110,18 @@ fn grad_q_matches_central_differences_on_a_sphere() {
             friction,
             ..WrenchConfig::refinement(0.035)
         };
-        let n = check_gradient(&model, &q, &ball, &body_to_world, &c, config, 1e-4);
-        assert_eq!(
-            n,
-            model.dof(),
-            "{friction:?}: a sphere is smooth, every direction must check"
-        );
+        let solvers: [Box<dyn WrenchSolver>; 2] = [
+            Box::new(WrenchQp::new(3, config).unwrap()),
+            Box::new(DenseWrenchQp::new(3, config).unwrap()),
+        ];
+        for (name, mut qp) in ["clarabel", "dense"].into_iter().zip(solvers) {
+            let n = check_gradient(&model, &q, &ball, &body_to_world, &c, qp.as_mut(), 1e-4);
+            assert_eq!(
+                n,
+                model.dof(),
+                "{name} {friction:?}: a sphere is smooth, every direction must check"
+            );
+        }
     }
 }
 
@@ -135,7 +141,8 @@ fn grad_q_matches_central_differences_on_the_real_mustard_scan() {
     // The bottle lying on its side with its centre of mass between the tips.
     let body_to_world = Iso3::translation(center.x - com.x, center.y - com.y, center.z - com.z);
     let config = WrenchConfig::refinement(0.05);
-    let n = check_gradient(&model, &q, &sdf, &body_to_world, &center, config, 1e-3);
+    let mut qp = DenseWrenchQp::new(3, config).unwrap();
+    let n = check_gradient(&model, &q, &sdf, &body_to_world, &center, &mut qp, 1e-3);
     assert!(
         n >= 18,
         "only {n} of 22 directions were smooth enough to check"

@@ -4,7 +4,7 @@
 //! # Math
 //! For each planner fingertip i with centre Kᵢ(q) (forward kinematics), the contact is the
 //! closest object-surface point pᵢ(Kᵢ) with outward normal n̂ᵢ(Kᵢ) ([`tip_contact`]). Then
-//! J(q) = J(p(q), n̂(q)) from [`WrenchQp`], and by the chain rule
+//! J(q) = J(p(q), n̂(q)) from a [`WrenchSolver`], and by the chain rule
 //!
 //! ```text
 //!   ∇_q J = Σᵢ J_Kᵢᵀ ( ∂pᵢ/∂Kᵢᵀ ∇_{pᵢ}J + ∂n̂ᵢ/∂Kᵢᵀ ∇_{n̂ᵢ}J ),
@@ -19,8 +19,8 @@ use crate::hand::{HandModel, Kinematics};
 use crate::math::{Iso3, Mat3, Point3, Real};
 use crate::wrench::contact::{tip_contact, ContactField, TipContact};
 use crate::wrench::gradient::chain_to_q;
-use crate::wrench::qp::{WrenchQp, WrenchSolution};
-use crate::wrench::WrenchError;
+use crate::wrench::qp::WrenchSolution;
+use crate::wrench::{WrenchError, WrenchSolver};
 use nalgebra::{DVector, Matrix3xX};
 
 /// J(q) with everything it was computed from.
@@ -36,9 +36,9 @@ pub struct HandWrench {
 
 /// Evaluates J(q) and ∇_q J for the configuration whose kinematics is `kin`, on an object
 /// with field `field` (body frame) at `body_to_world`, with centre of mass `com_world`.
-/// `qp` must be built for as many contacts as the hand has planner fingers.
-pub fn hand_wrench<F: ContactField + ?Sized>(
-    qp: &mut WrenchQp,
+/// `qp` (either solver) must be built for as many contacts as the hand has planner fingers.
+pub fn hand_wrench<S: WrenchSolver + ?Sized, F: ContactField + ?Sized>(
+    qp: &mut S,
     model: &HandModel,
     kin: &Kinematics,
     field: &F,

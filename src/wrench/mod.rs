@@ -25,6 +25,38 @@ pub mod qp;
 
 use crate::math::{Point3, Real, Vec3};
 
+/// A solver of Eq. (5): clarabel ([`qp::WrenchQp`], the reference, used by the certificate)
+/// or the dense interior-point method ([`dense::DenseWrenchQp`], about 3× faster, for the
+/// optimiser's inner loop). Both return the same [`qp::WrenchSolution`].
+pub trait WrenchSolver {
+    /// Solves Eq. (5) for `contacts` about the centre of mass `com`.
+    fn solve(
+        &mut self,
+        contacts: &[Contact],
+        com: &Point3,
+    ) -> Result<qp::WrenchSolution, WrenchError>;
+}
+
+impl WrenchSolver for qp::WrenchQp {
+    fn solve(
+        &mut self,
+        contacts: &[Contact],
+        com: &Point3,
+    ) -> Result<qp::WrenchSolution, WrenchError> {
+        qp::WrenchQp::solve(self, contacts, com)
+    }
+}
+
+impl WrenchSolver for dense::DenseWrenchQp {
+    fn solve(
+        &mut self,
+        contacts: &[Contact],
+        com: &Point3,
+    ) -> Result<qp::WrenchSolution, WrenchError> {
+        dense::DenseWrenchQp::solve(self, contacts, com)
+    }
+}
+
 /// A point contact on the object: where the finger touches the surface and the outward unit
 /// surface normal there (world frame). The finger pushes along −normal.
 #[derive(Clone, Copy, Debug, PartialEq)]
