@@ -50,7 +50,8 @@ use clarabel::solver::SolverStatus;
 use crate::math::{skew, Mat3, Point3, Real, Vec3};
 use crate::wrench::cone::{reference_axis, FaceRow, TangentBasis};
 use crate::wrench::qp::{
-    assemble, validate_config, validate_contacts, QpSettings, RawSolve, WrenchSolution,
+    assemble, check_counts, validate_config, validate_contacts, QpSettings, RawSolve,
+    WrenchSolution,
 };
 use crate::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
 
@@ -147,13 +148,6 @@ impl DenseWrenchQp {
         com: &Point3,
         axes: &[Vec3],
     ) -> Result<WrenchSolution, WrenchError> {
-        if axes.len() != contacts.len() {
-            return Err(WrenchError::DimensionMismatch(format!(
-                "{} reference axes for {} contacts",
-                axes.len(),
-                contacts.len()
-            )));
-        }
         self.solve_inner(contacts, com, Some(axes))
     }
 
@@ -163,12 +157,7 @@ impl DenseWrenchQp {
         com: &Point3,
         axes: Option<&[Vec3]>,
     ) -> Result<WrenchSolution, WrenchError> {
-        if contacts.len() != self.k {
-            return Err(WrenchError::ContactCountMismatch {
-                expected: self.k,
-                got: contacts.len(),
-            });
-        }
+        check_counts(self.k, contacts, axes)?;
         let cfg = self.config;
         validate_contacts(contacts, com, cfg.torque_length)?;
         self.bases.clear();

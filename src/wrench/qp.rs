@@ -275,13 +275,6 @@ impl WrenchQp {
         com: &Point3,
         axes: &[Vec3],
     ) -> Result<WrenchSolution, WrenchError> {
-        if axes.len() != contacts.len() {
-            return Err(WrenchError::DimensionMismatch(format!(
-                "{} reference axes for {} contacts",
-                axes.len(),
-                contacts.len()
-            )));
-        }
         self.solve_inner(contacts, com, Some(axes))
     }
 
@@ -291,12 +284,7 @@ impl WrenchQp {
         com: &Point3,
         axes: Option<&[Vec3]>,
     ) -> Result<WrenchSolution, WrenchError> {
-        if contacts.len() != self.k {
-            return Err(WrenchError::ContactCountMismatch {
-                expected: self.k,
-                got: contacts.len(),
-            });
-        }
+        check_counts(self.k, contacts, axes)?;
         fill(
             &self.config,
             &self.faces,
@@ -430,6 +418,28 @@ pub(crate) fn assemble(
         grad_normals,
         grad_com,
         reference_axes: bases.iter().map(|b| b.axis).collect(),
+    }
+}
+
+/// Checks that a solver built for `k` contacts got `k` contacts, and as many axes.
+pub(crate) fn check_counts(
+    k: usize,
+    contacts: &[Contact],
+    axes: Option<&[Vec3]>,
+) -> Result<(), WrenchError> {
+    if contacts.len() != k {
+        return Err(WrenchError::ContactCountMismatch {
+            expected: k,
+            got: contacts.len(),
+        });
+    }
+    match axes {
+        Some(a) if a.len() != contacts.len() => Err(WrenchError::DimensionMismatch(format!(
+            "{} reference axes for {} contacts",
+            a.len(),
+            contacts.len()
+        ))),
+        _ => Ok(()),
     }
 }
 
