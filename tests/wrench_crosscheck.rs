@@ -8,27 +8,12 @@ use dexgrasp::wrench::cone::{reference_axis, TangentBasis};
 use dexgrasp::wrench::metrics::{ferrari_canny_wrenches, primitive_wrenches};
 use dexgrasp::wrench::qp::{solve_wrench, WrenchStatus};
 use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-fn random_contacts(rng: &mut ChaCha8Rng, k: usize) -> Vec<Contact> {
-    let ax = Vec3::new(0.05, 0.035, 0.08);
-    (0..k)
-        .map(|_| {
-            let z: Real = rng.random_range(-1.0..1.0);
-            let (th, ph) = (z.acos(), rng.random_range(0.0..std::f64::consts::TAU));
-            let p = Vec3::new(
-                ax.x * th.sin() * ph.cos(),
-                ax.y * th.sin() * ph.sin(),
-                ax.z * th.cos(),
-            );
-            Contact {
-                point: Point3::from(p),
-                normal: p.component_div(&ax.component_mul(&ax)).normalize(),
-            }
-        })
-        .collect()
-}
+mod common;
+
+use common::random_ellipsoid_set;
 
 #[test]
 fn j_is_zero_exactly_when_q1_is_positive() {
@@ -42,7 +27,7 @@ fn j_is_zero_exactly_when_q1_is_positive() {
     let config = WrenchConfig { mu, ..config };
     let (mut closure, mut open, mut borderline) = (0, 0, 0);
     for _ in 0..400 {
-        let contacts = random_contacts(&mut rng, 3);
+        let contacts = random_ellipsoid_set(&mut rng, &Vec3::new(0.05, 0.035, 0.08), 3);
         let s = solve_wrench(&contacts, &com, &config).unwrap();
         // The QP's face k has normal angle 2πk/8, so its edges lie at 2πk/8 + π/8: rotate Q1's
         // first tangent by π/8 so that both use the same eight edges.

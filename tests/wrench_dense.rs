@@ -19,59 +19,12 @@ use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const MODELS: [FrictionModel; 4] = [
-    FrictionModel::Circular,
-    FrictionModel::InscribedPyramid { faces: 4 },
-    FrictionModel::InscribedPyramid { faces: 8 },
-    FrictionModel::PaperPyramid,
-];
+mod common;
 
-fn cfg(friction: FrictionModel, mu: Real) -> WrenchConfig {
-    WrenchConfig {
-        mu,
-        f_min: 1.0,
-        friction,
-        torque_length: 0.05,
-    }
-}
-
-fn reference_settings() -> QpSettings {
-    QpSettings {
-        tol: 1e-11,
-        max_iter: 100,
-        ..QpSettings::default()
-    }
-}
-
-fn on_sphere(r: Real, dir: Vec3) -> Contact {
-    let n = dir.normalize();
-    Contact {
-        point: Point3::from(n * r),
-        normal: n,
-    }
-}
-
-fn on_ellipsoid(ax: &Vec3, th: Real, ph: Real) -> Contact {
-    let p = Vec3::new(
-        ax.x * th.sin() * ph.cos(),
-        ax.y * th.sin() * ph.sin(),
-        ax.z * th.cos(),
-    );
-    let n = p.component_div(&ax.component_mul(ax)).normalize();
-    Contact {
-        point: Point3::from(p),
-        normal: n,
-    }
-}
-
-fn random_set(rng: &mut ChaCha8Rng, ax: &Vec3) -> Vec<Contact> {
-    (0..3)
-        .map(|_| {
-            let z: Real = rng.random_range(-1.0..1.0);
-            on_ellipsoid(ax, z.acos(), rng.random_range(0.0..std::f64::consts::TAU))
-        })
-        .collect()
-}
+use common::{
+    check_gradient_central_differences, on_ellipsoid, on_sphere, random_ellipsoid_set,
+    tight_qp_settings, wrench_cfg, FRICTION_MODELS,
+};
 
 fn ring(degs: [Real; 3], tilt: Real) -> Vec<Contact> {
     degs.iter()
@@ -176,14 +129,14 @@ fn assert_agree(
 fn agrees_with_clarabel_on_random_contact_sets() {
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let shapes = [Vec3::new(0.05, 0.04, 0.08), Vec3::new(0.04, 0.04, 0.04)];
-    for model in MODELS {
+    for model in FRICTION_MODELS {
         for mu in [0.3, 0.4] {
-            let config = cfg(model, mu);
-            let mut clar = WrenchQp::with_settings(3, config, reference_settings()).unwrap();
+            let config = wrench_cfg(model, mu);
+            let mut clar = WrenchQp::with_settings(3, config, tight_qp_settings()).unwrap();
             let mut dense = DenseWrenchQp::new(3, config).unwrap();
             let (mut compared, mut solved, mut closures) = (0, 0, 0);
             for t in 0..200 {
-                let contacts = random_set(&mut rng, &shapes[t % 2]);
+                let contacts = random_ellipsoid_set(&mut rng, &shapes[t % 2], 3);
                 let com = Point3::new(
                     rng.random_range(-0.01..0.01),
                     rng.random_range(-0.01..0.01),
@@ -218,15 +171,15 @@ fn agrees_with_clarabel_on_random_contact_sets() {
 #[test]
 fn tight_tolerance_agrees_to_1e9() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let config = cfg(FrictionModel::Circular, 0.4);
-    let mut clar = WrenchQp::with_settings(3, config, reference_settings()).unwrap();
+    let config = wrench_cfg(FrictionModel::Circular, 0.4);
+    let mut clar = WrenchQp::with_settings(3, config, tight_qp_settings()).unwrap();
     let tight = QpSettings {
         tol: 1e-10,
         ..QpSettings::default()
     };
     let mut dense = DenseWrenchQp::with_settings(3, config, tight).unwrap();
     for _ in 0..300 {
-        let contacts = random_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08));
+        let contacts = random_ellipsoid_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08), 3);
         let com = Point3::origin();
         let c = clar.solve(&contacts, &com).unwrap();
         let d = dense.solve(&contacts, &com).unwrap();
@@ -244,13 +197,13 @@ fn special_cases_match_the_clarabel_tests() {
             ring([az.to_degrees(), 0.0, 0.0], 60f64.to_radians())[0]
         })
         .collect();
-    for model in MODELS {
+    for model in FRICTION_MODELS {
         // Equator at 120°: J = 0 with normal forces.
         let eq = ring([0.0, 120.0, 240.0], 0.0);
-        let s = solve_wrench_dense(&eq, &o, &cfg(model, 0.4)).unwrap();
+        let s = solve_wrench_dense(&eq, &o, &wrench_cfg(model, 0.4)).unwrap();
         assert_eq!(s.status, WrenchStatus::Closure, "{model:?}");
         assert!(s.j < 1e-9, "{model:?}: J = {}", s.j);
-        assert_feasible(&s, &eq, &cfg(model, 0.4));
+        assert_feasible(&s, &eq, &wrench_cfg(model, 0.4));
         // Normals in one half-space (30° from +z): no closure, J above the bound.
         let rho = if model == FrictionModel::PaperPyramid {
             0.4 * 2f64.sqrt()
@@ -258,20 +211,26 @@ fn special_cases_match_the_clarabel_tests() {
             0.4
         };
         let bound = (3.0 * (30f64.to_radians().cos() - rho * 0.5)).powi(2);
-        let s = solve_wrench_dense(&half, &o, &cfg(model, 0.4)).unwrap();
+        let s = solve_wrench_dense(&half, &o, &wrench_cfg(model, 0.4)).unwrap();
         assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
         assert!(s.j >= bound - 1e-6, "{model:?}: J = {} < {bound}", s.j);
-        let c = solve_wrench(&half, &o, &cfg(model, 0.4)).unwrap();
+        let c = solve_wrench(&half, &o, &wrench_cfg(model, 0.4)).unwrap();
         assert!((s.j - c.j).abs() < 1e-7 * (1.0 + c.j), "{model:?}");
         // μ → 0: unbalanced normals give J = 4 − √3, balanced ones close.
-        let s = solve_wrench_dense(&ring([0.0, 60.0, 150.0], 0.0), &o, &cfg(model, 1e-6)).unwrap();
+        let s = solve_wrench_dense(&ring([0.0, 60.0, 150.0], 0.0), &o, &wrench_cfg(model, 1e-6))
+            .unwrap();
         assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
         assert!(
             (s.j - (4.0 - 3f64.sqrt())).abs() < 1e-4,
             "{model:?}: {}",
             s.j
         );
-        let s = solve_wrench_dense(&ring([0.0, 100.0, 200.0], 0.0), &o, &cfg(model, 1e-6)).unwrap();
+        let s = solve_wrench_dense(
+            &ring([0.0, 100.0, 200.0], 0.0),
+            &o,
+            &wrench_cfg(model, 1e-6),
+        )
+        .unwrap();
         assert_eq!(s.status, WrenchStatus::Closure, "{model:?}");
         assert!(s.j < 1e-9, "{model:?}: balanced J = {}", s.j);
     }
@@ -282,10 +241,10 @@ fn special_cases_match_the_clarabel_tests() {
 #[test]
 fn f_min_scales_the_solution_exactly() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    for model in MODELS {
+    for model in FRICTION_MODELS {
         for _ in 0..20 {
-            let contacts = random_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08));
-            let c1 = cfg(model, 0.3);
+            let contacts = random_ellipsoid_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08), 3);
+            let c1 = wrench_cfg(model, 0.3);
             let c3 = WrenchConfig { f_min: 3.0, ..c1 };
             let o = Point3::origin();
             let (s1, s3) = (
@@ -317,55 +276,22 @@ fn gradient_matches_central_differences() {
         on_ellipsoid(&ax, 1.2, 4.4),
     ];
     let com = Point3::new(0.003, -0.002, 0.01);
-    let settings = QpSettings {
-        tol: 1e-11,
-        max_iter: 100,
-        ..QpSettings::default()
-    };
-    for model in MODELS {
-        let mut qp = DenseWrenchQp::with_settings(3, cfg(model, 0.5), settings).unwrap();
-        let s = qp.solve(&contacts, &com).unwrap();
-        assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
-        assert!(s.j > 0.01, "{model:?}: J = {}", s.j);
-        let axes = s.reference_axes.clone();
-        let mut j_at = |cs: &[Contact], c: &Point3| -> Real {
-            if axes.is_empty() {
-                qp.solve(cs, c).unwrap().j
-            } else {
-                qp.solve_with_axes(cs, c, &axes).unwrap().j
-            }
-        };
-        let h = 1e-6;
-        let mut worst: Real = 0.0;
-        for i in 0..3 {
-            for d in 0..3 {
-                let (mut cp, mut cm) = (contacts.clone(), contacts.clone());
-                cp[i].point[d] += h;
-                cm[i].point[d] -= h;
-                let fd = (j_at(&cp, &com) - j_at(&cm, &com)) / (2.0 * h);
-                let g = s.grad_points[i][d];
-                worst = worst.max((fd - g).abs() / (1.0 + g.abs()));
-            }
-            let b = TangentBasis::new(&contacts[i].normal).unwrap();
-            for v in [b.t1, b.t2, (b.t1 - b.t2 * 0.3).normalize()] {
-                let (mut cp, mut cm) = (contacts.clone(), contacts.clone());
-                cp[i].normal = (contacts[i].normal + v * h).normalize();
-                cm[i].normal = (contacts[i].normal - v * h).normalize();
-                let fd = (j_at(&cp, &com) - j_at(&cm, &com)) / (2.0 * h);
-                let g = s.grad_normals[i].dot(&v);
-                worst = worst.max((fd - g).abs() / (1.0 + g.abs()));
-            }
-        }
-        for d in 0..3 {
-            let (mut cp, mut cm) = (com, com);
-            cp[d] += h;
-            cm[d] -= h;
-            let fd = (j_at(&contacts, &cp) - j_at(&contacts, &cm)) / (2.0 * h);
-            worst = worst.max((fd - s.grad_com[d]).abs() / (1.0 + s.grad_com[d].abs()));
-        }
-        assert!(
-            worst < 1e-4,
-            "{model:?}: worst relative gradient error {worst}"
+    for model in FRICTION_MODELS {
+        let mut qp =
+            DenseWrenchQp::with_settings(3, wrench_cfg(model, 0.5), tight_qp_settings()).unwrap();
+        check_gradient_central_differences(
+            &contacts,
+            &com,
+            1e-6,
+            1e-4,
+            &format!("{model:?}"),
+            |cs, c, axes| {
+                match axes {
+                    None => qp.solve(cs, c),
+                    Some(axes) => qp.solve_with_axes(cs, c, axes),
+                }
+                .unwrap()
+            },
         );
     }
 }
@@ -373,11 +299,11 @@ fn gradient_matches_central_differences() {
 #[test]
 fn fixed_axes_match_clarabel() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
-    let config = cfg(FrictionModel::PaperPyramid, 0.4);
-    let mut clar = WrenchQp::with_settings(3, config, reference_settings()).unwrap();
+    let config = wrench_cfg(FrictionModel::PaperPyramid, 0.4);
+    let mut clar = WrenchQp::with_settings(3, config, tight_qp_settings()).unwrap();
     let mut dense = DenseWrenchQp::new(3, config).unwrap();
     for _ in 0..30 {
-        let contacts = random_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08));
+        let contacts = random_ellipsoid_set(&mut rng, &Vec3::new(0.05, 0.04, 0.08), 3);
         let axes: Vec<Vec3> = contacts
             .iter()
             .map(|c| c.normal.cross(&Vec3::new(0.3, 0.9, -0.2)).normalize())
@@ -396,7 +322,7 @@ fn fixed_axes_match_clarabel() {
 fn degenerate_input_is_an_error_not_a_panic() {
     let good = ring([0.0, 120.0, 240.0], 0.0);
     let o = Point3::origin();
-    let c = cfg(FrictionModel::Circular, 0.4);
+    let c = wrench_cfg(FrictionModel::Circular, 0.4);
     let both = |cs: &[Contact], com: &Point3, conf: &WrenchConfig| {
         let d = solve_wrench_dense(cs, com, conf).unwrap_err();
         assert_eq!(d, solve_wrench(cs, com, conf).unwrap_err());
@@ -439,7 +365,7 @@ fn degenerate_input_is_an_error_not_a_panic() {
         ));
         assert!(DenseWrenchQp::new(3, conf).is_err());
     }
-    let mut qp = DenseWrenchQp::new(3, cfg(FrictionModel::PaperPyramid, 0.4)).unwrap();
+    let mut qp = DenseWrenchQp::new(3, wrench_cfg(FrictionModel::PaperPyramid, 0.4)).unwrap();
     let four = [good.clone(), vec![on_sphere(0.04, Vec3::z())]].concat();
     assert_eq!(
         qp.solve(&four, &o).unwrap_err(),
@@ -470,11 +396,11 @@ fn degenerate_input_is_an_error_not_a_panic() {
 fn set_config_switches_models() {
     let contacts = ring([0.0, 60.0, 150.0], 0.3);
     let o = Point3::origin();
-    let mut qp = DenseWrenchQp::new(3, cfg(FrictionModel::Circular, 0.4)).unwrap();
-    for model in MODELS {
-        qp.set_config(cfg(model, 0.4)).unwrap();
+    let mut qp = DenseWrenchQp::new(3, wrench_cfg(FrictionModel::Circular, 0.4)).unwrap();
+    for model in FRICTION_MODELS {
+        qp.set_config(wrench_cfg(model, 0.4)).unwrap();
         let d = qp.solve(&contacts, &o).unwrap();
-        let c = solve_wrench(&contacts, &o, &cfg(model, 0.4)).unwrap();
+        let c = solve_wrench(&contacts, &o, &wrench_cfg(model, 0.4)).unwrap();
         assert_eq!(d.duals.len(), c.duals.len(), "{model:?}");
         assert_eq!(d.status, c.status, "{model:?}");
         assert!((d.j - c.j).abs() <= 2e-8 * c.j.max(1.0) + 1e-8, "{model:?}");

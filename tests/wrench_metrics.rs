@@ -12,21 +12,16 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::TAU;
 
-/// Contact on a sphere of radius `r` about the origin, at unit direction `n` (outward normal).
-fn on_sphere(n: Vec3, r: Real) -> Contact {
-    let n = n.normalize();
-    Contact {
-        point: Point3::from(n * r),
-        normal: n,
-    }
-}
+mod common;
+
+use common::on_sphere;
 
 /// Three contacts 120° apart on the equator of a sphere of radius `r`.
 fn equator(r: Real) -> Vec<Contact> {
     (0..3)
         .map(|k| {
             let a = TAU * k as Real / 3.0 + 0.3;
-            on_sphere(Vec3::new(a.cos(), a.sin(), 0.0), r)
+            on_sphere(r, Vec3::new(a.cos(), a.sin(), 0.0))
         })
         .collect()
 }
@@ -133,8 +128,8 @@ fn normals_in_one_half_space_give_zero() {
             let a = TAU * k as Real / 3.0;
             let s = (30.0 as Real).to_radians().sin();
             on_sphere(
-                Vec3::new(s * a.cos(), s * a.sin(), (1.0 - s * s).sqrt()),
                 0.05,
+                Vec3::new(s * a.cos(), s * a.sin(), (1.0 - s * s).sqrt()),
             )
         })
         .collect();
@@ -161,7 +156,7 @@ fn random_sets_match_brute_force() {
                     rng.random_range(-1.0..1.0),
                     rng.random_range(-1.0..1.0),
                 );
-                on_sphere(n, 1.0)
+                on_sphere(1.0, n)
             })
             .collect();
         let com = Point3::new(0.1, -0.05, 0.02);
@@ -240,7 +235,7 @@ fn adding_a_contact_never_decreases_epsilon() {
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
             );
-            contacts.push(on_sphere(n, 0.05));
+            contacts.push(on_sphere(0.05, n));
             let q = ferrari_canny(&contacts, 0.5, &com, 0.05)
                 .expect("valid")
                 .epsilon;

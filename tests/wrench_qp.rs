@@ -4,35 +4,18 @@
 use dexgrasp::math::{Mat3, Point3, Real, Vec3};
 use dexgrasp::wrench::cone::{certify_friction, TangentBasis};
 use dexgrasp::wrench::gradient::chain_to_q;
-use dexgrasp::wrench::qp::{solve_wrench, QpSettings, WrenchQp, WrenchSolution, WrenchStatus};
+use dexgrasp::wrench::qp::{solve_wrench, WrenchQp, WrenchSolution, WrenchStatus};
 use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
 use nalgebra::Matrix3xX;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const MODELS: [FrictionModel; 4] = [
-    FrictionModel::Circular,
-    FrictionModel::InscribedPyramid { faces: 4 },
-    FrictionModel::InscribedPyramid { faces: 8 },
-    FrictionModel::PaperPyramid,
-];
+mod common;
 
-fn cfg(friction: FrictionModel, mu: Real) -> WrenchConfig {
-    WrenchConfig {
-        mu,
-        f_min: 1.0,
-        friction,
-        torque_length: 0.05,
-    }
-}
-
-fn on_sphere(r: Real, dir: Vec3) -> Contact {
-    let n = dir.normalize();
-    Contact {
-        point: Point3::from(n * r),
-        normal: n,
-    }
-}
+use common::{
+    check_gradient_central_differences, on_ellipsoid, on_sphere, random_ellipsoid_set,
+    tight_qp_settings, wrench_cfg, FRICTION_MODELS,
+};
 
 fn equator(r: Real) -> Vec<Contact> {
     (0..3)
@@ -57,28 +40,8 @@ fn half_space(r: Real) -> Vec<Contact> {
         .collect()
 }
 
-/// A point on the ellipsoid with semi-axes `ax` at angles (θ, φ) and its outward normal.
-fn on_ellipsoid(ax: &Vec3, th: Real, ph: Real) -> Contact {
-    let p = Vec3::new(
-        ax.x * th.sin() * ph.cos(),
-        ax.y * th.sin() * ph.sin(),
-        ax.z * th.cos(),
-    );
-    let n = p.component_div(&ax.component_mul(ax)).normalize();
-    Contact {
-        point: Point3::from(p),
-        normal: n,
-    }
-}
-
 fn random_set(rng: &mut ChaCha8Rng) -> Vec<Contact> {
-    let ax = Vec3::new(0.05, 0.04, 0.08);
-    (0..3)
-        .map(|_| {
-            let z: Real = rng.random_range(-1.0..1.0);
-            on_ellipsoid(&ax, z.acos(), rng.random_range(0.0..std::f64::consts::TAU))
-        })
-        .collect()
+    random_ellipsoid_set(rng, &Vec3::new(0.05, 0.04, 0.08), 3)
 }
 
 fn solve(contacts: &[Contact], config: &WrenchConfig) -> WrenchSolution {
@@ -88,8 +51,8 @@ fn solve(contacts: &[Contact], config: &WrenchConfig) -> WrenchSolution {
 #[test]
 fn equator_120_degrees_balances_with_normal_forces() {
     let contacts = equator(0.04);
-    for model in MODELS {
-        let s = solve(&contacts, &cfg(model, 0.4));
+    for model in FRICTION_MODELS {
+        let s = solve(&contacts, &wrench_cfg(model, 0.4));
         assert_eq!(s.status, WrenchStatus::Closure, "{model:?}");
         assert!(s.j < 1e-9, "{model:?}: J = {}", s.j);
         for (f, c) in s.forces.iter().zip(&contacts) {
@@ -136,7 +99,7 @@ fn paper_pyramid_corner_forces_do_not_certify() {
         });
     }
     let com = Point3::origin();
-    let mut paper = WrenchQp::new(3, cfg(FrictionModel::PaperPyramid, mu)).unwrap();
+    let mut paper = WrenchQp::new(3, wrench_cfg(FrictionModel::PaperPyramid, mu)).unwrap();
     let sp = paper.solve_with_axes(&contacts, &com, &axes).unwrap();
     let b = TangentBasis::with_axis(&contacts[0].normal, &axes[0]).unwrap();
     assert!((b.t1.dot(&Vec3::z()) - alpha.cos() / 2f64.sqrt()).abs() < 1e-12);
@@ -154,11 +117,15 @@ fn paper_pyramid_corner_forces_do_not_certify() {
         .fold(0.0, Real::max);
     assert!(worst >= 1.2 * mu - 1e-6, "tangential ratio {worst}");
 
-    let sc = solve(&contacts, &cfg(FrictionModel::Circular, mu));
+    let sc = solve(&contacts, &wrench_cfg(FrictionModel::Circular, mu));
     assert_eq!(sc.status, WrenchStatus::NoClosure);
     assert!(sc.j > 1e-2, "circular J = {}", sc.j);
     assert!(certify_friction(&sc.forces, &contacts, mu, 1e-6));
-    let mut ins = WrenchQp::new(3, cfg(FrictionModel::InscribedPyramid { faces: 8 }, mu)).unwrap();
+    let mut ins = WrenchQp::new(
+        3,
+        wrench_cfg(FrictionModel::InscribedPyramid { faces: 8 }, mu),
+    )
+    .unwrap();
     let si = ins.solve_with_axes(&contacts, &com, &axes).unwrap();
     assert!(
         si.j >= sc.j - 1e-8,
@@ -179,14 +146,14 @@ fn normals_in_one_half_space_cannot_balance() {
     }
     // With tangential ratio ρ ≤ μ (√2 μ for the paper pyramid), every force has
     // f·ẑ ≤ f_n(ρ sin 30° − cos 30°), so ‖Σf‖² ≥ (3 f_min (cos 30° − ρ sin 30°))².
-    for model in MODELS {
+    for model in FRICTION_MODELS {
         let rho = if model == FrictionModel::PaperPyramid {
             0.4 * 2f64.sqrt()
         } else {
             0.4
         };
         let bound = (3.0 * (30f64.to_radians().cos() - rho * 0.5)).powi(2);
-        let s = solve(&contacts, &cfg(model, 0.4));
+        let s = solve(&contacts, &wrench_cfg(model, 0.4));
         assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
         assert!(s.j >= bound - 1e-6, "{model:?}: J = {} < {bound}", s.j);
     }
@@ -201,7 +168,7 @@ fn f_min_scales_forces_linearly_and_j_quadratically() {
             FrictionModel::Circular,
             FrictionModel::InscribedPyramid { faces: 8 },
         ] {
-            let c1 = cfg(model, 0.3);
+            let c1 = wrench_cfg(model, 0.3);
             let c3 = WrenchConfig { f_min: 3.0, ..c1 };
             let (s1, s3) = (solve(contacts, &c1), solve(contacts, &c3));
             assert_eq!(s1.status, s3.status);
@@ -253,25 +220,17 @@ fn frictionless_equilibrium_needs_balanced_normals() {
     // μ = 0 optimum: radial forces (no torque) at f_min each, since S = n₀ + n₆₀ + n₁₅₀ has
     // S·nᵢ > 0 for every i; J₀ = ‖S‖² = 4 − √3.
     let j0 = 4.0 - 3f64.sqrt();
-    for model in MODELS {
-        let s = solve(&unbalanced, &cfg(model, mu));
+    for model in FRICTION_MODELS {
+        let s = solve(&unbalanced, &wrench_cfg(model, mu));
         assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
         assert!(
             s.j > 0.1 && (s.j - j0).abs() < 1e-4,
             "{model:?}: J = {} vs {j0}",
             s.j
         );
-        let b = solve(&balanced, &cfg(model, mu));
+        let b = solve(&balanced, &wrench_cfg(model, mu));
         assert_eq!(b.status, WrenchStatus::Closure, "{model:?}");
         assert!(b.j < 1e-9, "{model:?}: balanced J = {}", b.j);
-    }
-}
-
-fn fd_settings() -> QpSettings {
-    QpSettings {
-        tol: 1e-11,
-        max_iter: 100,
-        ..QpSettings::default()
     }
 }
 
@@ -289,52 +248,25 @@ fn gradient_matches_central_differences() {
         FrictionModel::InscribedPyramid { faces: 8 },
         FrictionModel::PaperPyramid,
     ] {
-        let config = cfg(model, 0.5);
-        let mut qp = WrenchQp::with_settings(3, config, fd_settings()).unwrap();
-        let s = qp.solve(&contacts, &com).unwrap();
-        assert_eq!(s.status, WrenchStatus::NoClosure, "{model:?}");
-        assert!(s.j > 0.01, "{model:?}: J = {}", s.j);
-        let axes = s.reference_axes.clone();
-        let mut j_at = |cs: &[Contact], c: &Point3| -> Real {
-            if axes.is_empty() {
-                qp.solve(cs, c).unwrap().j
-            } else {
-                qp.solve_with_axes(cs, c, &axes).unwrap().j
-            }
-        };
-        let h = 1e-6;
-        let mut worst: Real = 0.0;
-        for i in 0..3 {
-            for d in 0..3 {
-                let (mut cp, mut cm) = (contacts.clone(), contacts.clone());
-                cp[i].point[d] += h;
-                cm[i].point[d] -= h;
-                let fd = (j_at(&cp, &com) - j_at(&cm, &com)) / (2.0 * h);
-                let err = (fd - s.grad_points[i][d]).abs() / (1.0 + s.grad_points[i][d].abs());
-                worst = worst.max(err);
-            }
-            let b = TangentBasis::new(&contacts[i].normal).unwrap();
-            for v in [b.t1, b.t2, (b.t1 - b.t2 * 0.3).normalize()] {
-                let (mut cp, mut cm) = (contacts.clone(), contacts.clone());
-                cp[i].normal = (contacts[i].normal + v * h).normalize();
-                cm[i].normal = (contacts[i].normal - v * h).normalize();
-                let fd = (j_at(&cp, &com) - j_at(&cm, &com)) / (2.0 * h);
-                let g = s.grad_normals[i].dot(&v);
-                worst = worst.max((fd - g).abs() / (1.0 + g.abs()));
-            }
-            assert!(s.grad_normals[i].dot(&contacts[i].normal).abs() < 1e-12);
-        }
-        for d in 0..3 {
-            let (mut cp, mut cm) = (com, com);
-            cp[d] += h;
-            cm[d] -= h;
-            let fd = (j_at(&contacts, &cp) - j_at(&contacts, &cm)) / (2.0 * h);
-            worst = worst.max((fd - s.grad_com[d]).abs() / (1.0 + s.grad_com[d].abs()));
-        }
-        assert!(
-            worst < 1e-4,
-            "{model:?}: worst relative gradient error {worst}"
+        let config = wrench_cfg(model, 0.5);
+        let mut qp = WrenchQp::with_settings(3, config, tight_qp_settings()).unwrap();
+        let s = check_gradient_central_differences(
+            &contacts,
+            &com,
+            1e-6,
+            1e-4,
+            &format!("{model:?}"),
+            |cs, c, axes| {
+                match axes {
+                    None => qp.solve(cs, c),
+                    Some(axes) => qp.solve_with_axes(cs, c, axes),
+                }
+                .unwrap()
+            },
         );
+        for (g, c) in s.grad_normals.iter().zip(&contacts) {
+            assert!(g.dot(&c.normal).abs() < 1e-12);
+        }
         let gn: Real = s.grad_normals.iter().map(|g| g.norm()).sum();
         assert!(
             gn > 0.1,
@@ -364,8 +296,8 @@ fn chain_to_q_matches_differences_through_tip_motion() {
             .collect()
     };
     let contacts_of = |t: &[Vec3]| -> Vec<Contact> { t.iter().map(|t| on_sphere(r, *t)).collect() };
-    let config = cfg(FrictionModel::Circular, 0.3);
-    let mut qp = WrenchQp::with_settings(3, config, fd_settings()).unwrap();
+    let config = wrench_cfg(FrictionModel::Circular, 0.3);
+    let mut qp = WrenchQp::with_settings(3, config, tight_qp_settings()).unwrap();
     let q0 = vec![0.1, -0.2, 0.3, 0.0, 0.5];
     let t0 = tips(&q0);
     let s = qp.solve(&contacts_of(&t0), &Point3::origin()).unwrap();
@@ -408,7 +340,7 @@ fn chain_to_q_matches_differences_through_tip_motion() {
 fn degenerate_input_is_an_error_not_a_panic() {
     let good = equator(0.04);
     let o = Point3::origin();
-    let c = cfg(FrictionModel::Circular, 0.4);
+    let c = wrench_cfg(FrictionModel::Circular, 0.4);
     let err = |cs: &[Contact], com: &Point3, conf: &WrenchConfig| {
         solve_wrench(cs, com, conf).unwrap_err()
     };
@@ -488,7 +420,7 @@ fn degenerate_input_is_an_error_not_a_panic() {
         WrenchQp::new(2, c),
         Err(WrenchError::TooFewContacts { got: 2 })
     ));
-    let mut qp = WrenchQp::new(3, cfg(FrictionModel::PaperPyramid, 0.4)).unwrap();
+    let mut qp = WrenchQp::new(3, wrench_cfg(FrictionModel::PaperPyramid, 0.4)).unwrap();
     let four = [good.clone(), vec![on_sphere(0.04, Vec3::z())]].concat();
     assert_eq!(
         qp.solve(&four, &o).unwrap_err(),
@@ -518,7 +450,7 @@ fn reused_solver_matches_one_shot_solves() {
         FrictionModel::InscribedPyramid { faces: 8 },
         FrictionModel::PaperPyramid,
     ] {
-        let config = cfg(model, 0.4);
+        let config = wrench_cfg(model, 0.4);
         let mut qp = WrenchQp::new(3, config).unwrap();
         let mut closures = 0;
         for _ in 0..150 {
@@ -564,7 +496,7 @@ fn nested_models_order_j() {
     let mut strict = 0;
     for _ in 0..150 {
         let contacts = random_set(&mut rng);
-        let j = |m| solve(&contacts, &cfg(m, 0.4)).j;
+        let j = |m| solve(&contacts, &wrench_cfg(m, 0.4)).j;
         let (ji, jc, jp) = (
             j(FrictionModel::InscribedPyramid { faces: 8 }),
             j(FrictionModel::Circular),

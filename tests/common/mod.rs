@@ -3,6 +3,12 @@
 
 use dexgrasp::geometry::mesh_io::load_mesh;
 use dexgrasp::geometry::Mesh;
+use dexgrasp::math::{Point3, Real, Vec3};
+use dexgrasp::wrench::cone::TangentBasis;
+use dexgrasp::wrench::qp::{QpSettings, WrenchSolution, WrenchStatus};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
 
 /// The reference assets: `$DEXGRASP_ASSETS`, else `../shared/assets` beside the repository.
@@ -44,3 +50,114 @@ pub const YCB_NAMES: [&str; 6] = [
     "009_gelatin_box",
     "010_potted_meat_can",
 ];
+
+/// The four friction models of Eq. (5), exact cone first.
+pub const FRICTION_MODELS: [FrictionModel; 4] = [
+    FrictionModel::Circular,
+    FrictionModel::InscribedPyramid { faces: 4 },
+    FrictionModel::InscribedPyramid { faces: 8 },
+    FrictionModel::PaperPyramid,
+];
+
+/// The wrench QP's configuration for the tests: `friction` and `mu`, f_min = 1 N, L = 5 cm.
+pub fn wrench_cfg(friction: FrictionModel, mu: Real) -> WrenchConfig {
+    WrenchConfig {
+        mu,
+        f_min: 1.0,
+        friction,
+        torque_length: 0.05,
+    }
+}
+
+/// Clarabel at tol = 1e-11 and 100 iterations: the reference and finite-difference setting.
+pub fn tight_qp_settings() -> QpSettings {
+    QpSettings {
+        tol: 1e-11,
+        max_iter: 100,
+        ..QpSettings::default()
+    }
+}
+
+/// Contact on a sphere of radius `r` about the origin, in direction `dir` (outward normal).
+pub fn on_sphere(r: Real, dir: Vec3) -> Contact {
+    let n = dir.normalize();
+    Contact {
+        point: Point3::from(n * r),
+        normal: n,
+    }
+}
+
+/// A point on the ellipsoid with semi-axes `ax` at angles (θ, φ) and its outward normal.
+pub fn on_ellipsoid(ax: &Vec3, th: Real, ph: Real) -> Contact {
+    let p = Vec3::new(
+        ax.x * th.sin() * ph.cos(),
+        ax.y * th.sin() * ph.sin(),
+        ax.z * th.cos(),
+    );
+    let n = p.component_div(&ax.component_mul(ax)).normalize();
+    Contact {
+        point: Point3::from(p),
+        normal: n,
+    }
+}
+
+/// `k` contacts uniform in (cos θ, φ) on the ellipsoid with semi-axes `ax`.
+pub fn random_ellipsoid_set(rng: &mut ChaCha8Rng, ax: &Vec3, k: usize) -> Vec<Contact> {
+    (0..k)
+        .map(|_| {
+            let z: Real = rng.random_range(-1.0..1.0);
+            on_ellipsoid(ax, z.acos(), rng.random_range(0.0..std::f64::consts::TAU))
+        })
+        .collect()
+}
+
+/// Checks ∇_p J, ∇_n̂ J (three tangent directions per normal) and ∇_c J of a solve at
+/// (`contacts`, `com`) against central differences of step `h`, to a worst relative error
+/// of `tol`, with the reference axes of the first solve held fixed. `solve(cs, c, axes)`
+/// solves with the given axes, or picks its own for `None`. The set must be out of closure
+/// with J > 0.01. Returns the solution at (`contacts`, `com`).
+pub fn check_gradient_central_differences(
+    contacts: &[Contact],
+    com: &Point3,
+    h: Real,
+    tol: Real,
+    what: &str,
+    mut solve: impl FnMut(&[Contact], &Point3, Option<&[Vec3]>) -> WrenchSolution,
+) -> WrenchSolution {
+    let s = solve(contacts, com, None);
+    assert_eq!(s.status, WrenchStatus::NoClosure, "{what}");
+    assert!(s.j > 0.01, "{what}: J = {}", s.j);
+    let axes = s.reference_axes.clone();
+    let mut j_at = |cs: &[Contact], c: &Point3| -> Real {
+        solve(cs, c, (!axes.is_empty()).then_some(&axes[..])).j
+    };
+    let mut worst: Real = 0.0;
+    for i in 0..contacts.len() {
+        for d in 0..3 {
+            let (mut cp, mut cm) = (contacts.to_vec(), contacts.to_vec());
+            cp[i].point[d] += h;
+            cm[i].point[d] -= h;
+            let fd = (j_at(&cp, com) - j_at(&cm, com)) / (2.0 * h);
+            let g = s.grad_points[i][d];
+            worst = worst.max((fd - g).abs() / (1.0 + g.abs()));
+        }
+        let b = TangentBasis::new(&contacts[i].normal).unwrap();
+        for v in [b.t1, b.t2, (b.t1 - b.t2 * 0.3).normalize()] {
+            let (mut cp, mut cm) = (contacts.to_vec(), contacts.to_vec());
+            cp[i].normal = (contacts[i].normal + v * h).normalize();
+            cm[i].normal = (contacts[i].normal - v * h).normalize();
+            let fd = (j_at(&cp, com) - j_at(&cm, com)) / (2.0 * h);
+            let g = s.grad_normals[i].dot(&v);
+            worst = worst.max((fd - g).abs() / (1.0 + g.abs()));
+        }
+    }
+    for d in 0..3 {
+        let (mut cp, mut cm) = (*com, *com);
+        cp[d] += h;
+        cm[d] -= h;
+        let fd = (j_at(contacts, &cp) - j_at(contacts, &cm)) / (2.0 * h);
+        worst = worst.max((fd - s.grad_com[d]).abs() / (1.0 + s.grad_com[d].abs()));
+    }
+    assert!(worst < tol, "{what}: worst relative gradient error {worst}");
+    s
+}
