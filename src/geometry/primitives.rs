@@ -46,6 +46,9 @@ pub fn revolve(source: &str, profile: &[(Real, Real)], segments: usize) -> Mesh 
 /// Like [`revolve`] but each ring is an ellipse: a profile of `(half_x, half_y, z)` triples,
 /// ordered by increasing z. Flat bottles and cans (elliptical cross-sections) need this; an
 /// anisotropic scale of a round solid would also flatten a round cap.
+///
+/// # Panics
+/// With fewer than 2 profile points or 3 segments: the built-in shapes never do that.
 pub fn revolve_elliptic(source: &str, profile: &[(Real, Real, Real)], segments: usize) -> Mesh {
     assert!(
         profile.len() >= 2 && segments >= 3,

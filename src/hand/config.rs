@@ -64,7 +64,10 @@ impl HandConfig {
         Ok(())
     }
 
-    /// The retraction q ⊕ δ (see the module docs); `delta.len()` must be 6 + n.
+    /// The retraction q ⊕ δ (see the module docs).
+    ///
+    /// # Panics
+    /// When `delta.len()` is not 6 + n: a programming error, not bad data.
     pub fn retract(&self, delta: &[Real]) -> Self {
         assert_eq!(
             delta.len(),
