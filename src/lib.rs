@@ -13,8 +13,10 @@
 pub mod cli;
 pub mod error;
 pub mod geometry;
+pub mod grasp;
 pub mod hand;
 pub mod math;
+pub mod optimisation;
 pub mod wrench;
 
 pub use error::{Error, Result};
