@@ -22,6 +22,9 @@ pub enum Error {
     /// A grasp-quality metric got bad input.
     #[error(transparent)]
     Metric(#[from] crate::wrench::metrics::MetricError),
+    /// Writing or reading a `dexgrasp.grasps/1` file failed.
+    #[error(transparent)]
+    GraspsFile(#[from] crate::grasp::json::GraspsFileError),
 }
 
 /// `Result` with the crate's [`Error`].

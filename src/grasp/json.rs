@@ -1,1 +1,457 @@
-//! (in progress)
+//! The `dexgrasp.grasps/1` JSON file (`../shared/spec/grasps-json.md`): serde types that
+//! carry exactly the spec's keys, builders from a [`Certificate`], an atomic writer and a
+//! validating reader.
+//!
+//! Lengths are metres, angles radians, forces newtons, quaternions unit-norm `[w, x, y, z]`
+//! (written with w ≥ 0). `joints` is written in the URDF's joint order by a hand-written map
+//! (de)serialiser over a `Vec`, so the order survives without serde_json's `preserve_order`
+//! feature and a reader sees the joints as the hand defines them.
+
+use super::certify::Certificate;
+use super::scene::Scene;
+use crate::hand::HandConfig;
+use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
+use nalgebra::{Quaternion, Translation3};
+use serde::de::{MapAccess, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The value of the `schema` key.
+pub const SCHEMA: &str = "dexgrasp.grasps/1";
+
+/// How far a quaternion read from a file may be from unit norm.
+const UNIT_TOL: Real = 1e-6;
+
+/// Why a grasps file could not be written or read.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum GraspsFileError {
+    /// Reading, writing or renaming the file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid JSON of this format.
+    #[error("{}: not a {SCHEMA} file: {source}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What serde_json reported (with line and column).
+        source: serde_json::Error,
+    },
+    /// The document breaks a rule of the format (schema, a non-finite number, a quaternion
+    /// that is not unit-norm).
+    #[error("{}: {message}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Which value breaks which rule.
+        message: String,
+    },
+}
+
+/// A rigid pose: `position` (metres) and unit `quaternion` `[w, x, y, z]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseRecord {
+    /// Translation, metres.
+    pub position: [Real; 3],
+    /// Rotation, unit quaternion `[w, x, y, z]`.
+    pub quaternion: [Real; 4],
+}
+
+impl PoseRecord {
+    /// The record of `pose`, its quaternion renormalised and taken with w ≥ 0.
+    pub fn from_iso(pose: &Iso3) -> Self {
+        let q = pose.rotation.quaternion().normalize();
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        let t = pose.translation.vector;
+        Self {
+            position: [t.x, t.y, t.z],
+            quaternion: [s * q.w, s * q.i, s * q.j, s * q.k],
+        }
+    }
+
+    /// The pose, or a message when a value is not finite or the quaternion is not unit-norm
+    /// within 1e-6.
+    pub fn to_iso(&self) -> Result<Iso3, String> {
+        if !self
+            .position
+            .iter()
+            .chain(&self.quaternion)
+            .all(|x| x.is_finite())
+        {
+            return Err("a pose value is not finite".into());
+        }
+        let [w, x, y, z] = self.quaternion;
+        let q = Quaternion::new(w, x, y, z);
+        if (q.norm() - 1.0).abs() > UNIT_TOL {
+            return Err(format!("quaternion has norm {}, not 1", q.norm()));
+        }
+        let [px, py, pz] = self.position;
+        Ok(Iso3::from_parts(
+            Translation3::new(px, py, pz),
+            UnitQuat::new_normalize(q),
+        ))
+    }
+}
+
+/// The `hand` block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandRecord {
+    /// The hand's name.
+    pub name: String,
+    /// The URDF's path or `builtin:<name>`.
+    pub urdf: String,
+    /// The root link, whose pose is each grasp's `wrist`.
+    pub root_link: String,
+}
+
+/// The `object` block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectRecord {
+    /// The object's name.
+    pub name: String,
+    /// The mesh file that was used, or `builtin:<name>`.
+    pub mesh: String,
+    /// Mesh-file vertices → body frame.
+    pub mesh_to_object: PoseRecord,
+    /// Body frame → world.
+    pub pose: PoseRecord,
+}
+
+/// The joint values of a grasp by URDF name, in the hand's joint order. Serialised as a JSON
+/// object; a duplicate name in a file is an error.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Joints(pub Vec<(String, Real)>);
+
+impl Joints {
+    /// The value of joint `name`.
+    pub fn get(&self, name: &str) -> Option<Real> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+}
+
+impl Serialize for Joints {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.0.len()))?;
+        for (name, v) in &self.0 {
+            map.serialize_entry(name, v)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Joints {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct JointsVisitor;
+        impl<'de> Visitor<'de> for JointsVisitor {
+            type Value = Joints;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("an object of joint names to values")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Joints, A::Error> {
+                let mut out: Vec<(String, Real)> = Vec::new();
+                while let Some((name, v)) = map.next_entry::<String, Real>()? {
+                    if out.iter().any(|(n, _)| *n == name) {
+                        return Err(serde::de::Error::custom(format!(
+                            "joint `{name}` given twice"
+                        )));
+                    }
+                    out.push((name, v));
+                }
+                Ok(Joints(out))
+            }
+        }
+        d.deserialize_map(JointsVisitor)
+    }
+}
+
+/// One finger's contact.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactRecord {
+    /// Finger name, e.g. `thumb`.
+    pub finger: String,
+    /// The link carrying the tip sphere.
+    pub tip_link: String,
+    /// Tip-sphere centre (world), metres.
+    pub tip_center: [Real; 3],
+    /// Closest point on the object surface (world), metres.
+    pub point: [Real; 3],
+    /// Outward unit surface normal there.
+    pub normal: [Real; 3],
+    /// Force the finger applies to the object (world), newtons; `force · normal < 0`.
+    pub force: [Real; 3],
+}
+
+/// The `metrics` block, recomputed from the final configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsRecord {
+    /// J of the fresh wrench QP, N².
+    pub wrench_residual: Real,
+    /// ‖Σf‖ / mean‖f‖, a fraction.
+    pub force_ratio: Real,
+    /// ‖Σ(p−c)×f‖ / mean‖(p−c)×f‖, a fraction.
+    pub torque_ratio: Real,
+    /// Signed distances of the tip centres, metres, in contact order.
+    pub tip_signed_distances: Vec<Real>,
+    /// Smallest clearance of a non-tip shape to the object or the table, metres.
+    pub min_link_clearance: Real,
+}
+
+/// One grasp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspRecord {
+    /// Pose of the hand's root link in the world.
+    pub wrist: PoseRecord,
+    /// Every actuated joint by URDF name, radians.
+    pub joints: Joints,
+    /// The planner fingers' contacts, in contact order.
+    pub contacts: Vec<ContactRecord>,
+    /// Recomputed metrics.
+    pub metrics: MetricsRecord,
+    /// True only when every constraint holds at the stated tolerances.
+    pub certified: bool,
+    /// Wall time spent on this grasp, seconds.
+    pub seconds: Real,
+}
+
+fn arr(p: &Point3) -> [Real; 3] {
+    [p.x, p.y, p.z]
+}
+
+fn varr(v: &Vec3) -> [Real; 3] {
+    [v.x, v.y, v.z]
+}
+
+impl GraspRecord {
+    /// The record of configuration `q` certified as `cert` (from
+    /// [`super::certify::certify`] on the same `scene` and `q`), which took `seconds`.
+    pub fn from_certificate(
+        scene: &Scene,
+        q: &HandConfig,
+        cert: &Certificate,
+        seconds: Real,
+    ) -> Self {
+        let model = scene.model;
+        let joints = Joints(
+            model
+                .joints
+                .iter()
+                .zip(&q.joints)
+                .map(|(j, v)| (j.name.clone(), *v))
+                .collect(),
+        );
+        let nan = Vec3::repeat(Real::NAN);
+        let contacts = model
+            .planner_fingers
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                let tip = &model.fingertips[t];
+                let c = cert.contacts.get(i);
+                ContactRecord {
+                    finger: tip.finger.clone(),
+                    tip_link: model.links[tip.link].name.clone(),
+                    tip_center: cert.tip_centers.get(i).map_or([Real::NAN; 3], arr),
+                    point: c.map_or([Real::NAN; 3], |c| arr(&c.point)),
+                    normal: varr(c.map_or(&nan, |c| &c.normal)),
+                    force: varr(cert.forces.get(i).unwrap_or(&nan)),
+                }
+            })
+            .collect();
+        let m = &cert.metrics;
+        Self {
+            wrist: PoseRecord::from_iso(&q.wrist),
+            joints,
+            contacts,
+            metrics: MetricsRecord {
+                wrench_residual: m.wrench_residual,
+                force_ratio: m.force_ratio,
+                torque_ratio: m.torque_ratio,
+                tip_signed_distances: m.tip_signed_distances.clone(),
+                min_link_clearance: m.min_link_clearance,
+            },
+            certified: cert.certified,
+            seconds,
+        }
+    }
+
+    /// The configuration this record describes for a hand whose joints are named
+    /// `joint_names` (in q order), or a message naming a missing joint or bad pose.
+    pub fn to_config(&self, joint_names: &[&str]) -> Result<HandConfig, String> {
+        let wrist = self.wrist.to_iso()?;
+        let joints = joint_names
+            .iter()
+            .map(|n| {
+                self.joints
+                    .get(n)
+                    .ok_or_else(|| format!("joint `{n}` missing"))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(HandConfig { wrist, joints })
+    }
+}
+
+/// A whole `dexgrasp.grasps/1` document.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspsFile {
+    /// Always [`SCHEMA`].
+    pub schema: String,
+    /// The hand.
+    pub hand: HandRecord,
+    /// The object and its pose.
+    pub object: ObjectRecord,
+    /// Friction coefficient μ the grasps were certified with.
+    pub friction: Real,
+    /// The grasps.
+    pub grasps: Vec<GraspRecord>,
+}
+
+impl GraspsFile {
+    /// A document for `scene` with friction `friction` holding `grasps`.
+    pub fn new(scene: &Scene, friction: Real, grasps: Vec<GraspRecord>) -> Self {
+        let model = scene.model;
+        let object = scene.object;
+        Self {
+            schema: SCHEMA.to_string(),
+            hand: HandRecord {
+                name: model.name.clone(),
+                urdf: model.urdf_source.clone(),
+                root_link: model.root_link().to_string(),
+            },
+            object: ObjectRecord {
+                name: object.name.clone(),
+                mesh: object.mesh.source.clone(),
+                mesh_to_object: PoseRecord::from_iso(&object.mesh_to_body),
+                pose: PoseRecord::from_iso(&scene.body_to_world),
+            },
+            friction,
+            grasps,
+        }
+    }
+
+    /// Checks the rules serde cannot: the schema string, every number finite (JSON has no
+    /// NaN), every quaternion unit-norm. The message names the offending value.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.schema != SCHEMA {
+            return Err(format!("schema is `{}`, expected `{SCHEMA}`", self.schema));
+        }
+        let pose =
+            |what: &str, p: &PoseRecord| p.to_iso().map(|_| ()).map_err(|e| format!("{what}: {e}"));
+        pose("object.mesh_to_object", &self.object.mesh_to_object)?;
+        pose("object.pose", &self.object.pose)?;
+        finite("friction", &[self.friction])?;
+        for (i, g) in self.grasps.iter().enumerate() {
+            pose(&format!("grasps[{i}].wrist"), &g.wrist)?;
+            for (n, v) in &g.joints.0 {
+                finite(&format!("grasps[{i}].joints.{n}"), &[*v])?;
+            }
+            for (k, c) in g.contacts.iter().enumerate() {
+                let at = format!("grasps[{i}].contacts[{k}] ({})", c.finger);
+                finite(&format!("{at}.tip_center"), &c.tip_center)?;
+                finite(&format!("{at}.point"), &c.point)?;
+                finite(&format!("{at}.normal"), &c.normal)?;
+                finite(&format!("{at}.force"), &c.force)?;
+            }
+            let m = &g.metrics;
+            let at = format!("grasps[{i}].metrics");
+            finite(&format!("{at}.wrench_residual"), &[m.wrench_residual])?;
+            finite(&format!("{at}.force_ratio"), &[m.force_ratio])?;
+            finite(&format!("{at}.torque_ratio"), &[m.torque_ratio])?;
+            finite(
+                &format!("{at}.tip_signed_distances"),
+                &m.tip_signed_distances,
+            )?;
+            finite(&format!("{at}.min_link_clearance"), &[m.min_link_clearance])?;
+            finite(&format!("grasps[{i}].seconds"), &[g.seconds])?;
+        }
+        Ok(())
+    }
+}
+
+fn finite(what: &str, xs: &[Real]) -> Result<(), String> {
+    match xs.iter().find(|x| !x.is_finite()) {
+        Some(x) => Err(format!("{what} has the non-finite value {x}")),
+        None => Ok(()),
+    }
+}
+
+/// Writes `file` to `path` atomically: validated, serialised, written to a temporary file in
+/// the same folder, synced, then renamed over `path`. On failure the temporary file is removed
+/// and `path` is untouched.
+pub fn write_atomic(path: &Path, file: &GraspsFile) -> Result<(), GraspsFileError> {
+    let invalid = |message| GraspsFileError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    file.validate().map_err(invalid)?;
+    let mut text = serde_json::to_string_pretty(file).map_err(|e| invalid(e.to_string()))?;
+    text.push('\n');
+
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "grasps.json".into());
+    let tmp = dir.join(format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let io = |source| GraspsFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let result = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    Ok(())
+}
+
+/// Reads and validates a `dexgrasp.grasps/1` file; every error names `path`.
+pub fn read(path: &Path) -> Result<GraspsFile, GraspsFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| GraspsFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let file: GraspsFile =
+        serde_json::from_str(&text).map_err(|source| GraspsFileError::Parse {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    file.validate()
+        .map_err(|message| GraspsFileError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        })?;
+    Ok(file)
+}
