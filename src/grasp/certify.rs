@@ -146,7 +146,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
         if shape.planner_tip.is_none() {
             min_link_clearance = min_link_clearance.min(c.distance);
         }
-        if !(c.distance >= -cfg.clearance_tol) {
+        if !passes(c.distance, -cfg.clearance_tol) {
             failures.push(clearance_failure(scene, c, cfg.clearance_tol));
         }
     }
@@ -203,6 +203,11 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
             q1,
         },
     })
+}
+
+/// `x ≥ min`, false for NaN: a clearance that cannot be computed does not pass.
+fn passes(x: Real, min: Real) -> bool {
+    x >= min
 }
 
 /// "link link_2 (box 1) clearance to the object −1.23 mm < −0.50 mm".
