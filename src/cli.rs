@@ -134,3 +134,81 @@ pub fn rest_pose_table(poses: &[crate::geometry::rest_pose::RestPose]) -> String
     }
     s
 }
+
+/// Why a command-line value could not be parsed.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {message}")]
+pub struct ParseError {
+    /// The option or file line, e.g. `--contacts` or `contacts.txt:3`.
+    pub what: String,
+    /// What is wrong and the expected form.
+    pub message: String,
+}
+
+/// Parses a placement `"x,y,z;x,y,z;x,y,z"` (metres, thumb; index; middle).
+pub fn parse_placement(text: &str, what: &str) -> Result<Vec<crate::math::Point3>, ParseError> {
+    let err = |message: String| ParseError { what: what.to_string(), message };
+    let points: Vec<&str> = text.split(';').map(str::trim).collect();
+    if points.len() != 3 {
+        return Err(err(format!(
+            "{} points in `{text}`; give thumb, index and middle as \"x,y,z;x,y,z;x,y,z\" in metres",
+            points.len()
+        )));
+    }
+    points
+        .iter()
+        .map(|p| {
+            let c: Vec<Real> = p
+                .split(',')
+                .map(|v| v.trim().parse::<Real>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| err(format!("`{p}`: {e}; expected x,y,z in metres")))?;
+            match c[..] {
+                [x, y, z] if c.iter().all(|v| v.is_finite()) => Ok(crate::math::Point3::new(x, y, z)),
+                _ => Err(err(format!("`{p}`: expected three finite numbers x,y,z in metres"))),
+            }
+        })
+        .collect()
+}
+
+/// Reads placements from a file, one `"x,y,z;x,y,z;x,y,z"` per line; blank lines and lines
+/// starting with `#` are skipped.
+pub fn read_placements(path: &std::path::Path) -> Result<Vec<Vec<crate::math::Point3>>, ParseError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ParseError {
+        what: path.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        out.push(parse_placement(line, &format!("{}:{}", path.display(), i + 1))?);
+    }
+    if out.is_empty() {
+        return Err(ParseError { what: path.display().to_string(), message: "no placements in the file".into() });
+    }
+    Ok(out)
+}
+
+/// Parses an object pose `"x y z qw qx qy qz"` (metres; the quaternion is normalised).
+pub fn parse_pose(text: &str) -> Result<crate::math::Iso3, ParseError> {
+    let err = |message: String| ParseError { what: "--object-pose".into(), message };
+    let v: Vec<Real> = text
+        .split_whitespace()
+        .map(str::parse::<Real>)
+        .collect::<Result<_, _>>()
+        .map_err(|e| err(format!("`{text}`: {e}; expected \"x y z qw qx qy qz\"")))?;
+    if v.len() != 7 || !v.iter().all(|x| x.is_finite()) {
+        return Err(err(format!("`{text}`: expected 7 finite numbers \"x y z qw qx qy qz\"")));
+    }
+    let q = nalgebra::Quaternion::new(v[3], v[4], v[5], v[6]);
+    if q.norm() < 1e-9 {
+        return Err(err("the quaternion is zero".into()));
+    }
+    Ok(crate::math::Iso3::from_parts(
+        nalgebra::Translation3::new(v[0], v[1], v[2]),
+        crate::math::UnitQuat::from_quaternion(q),
+    ))
+}

@@ -17,6 +17,7 @@ pub mod grasp;
 pub mod hand;
 pub mod math;
 pub mod optimisation;
+pub mod pipeline;
 pub mod wrench;
 
 pub use error::{Error, Result};

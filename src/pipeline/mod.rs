@@ -1,0 +1,3 @@
+//! The binaries' jobs as library functions: a stage config in, a report out.
+
+pub mod refine_contacts;
