@@ -1,2 +1,209 @@
-//! The upper level: projection of a finger placement onto the surface, IK, and the bilevel
-//! refinement of Eq. (6).
+//! The upper level (§3.4): projection of a finger placement onto the surface, IK, and the
+//! bilevel refinement of Eq. (6).
+//!
+//! # Pipeline
+//! For a placement P = (p_thumb, p_index, p_middle) in the world:
+//! 1. [`project::project_placement`]: P′ = the closest surface points (§3.4).
+//! 2. [`ik::solve_ik`]: q′ with the tip centres Kᵢ(q′) near the targets tᵢ = p′ᵢ + n̂ᵢ·d̄
+//!    (d̄ the band's middle, n̂ᵢ the outward normal at p′ᵢ), each tip centre's signed distance
+//!    in [d_min, d_max], every clearance ≥ m and the joint limits (§3.2), over several wrist
+//!    seeds.
+//! 3. [`bilevel::solve_bilevel`]: Eq. (6) from q′: q* with J(q*) ≤ ε_target, the band, the
+//!    clearances and the limits, J and ∇_q J from the lower-level QP of Eq. (5).
+//!
+//! Both steps are feasibility problems solved by a [`solver::FeasibilitySolver`] over the free
+//! directions (wrist and non-held joints; held joints never move). Nothing here certifies:
+//! [`crate::grasp::certify`] recomputes every constraint from the returned configuration.
+
+pub mod bilevel;
+pub(crate) mod constraints;
+pub mod ik;
+pub mod project;
+pub mod solver;
+
+pub use bilevel::{solve_bilevel, BilevelOutcome};
+pub use ik::{solve_ik, wrist_seeds, IkOutcome};
+pub use project::{project_placement, SurfacePoint};
+pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
+
+use crate::grasp::Scene;
+use crate::hand::HandConfig;
+use crate::math::{Point3, Real};
+use crate::wrench::WrenchError;
+
+/// Errors of the upper level: bad input is reported, never a panic.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum OptimisationError {
+    /// The placement has the wrong number of points.
+    #[error("a placement needs {expected} contact points, got {got}")]
+    ContactCount {
+        /// Planner fingers of the hand.
+        expected: usize,
+        /// Points given.
+        got: usize,
+    },
+    /// A placement point (or its projection) is not finite.
+    #[error("placement point {index} is not finite")]
+    NonFinitePlacement {
+        /// Index in contact order.
+        index: usize,
+    },
+    /// A parameter or configuration is unusable.
+    #[error("bad input: {0}")]
+    BadInput(String),
+    /// The lower-level QP failed.
+    #[error(transparent)]
+    Wrench(#[from] WrenchError),
+}
+
+/// Parameters of IK and the bilevel step. Lengths in metres, J in N².
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineConfig {
+    /// Lower end of the tip-centre signed-distance band, as a fraction of the tip radius.
+    pub band_min_ratio: Real,
+    /// Upper end of the band, as a fraction of the tip radius.
+    pub band_max_ratio: Real,
+    /// The solvers aim this far inside the band at either end, metres.
+    pub band_inset: Real,
+    /// Every clearance must reach this margin, metres.
+    pub clearance_margin: Real,
+    /// A hinge counts as satisfied when its violation is at most this, metres.
+    pub tolerance: Real,
+    /// The bilevel step stops once J ≤ this (N²); certification uses its own ε.
+    pub j_target: Real,
+    /// IK stops once every tip centre is this close to its target (and constraints hold).
+    pub ik_position_tolerance: Real,
+    /// Weight of the IK tip-position residuals, 1/m.
+    pub ik_position_weight: Real,
+    /// Weight of the bilevel step's tip anchor to the IK targets, 1/m (0: none).
+    pub bilevel_anchor_weight: Real,
+    /// Weight of √J, 1/N.
+    pub j_weight: Real,
+    /// Weight of the band hinges, 1/m.
+    pub band_weight: Real,
+    /// Weight of the clearance hinges, 1/m.
+    pub clearance_weight: Real,
+    /// Stop trying wrist seeds once one gives an IK solution meeting its stopping test.
+    pub ik_first_success: bool,
+    /// The nonlinear least-squares solver.
+    pub solver: LevenbergMarquardt,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        Self {
+            band_min_ratio: 0.6,
+            band_max_ratio: 0.9,
+            band_inset: 2.5e-4,
+            clearance_margin: 1e-3,
+            tolerance: 1e-5,
+            j_target: 1e-9,
+            ik_position_tolerance: 3e-3,
+            ik_position_weight: 100.0,
+            bilevel_anchor_weight: 5.0,
+            j_weight: 1.0,
+            band_weight: 1000.0,
+            clearance_weight: 1000.0,
+            ik_first_success: true,
+            solver: LevenbergMarquardt::default(),
+        }
+    }
+}
+
+impl RefineConfig {
+    /// [d_min, d_max] for the hand of `scene` (the smallest planner tip radius).
+    pub fn band(&self, scene: &Scene) -> (Real, Real) {
+        let r = scene
+            .model
+            .planner_tips()
+            .map(|t| t.radius)
+            .fold(Real::INFINITY, Real::min);
+        (self.band_min_ratio * r, self.band_max_ratio * r)
+    }
+
+    /// The band the solvers aim for: [d_min + inset, d_max − inset].
+    pub fn inset_band(&self, scene: &Scene) -> (Real, Real) {
+        let (lo, hi) = self.band(scene);
+        (lo + self.band_inset, hi - self.band_inset)
+    }
+
+    /// Checks that every parameter is finite and sensible.
+    pub fn validate(&self) -> Result<(), OptimisationError> {
+        let nonneg = [
+            ("band_inset", self.band_inset),
+            ("clearance_margin", self.clearance_margin),
+            ("tolerance", self.tolerance),
+            ("j_target", self.j_target),
+            ("ik_position_tolerance", self.ik_position_tolerance),
+            ("bilevel_anchor_weight", self.bilevel_anchor_weight),
+        ];
+        let positive = [
+            ("band_min_ratio", self.band_min_ratio),
+            ("ik_position_weight", self.ik_position_weight),
+            ("j_weight", self.j_weight),
+            ("band_weight", self.band_weight),
+            ("clearance_weight", self.clearance_weight),
+        ];
+        for (name, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(OptimisationError::BadInput(format!("{name} = {v}")));
+            }
+        }
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(OptimisationError::BadInput(format!("{name} = {v}")));
+            }
+        }
+        let gap = self.band_max_ratio - self.band_min_ratio;
+        if !(gap.is_finite() && gap > 0.0) {
+            return Err(OptimisationError::BadInput(
+                "band_max_ratio must exceed band_min_ratio".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Projection, IK and the bilevel step for one placement.
+#[derive(Clone, Debug)]
+pub struct RefineOutcome {
+    /// P′.
+    pub projected: Vec<SurfacePoint>,
+    /// Step 2.
+    pub ik: IkOutcome,
+    /// Step 3 (`None` when skipped).
+    pub bilevel: Option<BilevelOutcome>,
+}
+
+impl RefineOutcome {
+    /// The final configuration: q* when the bilevel step ran, else q′.
+    pub fn config(&self) -> &HandConfig {
+        self.bilevel
+            .as_ref()
+            .map_or(&self.ik.config, |b| &b.config)
+    }
+}
+
+/// Runs steps 1–3 for a placement given in the world frame (contact order); `bilevel: false`
+/// stops after IK (the paper's "CVAE + kinematics" ablation).
+pub fn refine(
+    scene: &Scene,
+    placement: &[Point3],
+    config: &RefineConfig,
+    bilevel: bool,
+) -> Result<RefineOutcome, OptimisationError> {
+    config.validate()?;
+    let projected = project_placement(scene, placement)?;
+    let ik = solve_ik(scene, &projected, config)?;
+    let bilevel = if bilevel {
+        Some(solve_bilevel(scene, &ik.config, &ik.targets, config)?)
+    } else {
+        None
+    };
+    Ok(RefineOutcome {
+        projected,
+        ik,
+        bilevel,
+    })
+}

@@ -1,0 +1,114 @@
+//! The kinematic constraints shared by IK and the bilevel step, as hinge residuals.
+//!
+//! # Math
+//! For planner tip i with centre Kᵢ(q), signed distance sᵢ = D(Kᵢ) and outward normal n̂ᵢ,
+//! ∂sᵢ/∂δ = n̂ᵢᵀ J_Kᵢ. The distance band of §3.4 (Kᵢ(q) ∈ ∂O as D ∈ [d_min, d_max]) is kept
+//! inside the inset band [d_min + ι, d_max − ι] through w_b·max(0, d_min + ι − sᵢ) and
+//! w_b·max(0, sᵢ − d_max + ι). Each clearance φₖ of §3.2 (non-tip links to the object, every
+//! shape to the table) enters as w_c·max(0, m − φₖ) with gradient −w_c ∇φₖ. Only violated
+//! hinges add rows. The constraints hold when every hinge is at most `tolerance` (before
+//! weighting).
+
+use super::RefineConfig;
+use crate::grasp::Scene;
+use crate::hand::Kinematics;
+use crate::math::{Point3, Real};
+use crate::wrench::contact::{tip_contact, TipContact};
+use nalgebra::{DVector, Matrix3xX};
+
+/// Rows of a residual vector under construction.
+#[derive(Default)]
+pub(crate) struct Rows {
+    pub values: Vec<Real>,
+    pub gradients: Vec<DVector<Real>>,
+}
+
+impl Rows {
+    pub fn push(&mut self, value: Real, gradient: DVector<Real>) {
+        self.values.push(value);
+        self.gradients.push(gradient);
+    }
+
+    /// Adds w·(x − t) for a point with Jacobian `jac` (three rows).
+    pub fn push_point(&mut self, weight: Real, x: &Point3, t: &Point3, jac: &Matrix3xX<Real>) {
+        for a in 0..3 {
+            self.push(weight * (x[a] - t[a]), weight * jac.row(a).transpose());
+        }
+    }
+}
+
+/// The planner tips' contacts and centre Jacobians at `kin`.
+pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
+    let model = scene.model;
+    model
+        .planner_fingers
+        .iter()
+        .map(|&t| {
+            let c = kin.fingertip_center(model, t);
+            (
+                tip_contact(&scene.object.sdf, &scene.body_to_world, &c),
+                kin.point_jacobian(model, model.fingertips[t].link, &c),
+            )
+        })
+        .unzip()
+}
+
+/// Adds the band and clearance hinges; returns whether all constraints hold.
+pub(crate) fn push_constraints(
+    scene: &Scene,
+    config: &RefineConfig,
+    kin: &Kinematics,
+    tips: &[TipContact],
+    jacobians: &[Matrix3xX<Real>],
+    rows: &mut Rows,
+) -> bool {
+    let (lo, hi) = config.inset_band(scene);
+    let mut ok = true;
+    for (tc, jac) in tips.iter().zip(jacobians) {
+        let s = tc.signed_distance;
+        let grad = jac.tr_mul(&tc.contact.normal);
+        let wb = config.band_weight;
+        if s < lo {
+            rows.push(wb * (lo - s), -wb * grad);
+            ok &= lo - s <= config.tolerance;
+        } else if s > hi {
+            rows.push(wb * (s - hi), wb * grad);
+            ok &= s - hi <= config.tolerance;
+        }
+    }
+    let wc = config.clearance_weight;
+    for c in scene
+        .collider
+        .evaluate(scene.model, kin, Some(&scene.object_collider), true)
+    {
+        let gap = config.clearance_margin - c.distance;
+        if gap > 0.0 {
+            ok &= gap <= config.tolerance;
+            rows.push(wc * gap, -wc * c.gradient);
+        }
+    }
+    ok
+}
+
+/// The largest tip-centre distance from its target, metres.
+pub(crate) fn position_error(tips: &[TipContact], targets: &[Point3]) -> Real {
+    tips.iter()
+        .zip(targets)
+        .map(|(tc, t)| (tc.tip_center - t).norm())
+        .fold(0.0, Real::max)
+}
+
+impl Rows {
+    /// The stacked residuals (m × `dof` Jacobian).
+    pub fn into_residuals(self, dof: usize, satisfied: bool) -> super::solver::Residuals {
+        let mut jacobian = nalgebra::DMatrix::zeros(self.values.len(), dof);
+        for (k, g) in self.gradients.iter().enumerate() {
+            jacobian.set_row(k, &g.transpose());
+        }
+        super::solver::Residuals {
+            values: DVector::from_vec(self.values),
+            jacobian,
+            satisfied,
+        }
+    }
+}

@@ -1,0 +1,118 @@
+//! Projection, IK and the bilevel step of §3.4 on the soup can, checked by recomputing every
+//! constraint from the final configuration.
+
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::collision::min_clearance;
+use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
+use dexgrasp::math::{Iso3, Point3, Real};
+use dexgrasp::optimisation::{
+    project_placement, refine, solve_ik, OptimisationError, RefineConfig,
+};
+use dexgrasp::wrench::contact::tip_contact;
+use dexgrasp::wrench::qp::solve_wrench;
+use dexgrasp::wrench::WrenchConfig;
+
+const EPSILON: Real = 1e-7;
+
+fn upright_can() -> (Object, Iso3) {
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let pose = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.99)
+        .expect("the can has an upright rest pose");
+    (object, pose.body_to_world)
+}
+
+/// Points on the can's side at mid-height, at these angles (degrees) about its axis (body y).
+fn ring(scene: &Scene, degrees: [Real; 3]) -> Vec<Point3> {
+    degrees
+        .iter()
+        .map(|d| {
+            let t = d.to_radians();
+            scene.body_to_world * (scene.object.com + nalgebra::Vector3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+        })
+        .collect()
+}
+
+struct Check {
+    band_ok: bool,
+    clearance: Real,
+    limits: Real,
+    j: Real,
+}
+
+fn recompute(scene: &Scene, q: &HandConfig, config: &RefineConfig) -> Check {
+    let model = scene.model;
+    let kin = Kinematics::new(model, q);
+    let (lo, hi) = config.band(scene);
+    let tips: Vec<_> = kin
+        .planner_tip_centers(model)
+        .iter()
+        .map(|c| tip_contact(&scene.object.sdf, &scene.body_to_world, c))
+        .collect();
+    let band_ok = tips
+        .iter()
+        .all(|t| t.signed_distance >= lo - 1e-4 && t.signed_distance <= hi + 1e-4);
+    let entries = scene
+        .collider
+        .evaluate(model, &kin, Some(&scene.object_collider), true);
+    let clearance = min_clearance(&entries).unwrap().distance;
+    let contacts: Vec<_> = tips.iter().map(|t| t.contact).collect();
+    let j = solve_wrench(
+        &contacts,
+        &scene.com_world,
+        &WrenchConfig::refinement(scene.object_radius),
+    )
+    .unwrap()
+    .j;
+    Check {
+        band_ok,
+        clearance,
+        limits: q.limit_violation(model).0,
+        j,
+    }
+}
+
+fn held_unchanged(model: &HandModel, q: &HandConfig) -> bool {
+    model.held_joints.iter().all(|&(j, v)| q.joints[j] == v)
+}
+
+#[test]
+fn spread_placements_certify_after_the_bilevel_step() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    for offset in [0.0, 40.0, 200.0] {
+        let p = ring(&scene, [offset, offset + 120.0, offset + 240.0]);
+        let out = refine(&scene, &p, &config, true).unwrap();
+        let b = out.bilevel.as_ref().unwrap();
+        let c = recompute(&scene, &b.config, &config);
+        eprintln!(
+            "offset {offset}: ik seed {} ok {} err {:.4} {:.2} ms ({} evals) | bilevel J {:.2e} conv {} {:.2} ms ({} it, {} evals) | recomputed band {} clr {:.4} lim {:.1e} J {:.2e}",
+            out.ik.seed, out.ik.constraints_hold, out.ik.position_error, 1e3 * out.ik.seconds(), out.ik.evaluations(),
+            b.j, b.stats.converged, 1e3 * b.stats.seconds, b.stats.iterations, b.stats.evaluations,
+            c.band_ok, c.clearance, c.limits, c.j
+        );
+        assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0 && c.j <= EPSILON);
+        assert!(held_unchanged(&model, &b.config));
+    }
+}
+
+#[test]
+fn one_sided_placement_does_not_reach_closure() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    let p = ring(&scene, [-30.0, 0.0, 30.0]);
+    let out = refine(&scene, &p, &config, true).unwrap();
+    let b = out.bilevel.unwrap();
+    let c = recompute(&scene, &b.config, &config);
+    eprintln!("one-sided: J {:.3e} conv {} ({} evals)", c.j, b.stats.converged, b.stats.evaluations);
+    assert!(!b.stats.converged);
+    assert!(!(c.j <= EPSILON && c.band_ok && c.clearance >= 0.0));
+}
