@@ -32,7 +32,8 @@ fn ring(scene: &Scene, degrees: [Real; 3]) -> Vec<Point3> {
         .iter()
         .map(|d| {
             let t = d.to_radians();
-            scene.body_to_world * (scene.object.com + nalgebra::Vector3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+            scene.body_to_world
+                * (scene.object.com + nalgebra::Vector3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
         })
         .collect()
 }
@@ -99,6 +100,8 @@ fn spread_placements_certify_after_the_bilevel_step() {
         );
         assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0 && c.j <= EPSILON);
         assert!(held_unchanged(&model, &b.config));
+        let again = refine(&scene, &p, &config, true).unwrap();
+        assert_eq!(again.config(), out.config());
     }
 }
 
@@ -112,7 +115,55 @@ fn one_sided_placement_does_not_reach_closure() {
     let out = refine(&scene, &p, &config, true).unwrap();
     let b = out.bilevel.unwrap();
     let c = recompute(&scene, &b.config, &config);
-    eprintln!("one-sided: J {:.3e} conv {} ({} evals)", c.j, b.stats.converged, b.stats.evaluations);
+    eprintln!(
+        "one-sided: J {:.3e} conv {} ({} evals)",
+        c.j, b.stats.converged, b.stats.evaluations
+    );
     assert!(!b.stats.converged);
     assert!(!(c.j <= EPSILON && c.band_ok && c.clearance >= 0.0));
+}
+
+#[test]
+fn ik_alone_reaches_band_and_clearances_and_is_deterministic() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    for offset in [0.0, 90.0] {
+        let p = ring(&scene, [offset, offset + 120.0, offset + 240.0]);
+        let projected = project_placement(&scene, &p).unwrap();
+        let ik = solve_ik(&scene, &projected, &config).unwrap();
+        let c = recompute(&scene, &ik.config, &config);
+        assert!(ik.constraints_hold);
+        assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0);
+        assert!(held_unchanged(&model, &ik.config));
+        let again = solve_ik(&scene, &projected, &config).unwrap();
+        assert_eq!(again.config, ik.config);
+    }
+}
+
+#[test]
+fn bad_placements_are_errors() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    let mut p = ring(&scene, [0.0, 120.0, 240.0]);
+    p[1].x = Real::NAN;
+    assert_eq!(
+        refine(&scene, &p, &config, true).unwrap_err(),
+        OptimisationError::NonFinitePlacement { index: 1 }
+    );
+    assert!(matches!(
+        refine(&scene, &p[..2], &config, true),
+        Err(OptimisationError::ContactCount {
+            expected: 3,
+            got: 2
+        })
+    ));
+    let bad = RefineConfig {
+        band_max_ratio: 0.5,
+        ..config
+    };
+    assert!(refine(&scene, &ring(&scene, [0.0, 120.0, 240.0]), &bad, true).is_err());
 }

@@ -44,8 +44,6 @@ struct BilevelProblem<'s, 'a> {
     config: &'s RefineConfig,
     anchors: &'s [Point3],
     qp: DenseWrenchQp,
-    last_j: Real,
-    last_ok: bool,
 }
 
 impl ResidualProblem for BilevelProblem<'_, '_> {
@@ -78,9 +76,10 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
             }
         }
         let ok = push_constraints(scene, self.config, &kin, &tcs, &jacs, &mut rows);
-        self.last_j = j;
-        self.last_ok = ok;
-        Ok(rows.into_residuals(model.dof(), ok && j.is_finite() && j <= self.config.j_target))
+        Ok(rows.into_residuals(
+            model.dof(),
+            ok && j.is_finite() && j <= self.config.j_target,
+        ))
     }
 }
 
@@ -112,8 +111,6 @@ pub fn solve_bilevel(
         config,
         anchors,
         qp,
-        last_j: Real::NAN,
-        last_ok: false,
     };
     let free = free_directions(model);
     let (q, stats) = config.solver.solve(model, &mut problem, start, &free)?;
@@ -127,8 +124,7 @@ pub fn solve_bilevel(
         &scene.com_world,
     )?;
     let (tcs, jacs) = tips(scene, &kin);
-    let constraints_hold =
-        push_constraints(scene, config, &kin, &tcs, &jacs, &mut Rows::default());
+    let constraints_hold = push_constraints(scene, config, &kin, &tcs, &jacs, &mut Rows::default());
     Ok(BilevelOutcome {
         config: q,
         j: hw.solution.j,

@@ -203,9 +203,10 @@ pub fn solve_ik(
             got: projected.len(),
         });
     }
-    if let Some(index) = projected.iter().position(|s| {
-        !(s.point.coords.iter().chain(s.normal.iter())).all(|x| x.is_finite())
-    }) {
+    if let Some(index) = projected
+        .iter()
+        .position(|s| !(s.point.coords.iter().chain(s.normal.iter())).all(|x| x.is_finite()))
+    {
         return Err(OptimisationError::NonFinitePlacement { index });
     }
     let targets = targets(scene, projected, config);
@@ -237,9 +238,8 @@ pub fn solve_ik(
             break;
         }
     }
-    let (config_q, seed, constraints_hold, position_error, _) = best.ok_or_else(|| {
-        OptimisationError::BadInput("no wrist seed for this placement".into())
-    })?;
+    let (config_q, seed, constraints_hold, position_error, _) =
+        best.ok_or_else(|| OptimisationError::BadInput("no wrist seed for this placement".into()))?;
     Ok(IkOutcome {
         config: config_q,
         targets,

@@ -179,9 +179,7 @@ pub struct RefineOutcome {
 impl RefineOutcome {
     /// The final configuration: q* when the bilevel step ran, else q′.
     pub fn config(&self) -> &HandConfig {
-        self.bilevel
-            .as_ref()
-            .map_or(&self.ik.config, |b| &b.config)
+        self.bilevel.as_ref().map_or(&self.ik.config, |b| &b.config)
     }
 }
 

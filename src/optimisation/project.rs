@@ -38,7 +38,12 @@ pub fn project_placement(
             let q = scene.object.sdf.query(&local);
             let point = scene.body_to_world * q.closest;
             let normal = scene.body_to_world.rotation * q.normal;
-            if !(point.coords.iter().chain(normal.iter()).all(|x| x.is_finite())) {
+            if !(point
+                .coords
+                .iter()
+                .chain(normal.iter())
+                .all(|x| x.is_finite()))
+            {
                 return Err(OptimisationError::NonFinitePlacement { index });
             }
             Ok(SurfacePoint { point, normal })

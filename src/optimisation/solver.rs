@@ -188,10 +188,9 @@ impl FeasibilitySolver for LevenbergMarquardt {
                 clamp_free(model, &mut trial, free);
                 let trial_res = problem.evaluate(&trial)?;
                 stats.evaluations += 1;
-                if trial_res.values.iter().all(|x| x.is_finite()) && cost(&trial_res) < cost(&res)
-                {
-                    stalled = cost(&res) - cost(&trial_res)
-                        <= self.min_relative_decrease * cost(&res);
+                if trial_res.values.iter().all(|x| x.is_finite()) && cost(&trial_res) < cost(&res) {
+                    stalled =
+                        cost(&res) - cost(&trial_res) <= self.min_relative_decrease * cost(&res);
                     q = trial;
                     res = trial_res;
                     lambda = (lambda / 3.0).max(1e-9);
