@@ -187,8 +187,8 @@ fn assess(
     (ok, position_error(&tcs, targets))
 }
 
-/// IK over the seeds of [`wrist_seeds`]. The best result is the first that meets the stopping
-/// test (with `ik_first_success`), else the one whose constraints hold with the smallest
+/// IK over the seeds of [`wrist_seeds`]. The best result is the first whose constraints hold
+/// (with `ik_first_success`), else the one whose constraints hold with the smallest
 /// position error, else the one with the smallest final cost.
 pub fn solve_ik(
     scene: &Scene,
@@ -234,7 +234,7 @@ pub fn solve_ik(
         if better {
             best = Some((q, k, ok, err, stats.cost));
         }
-        if stats.converged && config.ik_first_success {
+        if ok && config.ik_first_success {
             break;
         }
     }

@@ -84,7 +84,7 @@ pub struct RefineConfig {
     pub band_weight: Real,
     /// Weight of the clearance hinges, 1/m.
     pub clearance_weight: Real,
-    /// Stop trying wrist seeds once one gives an IK solution meeting its stopping test.
+    /// Stop trying wrist seeds once one gives an IK solution whose constraints hold.
     pub ik_first_success: bool,
     /// The nonlinear least-squares solver.
     pub solver: LevenbergMarquardt,
