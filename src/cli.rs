@@ -147,7 +147,10 @@ pub struct ParseError {
 
 /// Parses a placement `"x,y,z;x,y,z;x,y,z"` (metres, thumb; index; middle).
 pub fn parse_placement(text: &str, what: &str) -> Result<Vec<crate::math::Point3>, ParseError> {
-    let err = |message: String| ParseError { what: what.to_string(), message };
+    let err = |message: String| ParseError {
+        what: what.to_string(),
+        message,
+    };
     let points: Vec<&str> = text.split(';').map(str::trim).collect();
     if points.len() != 3 {
         return Err(err(format!(
@@ -164,8 +167,12 @@ pub fn parse_placement(text: &str, what: &str) -> Result<Vec<crate::math::Point3
                 .collect::<Result<_, _>>()
                 .map_err(|e| err(format!("`{p}`: {e}; expected x,y,z in metres")))?;
             match c[..] {
-                [x, y, z] if c.iter().all(|v| v.is_finite()) => Ok(crate::math::Point3::new(x, y, z)),
-                _ => Err(err(format!("`{p}`: expected three finite numbers x,y,z in metres"))),
+                [x, y, z] if c.iter().all(|v| v.is_finite()) => {
+                    Ok(crate::math::Point3::new(x, y, z))
+                }
+                _ => Err(err(format!(
+                    "`{p}`: expected three finite numbers x,y,z in metres"
+                ))),
             }
         })
         .collect()
@@ -173,7 +180,9 @@ pub fn parse_placement(text: &str, what: &str) -> Result<Vec<crate::math::Point3
 
 /// Reads placements from a file, one `"x,y,z;x,y,z;x,y,z"` per line; blank lines and lines
 /// starting with `#` are skipped.
-pub fn read_placements(path: &std::path::Path) -> Result<Vec<Vec<crate::math::Point3>>, ParseError> {
+pub fn read_placements(
+    path: &std::path::Path,
+) -> Result<Vec<Vec<crate::math::Point3>>, ParseError> {
     let text = std::fs::read_to_string(path).map_err(|e| ParseError {
         what: path.display().to_string(),
         message: format!("cannot read: {e}"),
@@ -184,24 +193,35 @@ pub fn read_placements(path: &std::path::Path) -> Result<Vec<Vec<crate::math::Po
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        out.push(parse_placement(line, &format!("{}:{}", path.display(), i + 1))?);
+        out.push(parse_placement(
+            line,
+            &format!("{}:{}", path.display(), i + 1),
+        )?);
     }
     if out.is_empty() {
-        return Err(ParseError { what: path.display().to_string(), message: "no placements in the file".into() });
+        return Err(ParseError {
+            what: path.display().to_string(),
+            message: "no placements in the file".into(),
+        });
     }
     Ok(out)
 }
 
 /// Parses an object pose `"x y z qw qx qy qz"` (metres; the quaternion is normalised).
 pub fn parse_pose(text: &str) -> Result<crate::math::Iso3, ParseError> {
-    let err = |message: String| ParseError { what: "--object-pose".into(), message };
+    let err = |message: String| ParseError {
+        what: "--object-pose".into(),
+        message,
+    };
     let v: Vec<Real> = text
         .split_whitespace()
         .map(str::parse::<Real>)
         .collect::<Result<_, _>>()
         .map_err(|e| err(format!("`{text}`: {e}; expected \"x y z qw qx qy qz\"")))?;
     if v.len() != 7 || !v.iter().all(|x| x.is_finite()) {
-        return Err(err(format!("`{text}`: expected 7 finite numbers \"x y z qw qx qy qz\"")));
+        return Err(err(format!(
+            "`{text}`: expected 7 finite numbers \"x y z qw qx qy qz\""
+        )));
     }
     let q = nalgebra::Quaternion::new(v[3], v[4], v[5], v[6]);
     if q.norm() < 1e-9 {

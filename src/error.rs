@@ -16,6 +16,9 @@ pub enum Error {
     /// Loading or using a hand model failed.
     #[error(transparent)]
     Hand(#[from] crate::hand::HandError),
+    /// IK or the bilevel step got bad input.
+    #[error(transparent)]
+    Optimisation(#[from] crate::optimisation::OptimisationError),
     /// The wrench QP got bad input or failed.
     #[error(transparent)]
     Wrench(#[from] crate::wrench::WrenchError),

@@ -102,6 +102,75 @@ fn bad_input_gets_an_error_that_names_it() {
     assert!(!ok && err.contains("/nonexistent/hand.toml"), "{err}");
 }
 
+/// Soup-can ring placements in the body frame (axis = body y), radius 4 cm, mid-height.
+fn ring(offset: f64) -> String {
+    [0.0, 120.0, 240.0]
+        .iter()
+        .map(|a: &f64| {
+            let t = (a + offset).to_radians();
+            format!("{:.5},0,{:.5}", 0.04 * t.cos(), 0.04 * t.sin())
+        })
+        .collect::<Vec<_>>()
+        .join(";")
+}
+
+#[test]
+fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = dir.path().join("placements.txt");
+    std::fs::write(&list, format!("# two rings and a one-sided placement\n{}\n\n{}\n0.04,0,0;0.0346,0,0.02;0.0346,0,-0.02\n", ring(40.0), ring(200.0))).unwrap();
+    let out = dir.path().join("grasps.json");
+    // Rest pose 1 of the built-in can is upright.
+    let (ok, stdout, err) = run(
+        "infer",
+        &[
+            "--object",
+            "005_tomato_soup_can",
+            "--rest-pose",
+            "1",
+            "--contacts-file",
+            list.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(ok, "{stdout}{err}");
+    assert!(
+        stdout.contains("placement 0: certified") && stdout.contains("placement 1: certified"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("placement 2: NOT certified") && stdout.contains("wrench: J"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("2 of 3 placements certified"), "{stdout}");
+    let file = dexgrasp::grasp::json::read(&out).unwrap();
+    assert_eq!(file.schema, "dexgrasp.grasps/1");
+    assert_eq!(file.grasps.iter().filter(|g| g.certified).count(), 2);
+    assert_eq!(file.object.name, "005_tomato_soup_can");
+
+    let (ok, _, err) = run(
+        "infer",
+        &["--contacts", "0,0,0;1,2", "--out", out.to_str().unwrap()],
+    );
+    assert!(
+        !ok && err.contains("--contacts") && err.contains("x,y,z"),
+        "{err}"
+    );
+    let (ok, _, err) = run("infer", &["--rest-pose", "9", "--contacts", &ring(0.0)]);
+    assert!(
+        !ok && err.contains("--rest-pose 9") && err.contains("--list-rest-poses"),
+        "{err}"
+    );
+    let (ok, _, err) = run(
+        "infer",
+        &["--object-pose", "0 0 0 0 0 0 0", "--contacts", &ring(0.0)],
+    );
+    assert!(!ok && err.contains("--object-pose"), "{err}");
+    let (ok, _, err) = run("infer", &[]);
+    assert!(!ok && err.contains("--contacts"), "{err}");
+}
+
 #[test]
 fn unfinished_stages_say_so_and_fail() {
     let (ok, _, err) = run("gen_dataset", &[]);

@@ -121,7 +121,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         if a.certified {
             println!("placement {}: certified ({times})", a.index);
         } else {
-            println!("placement {}: NOT certified ({times}): {}", a.index, a.failures.join("; "));
+            println!(
+                "placement {}: NOT certified ({times}): {}",
+                a.index,
+                a.failures.join("; ")
+            );
         }
     }
     println!(
@@ -131,5 +135,9 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         report.written,
         args.out.display()
     );
-    Ok(if report.certified() > 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if report.certified() > 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

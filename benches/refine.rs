@@ -1,0 +1,103 @@
+//! Grasp refinement on the real scans: yield and time per attempt and per certified grasp.
+//!
+//! `cargo bench --bench refine` prints, per scene (soup can upright, mustard bottle upright and
+//! lying), the yield (certified ÷ attempted) and the median and p90 IK and bilevel times per
+//! attempt, plus the total time per certified grasp. One thread.
+//!
+//! Placements are deterministic stand-ins for CVAE samples: three points around the vertical
+//! through the centre of mass, at the angles (θ, θ+120°, θ+240°) or (θ, θ+160°, θ+200°), at the
+//! COM height and ±1.5 cm, projected onto the surface by the pipeline.
+
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::grasp::certify::{certify, CertifyConfig};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::math::{Iso3, Point3, Real, Vec3};
+use dexgrasp::optimisation::{refine, RefineConfig};
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn percentile(v: &mut [Real], p: Real) -> Real {
+    if v.is_empty() {
+        return Real::NAN;
+    }
+    v.sort_by(Real::total_cmp);
+    v[((v.len() - 1) as Real * p).round() as usize]
+}
+
+fn placements(scene: &Scene) -> Vec<Vec<Point3>> {
+    let c = scene.com_world;
+    let mut out = Vec::new();
+    for dz in [-0.015, 0.0, 0.015] {
+        for k in 0..6 {
+            let th = 60.0 * k as Real + 15.0;
+            for spread in [[0.0, 120.0, 240.0], [0.0, 160.0, 200.0]] {
+                out.push(
+                    spread
+                        .iter()
+                        .map(|a: &Real| {
+                            let t = (th + a).to_radians();
+                            c + Vec3::new(0.12 * t.cos(), 0.12 * t.sin(), dz)
+                        })
+                        .collect(),
+                );
+            }
+        }
+    }
+    out
+}
+
+fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
+    let scene = Scene::new(model, object, body_to_world);
+    let cfg = CertifyConfig::for_scene(&scene);
+    let config = RefineConfig::default();
+    let (mut ik, mut bi, mut total) = (Vec::new(), Vec::new(), 0.0);
+    let mut certified = 0;
+    let all = placements(&scene);
+    for p in &all {
+        let start = Instant::now();
+        let Ok(out) = refine(&scene, p, &config, true) else {
+            continue;
+        };
+        let ok = certify(&scene, out.config(), &cfg)
+            .map(|c| c.certified)
+            .unwrap_or(false);
+        total += start.elapsed().as_secs_f64();
+        ik.push(1e3 * out.ik.seconds());
+        bi.push(1e3 * out.bilevel.as_ref().map_or(0.0, |b| b.stats.seconds));
+        certified += usize::from(ok);
+    }
+    println!(
+        "refine {label}: yield {certified}/{} = {:.2}; IK ms per attempt median {:.1} p90 {:.1}; \
+         bilevel ms per attempt median {:.2} p90 {:.2}; ms per certified grasp {:.1}",
+        all.len(),
+        certified as Real / all.len() as Real,
+        percentile(&mut ik, 0.5),
+        percentile(&mut ik, 0.9),
+        percentile(&mut bi, 0.5),
+        percentile(&mut bi, 0.9),
+        1e3 * total / certified.max(1) as Real,
+    );
+}
+
+fn main() {
+    let ycb = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/ycb/meshes");
+    let model = HandModel::allegro_right();
+    let can =
+        Object::from_catalogue("005_tomato_soup_can", Some(&ycb)).expect("real soup can scan");
+    let mustard =
+        Object::from_catalogue("006_mustard_bottle", Some(&ycb)).expect("real mustard scan");
+    let pose = |o: &Object, upright: bool| {
+        let poses = stable_rest_poses(&o.mesh, &o.com, &Default::default()).expect("rest poses");
+        // Both objects' long axis is body y: upright rests on a facet with normal ±y.
+        poses
+            .iter()
+            .find(|p| (p.facet_normal_body.y.abs() > 0.9) == upright)
+            .expect("pose")
+            .body_to_world
+    };
+    run("soup_can_upright", &model, &can, pose(&can, true));
+    run("mustard_upright", &model, &mustard, pose(&mustard, true));
+    run("mustard_lying", &model, &mustard, pose(&mustard, false));
+}
