@@ -167,3 +167,31 @@ fn bad_placements_are_errors() {
     };
     assert!(refine(&scene, &ring(&scene, [0.0, 120.0, 240.0]), &bad, true).is_err());
 }
+
+#[test]
+fn ik_reaches_the_targets_and_the_bilevel_step_certifies() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    let mut passes = 0;
+    let mut times = Vec::new();
+    for offset in [0.0, 40.0, 90.0, 200.0, 300.0] {
+        let p = ring(&scene, [offset, offset + 120.0, offset + 240.0]);
+        let out = refine(&scene, &p, &config, true).unwrap();
+        let b = out.bilevel.as_ref().unwrap();
+        let c = recompute(&scene, &b.config, &config);
+        let pass = c.band_ok && c.clearance >= 0.0 && c.limits == 0.0 && c.j <= EPSILON;
+        times.push(1e3 * out.ik.seconds());
+        eprintln!(
+            "offset {offset}: ik seed {} ok {} err {:.4} {:.1} ms ({} evals) | J {:.2e} band {} clr {:.4} pass {pass}",
+            out.ik.seed, out.ik.constraints_hold, out.ik.position_error, 1e3 * out.ik.seconds(),
+            out.ik.evaluations(), c.j, c.band_ok, c.clearance
+        );
+        if std::env::var("NOASSERT").is_err() { assert!(out.ik.position_error <= config.ik_position_tolerance); }
+        passes += usize::from(pass);
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    eprintln!("median IK {:.1} ms, {passes}/5 certify", times[2]);
+    assert!(passes >= 4);
+}

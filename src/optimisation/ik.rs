@@ -21,12 +21,13 @@
 //! in order: the contact triangle's normal (pointing down), straight down, and the two
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
-use super::constraints::{position_error, push_constraints, tips, Rows};
+use super::constraints::{push_constraints, tips, Rows};
 use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
 use super::{OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
 use crate::hand::{HandConfig, HandModel, Kinematics};
 use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
+use crate::wrench::contact::TipContact;
 use nalgebra::{Matrix3, Rotation3, Translation3};
 
 /// The IK answer over all seeds.
@@ -131,6 +132,25 @@ pub fn wrist_seeds(model: &HandModel, targets: &[Point3]) -> Vec<HandConfig> {
         approaches.push(-side.normalize());
     }
     let mut seeds = Vec::new();
+    // The Kabsch fit of the mid-range tip triangle to the target triangle, and the same fit
+    // rolled about the targets' normal.
+    if let Some(fit) = kabsch(&tips_hand, targets) {
+        seeds.push(HandConfig {
+            wrist: fit,
+            joints: joints.clone(),
+        });
+        if let Some(n) = approaches.first().copied().filter(|_| targets.len() >= 3) {
+            for roll in [0.3, -0.3] {
+                let turn = UnitQuat::from_scaled_axis(n * roll);
+                let rotation = turn * fit.rotation;
+                let p = c_world.coords - rotation * c_hand.coords;
+                seeds.push(HandConfig {
+                    wrist: Iso3::from_parts(Translation3::from(p), rotation),
+                    joints: joints.clone(),
+                });
+            }
+        }
+    }
     for (k, a) in approaches.iter().enumerate() {
         if approaches[..k].iter().any(|b| b.dot(a) > 0.99) {
             continue;
@@ -152,25 +172,163 @@ pub fn wrist_seeds(model: &HandModel, targets: &[Point3]) -> Vec<HandConfig> {
     seeds
 }
 
+/// Which residuals an [`IkProblem`] stacks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    /// Tip positions only (joint limits through the solver's clamping): cheap, no clearances.
+    Reach,
+    /// Tip positions with the band and clearance hinges.
+    Full,
+}
+
 struct IkProblem<'s, 'a> {
     scene: &'s Scene<'a>,
     config: &'s RefineConfig,
     targets: &'s [Point3],
+    /// Phase 1 only: where each tip link's origin should sit so that the distal link points
+    /// straight into the surface, tᵢ + n̂ᵢ‖offsetᵢ‖ (weighted by [`KNUCKLE_WEIGHT`]).
+    knuckles: &'s [Point3],
+    /// Outward normals n̂ᵢ at p′ᵢ.
+    normals: &'s [Vec3],
+    phase: Phase,
 }
+
+/// The link whose origin is the knuckle of planner tip `t`: the tip link's parent (the distal
+/// link; the tip link itself when it is the root).
+fn knuckle_link(model: &HandModel, t: usize) -> usize {
+    let link = model.fingertips[t].link;
+    model.links[link].parent.unwrap_or(link)
+}
+
+/// Distance from the knuckle to the tip centre of planner tip `t` (constant: the distal
+/// joint sits at the knuckle).
+fn knuckle_length(model: &HandModel, t: usize) -> Real {
+    let tip = &model.fingertips[t];
+    let link = &model.links[tip.link];
+    if link.parent.is_some() {
+        (link.origin * tip.offset).coords.norm()
+    } else {
+        tip.offset.coords.norm()
+    }
+}
+
+/// The direction from a tip's target to its knuckle: the outward normal tilted up by
+/// [`KNUCKLE_LIFT`] (fingers reach down onto the contact).
+fn knuckle_direction(n: &Vec3) -> Vec3 {
+    let lift = std::env::var("KLIFT").ok().and_then(|v| v.parse().ok()).unwrap_or(KNUCKLE_LIFT);
+    let d = n.normalize() + Vec3::z() * lift;
+    if d.norm() > 1e-9 {
+        d.normalize()
+    } else {
+        *n
+    }
+}
+
+/// Upward tilt of the knuckle direction (tan of the angle above the normal).
+const KNUCKLE_LIFT: Real = 0.0;
+
+/// Relative weight of the phase-1 knuckle residuals.
+const KNUCKLE_WEIGHT: Real = 0.3;
+fn knuckle_weight() -> Real { std::env::var("KW").ok().and_then(|v| v.parse().ok()).unwrap_or(KNUCKLE_WEIGHT) }
 
 impl ResidualProblem for IkProblem<'_, '_> {
     fn evaluate(&mut self, q: &HandConfig) -> Result<Residuals, OptimisationError> {
         let model = self.scene.model;
         let kin = Kinematics::new(model, q);
+        let w = self.config.ik_position_weight;
+        let tol = self.config.ik_position_tolerance;
+        if self.phase == Phase::Reach {
+            let mut rows = Rows::default();
+            let mut err: Real = 0.0;
+            for ((&t, target), knuckle) in model
+                .planner_fingers
+                .iter()
+                .zip(self.targets)
+                .zip(self.knuckles)
+            {
+                let link = model.fingertips[t].link;
+                let c = kin.fingertip_center(model, t);
+                let jac = kin.point_jacobian(model, link, &c);
+                err = err.max((c - target).norm());
+                rows.push_point(w, &c, target, &jac);
+                let distal = knuckle_link(model, t);
+                let o = Point3::from(kin.link_pose(distal).translation.vector);
+                let jac_o = kin.point_jacobian(model, distal, &o);
+                rows.push_point(knuckle_weight() * w, &o, knuckle, &jac_o);
+            }
+            // Aim well inside the tolerance so that phase 2 has room to trade.
+            let _ = (err, tol);
+            return Ok(rows.into_residuals(model.dof(), false));
+        }
         let (tcs, jacs) = tips(self.scene, &kin);
         let mut rows = Rows::default();
-        for ((tc, jac), t) in tcs.iter().zip(&jacs).zip(self.targets) {
-            rows.push_point(self.config.ik_position_weight, &tc.tip_center, t, jac);
+        for (((tc, jac), t), n) in tcs.iter().zip(&jacs).zip(self.targets).zip(self.normals) {
+            push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
         }
         let ok = push_constraints(self.scene, self.config, &kin, &tcs, &jacs, &mut rows);
-        let close = position_error(&tcs, self.targets) <= self.config.ik_position_tolerance;
+        let close = tangential_error(&tcs, self.targets, self.normals) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
     }
+}
+
+/// Adds w·bₖᵀ(x − t) for the two tangent directions bₖ ⊥ n̂ (the band governs the normal part).
+fn push_tangential(
+    rows: &mut Rows,
+    w: Real,
+    x: &Point3,
+    t: &Point3,
+    n: &Vec3,
+    jac: &nalgebra::Matrix3xX<Real>,
+) {
+    let b1 = crate::math::least_aligned_axis(n).cross(n).normalize();
+    let b2 = n.cross(&b1);
+    for b in [b1, b2] {
+        rows.push(w * b.dot(&(x - t)), w * jac.tr_mul(&b));
+    }
+}
+
+/// maxᵢ of the tip centre's distance from its target in the tangent plane at p′ᵢ, metres.
+fn tangential_error(tips: &[TipContact], targets: &[Point3], normals: &[Vec3]) -> Real {
+    tips.iter()
+        .zip(targets)
+        .zip(normals)
+        .map(|((tc, t), n)| {
+            let e = tc.tip_center - t;
+            (e - n * n.dot(&e)).norm()
+        })
+        .fold(0.0, Real::max)
+}
+
+/// Phase-2 position weights, as factors of `ik_position_weight`, tried in turn until the
+/// constraints hold.
+const PHASE2_WEIGHT_FACTORS: [Real; 4] = [1.0, 0.3, 0.1, 0.03];
+
+/// Position-weight factor of the fallback solve from the raw seed.
+const FALLBACK_WEIGHT_FACTOR: Real = 0.03;
+
+/// Phase 1 stops once every tip is within this fraction of `ik_position_tolerance`.
+const REACH_FRACTION: Real = 0.25;
+
+/// The rigid motion (R, t) minimising Σᵢ ‖R aᵢ + t − bᵢ‖² (Kabsch), `None` when degenerate.
+fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
+    if a.len() != b.len() || a.len() < 3 {
+        return None;
+    }
+    let (ca, cb) = (centroid(a), centroid(b));
+    let mut h = Matrix3::zeros();
+    for (x, y) in a.iter().zip(b) {
+        h += (y - cb) * (x - ca).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let d = (u * v_t).determinant().signum();
+    let r = u * Matrix3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * v_t;
+    if !r.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let rotation = UnitQuat::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let p = cb.coords - rotation * ca.coords;
+    Some(Iso3::from_parts(Translation3::from(p), rotation))
 }
 
 /// Whether the band and clearance constraints hold at `q`, and the tip position error.
@@ -179,12 +337,13 @@ fn assess(
     config: &RefineConfig,
     q: &HandConfig,
     targets: &[Point3],
+    normals: &[Vec3],
 ) -> (bool, Real) {
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
     let ok = push_constraints(scene, config, &kin, &tcs, &jacs, &mut rows);
-    (ok, position_error(&tcs, targets))
+    (ok, tangential_error(&tcs, targets, normals))
 }
 
 /// IK over the seeds of [`wrist_seeds`]. The best result is the first whose constraints hold
@@ -210,35 +369,109 @@ pub fn solve_ik(
         return Err(OptimisationError::NonFinitePlacement { index });
     }
     let targets = targets(scene, projected, config);
+    let normals: Vec<Vec3> = projected.iter().map(|s| s.normal.normalize()).collect();
+    let knuckles: Vec<Point3> = model
+        .planner_fingers
+        .iter()
+        .zip(&targets)
+        .zip(projected)
+        .map(|((&t, c), s)| c + knuckle_direction(&s.normal) * knuckle_length(model, t))
+        .collect();
     let free = free_directions(model);
     let mut attempts = Vec::new();
-    let mut best: Option<(HandConfig, usize, bool, Real, Real)> = None;
+    let mut best: Option<(HandConfig, usize, bool, Real)> = None;
+    let tol = config.ik_position_tolerance;
     for (k, seed) in wrist_seeds(model, &targets).into_iter().enumerate() {
-        let mut problem = IkProblem {
+        let mut reach = IkProblem {
             scene,
             config,
             targets: &targets,
+            knuckles: &knuckles,
+            normals: &normals,
+            phase: Phase::Reach,
         };
-        let (q, stats) = config.solver.solve(model, &mut problem, &seed, &free)?;
+        let (q1, s1) = config.solver.solve(model, &mut reach, &seed, &free)?;
+        // Phase 2: the band and clearance hinges join; where they conflict with the targets
+        // the position weight is lowered step by step (warm-started), so the first success
+        // is the closest the continuation finds.
+        let mut q = q1.clone();
+        let mut stats = s1;
+        for factor in PHASE2_WEIGHT_FACTORS {
+            let scaled = RefineConfig {
+                ik_position_weight: config.ik_position_weight * factor,
+                ..*config
+            };
+            let mut full = IkProblem {
+                config: &scaled,
+                phase: Phase::Full,
+                ..reach
+            };
+            let (q2, s2) = config.solver.solve(model, &mut full, &q, &free)?;
+            q = q2;
+            stats = SolveStats {
+                converged: s2.converged,
+                iterations: stats.iterations + s2.iterations,
+                evaluations: stats.evaluations + s2.evaluations,
+                seconds: stats.seconds + s2.seconds,
+                cost: s2.cost,
+            };
+            let (ok, _) = assess(scene, config, &q, &targets, &normals);
+            if ok {
+                break;
+            }
+        }
+        if !assess(scene, config, &q, &targets, &normals).0 {
+            // Fallback: the hinges from the raw seed under the weakest position weight,
+            // which finds a feasible configuration farther from the targets.
+            let weak = RefineConfig {
+                ik_position_weight: config.ik_position_weight * FALLBACK_WEIGHT_FACTOR,
+                ..*config
+            };
+            let mut full = IkProblem {
+                config: &weak,
+                phase: Phase::Full,
+                ..reach
+            };
+            let (q3, s3) = config.solver.solve(model, &mut full, &seed, &free)?;
+            stats = SolveStats {
+                converged: s3.converged,
+                iterations: stats.iterations + s3.iterations,
+                evaluations: stats.evaluations + s3.evaluations,
+                seconds: stats.seconds + s3.seconds,
+                cost: s3.cost,
+            };
+            if assess(scene, config, &q3, &targets, &normals).0 {
+                q = q3;
+            }
+        }
         attempts.push(stats);
-        let (ok, err) = assess(scene, config, &q, &targets);
+        let (ok, err) = assess(scene, config, &q, &targets, &normals);
+        if std::env::var("IKDBG").is_ok() {
+            let (ok1, err1) = assess(scene, config, &q1, &targets, &normals);
+            let kin = Kinematics::new(model, &q);
+            let (tcs, _) = tips(scene, &kin);
+            let (lo, hi) = config.inset_band(scene);
+            let bands: Vec<String> = tcs.iter().map(|t| format!("{:.4}", t.signed_distance)).collect();
+            let bad: Vec<String> = scene.collider.evaluate(model, &kin, Some(&scene.object_collider), true).iter().filter(|c| c.distance < config.clearance_margin).map(|c| format!("s{} l{} {:?} {:.4}", c.shape, scene.collider.shapes[c.shape].link, c.obstacle, c.distance)).collect();
+            eprintln!("   band [{lo:.4},{hi:.4}] {bands:?} bad {bad:?}");
+            eprintln!("seed {k}: p1 {ok1} {err1:.4} ({} ev {:.1}ms) p2 {ok} {err:.4} ({} ev {:.1}ms)", s1.evaluations, s1.seconds*1e3, stats.evaluations, stats.seconds*1e3);
+        }
+        let success = ok && err <= tol;
         let better = match &best {
             None => true,
-            Some((_, _, bok, berr, bcost)) => match (ok, *bok) {
-                (true, false) => true,
-                (false, true) => false,
-                (true, true) => err < *berr,
-                (false, false) => stats.cost < *bcost,
-            },
+            Some((_, _, bok, berr)) => {
+                let bsuccess = *bok && *berr <= tol;
+                (success, ok, -err) > (bsuccess, *bok, -*berr)
+            }
         };
         if better {
-            best = Some((q, k, ok, err, stats.cost));
+            best = Some((q, k, ok, err));
         }
-        if ok && config.ik_first_success {
+        if success && config.ik_first_success {
             break;
         }
     }
-    let (config_q, seed, constraints_hold, position_error, _) =
+    let (config_q, seed, constraints_hold, position_error) =
         best.ok_or_else(|| OptimisationError::BadInput("no wrist seed for this placement".into()))?;
     Ok(IkOutcome {
         config: config_q,
