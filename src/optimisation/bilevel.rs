@@ -16,10 +16,11 @@
 //! (`bilevel_anchor_weight`, 0 to drop it). The stopping test is J ≤ `j_target` with all
 //! constraints holding; J = 0 exactly is not required because ε certifies.
 
-use super::constraints::{push_constraints, tips, Rows};
+use super::constraints::{push_constraints, solver_collider, tips, Rows};
 use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
 use super::{OptimisationError, RefineConfig};
 use crate::grasp::Scene;
+use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Point3, Real};
 use crate::wrench::dense::DenseWrenchQp;
@@ -43,6 +44,7 @@ struct BilevelProblem<'s, 'a> {
     scene: &'s Scene<'a>,
     config: &'s RefineConfig,
     anchors: &'s [Point3],
+    collider: HandCollider,
     qp: DenseWrenchQp,
 }
 
@@ -75,7 +77,15 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
                 rows.push_point(self.config.bilevel_anchor_weight, &tc.tip_center, t, jac);
             }
         }
-        let ok = push_constraints(scene, self.config, &kin, &tcs, &jacs, &mut rows);
+        let ok = push_constraints(
+            scene,
+            &self.collider,
+            self.config,
+            &kin,
+            &tcs,
+            &jacs,
+            &mut rows,
+        );
         Ok(rows.into_residuals(
             model.dof(),
             ok && j.is_finite() && j <= self.config.j_target,
@@ -110,6 +120,7 @@ pub fn solve_bilevel(
         scene,
         config,
         anchors,
+        collider: solver_collider(scene, config),
         qp,
     };
     let free = free_directions(model);
@@ -124,7 +135,15 @@ pub fn solve_bilevel(
         &scene.com_world,
     )?;
     let (tcs, jacs) = tips(scene, &kin);
-    let constraints_hold = push_constraints(scene, config, &kin, &tcs, &jacs, &mut Rows::default());
+    let constraints_hold = push_constraints(
+        scene,
+        &problem.collider,
+        config,
+        &kin,
+        &tcs,
+        &jacs,
+        &mut Rows::default(),
+    );
     Ok(BilevelOutcome {
         config: q,
         j: hw.solution.j,

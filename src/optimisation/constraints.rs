@@ -11,6 +11,8 @@
 
 use super::RefineConfig;
 use crate::grasp::Scene;
+use crate::hand::collision::HandCollider;
+use crate::hand::model::CollisionGeometry;
 use crate::hand::Kinematics;
 use crate::math::{Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
@@ -56,6 +58,7 @@ pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Mat
 /// Adds the band and clearance hinges; returns whether all constraints hold.
 pub(crate) fn push_constraints(
     scene: &Scene,
+    collider: &HandCollider,
     config: &RefineConfig,
     kin: &Kinematics,
     tips: &[TipContact],
@@ -77,26 +80,50 @@ pub(crate) fn push_constraints(
         }
     }
     let wc = config.clearance_weight;
-    for c in scene
-        .collider
-        .evaluate(scene.model, kin, Some(&scene.object_collider), true)
-    {
-        let gap = config.clearance_margin - c.distance;
-        if gap > 0.0 {
-            ok &= gap <= config.tolerance;
-            rows.push(wc * gap, -wc * c.gradient);
+    let reach = config.clearance_margin + config.tolerance;
+    for (k, shape) in collider.shapes.iter().enumerate() {
+        // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
+        // its exact clearance (and Jacobian) is never computed.
+        let center = collider.shape_pose(kin, k).translation.vector;
+        let bound = match shape.geometry {
+            CollisionGeometry::Sphere { radius } => radius,
+            CollisionGeometry::Box { half_extents } => half_extents.norm(),
+        };
+        let table_bound = center.z - bound - collider.config.table_height;
+        let object_bound =
+            (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
+        let mut entries = Vec::with_capacity(2);
+        if object_bound < reach {
+            entries.extend(collider.object_clearance(scene.model, kin, &scene.object_collider, k));
+        }
+        if table_bound < reach {
+            entries.push(collider.table_clearance(scene.model, kin, k));
+        }
+        for c in entries {
+            let gap = config.clearance_margin - c.distance;
+            if gap > 0.0 {
+                ok &= gap <= config.tolerance;
+                rows.push(wc * gap, -wc * c.gradient);
+            }
         }
     }
     ok
 }
 
-/// The largest tip-centre distance from its target, metres.
-pub(crate) fn position_error(tips: &[TipContact], targets: &[Point3]) -> Real {
-    tips.iter()
-        .zip(targets)
-        .map(|(tc, t)| (tc.tip_center - t).norm())
-        .fold(0.0, Real::max)
+/// The collider the solvers use: the scene's, with boxes refined only within a few
+/// millimetres of the clearance margin (beyond it the cheap bound already clears the margin,
+/// so no hinge changes).
+pub(crate) fn solver_collider(scene: &Scene, config: &RefineConfig) -> HandCollider {
+    let mut collider = scene.collider.clone();
+    collider.config.margin = collider
+        .config
+        .margin
+        .min(config.clearance_margin + config.tolerance + SOLVER_REFINE_SLACK);
+    collider
 }
+
+/// How far beyond the clearance margin the solvers' collider still refines boxes, metres.
+const SOLVER_REFINE_SLACK: Real = 4e-3;
 
 impl Rows {
     /// The stacked residuals (m × `dof` Jacobian).

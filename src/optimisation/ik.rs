@@ -8,23 +8,39 @@
 //!   min_q  Σᵢ w_p² ‖Kᵢ(q) − tᵢ‖²   s.t. the hinges of `constraints` vanish,
 //! ```
 //!
-//! solved as one stacked least-squares problem by the [`FeasibilitySolver`] from each wrist
-//! seed of [`wrist_seeds`]; the stopping test is "constraints hold and maxᵢ ‖Kᵢ − tᵢ‖ ≤
-//! `ik_position_tolerance`".
+//! solved in two phases from each wrist seed of [`wrist_seeds`] by the [`FeasibilitySolver`]:
+//!
+//! 1. *Reach* (cheap: forward kinematics only, no SDF or clearance queries): the tip centres
+//!    to tᵢ, plus a weaker pull of each distal link's origin (the knuckle) to tᵢ + n̂ᵢ·ℓᵢ
+//!    (ℓᵢ the knuckle-to-tip length) so the distal links point into the surface (the distal
+//!    boxes are wider than the tip spheres and collide when the finger is tilted). Joint
+//!    limits through the solver's clamping.
+//! 2. *Full*: from phase 1, the tangential tip residuals w_p·bₖᵀ(Kᵢ − tᵢ) (bₖ ⊥ n̂ᵢ; the
+//!    band governs the normal part) with the band and clearance hinges of `constraints`. If
+//!    the hinges cannot all hold, w_p is lowered step by step (warm-started); if they still
+//!    fail, a weak-w_p solve from the raw seed is the fallback.
+//!
+//! The position error is maxᵢ of the tangential distance ‖(I − n̂ᵢn̂ᵢᵀ)(Kᵢ − tᵢ)‖. A seed
+//! succeeds when the constraints hold and that error is at most `ik_position_tolerance`.
+//! Clearances use `constraints::solver_collider`: boxes refined only near the margin, and shapes whose
+//! cheap bound (object bounding sphere, table height) clears the margin skipped outright.
 //!
 //! # Wrist seeds
 //! On the Allegro model the fingers extend along +z of the root link and curl towards +x (the
 //! palm normal); the thumb sits below the fingers along z. A seed maps root +x to an approach
 //! direction a and root +z to the thumb → fingers direction u (orthogonalised against a),
 //! optionally rolled about a, with joints at the middle of their ranges, and places the root
-//! so that the seed's tip-centre centroid lands on the targets' centroid. Approach directions,
+//! so that the seed's tip-centre centroid lands on the targets' centroid. First come the
+//! Kabsch fit of the mid-range tip triangle to the target triangle and that fit rolled by
+//! ±0.3 rad about the triangle normal. Then approach directions,
 //! in order: the contact triangle's normal (pointing down), straight down, and the two
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
-use super::constraints::{push_constraints, tips, Rows};
+use super::constraints::{push_constraints, solver_collider, tips, Rows};
 use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
 use super::{OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
+use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, HandModel, Kinematics};
 use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
 use crate::wrench::contact::TipContact;
@@ -185,8 +201,9 @@ struct IkProblem<'s, 'a> {
     scene: &'s Scene<'a>,
     config: &'s RefineConfig,
     targets: &'s [Point3],
+    collider: &'s HandCollider,
     /// Phase 1 only: where each tip link's origin should sit so that the distal link points
-    /// straight into the surface, tᵢ + n̂ᵢ‖offsetᵢ‖ (weighted by [`KNUCKLE_WEIGHT`]).
+    /// straight into the surface, tᵢ + n̂ᵢ·(knuckle-to-tip length) (weighted by [`KNUCKLE_WEIGHT`]).
     knuckles: &'s [Point3],
     /// Outward normals n̂ᵢ at p′ᵢ.
     normals: &'s [Vec3],
@@ -212,24 +229,8 @@ fn knuckle_length(model: &HandModel, t: usize) -> Real {
     }
 }
 
-/// The direction from a tip's target to its knuckle: the outward normal tilted up by
-/// [`KNUCKLE_LIFT`] (fingers reach down onto the contact).
-fn knuckle_direction(n: &Vec3) -> Vec3 {
-    let lift = std::env::var("KLIFT").ok().and_then(|v| v.parse().ok()).unwrap_or(KNUCKLE_LIFT);
-    let d = n.normalize() + Vec3::z() * lift;
-    if d.norm() > 1e-9 {
-        d.normalize()
-    } else {
-        *n
-    }
-}
-
-/// Upward tilt of the knuckle direction (tan of the angle above the normal).
-const KNUCKLE_LIFT: Real = 0.0;
-
 /// Relative weight of the phase-1 knuckle residuals.
 const KNUCKLE_WEIGHT: Real = 0.3;
-fn knuckle_weight() -> Real { std::env::var("KW").ok().and_then(|v| v.parse().ok()).unwrap_or(KNUCKLE_WEIGHT) }
 
 impl ResidualProblem for IkProblem<'_, '_> {
     fn evaluate(&mut self, q: &HandConfig) -> Result<Residuals, OptimisationError> {
@@ -239,7 +240,6 @@ impl ResidualProblem for IkProblem<'_, '_> {
         let tol = self.config.ik_position_tolerance;
         if self.phase == Phase::Reach {
             let mut rows = Rows::default();
-            let mut err: Real = 0.0;
             for ((&t, target), knuckle) in model
                 .planner_fingers
                 .iter()
@@ -249,15 +249,13 @@ impl ResidualProblem for IkProblem<'_, '_> {
                 let link = model.fingertips[t].link;
                 let c = kin.fingertip_center(model, t);
                 let jac = kin.point_jacobian(model, link, &c);
-                err = err.max((c - target).norm());
                 rows.push_point(w, &c, target, &jac);
                 let distal = knuckle_link(model, t);
                 let o = Point3::from(kin.link_pose(distal).translation.vector);
                 let jac_o = kin.point_jacobian(model, distal, &o);
-                rows.push_point(knuckle_weight() * w, &o, knuckle, &jac_o);
+                rows.push_point(KNUCKLE_WEIGHT * w, &o, knuckle, &jac_o);
             }
-            // Aim well inside the tolerance so that phase 2 has room to trade.
-            let _ = (err, tol);
+            // No stopping test: phase 1 runs until it stalls (it is cheap).
             return Ok(rows.into_residuals(model.dof(), false));
         }
         let (tcs, jacs) = tips(self.scene, &kin);
@@ -265,7 +263,15 @@ impl ResidualProblem for IkProblem<'_, '_> {
         for (((tc, jac), t), n) in tcs.iter().zip(&jacs).zip(self.targets).zip(self.normals) {
             push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
         }
-        let ok = push_constraints(self.scene, self.config, &kin, &tcs, &jacs, &mut rows);
+        let ok = push_constraints(
+            self.scene,
+            self.collider,
+            self.config,
+            &kin,
+            &tcs,
+            &jacs,
+            &mut rows,
+        );
         let close = tangential_error(&tcs, self.targets, self.normals) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
     }
@@ -306,8 +312,11 @@ const PHASE2_WEIGHT_FACTORS: [Real; 4] = [1.0, 0.3, 0.1, 0.03];
 /// Position-weight factor of the fallback solve from the raw seed.
 const FALLBACK_WEIGHT_FACTOR: Real = 0.03;
 
-/// Phase 1 stops once every tip is within this fraction of `ik_position_tolerance`.
-const REACH_FRACTION: Real = 0.25;
+/// Whether two phase-1 results agree to `tolerance` in every local coordinate (metres for
+/// the wrist translation, radians otherwise).
+fn same_basin(a: &HandConfig, b: &HandConfig, tolerance: Real) -> bool {
+    a.local_difference(b).iter().all(|d| d.abs() <= tolerance)
+}
 
 /// The rigid motion (R, t) minimising Σᵢ ‖R aᵢ + t − bᵢ‖² (Kabsch), `None` when degenerate.
 fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
@@ -334,6 +343,7 @@ fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
 /// Whether the band and clearance constraints hold at `q`, and the tip position error.
 fn assess(
     scene: &Scene,
+    collider: &HandCollider,
     config: &RefineConfig,
     q: &HandConfig,
     targets: &[Point3],
@@ -342,13 +352,14 @@ fn assess(
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
-    let ok = push_constraints(scene, config, &kin, &tcs, &jacs, &mut rows);
+    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
     (ok, tangential_error(&tcs, targets, normals))
 }
 
-/// IK over the seeds of [`wrist_seeds`]. The best result is the first whose constraints hold
-/// (with `ik_first_success`), else the one whose constraints hold with the smallest
-/// position error, else the one with the smallest final cost.
+/// IK over the seeds of [`wrist_seeds`], two phases per seed (module docs). A seed succeeds
+/// when the constraints hold *and* every tip is within `ik_position_tolerance` of its target;
+/// the loop stops at the first success (with `ik_first_success`). The result is ranked by
+/// (success, constraints hold, smaller position error).
 pub fn solve_ik(
     scene: &Scene,
     projected: &[SurfacePoint],
@@ -375,10 +386,12 @@ pub fn solve_ik(
         .iter()
         .zip(&targets)
         .zip(projected)
-        .map(|((&t, c), s)| c + knuckle_direction(&s.normal) * knuckle_length(model, t))
+        .map(|((&t, c), s)| c + s.normal.normalize() * knuckle_length(model, t))
         .collect();
     let free = free_directions(model);
+    let collider = solver_collider(scene, config);
     let mut attempts = Vec::new();
+    let mut reached: Vec<HandConfig> = Vec::new();
     let mut best: Option<(HandConfig, usize, bool, Real)> = None;
     let tol = config.ik_position_tolerance;
     for (k, seed) in wrist_seeds(model, &targets).into_iter().enumerate() {
@@ -386,11 +399,21 @@ pub fn solve_ik(
             scene,
             config,
             targets: &targets,
+            collider: &collider,
             knuckles: &knuckles,
             normals: &normals,
             phase: Phase::Reach,
         };
         let (q1, s1) = config.solver.solve(model, &mut reach, &seed, &free)?;
+        // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
+        if reached
+            .iter()
+            .any(|r: &HandConfig| same_basin(&q1, r, config.ik_basin_tolerance))
+        {
+            attempts.push(s1);
+            continue;
+        }
+        reached.push(q1.clone());
         // Phase 2: the band and clearance hinges join; where they conflict with the targets
         // the position weight is lowered step by step (warm-started), so the first success
         // is the closest the continuation finds.
@@ -415,12 +438,12 @@ pub fn solve_ik(
                 seconds: stats.seconds + s2.seconds,
                 cost: s2.cost,
             };
-            let (ok, _) = assess(scene, config, &q, &targets, &normals);
+            let (ok, _) = assess(scene, &collider, config, &q, &targets, &normals);
             if ok {
                 break;
             }
         }
-        if !assess(scene, config, &q, &targets, &normals).0 {
+        if !assess(scene, &collider, config, &q, &targets, &normals).0 {
             // Fallback: the hinges from the raw seed under the weakest position weight,
             // which finds a feasible configuration farther from the targets.
             let weak = RefineConfig {
@@ -440,22 +463,12 @@ pub fn solve_ik(
                 seconds: stats.seconds + s3.seconds,
                 cost: s3.cost,
             };
-            if assess(scene, config, &q3, &targets, &normals).0 {
+            if assess(scene, &collider, config, &q3, &targets, &normals).0 {
                 q = q3;
             }
         }
         attempts.push(stats);
-        let (ok, err) = assess(scene, config, &q, &targets, &normals);
-        if std::env::var("IKDBG").is_ok() {
-            let (ok1, err1) = assess(scene, config, &q1, &targets, &normals);
-            let kin = Kinematics::new(model, &q);
-            let (tcs, _) = tips(scene, &kin);
-            let (lo, hi) = config.inset_band(scene);
-            let bands: Vec<String> = tcs.iter().map(|t| format!("{:.4}", t.signed_distance)).collect();
-            let bad: Vec<String> = scene.collider.evaluate(model, &kin, Some(&scene.object_collider), true).iter().filter(|c| c.distance < config.clearance_margin).map(|c| format!("s{} l{} {:?} {:.4}", c.shape, scene.collider.shapes[c.shape].link, c.obstacle, c.distance)).collect();
-            eprintln!("   band [{lo:.4},{hi:.4}] {bands:?} bad {bad:?}");
-            eprintln!("seed {k}: p1 {ok1} {err1:.4} ({} ev {:.1}ms) p2 {ok} {err:.4} ({} ev {:.1}ms)", s1.evaluations, s1.seconds*1e3, stats.evaluations, stats.seconds*1e3);
-        }
+        let (ok, err) = assess(scene, &collider, config, &q, &targets, &normals);
         let success = ok && err <= tol;
         let better = match &best {
             None => true,

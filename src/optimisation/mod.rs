@@ -72,8 +72,12 @@ pub struct RefineConfig {
     pub tolerance: Real,
     /// The bilevel step stops once J ≤ this (N²); certification uses its own ε.
     pub j_target: Real,
-    /// IK stops once every tip centre is this close to its target (and constraints hold).
+    /// IK succeeds once every tip centre is this close to its target in the tangent plane at
+    /// p′ᵢ (the band bounds the normal part) and the constraints hold, metres.
     pub ik_position_tolerance: Real,
+    /// IK skips phase 2 from a seed whose phase-1 result agrees with an earlier seed's to this
+    /// in every local coordinate (0: only exact repeats; larger is faster but coarser).
+    pub ik_basin_tolerance: Real,
     /// Weight of the IK tip-position residuals, 1/m.
     pub ik_position_weight: Real,
     /// Weight of the bilevel step's tip anchor to the IK targets, 1/m (0: none).
@@ -100,6 +104,7 @@ impl Default for RefineConfig {
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,
+            ik_basin_tolerance: 0.0,
             ik_position_weight: 300.0,
             bilevel_anchor_weight: 5.0,
             j_weight: 1.0,
@@ -136,6 +141,7 @@ impl RefineConfig {
             ("tolerance", self.tolerance),
             ("j_target", self.j_target),
             ("ik_position_tolerance", self.ik_position_tolerance),
+            ("ik_basin_tolerance", self.ik_basin_tolerance),
             ("bilevel_anchor_weight", self.bilevel_anchor_weight),
         ];
         let positive = [
