@@ -16,12 +16,18 @@ pub enum Error {
     /// Loading or using a hand model failed.
     #[error(transparent)]
     Hand(#[from] crate::hand::HandError),
+    /// IK or the bilevel step got bad input.
+    #[error(transparent)]
+    Optimisation(#[from] crate::optimisation::OptimisationError),
     /// The wrench QP got bad input or failed.
     #[error(transparent)]
     Wrench(#[from] crate::wrench::WrenchError),
     /// A grasp-quality metric got bad input.
     #[error(transparent)]
     Metric(#[from] crate::wrench::metrics::MetricError),
+    /// Writing or reading a `dexgrasp.grasps/1` file failed.
+    #[error(transparent)]
+    GraspsFile(#[from] crate::grasp::json::GraspsFileError),
 }
 
 /// `Result` with the crate's [`Error`].

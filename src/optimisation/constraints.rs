@@ -1,0 +1,141 @@
+//! The kinematic constraints shared by IK and the bilevel step, as hinge residuals.
+//!
+//! # Math
+//! For planner tip i with centre Kᵢ(q), signed distance sᵢ = D(Kᵢ) and outward normal n̂ᵢ,
+//! ∂sᵢ/∂δ = n̂ᵢᵀ J_Kᵢ. The distance band of §3.4 (Kᵢ(q) ∈ ∂O as D ∈ [d_min, d_max]) is kept
+//! inside the inset band [d_min + ι, d_max − ι] through w_b·max(0, d_min + ι − sᵢ) and
+//! w_b·max(0, sᵢ − d_max + ι). Each clearance φₖ of §3.2 (non-tip links to the object, every
+//! shape to the table) enters as w_c·max(0, m − φₖ) with gradient −w_c ∇φₖ. Only violated
+//! hinges add rows. The constraints hold when every hinge is at most `tolerance` (before
+//! weighting).
+
+use super::RefineConfig;
+use crate::grasp::Scene;
+use crate::hand::collision::HandCollider;
+use crate::hand::model::CollisionGeometry;
+use crate::hand::Kinematics;
+use crate::math::{Point3, Real};
+use crate::wrench::contact::{tip_contact, TipContact};
+use nalgebra::{DVector, Matrix3xX};
+
+/// Rows of a residual vector under construction.
+#[derive(Default)]
+pub(crate) struct Rows {
+    pub values: Vec<Real>,
+    pub gradients: Vec<DVector<Real>>,
+}
+
+impl Rows {
+    pub fn push(&mut self, value: Real, gradient: DVector<Real>) {
+        self.values.push(value);
+        self.gradients.push(gradient);
+    }
+
+    /// Adds w·(x − t) for a point with Jacobian `jac` (three rows).
+    pub fn push_point(&mut self, weight: Real, x: &Point3, t: &Point3, jac: &Matrix3xX<Real>) {
+        for a in 0..3 {
+            self.push(weight * (x[a] - t[a]), weight * jac.row(a).transpose());
+        }
+    }
+}
+
+/// The planner tips' contacts and centre Jacobians at `kin`.
+pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
+    let model = scene.model;
+    model
+        .planner_fingers
+        .iter()
+        .map(|&t| {
+            let c = kin.fingertip_center(model, t);
+            (
+                tip_contact(&scene.object.sdf, &scene.body_to_world, &c),
+                kin.point_jacobian(model, model.fingertips[t].link, &c),
+            )
+        })
+        .unzip()
+}
+
+/// Adds the band and clearance hinges; returns whether all constraints hold.
+pub(crate) fn push_constraints(
+    scene: &Scene,
+    collider: &HandCollider,
+    config: &RefineConfig,
+    kin: &Kinematics,
+    tips: &[TipContact],
+    jacobians: &[Matrix3xX<Real>],
+    rows: &mut Rows,
+) -> bool {
+    let (lo, hi) = config.inset_band(scene);
+    let mut ok = true;
+    for (tc, jac) in tips.iter().zip(jacobians) {
+        let s = tc.signed_distance;
+        let grad = jac.tr_mul(&tc.contact.normal);
+        let wb = config.band_weight;
+        if s < lo {
+            rows.push(wb * (lo - s), -wb * grad);
+            ok &= lo - s <= config.tolerance;
+        } else if s > hi {
+            rows.push(wb * (s - hi), wb * grad);
+            ok &= s - hi <= config.tolerance;
+        }
+    }
+    let wc = config.clearance_weight;
+    let reach = config.clearance_margin + config.tolerance;
+    for (k, shape) in collider.shapes.iter().enumerate() {
+        // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
+        // its exact clearance (and Jacobian) is never computed.
+        let center = collider.shape_pose(kin, k).translation.vector;
+        let bound = match shape.geometry {
+            CollisionGeometry::Sphere { radius } => radius,
+            CollisionGeometry::Box { half_extents } => half_extents.norm(),
+        };
+        let table_bound = center.z - bound - collider.config.table_height;
+        let object_bound =
+            (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
+        let mut entries = Vec::with_capacity(2);
+        if object_bound < reach {
+            entries.extend(collider.object_clearance(scene.model, kin, &scene.object_collider, k));
+        }
+        if table_bound < reach {
+            entries.push(collider.table_clearance(scene.model, kin, k));
+        }
+        for c in entries {
+            let gap = config.clearance_margin - c.distance;
+            if gap > 0.0 {
+                ok &= gap <= config.tolerance;
+                rows.push(wc * gap, -wc * c.gradient);
+            }
+        }
+    }
+    ok
+}
+
+/// The collider the solvers use: the scene's, with boxes refined only within a few
+/// millimetres of the clearance margin (beyond it the cheap bound already clears the margin,
+/// so no hinge changes).
+pub(crate) fn solver_collider(scene: &Scene, config: &RefineConfig) -> HandCollider {
+    let mut collider = scene.collider.clone();
+    collider.config.margin = collider
+        .config
+        .margin
+        .min(config.clearance_margin + config.tolerance + SOLVER_REFINE_SLACK);
+    collider
+}
+
+/// How far beyond the clearance margin the solvers' collider still refines boxes, metres.
+const SOLVER_REFINE_SLACK: Real = 4e-3;
+
+impl Rows {
+    /// The stacked residuals (m × `dof` Jacobian).
+    pub fn into_residuals(self, dof: usize, satisfied: bool) -> super::solver::Residuals {
+        let mut jacobian = nalgebra::DMatrix::zeros(self.values.len(), dof);
+        for (k, g) in self.gradients.iter().enumerate() {
+            jacobian.set_row(k, &g.transpose());
+        }
+        super::solver::Residuals {
+            values: DVector::from_vec(self.values),
+            jacobian,
+            satisfied,
+        }
+    }
+}
