@@ -176,3 +176,42 @@ fn unfinished_stages_say_so_and_fail() {
     let (ok, _, err) = run("gen_dataset", &[]);
     assert!(!ok && err.contains("not part of this release"), "{err}");
 }
+
+/// The README's main command, as written there, runs and certifies its grasp.
+#[test]
+fn readme_main_command_works() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let line = readme
+        .lines()
+        .find(|l| l.contains("# main job"))
+        .expect("a main-job line");
+    let cmd = line
+        .split(" -- ")
+        .nth(1)
+        .unwrap()
+        .split('#')
+        .next()
+        .unwrap();
+    // Split on spaces outside double quotes.
+    let mut args: Vec<String> = Vec::new();
+    for (i, part) in cmd.split('"').enumerate() {
+        if i % 2 == 1 {
+            args.push(part.to_string());
+        } else {
+            args.extend(part.split_whitespace().map(String::from));
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    let pos = args
+        .iter()
+        .position(|a| a == "--out")
+        .expect("--out in the main command");
+    args[pos + 1] = out.to_str().unwrap().to_string();
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, stdout, err) = run("infer", &refs);
+    assert!(ok, "{stdout}{err}");
+    assert!(stdout.contains("1 of 1 placements certified"), "{stdout}");
+    assert!(dexgrasp::grasp::json::read(&out).unwrap().grasps[0].certified);
+}
