@@ -419,6 +419,9 @@ pub fn solve_ik(
         // is the closest the continuation finds.
         let mut q = q1.clone();
         let mut stats = s1;
+        // (constraints hold, position error) of `q`, kept in step with it; the loop below
+        // runs at least once (the factor list is a non-empty constant).
+        let mut verdict = (false, Real::INFINITY);
         for factor in PHASE2_WEIGHT_FACTORS {
             let scaled = RefineConfig {
                 ik_position_weight: config.ik_position_weight * factor,
@@ -431,19 +434,13 @@ pub fn solve_ik(
             };
             let (q2, s2) = config.solver.solve(model, &mut full, &q, &free)?;
             q = q2;
-            stats = SolveStats {
-                converged: s2.converged,
-                iterations: stats.iterations + s2.iterations,
-                evaluations: stats.evaluations + s2.evaluations,
-                seconds: stats.seconds + s2.seconds,
-                cost: s2.cost,
-            };
-            let (ok, _) = assess(scene, &collider, config, &q, &targets, &normals);
-            if ok {
+            stats = stats.then(&s2);
+            verdict = assess(scene, &collider, config, &q, &targets, &normals);
+            if verdict.0 {
                 break;
             }
         }
-        if !assess(scene, &collider, config, &q, &targets, &normals).0 {
+        if !verdict.0 {
             // Fallback: the hinges from the raw seed under the weakest position weight,
             // which finds a feasible configuration farther from the targets.
             let weak = RefineConfig {
@@ -456,19 +453,15 @@ pub fn solve_ik(
                 ..reach
             };
             let (q3, s3) = config.solver.solve(model, &mut full, &seed, &free)?;
-            stats = SolveStats {
-                converged: s3.converged,
-                iterations: stats.iterations + s3.iterations,
-                evaluations: stats.evaluations + s3.evaluations,
-                seconds: stats.seconds + s3.seconds,
-                cost: s3.cost,
-            };
-            if assess(scene, &collider, config, &q3, &targets, &normals).0 {
+            stats = stats.then(&s3);
+            let v3 = assess(scene, &collider, config, &q3, &targets, &normals);
+            if v3.0 {
                 q = q3;
+                verdict = v3;
             }
         }
         attempts.push(stats);
-        let (ok, err) = assess(scene, &collider, config, &q, &targets, &normals);
+        let (ok, err) = verdict;
         let success = ok && err <= tol;
         let better = match &best {
             None => true,

@@ -56,6 +56,19 @@ pub struct SolveStats {
     pub cost: Real,
 }
 
+impl SolveStats {
+    /// These stats followed by `next`: counts and time add up, the rest is `next`'s.
+    pub fn then(&self, next: &SolveStats) -> SolveStats {
+        SolveStats {
+            converged: next.converged,
+            iterations: self.iterations + next.iterations,
+            evaluations: self.evaluations + next.evaluations,
+            seconds: self.seconds + next.seconds,
+            cost: next.cost,
+        }
+    }
+}
+
 /// A solver for [`ResidualProblem`]s.
 pub trait FeasibilitySolver {
     /// Solves from `start`, moving only the increment directions in `free` (indices into δ,
