@@ -340,6 +340,24 @@ fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
     Some(Iso3::from_parts(Translation3::from(p), rotation))
 }
 
+/// Seeds (distinct phase-1 basins, best score first) that get phase 2 and the fallback; more
+/// follow only while none of them has the constraints holding.
+const PHASE2_SEEDS: usize = 5;
+
+/// Σ of the squared band and clearance hinges at `q` (0 when they all hold).
+fn violation(
+    scene: &Scene,
+    collider: &HandCollider,
+    config: &RefineConfig,
+    q: &HandConfig,
+) -> Real {
+    let kin = Kinematics::new(scene.model, q);
+    let (tcs, jacs) = tips(scene, &kin);
+    let mut rows = Rows::default();
+    push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
+    rows.values.iter().map(|v| v * v).sum()
+}
+
 /// Whether the band and clearance constraints hold at `q`, and the tip position error.
 fn assess(
     scene: &Scene,
@@ -390,11 +408,13 @@ pub fn solve_ik(
         .collect();
     let free = free_directions(model);
     let collider = solver_collider(scene, config);
-    let mut attempts = Vec::new();
+    let seeds = wrist_seeds(model, &targets);
+    let mut attempts = Vec::with_capacity(seeds.len());
+    // Phase 1 for every seed first (cheap); each distinct basin is scored once by its
+    // phase-1 cost plus the squared hinge violations at its phase-1 result.
     let mut reached: Vec<HandConfig> = Vec::new();
-    let mut best: Option<(HandConfig, usize, bool, Real)> = None;
-    let tol = config.ik_position_tolerance;
-    for (k, seed) in wrist_seeds(model, &targets).into_iter().enumerate() {
+    let mut candidates: Vec<(Real, usize, HandConfig)> = Vec::new();
+    for (k, seed) in seeds.iter().enumerate() {
         let mut reach = IkProblem {
             scene,
             config,
@@ -404,21 +424,41 @@ pub fn solve_ik(
             normals: &normals,
             phase: Phase::Reach,
         };
-        let (q1, s1) = config.solver.solve(model, &mut reach, &seed, &free)?;
+        let (q1, s1) = config.solver.solve(model, &mut reach, seed, &free)?;
         // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
-        if reached
+        if !reached
             .iter()
             .any(|r: &HandConfig| same_basin(&q1, r, config.ik_basin_tolerance))
         {
-            attempts.push(s1);
-            continue;
+            reached.push(q1.clone());
+            let score = s1.cost + violation(scene, &collider, config, &q1);
+            candidates.push((score, k, q1));
         }
-        reached.push(q1.clone());
+        attempts.push(s1);
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut best: Option<(HandConfig, usize, bool, Real)> = None;
+    let tol = config.ik_position_tolerance;
+    for (rank, (_, k, q1)) in candidates.into_iter().enumerate() {
+        // After the best-scored few, more basins only while none has the constraints holding.
+        if rank >= PHASE2_SEEDS && best.as_ref().is_some_and(|b| b.2) {
+            break;
+        }
+        let seed = &seeds[k];
+        let reach = IkProblem {
+            scene,
+            config,
+            targets: &targets,
+            collider: &collider,
+            knuckles: &knuckles,
+            normals: &normals,
+            phase: Phase::Reach,
+        };
         // Phase 2: the band and clearance hinges join; where they conflict with the targets
         // the position weight is lowered step by step (warm-started), so the first success
         // is the closest the continuation finds.
-        let mut q = q1.clone();
-        let mut stats = s1;
+        let mut q = q1;
+        let mut stats = attempts[k];
         // (constraints hold, position error) of `q`, kept in step with it; the loop below
         // runs at least once (the factor list is a non-empty constant).
         let mut verdict = (false, Real::INFINITY);
@@ -452,7 +492,7 @@ pub fn solve_ik(
                 phase: Phase::Full,
                 ..reach
             };
-            let (q3, s3) = config.solver.solve(model, &mut full, &seed, &free)?;
+            let (q3, s3) = config.solver.solve(model, &mut full, seed, &free)?;
             stats = stats.then(&s3);
             let v3 = assess(scene, &collider, config, &q3, &targets, &normals);
             if v3.0 {
@@ -460,7 +500,7 @@ pub fn solve_ik(
                 verdict = v3;
             }
         }
-        attempts.push(stats);
+        attempts[k] = stats;
         let (ok, err) = verdict;
         let success = ok && err <= tol;
         let better = match &best {
