@@ -462,7 +462,8 @@ pub fn solve_ik(
         // (constraints hold, position error) of `q`, kept in step with it; the loop below
         // runs at least once (the factor list is a non-empty constant).
         let mut verdict = (false, Real::INFINITY);
-        for factor in PHASE2_WEIGHT_FACTORS {
+        // The full problem (hinges included) at a scaled position weight, solved from `from`.
+        let solve_full = |factor: Real, from: &HandConfig| {
             let scaled = RefineConfig {
                 ik_position_weight: config.ik_position_weight * factor,
                 ..*config
@@ -472,7 +473,10 @@ pub fn solve_ik(
                 phase: Phase::Full,
                 ..reach
             };
-            let (q2, s2) = config.solver.solve(model, &mut full, &q, &free)?;
+            config.solver.solve(model, &mut full, from, &free)
+        };
+        for factor in PHASE2_WEIGHT_FACTORS {
+            let (q2, s2) = solve_full(factor, &q)?;
             q = q2;
             stats = stats.then(&s2);
             verdict = assess(scene, &collider, config, &q, &targets, &normals);
@@ -483,16 +487,7 @@ pub fn solve_ik(
         if !verdict.0 {
             // Fallback: the hinges from the raw seed under the weakest position weight,
             // which finds a feasible configuration farther from the targets.
-            let weak = RefineConfig {
-                ik_position_weight: config.ik_position_weight * FALLBACK_WEIGHT_FACTOR,
-                ..*config
-            };
-            let mut full = IkProblem {
-                config: &weak,
-                phase: Phase::Full,
-                ..reach
-            };
-            let (q3, s3) = config.solver.solve(model, &mut full, seed, &free)?;
+            let (q3, s3) = solve_full(FALLBACK_WEIGHT_FACTOR, seed)?;
             stats = stats.then(&s3);
             let v3 = assess(scene, &collider, config, &q3, &targets, &normals);
             if v3.0 {
