@@ -1,0 +1,128 @@
+//! The reject-and-resample loop of `infer --model` (pipeline::plan_grasps) on the soup can,
+//! with a scripted proposer: failures are rejected and counted, duplicates are set aside, the
+//! repeats per grasp add up, and every accepted grasp re-certifies from its written record.
+
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::grasp::certify::{certify, CertifyConfig};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::math::{Point3, Real};
+use dexgrasp::pipeline::plan_grasps::{plan, PlacementProposer, PlanConfig};
+
+/// Returns a fixed script of placements, whatever the seed, and records the seeds asked for.
+struct Scripted {
+    script: Vec<[Point3; 3]>,
+    seeds: Vec<u64>,
+}
+
+impl PlacementProposer for Scripted {
+    fn propose(&mut self, count: usize, seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        self.seeds.push(seed);
+        Ok(self.script.iter().cycle().take(count).copied().collect())
+    }
+}
+
+fn ring(scene: &Scene, degrees: [Real; 3]) -> [Point3; 3] {
+    degrees.map(|d| {
+        let t = d.to_radians();
+        scene.body_to_world
+            * (scene.object.com + nalgebra::Vector3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+    })
+}
+
+#[test]
+fn rejects_resamples_and_keeps_distinct_certified_grasps() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let upright = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.99)
+        .unwrap();
+    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let nan = Point3::new(Real::NAN, 0.0, 0.0);
+    let mut proposer = Scripted {
+        script: vec![
+            [nan; 3],
+            ring(&scene, [-30.0, 0.0, 30.0]),
+            ring(&scene, [40.0, 160.0, 280.0]),
+            ring(&scene, [40.0, 160.0, 280.0]),
+            ring(&scene, [200.0, 320.0, 440.0]),
+        ],
+        seeds: Vec::new(),
+    };
+    let config = PlanConfig {
+        grasps: 2,
+        batch: 5,
+        ..PlanConfig::default()
+    };
+    let report = plan(&scene, &mut proposer, &config, |_, _| {}).unwrap();
+
+    assert_eq!(proposer.seeds.len(), 1, "one batch was enough");
+    assert_eq!(report.z_samples, 5);
+    assert!(!report.budget_exhausted);
+    assert_eq!(report.grasps.len(), 2);
+    assert_eq!(report.rejections.errors, 1, "the NaN placement");
+    assert_eq!(
+        report.rejections.ik + report.rejections.certify,
+        1,
+        "the one-sided placement: {:?}",
+        report.rejections
+    );
+    assert_eq!(report.rejections.duplicate, 1, "the same ring again");
+    assert_eq!(report.certified, 3);
+    // Repeats since the previous accepted grasp: 3 draws for the first, 2 for the second.
+    let repeats: Vec<_> = report.grasps.iter().map(|g| g.z_samples).collect();
+    assert_eq!(repeats, vec![3, 2]);
+    assert!(report
+        .grasps
+        .iter()
+        .all(|g| !g.spare && g.ik_solves == g.z_samples));
+    // The duplicate and the 200° ring both reached the bilevel step.
+    assert_eq!(report.grasps[1].bilevel_solves, 2);
+
+    // Every accepted grasp re-certifies from the record alone.
+    let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+    let cfg = CertifyConfig::for_scene(&scene);
+    for g in &report.grasps {
+        assert!(g.record.certified);
+        let q = g.record.to_config(&names).unwrap();
+        let cert = certify(&scene, &q, &cfg).unwrap();
+        assert!(cert.certified, "{:?}", cert.failures);
+    }
+    // Distinct: the two accepted grasps are far apart.
+    let a = &report.grasps[0].record.contacts[0].point;
+    let b = &report.grasps[1].record.contacts[0].point;
+    let d: Real = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<Real>().sqrt();
+    assert!(d > 0.02, "{d}");
+}
+
+#[test]
+fn budget_ends_a_run_without_certified_grasps() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let scene = Scene::new(
+        &model,
+        &object,
+        nalgebra::Isometry3::translation(0.0, 0.0, 0.2),
+    );
+    let nan = Point3::new(Real::NAN, 0.0, 0.0);
+    let mut proposer = Scripted {
+        script: vec![[nan; 3]],
+        seeds: Vec::new(),
+    };
+    let config = PlanConfig {
+        grasps: 3,
+        batch: 4,
+        max_samples: 10,
+        ..PlanConfig::default()
+    };
+    let report = plan(&scene, &mut proposer, &config, |_, _| {}).unwrap();
+    assert!(report.budget_exhausted);
+    assert!(report.grasps.is_empty());
+    assert_eq!(report.z_samples, 10);
+    assert_eq!(report.rejections.errors, 10);
+    assert_eq!(proposer.seeds.len(), 3, "batches of 4, 4, then 2 used of 4");
+    assert_ne!(proposer.seeds[0], proposer.seeds[1]);
+}
