@@ -28,6 +28,9 @@ pub enum Error {
     /// Writing or reading a `dexgrasp.grasps/1` file failed.
     #[error(transparent)]
     GraspsFile(#[from] crate::grasp::json::GraspsFileError),
+    /// Writing, reading or generating a dataset failed.
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
 }
 
 /// `Result` with the crate's [`Error`].

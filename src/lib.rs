@@ -6,11 +6,13 @@
 //!
 //! | module | concept |
 //! |---|---|
+//! | [`dataset`] | the certified grasp dataset: records, MCAP file, generation |
 //! | [`geometry`] | meshes, the YCB catalogue, signed distance, surface sampling, rest poses |
 //! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
 
 pub mod cli;
+pub mod dataset;
 pub mod error;
 pub mod geometry;
 pub mod grasp;
