@@ -28,6 +28,9 @@ pub enum Error {
     /// Writing or reading a `dexgrasp.grasps/1` file failed.
     #[error(transparent)]
     GraspsFile(#[from] crate::grasp::json::GraspsFileError),
+    /// Building, writing or rendering a grasp scene failed.
+    #[error(transparent)]
+    Viz(#[from] crate::viz::VizError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -9,6 +9,7 @@
 //! | [`geometry`] | meshes, the YCB catalogue, signed distance, surface sampling, rest poses |
 //! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
+//! | [`viz`] | a grasp's posed scene as a Foxglove MCAP file or software-rendered PNGs |
 
 pub mod cli;
 pub mod error;
@@ -18,6 +19,7 @@ pub mod hand;
 pub mod math;
 pub mod optimisation;
 pub mod pipeline;
+pub mod viz;
 pub mod wrench;
 
 pub use error::{Error, Result};

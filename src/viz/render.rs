@@ -1,0 +1,792 @@
+//! A software rasteriser: z-buffered, flat Lambert-shaded triangles to a PNG.
+//!
+//! # Camera
+//! A pinhole camera at `eye` looking at `target`, with vertical field of view `fov_y` over an
+//! image of `width × height` pixels. With the camera basis `r` (right), `u` (up), `f` (forward)
+//! a world point `p` has camera coordinates `x = r·(p − eye)`, `y = u·(p − eye)`,
+//! `z = f·(p − eye)` and lands on the image at
+//!
+//! ```text
+//!   sx = W/2 + F · x / z,    sy = H/2 − F · y / z,    F = (H/2) / tan(fov_y / 2)   (pixels),
+//! ```
+//!
+//! with pixel `(i, j)` covering `[i, i+1) × [j, j+1)` and sampled at its centre. Triangles are
+//! clipped against the near plane `z = NEAR` before projection.
+//!
+//! # Visibility and shading
+//! A pixel centre inside a projected triangle (all three barycentric weights ≥ 0) takes the
+//! triangle's colour when its depth is nearer than the z-buffer's: the buffer stores `1/z`,
+//! which is affine in screen space, so the interpolation is exact. Each triangle is shaded
+//! flat, `c · (a + (1 − a) · max(0, n·l))`, with its normal `n` turned towards the camera
+//! (two-sided, since scans have holes), ambient `a` and a light `l` above-left of the viewer.
+//! Force arrows are drawn in a second layer: where the hand or object hides them they show
+//! through, blended, so every force stays visible. Optional `s × s` supersampling averages
+//! each pixel's block.
+
+use super::foxglove::{rotation_from_x, Rgba, SceneStyle};
+use super::scene::{GraspFrame, Table};
+use super::{write_atomic, VizError};
+use crate::geometry::mesh::Mesh;
+use crate::hand::model::CollisionGeometry;
+use crate::math::{Iso3, Point3, Real, Vec3};
+use std::path::{Path, PathBuf};
+
+/// Distance of the near clipping plane in front of the camera, metres.
+pub const NEAR: Real = 1e-3;
+
+/// The largest image side accepted, pixels.
+pub const MAX_SIDE: u32 = 8192;
+
+/// A world-space triangle with a linear RGB colour in [0, 1].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    /// Corners, metres.
+    pub vertices: [Point3; 3],
+    /// Colour.
+    pub color: [f32; 3],
+}
+
+/// A pinhole camera; see the module docs for the projection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Centre of projection.
+    pub eye: Point3,
+    /// Right, up and forward unit vectors.
+    basis: [Vec3; 3],
+    /// Vertical field of view, radians.
+    pub fov_y: Real,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+impl Camera {
+    /// A camera at `eye` looking at `target` with `up` pointing up in the image.
+    pub fn look_at(
+        eye: Point3,
+        target: Point3,
+        up: Vec3,
+        fov_y: Real,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, VizError> {
+        let what = "camera";
+        check_size(width, height)?;
+        if !(fov_y.is_finite() && fov_y > 1e-3 && fov_y < 3.0) {
+            return Err(VizError::invalid(
+                what,
+                format!("field of view {fov_y} rad; give one between 0.001 and 3 rad"),
+            ));
+        }
+        let forward = target - eye;
+        if !(forward.iter().all(|x| x.is_finite()) && forward.norm() > 1e-9) {
+            return Err(VizError::invalid(
+                what,
+                "eye and target coincide or are not finite",
+            ));
+        }
+        let f = forward.normalize();
+        let right = f.cross(&up);
+        if !(right.norm() > 1e-9) {
+            return Err(VizError::invalid(
+                what,
+                "the up vector is parallel to the viewing direction",
+            ));
+        }
+        let r = right.normalize();
+        let u = r.cross(&f);
+        Ok(Self {
+            eye,
+            basis: [r, u, f],
+            fov_y,
+            width,
+            height,
+        })
+    }
+
+    /// Focal length F in pixels.
+    pub fn focal_px(&self) -> Real {
+        0.5 * self.height as Real / (0.5 * self.fov_y).tan()
+    }
+
+    /// Camera coordinates (x right, y up, z forward) of world point `p`.
+    pub fn to_camera(&self, p: &Point3) -> Vec3 {
+        let d = p - self.eye;
+        Vec3::new(
+            self.basis[0].dot(&d),
+            self.basis[1].dot(&d),
+            self.basis[2].dot(&d),
+        )
+    }
+
+    /// Image position `(sx, sy)` in pixels and depth z of world point `p`; `None` behind the
+    /// near plane.
+    pub fn project(&self, p: &Point3) -> Option<(Real, Real, Real)> {
+        let c = self.to_camera(p);
+        (c.z >= NEAR).then(|| self.project_camera(&c, 1))
+    }
+
+    /// Projection of camera-space point `c` into an image `scale` times larger.
+    fn project_camera(&self, c: &Vec3, scale: u32) -> (Real, Real, Real) {
+        let s = scale as Real;
+        let f = self.focal_px() * s;
+        (
+            0.5 * self.width as Real * s + f * c.x / c.z,
+            0.5 * self.height as Real * s - f * c.y / c.z,
+            c.z,
+        )
+    }
+
+    /// The world direction towards the light: above and to the left of the viewer.
+    fn light(&self) -> Vec3 {
+        let [r, u, f] = self.basis;
+        (-f + 0.9 * u - 0.5 * r).normalize()
+    }
+}
+
+fn check_size(width: u32, height: u32) -> Result<(), VizError> {
+    if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+        return Err(VizError::invalid(
+            "image size",
+            format!("{width} × {height} pixels; each side must be 1 to {MAX_SIDE}"),
+        ));
+    }
+    Ok(())
+}
+
+/// An 8-bit RGB image, rows top to bottom.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Image {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// `width · height · 3` bytes.
+    pub rgb: Vec<u8>,
+}
+
+impl Image {
+    /// The colour of pixel `(x, y)`.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+
+    /// Images of equal height placed left to right.
+    pub fn side_by_side(images: &[Image]) -> Image {
+        let height = images.first().map_or(0, |i| i.height);
+        assert!(
+            images.iter().all(|i| i.height == height),
+            "side_by_side needs images of equal height"
+        );
+        let width = images.iter().map(|i| i.width).sum();
+        let mut rgb = Vec::with_capacity(3 * width as usize * height as usize);
+        for y in 0..height as usize {
+            for img in images {
+                let row = 3 * img.width as usize;
+                rgb.extend_from_slice(&img.rgb[y * row..(y + 1) * row]);
+            }
+        }
+        Image { width, height, rgb }
+    }
+
+    /// The image as PNG bytes (8-bit RGB).
+    pub fn encode_png(&self) -> Result<Vec<u8>, png::EncodingError> {
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, self.width, self.height);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut w = enc.write_header()?;
+            w.write_image_data(&self.rgb)?;
+            w.finish()?;
+        }
+        Ok(out)
+    }
+
+    /// Writes the image to `path` as a PNG, atomically.
+    pub fn write_png(&self, path: &Path) -> Result<(), VizError> {
+        let bytes = self.encode_png().map_err(|source| VizError::Png {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        write_atomic(path, &bytes)
+    }
+}
+
+/// A colour buffer with its z-buffer (`1/z`, 0 = empty).
+struct Layer {
+    width: usize,
+    height: usize,
+    color: Vec<[f32; 3]>,
+    inv_depth: Vec<f32>,
+}
+
+impl Layer {
+    fn new(width: usize, height: usize, background: [f32; 3]) -> Self {
+        Self {
+            width,
+            height,
+            color: vec![background; width * height],
+            inv_depth: vec![0.0; width * height],
+        }
+    }
+
+    /// Draws `tri` seen by `camera` into this layer, `scale` times the camera's resolution.
+    fn draw(&mut self, tri: &Triangle, camera: &Camera, scale: u32, ambient: f32) {
+        let [a, b, c] = tri.vertices;
+        let mut n = (b - a).cross(&(c - a));
+        let len = n.norm();
+        if !(len > 0.0) {
+            return;
+        }
+        n /= len;
+        if n.dot(&(camera.eye - a)) < 0.0 {
+            n = -n;
+        }
+        let lambert = n.dot(&camera.light()).max(0.0) as f32;
+        let k = ambient + (1.0 - ambient) * lambert;
+        let color = tri.color.map(|ch| (ch * k).clamp(0.0, 1.0));
+
+        let poly = clip_near(&tri.vertices.map(|v| camera.to_camera(&v)));
+        if poly.len() < 3 {
+            return;
+        }
+        let screen: Vec<(Real, Real, Real)> = poly
+            .iter()
+            .map(|v| camera.project_camera(v, scale))
+            .collect();
+        for i in 1..screen.len() - 1 {
+            self.fill(&[screen[0], screen[i], screen[i + 1]], color);
+        }
+    }
+
+    /// Scan-converts one projected triangle with constant colour.
+    fn fill(&mut self, p: &[(Real, Real, Real); 3], color: [f32; 3]) {
+        let edge = |a: (Real, Real, Real), b: (Real, Real, Real), x: Real, y: Real| {
+            (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0)
+        };
+        let area = edge(p[0], p[1], p[2].0, p[2].1);
+        if !(area.abs() > 1e-12) {
+            return;
+        }
+        let min_x = p.iter().map(|v| v.0).fold(Real::INFINITY, Real::min);
+        let max_x = p.iter().map(|v| v.0).fold(Real::NEG_INFINITY, Real::max);
+        let min_y = p.iter().map(|v| v.1).fold(Real::INFINITY, Real::min);
+        let max_y = p.iter().map(|v| v.1).fold(Real::NEG_INFINITY, Real::max);
+        // Pixel i is sampled at i + 0.5: the covered columns are ceil(min − 0.5)..=floor(max − 0.5).
+        let x0 = (min_x - 0.5).ceil().max(0.0) as usize;
+        let y0 = (min_y - 0.5).ceil().max(0.0) as usize;
+        let x1 = ((max_x - 0.5).floor()).min(self.width as Real - 1.0);
+        let y1 = ((max_y - 0.5).floor()).min(self.height as Real - 1.0);
+        if x1 < 0.0 || y1 < 0.0 {
+            return;
+        }
+        let (x1, y1) = (x1 as usize, y1 as usize);
+        let inv_z = [1.0 / p[0].2, 1.0 / p[1].2, 1.0 / p[2].2];
+        for y in y0..=y1 {
+            let py = y as Real + 0.5;
+            for x in x0..=x1 {
+                let px = x as Real + 0.5;
+                let w0 = edge(p[1], p[2], px, py) / area;
+                let w1 = edge(p[2], p[0], px, py) / area;
+                let w2 = 1.0 - w0 - w1;
+                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                    continue;
+                }
+                let d = (w0 * inv_z[0] + w1 * inv_z[1] + w2 * inv_z[2]) as f32;
+                let i = y * self.width + x;
+                if d > self.inv_depth[i] {
+                    self.inv_depth[i] = d;
+                    self.color[i] = color;
+                }
+            }
+        }
+    }
+}
+
+/// Clips a camera-space triangle against the near plane z = [`NEAR`] (Sutherland–Hodgman).
+fn clip_near(tri: &[Vec3; 3]) -> Vec<Vec3> {
+    let mut out = Vec::with_capacity(4);
+    for i in 0..3 {
+        let (a, b) = (tri[i], tri[(i + 1) % 3]);
+        let (ina, inb) = (a.z >= NEAR, b.z >= NEAR);
+        if ina {
+            out.push(a);
+        }
+        if ina != inb {
+            let t = (NEAR - a.z) / (b.z - a.z);
+            out.push(a + (b - a) * t);
+        }
+    }
+    out
+}
+
+/// Settings of the renderer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Width of one view, pixels.
+    pub width: u32,
+    /// Height of one view, pixels.
+    pub height: u32,
+    /// Vertical field of view, degrees.
+    pub fov_y_deg: Real,
+    /// Each pixel averages `supersample²` samples (1 = none, at most 4).
+    pub supersample: u32,
+    /// Background colour.
+    pub background: [f32; 3],
+    /// Ambient fraction of the shading, in [0, 1].
+    pub ambient: f32,
+    /// Let force arrows show through whatever hides them (blended).
+    pub xray_arrows: bool,
+    /// Segments around a sphere or an arrow.
+    pub segments: usize,
+    /// Colours and sizes.
+    pub style: SceneStyle,
+    /// The two viewpoints as (azimuth, elevation) in degrees; azimuth is measured in the
+    /// table plane from the direction in which the hand lies as seen from the object.
+    pub views: [(Real, Real); 2],
+}
+
+impl Default for RenderOptions {
+    /// 640 × 480 per view, 40° field of view, 2 × 2 supersampling, two oblique views from
+    /// either side of the hand.
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            fov_y_deg: 40.0,
+            supersample: 2,
+            background: [0.14, 0.15, 0.18],
+            ambient: 0.3,
+            xray_arrows: true,
+            segments: 20,
+            style: SceneStyle::default(),
+            views: [(65.0, 30.0), (-115.0, 25.0)],
+        }
+    }
+}
+
+impl RenderOptions {
+    fn check(&self) -> Result<(), VizError> {
+        check_size(self.width, self.height)?;
+        let what = "render options";
+        if !(1..=4).contains(&self.supersample) {
+            return Err(VizError::invalid(
+                what,
+                format!("supersample {}; give 1 to 4", self.supersample),
+            ));
+        }
+        if !(self.fov_y_deg.is_finite() && self.fov_y_deg > 1.0 && self.fov_y_deg < 170.0) {
+            return Err(VizError::invalid(
+                what,
+                format!(
+                    "field of view {}°; give 1° to 170°, e.g. 40",
+                    self.fov_y_deg
+                ),
+            ));
+        }
+        if self.segments < 3 {
+            return Err(VizError::invalid(
+                what,
+                format!("{} segments; give at least 3", self.segments),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Renders `triangles` seen by `camera`; `overlay` triangles (force arrows) are drawn on top
+/// of what hides them when `xray` is set, blended 50 % there.
+pub fn render_triangles(
+    triangles: &[Triangle],
+    overlay: &[Triangle],
+    camera: &Camera,
+    options: &RenderOptions,
+) -> Image {
+    let s = options.supersample.clamp(1, 4);
+    let (w, h) = ((camera.width * s) as usize, (camera.height * s) as usize);
+    let mut scene = Layer::new(w, h, options.background);
+    for t in triangles {
+        scene.draw(t, camera, s, options.ambient);
+    }
+    if options.xray_arrows {
+        let mut top = Layer::new(w, h, options.background);
+        for t in overlay {
+            top.draw(t, camera, s, options.ambient);
+        }
+        for i in 0..w * h {
+            if top.inv_depth[i] > 0.0 {
+                scene.color[i] = if top.inv_depth[i] >= scene.inv_depth[i] {
+                    top.color[i]
+                } else {
+                    let (a, b) = (scene.color[i], top.color[i]);
+                    [0, 1, 2].map(|k| 0.5 * a[k] + 0.5 * b[k])
+                };
+            }
+        }
+    } else {
+        for t in overlay {
+            scene.draw(t, camera, s, options.ambient);
+        }
+    }
+    let (ow, oh) = (camera.width as usize, camera.height as usize);
+    let mut rgb = Vec::with_capacity(3 * ow * oh);
+    let n = (s * s) as f32;
+    for y in 0..oh {
+        for x in 0..ow {
+            let mut acc = [0.0f32; 3];
+            for dy in 0..s as usize {
+                for dx in 0..s as usize {
+                    let c = scene.color[(y * s as usize + dy) * w + x * s as usize + dx];
+                    for k in 0..3 {
+                        acc[k] += c[k];
+                    }
+                }
+            }
+            rgb.extend(acc.map(|v| (255.0 * v / n).round().clamp(0.0, 255.0) as u8));
+        }
+    }
+    Image {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+    }
+}
+
+fn rgb(c: &Rgba) -> [f32; 3] {
+    [c[0], c[1], c[2]]
+}
+
+/// The 12 triangles of a box of half extents `h` posed by `pose`.
+pub fn box_triangles(pose: &Iso3, h: &Vec3, color: [f32; 3]) -> Vec<Triangle> {
+    let corner = |i: usize| {
+        pose * Point3::new(
+            if i & 1 == 0 { -h.x } else { h.x },
+            if i & 2 == 0 { -h.y } else { h.y },
+            if i & 4 == 0 { -h.z } else { h.z },
+        )
+    };
+    // Faces as corner-index quads (bit 0 = x, bit 1 = y, bit 2 = z).
+    const QUADS: [[usize; 4]; 6] = [
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+    ];
+    QUADS
+        .iter()
+        .flat_map(|q| {
+            let [a, b, c, d] = q.map(corner);
+            [
+                Triangle {
+                    vertices: [a, b, c],
+                    color,
+                },
+                Triangle {
+                    vertices: [a, c, d],
+                    color,
+                },
+            ]
+        })
+        .collect()
+}
+
+/// A UV sphere of `segments` slices and `segments / 2` stacks.
+pub fn sphere_triangles(
+    center: &Point3,
+    radius: Real,
+    segments: usize,
+    color: [f32; 3],
+) -> Vec<Triangle> {
+    let stacks = (segments / 2).max(2);
+    let at = |i: usize, j: usize| {
+        let theta = std::f64::consts::PI * i as Real / stacks as Real;
+        let phi = std::f64::consts::TAU * j as Real / segments as Real;
+        center
+            + radius
+                * Vec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                )
+    };
+    let mut out = Vec::with_capacity(2 * stacks * segments);
+    for i in 0..stacks {
+        for j in 0..segments {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            if i > 0 {
+                out.push(Triangle {
+                    vertices: [a, b, d],
+                    color,
+                });
+            }
+            if i + 1 < stacks {
+                out.push(Triangle {
+                    vertices: [b, c, d],
+                    color,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A closed circular frustum from `base` along unit `axis` for `length`, radii `r0` at the base
+/// and `r1` at the top (`r1 = 0`: a cone).
+fn frustum_triangles(
+    base: &Point3,
+    axis: &Vec3,
+    length: Real,
+    r0: Real,
+    r1: Real,
+    segments: usize,
+    color: [f32; 3],
+) -> Vec<Triangle> {
+    let rot = rotation_from_x(axis);
+    let (e1, e2) = (rot * Vec3::y(), rot * Vec3::z());
+    let top = base + axis * length;
+    let ring = |c: &Point3, r: Real, j: usize| {
+        let phi = std::f64::consts::TAU * j as Real / segments as Real;
+        c + r * (phi.cos() * e1 + phi.sin() * e2)
+    };
+    let mut out = Vec::with_capacity(4 * segments);
+    for j in 0..segments {
+        let (a0, a1) = (ring(base, r0, j), ring(base, r0, j + 1));
+        let (b0, b1) = (ring(&top, r1, j), ring(&top, r1, j + 1));
+        out.push(Triangle {
+            vertices: [a0, a1, b1],
+            color,
+        });
+        if r1 > 0.0 {
+            out.push(Triangle {
+                vertices: [a0, b1, b0],
+                color,
+            });
+            out.push(Triangle {
+                vertices: [top, b1, b0],
+                color,
+            });
+        }
+        out.push(Triangle {
+            vertices: [*base, a0, a1],
+            color,
+        });
+    }
+    out
+}
+
+/// An arrow from `tail` along unit `dir`: a cylinder shaft then a cone head.
+#[allow(clippy::too_many_arguments)]
+pub fn arrow_triangles(
+    tail: &Point3,
+    dir: &Vec3,
+    shaft_length: Real,
+    shaft_diameter: Real,
+    head_length: Real,
+    head_diameter: Real,
+    segments: usize,
+    color: [f32; 3],
+) -> Vec<Triangle> {
+    let mut out = frustum_triangles(
+        tail,
+        dir,
+        shaft_length,
+        0.5 * shaft_diameter,
+        0.5 * shaft_diameter,
+        segments,
+        color,
+    );
+    out.extend(frustum_triangles(
+        &(tail + dir * shaft_length),
+        dir,
+        head_length,
+        0.5 * head_diameter,
+        0.0,
+        segments,
+        color,
+    ));
+    out
+}
+
+/// The table square as a checkerboard of two greys (about 2 cm tiles), at its height.
+pub fn table_triangles(table: &Table, color: [f32; 3]) -> Vec<Triangle> {
+    let side = 2.0 * table.half_size;
+    let n = ((side / 0.02).round() as usize).clamp(2, 64);
+    let tile = side / n as Real;
+    let origin = table.center - Vec3::new(table.half_size, table.half_size, 0.0);
+    let dark = color.map(|c| 0.85 * c);
+    let mut out = Vec::with_capacity(2 * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            let p = |di: usize, dj: usize| {
+                origin + Vec3::new((i + di) as Real * tile, (j + dj) as Real * tile, 0.0)
+            };
+            let c = if (i + j) % 2 == 0 { color } else { dark };
+            out.push(Triangle {
+                vertices: [p(0, 0), p(1, 0), p(1, 1)],
+                color: c,
+            });
+            out.push(Triangle {
+                vertices: [p(0, 0), p(1, 1), p(0, 1)],
+                color: c,
+            });
+        }
+    }
+    out
+}
+
+/// The triangles of `mesh` mapped by `pose`.
+pub fn mesh_triangles(mesh: &Mesh, pose: &Iso3, color: [f32; 3]) -> Vec<Triangle> {
+    let world: Vec<Point3> = mesh.vertices.iter().map(|v| pose * v).collect();
+    mesh.faces
+        .iter()
+        .map(|f| Triangle {
+            vertices: f.map(|i| world[i as usize]),
+            color,
+        })
+        .collect()
+}
+
+/// The triangles of a frame: `(solid, arrows)`. Solid: the object, the table, every hand
+/// shape and a marker at each contact point; arrows: one per contact force.
+pub fn frame_triangles(
+    frame: &GraspFrame,
+    style: &SceneStyle,
+    segments: usize,
+) -> (Vec<Triangle>, Vec<Triangle>) {
+    let mut solid = mesh_triangles(frame.mesh, &frame.body_to_world, rgb(&style.object));
+    solid.extend(table_triangles(&frame.table(), rgb(&style.table)));
+    for part in &frame.hand {
+        let color = rgb(&part
+            .fingertip
+            .as_deref()
+            .map_or(style.hand, |f| style.finger_color(f)));
+        match part.geometry {
+            CollisionGeometry::Box { half_extents } => {
+                solid.extend(box_triangles(&part.pose, &half_extents, color))
+            }
+            CollisionGeometry::Sphere { radius } => solid.extend(sphere_triangles(
+                &Point3::from(part.pose.translation.vector),
+                radius,
+                segments,
+                color,
+            )),
+        }
+    }
+    let mut arrows = Vec::new();
+    let scale = style.metres_per_newton(frame);
+    for c in &frame.contacts {
+        solid.extend(sphere_triangles(
+            &c.point,
+            style.contact_radius,
+            segments,
+            rgb(&style.contact),
+        ));
+        if let Some((tail, dir, shaft, head, head_d)) = style.force_arrow(c, scale) {
+            arrows.extend(arrow_triangles(
+                &tail,
+                &dir,
+                shaft,
+                style.shaft_diameter,
+                head,
+                head_d,
+                segments,
+                rgb(&style.finger_color(&c.finger)),
+            ));
+        }
+    }
+    (solid, arrows)
+}
+
+/// The two cameras of `options.views`, framed on the object, the hand and the arrows: each
+/// looks at the centre of their bounding box from far enough that the bounding sphere fits
+/// the narrower field of view.
+pub fn frame_cameras(frame: &GraspFrame, options: &RenderOptions) -> Result<[Camera; 2], VizError> {
+    options.check()?;
+    let (mut lo, mut hi) = frame.bounds();
+    let scale = options.style.metres_per_newton(frame);
+    for c in &frame.contacts {
+        if let Some((tail, ..)) = options.style.force_arrow(c, scale) {
+            lo = lo.inf(&tail);
+            hi = hi.sup(&tail);
+        }
+    }
+    let center = nalgebra::center(&lo, &hi);
+    let radius = 0.5 * (hi - lo).norm();
+    let object_center = frame.body_to_world
+        * nalgebra::center(
+            &frame.mesh.aabb().map_or(Point3::origin(), |b| b.0),
+            &frame.mesh.aabb().map_or(Point3::origin(), |b| b.1),
+        );
+    let hand_center = if frame.hand.is_empty() {
+        object_center + Vec3::x()
+    } else {
+        Point3::from(
+            frame
+                .hand
+                .iter()
+                .map(|p| p.pose.translation.vector)
+                .sum::<Vec3>()
+                / frame.hand.len() as Real,
+        )
+    };
+    let toward_hand = hand_center - object_center;
+    let base = if toward_hand.xy().norm() > 1e-6 {
+        toward_hand.y.atan2(toward_hand.x)
+    } else {
+        0.0
+    };
+    let fov_y = options.fov_y_deg.to_radians();
+    let fov_x = 2.0 * ((0.5 * fov_y).tan() * options.width as Real / options.height as Real).atan();
+    let distance = 1.05 * radius.max(1e-3) / (0.5 * fov_y.min(fov_x)).sin();
+    let camera = |(az, el): (Real, Real)| {
+        let (az, el) = (base + az.to_radians(), el.to_radians());
+        let dir = Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        Camera::look_at(
+            center + distance * dir,
+            center,
+            Vec3::z(),
+            fov_y,
+            options.width,
+            options.height,
+        )
+    };
+    Ok([camera(options.views[0])?, camera(options.views[1])?])
+}
+
+/// The frame from both viewpoints, side by side (`2 · width × height`).
+pub fn render_views(frame: &GraspFrame, options: &RenderOptions) -> Result<Image, VizError> {
+    let cameras = frame_cameras(frame, options)?;
+    let (solid, arrows) = frame_triangles(frame, &options.style, options.segments);
+    let views: Vec<Image> = cameras
+        .iter()
+        .map(|c| render_triangles(&solid, &arrows, c, options))
+        .collect();
+    Ok(Image::side_by_side(&views))
+}
+
+/// The file name of grasp `index`'s picture: `grasp_007.png`.
+pub fn png_name(index: usize) -> String {
+    format!("grasp_{index:03}.png")
+}
+
+/// Renders `frame` from two viewpoints side by side and writes it to `dir/grasp_NNN.png`
+/// (creating `dir`), atomically. Returns the file's path.
+pub fn render_grasp_png(
+    dir: &Path,
+    index: usize,
+    frame: &GraspFrame,
+    options: &RenderOptions,
+) -> Result<PathBuf, VizError> {
+    std::fs::create_dir_all(dir).map_err(|source| VizError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let path = dir.join(png_name(index));
+    render_views(frame, options)?.write_png(&path)?;
+    Ok(path)
+}
