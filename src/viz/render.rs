@@ -88,7 +88,7 @@ impl Camera {
         }
         let f = forward.normalize();
         let right = f.cross(&up);
-        if !(right.norm() > 1e-9) {
+        if right.norm().is_nan() || right.norm() <= 1e-9 {
             return Err(VizError::invalid(
                 what,
                 "the up vector is parallel to the viewing direction",
@@ -238,7 +238,7 @@ impl Layer {
         let [a, b, c] = tri.vertices;
         let mut n = (b - a).cross(&(c - a));
         let len = n.norm();
-        if !(len > 0.0) {
+        if len.is_nan() || len <= 0.0 {
             return;
         }
         n /= len;
@@ -268,7 +268,7 @@ impl Layer {
             (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0)
         };
         let area = edge(p[0], p[1], p[2].0, p[2].1);
-        if !(area.abs() > 1e-12) {
+        if area.is_nan() || area.abs() <= 1e-12 {
             return;
         }
         let min_x = p.iter().map(|v| v.0).fold(Real::INFINITY, Real::min);
@@ -468,14 +468,15 @@ pub fn box_triangles(pose: &Iso3, h: &Vec3, color: [f32; 3]) -> Vec<Triangle> {
             if i & 4 == 0 { -h.z } else { h.z },
         )
     };
-    // Faces as corner-index quads (bit 0 = x, bit 1 = y, bit 2 = z).
+    // Faces as corner-index quads (bit 0 = x, bit 1 = y, bit 2 = z), counter-clockwise seen
+    // from outside.
     const QUADS: [[usize; 4]; 6] = [
-        [0, 2, 6, 4],
-        [1, 5, 7, 3],
-        [0, 4, 5, 1],
-        [2, 3, 7, 6],
-        [0, 1, 3, 2],
-        [4, 6, 7, 5],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
     ];
     QUADS
         .iter()
@@ -536,7 +537,7 @@ pub fn sphere_triangles(
 }
 
 /// A closed circular frustum from `base` along unit `axis` for `length`, radii `r0` at the base
-/// and `r1` at the top (`r1 = 0`: a cone).
+/// and `r1` at the top (`r1 = 0`: a cone), counter-clockwise seen from outside.
 fn frustum_triangles(
     base: &Point3,
     axis: &Vec3,
@@ -567,12 +568,12 @@ fn frustum_triangles(
                 color,
             });
             out.push(Triangle {
-                vertices: [top, b1, b0],
+                vertices: [top, b0, b1],
                 color,
             });
         }
         out.push(Triangle {
-            vertices: [*base, a0, a1],
+            vertices: [*base, a1, a0],
             color,
         });
     }
@@ -651,55 +652,80 @@ pub fn mesh_triangles(mesh: &Mesh, pose: &Iso3, color: [f32; 3]) -> Vec<Triangle
         .collect()
 }
 
-/// The triangles of a frame: `(solid, arrows)`. Solid: the object, the table, every hand
-/// shape and a marker at each contact point; arrows: one per contact force.
-pub fn frame_triangles(
-    frame: &GraspFrame,
-    style: &SceneStyle,
-    segments: usize,
-) -> (Vec<Triangle>, Vec<Triangle>) {
-    let mut solid = mesh_triangles(frame.mesh, &frame.body_to_world, rgb(&style.object));
-    solid.extend(table_triangles(&frame.table(), rgb(&style.table)));
-    for part in &frame.hand {
-        let color = rgb(&part
-            .fingertip
-            .as_deref()
-            .map_or(style.hand, |f| style.finger_color(f)));
-        match part.geometry {
-            CollisionGeometry::Box { half_extents } => {
-                solid.extend(box_triangles(&part.pose, &half_extents, color))
+/// The triangles of a frame, by part.
+#[derive(Clone, Debug, Default)]
+pub struct FrameParts {
+    /// The object mesh.
+    pub object: Vec<Triangle>,
+    /// The table checkerboard.
+    pub table: Vec<Triangle>,
+    /// Every hand box and sphere.
+    pub hand: Vec<Triangle>,
+    /// A small sphere at each contact point.
+    pub contacts: Vec<Triangle>,
+    /// One arrow per contact force.
+    pub arrows: Vec<Triangle>,
+}
+
+impl FrameParts {
+    /// Tessellates `frame`: spheres and arrows with `segments` segments around.
+    pub fn new(frame: &GraspFrame, style: &SceneStyle, segments: usize) -> Self {
+        let mut parts = Self {
+            object: mesh_triangles(frame.mesh, &frame.body_to_world, rgb(&style.object)),
+            table: table_triangles(&frame.table(), rgb(&style.table)),
+            ..Self::default()
+        };
+        for part in &frame.hand {
+            let color = rgb(&part
+                .fingertip
+                .as_deref()
+                .map_or(style.hand, |f| style.finger_color(f)));
+            match part.geometry {
+                CollisionGeometry::Box { half_extents } => {
+                    parts
+                        .hand
+                        .extend(box_triangles(&part.pose, &half_extents, color))
+                }
+                CollisionGeometry::Sphere { radius } => parts.hand.extend(sphere_triangles(
+                    &Point3::from(part.pose.translation.vector),
+                    radius,
+                    segments,
+                    color,
+                )),
             }
-            CollisionGeometry::Sphere { radius } => solid.extend(sphere_triangles(
-                &Point3::from(part.pose.translation.vector),
-                radius,
-                segments,
-                color,
-            )),
         }
-    }
-    let mut arrows = Vec::new();
-    let scale = style.metres_per_newton(frame);
-    for c in &frame.contacts {
-        solid.extend(sphere_triangles(
-            &c.point,
-            style.contact_radius,
-            segments,
-            rgb(&style.contact),
-        ));
-        if let Some((tail, dir, shaft, head, head_d)) = style.force_arrow(c, scale) {
-            arrows.extend(arrow_triangles(
-                &tail,
-                &dir,
-                shaft,
-                style.shaft_diameter,
-                head,
-                head_d,
+        let scale = style.metres_per_newton(frame);
+        for c in &frame.contacts {
+            parts.contacts.extend(sphere_triangles(
+                &c.point,
+                style.contact_radius,
                 segments,
-                rgb(&style.finger_color(&c.finger)),
+                rgb(&style.contact),
             ));
+            if let Some((tail, dir, shaft, head, head_d)) = style.force_arrow(c, scale) {
+                parts.arrows.extend(arrow_triangles(
+                    &tail,
+                    &dir,
+                    shaft,
+                    style.shaft_diameter,
+                    head,
+                    head_d,
+                    segments,
+                    rgb(&style.finger_color(&c.finger)),
+                ));
+            }
         }
+        parts
     }
-    (solid, arrows)
+
+    /// Everything but the arrows, in one list.
+    pub fn solid(&self) -> Vec<Triangle> {
+        [&self.object, &self.table, &self.hand, &self.contacts]
+            .into_iter()
+            .flatten()
+            .copied()
+            .collect()
+    }
 }
 
 /// The two cameras of `options.views`, framed on the object, the hand and the arrows: each
@@ -761,10 +787,11 @@ pub fn frame_cameras(frame: &GraspFrame, options: &RenderOptions) -> Result<[Cam
 /// The frame from both viewpoints, side by side (`2 · width × height`).
 pub fn render_views(frame: &GraspFrame, options: &RenderOptions) -> Result<Image, VizError> {
     let cameras = frame_cameras(frame, options)?;
-    let (solid, arrows) = frame_triangles(frame, &options.style, options.segments);
+    let parts = FrameParts::new(frame, &options.style, options.segments);
+    let solid = parts.solid();
     let views: Vec<Image> = cameras
         .iter()
-        .map(|c| render_triangles(&solid, &arrows, c, options))
+        .map(|c| render_triangles(&solid, &parts.arrows, c, options))
         .collect();
     Ok(Image::side_by_side(&views))
 }
@@ -789,4 +816,251 @@ pub fn render_grasp_png(
     let path = dir.join(png_name(index));
     render_views(frame, options)?.write_png(&path)?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plain() -> RenderOptions {
+        RenderOptions {
+            supersample: 1,
+            background: [0.0, 0.0, 0.0],
+            xray_arrows: false,
+            ..RenderOptions::default()
+        }
+    }
+
+    fn covered(img: &Image) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        for y in 0..img.height {
+            for x in 0..img.width {
+                if img.pixel(x, y) != [0, 0, 0] {
+                    out.push((x, y));
+                }
+            }
+        }
+        out
+    }
+
+    /// A cube of half side a at the origin seen from (0, 0, d) straight down: its silhouette
+    /// is the top face at depth d − a, a square of half side F·a/(d − a) pixels about the
+    /// image centre; pixel i is covered when its centre i + ½ lies inside.
+    #[test]
+    fn a_cube_covers_its_analytic_square() {
+        let (w, h, a, d) = (200u32, 150u32, 0.1, 1.0);
+        let fov = 60f64.to_radians();
+        let cam = Camera::look_at(
+            Point3::new(0.0, 0.0, d),
+            Point3::origin(),
+            Vec3::y(),
+            fov,
+            w,
+            h,
+        )
+        .unwrap();
+        let cube = box_triangles(&Iso3::identity(), &Vec3::repeat(a), [1.0, 1.0, 1.0]);
+        let img = render_triangles(&cube, &[], &cam, &plain());
+        let f = 0.5 * h as Real / (0.5 * fov).tan();
+        let s = f * a / (d - a);
+        let range = |c: Real| ((c - s - 0.5).ceil() as i64, (c + s - 0.5).floor() as i64);
+        let (x0, x1) = range(0.5 * w as Real);
+        let (y0, y1) = range(0.5 * h as Real);
+        let px = covered(&img);
+        let bx0 = px.iter().map(|p| p.0).min().unwrap() as i64;
+        let bx1 = px.iter().map(|p| p.0).max().unwrap() as i64;
+        let by0 = px.iter().map(|p| p.1).min().unwrap() as i64;
+        let by1 = px.iter().map(|p| p.1).max().unwrap() as i64;
+        for (got, want) in [(bx0, x0), (bx1, x1), (by0, y0), (by1, y1)] {
+            assert!(
+                (got - want).abs() <= 1,
+                "bounds {bx0}..{bx1} × {by0}..{by1}, analytic {x0}..{x1} × {y0}..{y1}"
+            );
+        }
+        let expected = ((x1 - x0 + 1) * (y1 - y0 + 1)) as usize;
+        // Filled solid: no holes inside the square, within one perimeter of pixels.
+        let perimeter = 2 * (x1 - x0 + y1 - y0 + 2) as usize;
+        assert!(
+            px.len().abs_diff(expected) <= perimeter / 2,
+            "{} pixels, analytic {expected}",
+            px.len()
+        );
+        // The top face is lit (the light is above, facing it) and uniform: flat shading.
+        let c = img.pixel(w / 2, h / 2);
+        assert!(c.iter().all(|&v| v > 80), "{c:?}");
+        assert_eq!(img.pixel(x0 as u32 + 2, y0 as u32 + 2), c);
+    }
+
+    fn quad(z: Real, half: Real, color: [f32; 3]) -> Vec<Triangle> {
+        let p = |x: Real, y: Real| Point3::new(x, y, z);
+        vec![
+            Triangle {
+                vertices: [p(-half, -half), p(half, -half), p(half, half)],
+                color,
+            },
+            Triangle {
+                vertices: [p(-half, -half), p(half, half), p(-half, half)],
+                color,
+            },
+        ]
+    }
+
+    #[test]
+    fn the_nearer_surface_wins_whatever_the_drawing_order() {
+        let cam = Camera::look_at(
+            Point3::new(0.0, 0.0, 1.0),
+            Point3::origin(),
+            Vec3::y(),
+            1.0,
+            64,
+            64,
+        )
+        .unwrap();
+        let near = quad(0.2, 0.1, [1.0, 0.0, 0.0]);
+        let far = quad(0.0, 0.3, [0.0, 0.0, 1.0]);
+        for order in [[&near, &far], [&far, &near]] {
+            let tris: Vec<Triangle> = order.into_iter().flatten().copied().collect();
+            let img = render_triangles(&tris, &[], &cam, &plain());
+            let [r, g, b] = img.pixel(32, 32);
+            assert!(r > 50 && g == 0 && b == 0, "centre {:?}", [r, g, b]);
+            // Outside the near quad's footprint the far one shows.
+            let [r, _, b] = img.pixel(32, 20);
+            assert!(b > 50 && r == 0, "edge {:?}", [r, b]);
+        }
+        // With x-ray, a hidden overlay blends over what hides it.
+        let opts = RenderOptions {
+            xray_arrows: true,
+            ..plain()
+        };
+        let img = render_triangles(&near, &quad(0.0, 0.05, [0.0, 1.0, 0.0]), &cam, &opts);
+        let [r, g, _] = img.pixel(32, 32);
+        assert!(r > 20 && g > 20, "blended {:?}", [r, g]);
+    }
+
+    #[test]
+    fn a_triangle_through_the_near_plane_is_clipped_not_dropped() {
+        let cam = Camera::look_at(
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(0.0, 0.0, -1.0),
+            Vec3::y(),
+            1.0,
+            64,
+            64,
+        )
+        .unwrap();
+        // A floor strip from behind the camera to far in front, 0.1 m below the eye.
+        let tri = Triangle {
+            vertices: [
+                Point3::new(-1.0, -0.1, 1.0),
+                Point3::new(1.0, -0.1, 1.0),
+                Point3::new(0.0, -0.1, -5.0),
+            ],
+            color: [1.0, 1.0, 1.0],
+        };
+        let img = render_triangles(&[tri], &[], &cam, &plain());
+        let px = covered(&img);
+        assert!(
+            !px.is_empty() && px.iter().all(|p| p.1 >= 32),
+            "{} pixels",
+            px.len()
+        );
+        assert!(cam.project(&Point3::new(0.0, 0.0, 1.0)).is_none());
+    }
+
+    #[test]
+    fn bad_cameras_and_options_are_errors_that_say_why() {
+        let up = Vec3::z();
+        let e = Camera::look_at(Point3::origin(), Point3::origin(), up, 1.0, 10, 10).unwrap_err();
+        assert!(e.to_string().contains("eye and target"), "{e}");
+        let e = Camera::look_at(
+            Point3::origin(),
+            Point3::new(0.0, 0.0, -1.0),
+            up,
+            1.0,
+            10,
+            10,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("parallel"), "{e}");
+        let e = Camera::look_at(
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            up,
+            Real::NAN,
+            10,
+            10,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("field of view"), "{e}");
+        let e = Camera::look_at(Point3::origin(), Point3::new(1.0, 0.0, 0.0), up, 1.0, 0, 10)
+            .unwrap_err();
+        assert!(e.to_string().contains("image size"), "{e}");
+        for (opts, word) in [
+            (
+                RenderOptions {
+                    supersample: 9,
+                    ..RenderOptions::default()
+                },
+                "supersample",
+            ),
+            (
+                RenderOptions {
+                    fov_y_deg: 0.0,
+                    ..RenderOptions::default()
+                },
+                "field of view",
+            ),
+            (
+                RenderOptions {
+                    height: 100_000,
+                    ..RenderOptions::default()
+                },
+                "image size",
+            ),
+            (
+                RenderOptions {
+                    segments: 2,
+                    ..RenderOptions::default()
+                },
+                "segments",
+            ),
+        ] {
+            let e = opts.check().unwrap_err().to_string();
+            assert!(e.contains(word), "{e}");
+        }
+    }
+
+    #[test]
+    fn tessellations_are_closed_where_they_should_be() {
+        // A closed surface has zero total vector area: Σ (b − a) × (c − a) = 0.
+        let total = |tris: &[Triangle]| {
+            tris.iter()
+                .map(|t| (t.vertices[1] - t.vertices[0]).cross(&(t.vertices[2] - t.vertices[0])))
+                .sum::<Vec3>()
+                .norm()
+        };
+        let c = [1.0; 3];
+        assert!(total(&sphere_triangles(&Point3::new(1.0, 2.0, 3.0), 0.5, 16, c)) < 1e-12);
+        let pose = Iso3::new(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.3, 0.2, 0.1));
+        let cube = box_triangles(&pose, &Vec3::new(0.1, 0.2, 0.3), c);
+        assert_eq!(cube.len(), 12);
+        assert!(total(&cube) < 1e-12);
+        // Outward orientation: the divergence theorem gives the box volume 8·hx·hy·hz.
+        let volume: Real = cube
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.vertices;
+                a.coords.dot(&b.coords.cross(&c.coords)) / 6.0
+            })
+            .sum();
+        assert!((volume - 8.0 * 0.1 * 0.2 * 0.3).abs() < 1e-12, "{volume}");
+        let arrow = arrow_triangles(&Point3::origin(), &Vec3::y(), 0.1, 0.01, 0.02, 0.02, 12, c);
+        assert!(total(&arrow) < 1e-12);
+        let tip = arrow
+            .iter()
+            .flat_map(|t| t.vertices)
+            .map(|v| v.y)
+            .fold(Real::NEG_INFINITY, Real::max);
+        assert!((tip - 0.12).abs() < 1e-12, "{tip}");
+    }
 }
