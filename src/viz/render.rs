@@ -174,6 +174,9 @@ impl Image {
     }
 
     /// Images of equal height placed left to right.
+    ///
+    /// # Panics
+    /// When the heights differ: a programming error, not bad data.
     pub fn side_by_side(images: &[Image]) -> Image {
         let height = images.first().map_or(0, |i| i.height);
         assert!(
