@@ -327,7 +327,8 @@ fn contact_is_finite(c: &ContactPart) -> bool {
 ///
 /// `builtin:NAME` is the catalogue's built-in shape (already in the body frame); any other
 /// value is a mesh file whose vertices `mesh_to_object` maps into the body frame, as the spec
-/// says. `base` resolves a relative path (the grasps file's folder).
+/// says. A relative path is taken from the working directory (where `infer` ran), else from
+/// `base` (the grasps file's folder).
 pub fn mesh_from_record(object: &ObjectRecord, base: &Path) -> Result<Mesh, VizError> {
     let what = "object.mesh";
     if let Some(name) = object.mesh.strip_prefix("builtin:") {
@@ -335,7 +336,7 @@ pub fn mesh_from_record(object: &ObjectRecord, base: &Path) -> Result<Mesh, VizE
         return Ok(entry.builtin_mesh());
     }
     let path = Path::new(&object.mesh);
-    let path = if path.is_relative() {
+    let path = if path.is_relative() && !path.exists() {
         base.join(path)
     } else {
         path.to_path_buf()
