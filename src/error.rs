@@ -31,6 +31,9 @@ pub enum Error {
     /// Writing, reading or generating a dataset failed.
     #[error(transparent)]
     Dataset(#[from] crate::dataset::DatasetError),
+    /// Building, writing or rendering a grasp scene failed.
+    #[error(transparent)]
+    Viz(#[from] crate::viz::VizError),
 }
 
 /// `Result` with the crate's [`Error`].
