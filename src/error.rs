@@ -7,6 +7,9 @@ pub enum Error {
     /// Loading or validating a mesh failed.
     #[error(transparent)]
     Mesh(#[from] crate::geometry::mesh_io::MeshError),
+    /// Loading or validating a point cloud failed.
+    #[error(transparent)]
+    Cloud(#[from] crate::geometry::cloud::CloudError),
     /// An object name is not in the catalogue.
     #[error(transparent)]
     Catalogue(#[from] crate::geometry::catalogue::CatalogueError),

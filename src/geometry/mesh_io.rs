@@ -208,7 +208,7 @@ fn largest_extent(mesh: &Mesh) -> Real {
 }
 
 /// The power of ten that maps `extent` closest (in log scale) to [`TYPICAL_EXTENT`].
-fn scale_suggestion(extent: Real) -> Real {
+pub(crate) fn scale_suggestion(extent: Real) -> Real {
     let k = (extent / TYPICAL_EXTENT).log10().round() as i32;
     // Integer powers of ten are exact, and 1/10^k rounds to the nearest double of 10^-k.
     if k >= 0 {

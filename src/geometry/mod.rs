@@ -1,6 +1,10 @@
-//! Object geometry: meshes, the YCB catalogue, signed distance, surface sampling, rest poses.
+//! Object geometry: meshes, point clouds, the YCB catalogue, signed distance, surface
+//! sampling, rest poses.
 
 pub mod catalogue;
+pub mod cloud;
+pub(crate) mod cloud_pcd;
+pub mod cloud_sdf;
 pub mod field;
 pub mod mesh;
 pub mod mesh_io;
@@ -12,5 +16,6 @@ pub mod sample;
 pub mod sdf;
 pub mod topology;
 
+pub use cloud::{CloudError, PointCloud};
 pub use mesh::{Mesh, MeshDefect};
 pub use object::Object;

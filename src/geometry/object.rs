@@ -3,16 +3,27 @@
 //! Everything downstream (contacts, wrenches, rest poses) works in the body frame, so the mesh
 //! is stored already transformed; `mesh_to_body` is kept to map scan-frame data (e.g. point
 //! clouds rendered from the original file) the same way.
+//!
+//! An object can also come from a point cloud alone ([`Object::from_cloud`]): its signed
+//! distance is then the cloud's implicit surface, and its `mesh` holds the cloud's points as
+//! vertices without faces, so the collision samples of [`crate::grasp::Scene::new`] and the
+//! object radius come from the points.
 
 use super::catalogue::{find, CatalogueError};
+use super::cloud::{CloudError, PointCloud, DEFAULT_NORMAL_NEIGHBOURS};
+use super::cloud_sdf::{CloudSurface, CloudSurfaceConfig};
 use super::mesh::Mesh;
 use super::mesh_io::{load_mesh, MeshError};
 use super::sdf::ObjectSdf;
-use crate::math::{Iso3, Point3, Real};
+use crate::math::{point_from_glam, to_glam, Iso3, Point3, Real};
 use std::path::Path;
 
 /// Mass given to a user mesh when none is stated: a typical one-hand YCB object (0.1–0.6 kg).
 pub const DEFAULT_MASS: Real = 0.3;
+
+/// Density given to a cloud object without a stated mass, kg/m³, applied to the volume of the
+/// convex hull of its points and their shadows on the table.
+pub const DEFAULT_CLOUD_DENSITY: Real = 500.0;
 
 /// Why an object could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +35,9 @@ pub enum ObjectError {
     /// Its catalogue name is unknown.
     #[error(transparent)]
     Catalogue(#[from] CatalogueError),
+    /// Its point cloud is unusable.
+    #[error(transparent)]
+    Cloud(#[from] CloudError),
     /// The mass is zero, negative or not finite.
     #[error("object `{name}`: invalid mass {mass} kg; give a positive mass such as --mass 0.3")]
     InvalidMass {
@@ -114,6 +128,63 @@ impl Object {
         let mesh = load_mesh(path, scale)?;
         Ok(Object::from_mesh(name, mesh, Iso3::identity(), mass))
     }
+}
+
+impl Object {
+    /// An object seen only as a point cloud in the world frame, table at z = 0 (see
+    /// [`crate::geometry::cloud`]). The body frame is the world frame (`mesh_to_body` is the
+    /// identity; place it with `Iso3::identity()`).
+    ///
+    /// Normals are estimated when the cloud has none ([`PointCloud::with_normals`], 16
+    /// neighbours). The mass is `mass`, else [`DEFAULT_CLOUD_DENSITY`] × the volume `V` of
+    /// the convex hull `H` of the points and their projections onto the table (a camera sees
+    /// the top and sides; the object stands on its shadow). The centre of mass is `H`'s
+    /// uniform-density centroid.
+    pub fn from_cloud(
+        name: impl Into<String>,
+        cloud: PointCloud,
+        mass: Option<Real>,
+        config: CloudSurfaceConfig,
+    ) -> Result<Object, ObjectError> {
+        let name = name.into();
+        let cloud = cloud.with_normals(DEFAULT_NORMAL_NEIGHBOURS)?;
+        let surface = CloudSurface::new(&cloud, config)?;
+        let hull = shadow_hull(&cloud)?;
+        let volume = hull.volume();
+        let mass = mass.unwrap_or(DEFAULT_CLOUD_DENSITY * volume);
+        if !(mass.is_finite() && mass > 0.0) {
+            return Err(ObjectError::InvalidMass { name, mass });
+        }
+        let com = hull.center_of_mass();
+        Ok(Object {
+            name,
+            mesh: Mesh::new(cloud.source.clone(), cloud.points, Vec::new()),
+            mesh_to_body: Iso3::identity(),
+            mass,
+            com,
+            sdf: ObjectSdf::from_cloud(surface),
+        })
+    }
+}
+
+/// The convex hull of a cloud's points and their projections onto z = 0, as a mesh.
+fn shadow_hull(cloud: &PointCloud) -> Result<Mesh, CloudError> {
+    let pts: Vec<_> = cloud
+        .points
+        .iter()
+        .flat_map(|p| [to_glam(p), to_glam(&Point3::new(p.x, p.y, 0.0))])
+        .collect();
+    let (verts, tris) = parry3d_f64::transformation::try_convex_hull(&pts).map_err(|e| {
+        CloudError::BadParameter(format!(
+            "{}: no convex hull for the mass estimate ({e:?}); give --mass, or a cloud that is not flat",
+            cloud.source
+        ))
+    })?;
+    Ok(Mesh::new(
+        format!("hull of {}", cloud.source),
+        verts.into_iter().map(point_from_glam).collect(),
+        tris,
+    ))
 }
 
 #[cfg(test)]

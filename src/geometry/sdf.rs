@@ -50,7 +50,14 @@
 //!
 //! Points within `10⁻¹² × diagonal` of the surface are reported with `d = +|p − c|`
 //! without a sign test: the sign of a zero distance carries no information.
+//!
+//! # Point clouds
+//!
+//! [`ObjectSdf::from_cloud`] answers the same queries from an oriented point cloud's implicit
+//! surface instead of a mesh ([`super::cloud_sdf`]): the backend is chosen at construction,
+//! and every caller (contacts, collision, certification) works unchanged.
 
+use super::cloud_sdf::CloudSurface;
 use super::mesh::{Mesh, MeshDefect};
 use super::topology::{edge_faces, weld_map};
 use crate::math::{point_from_glam, to_glam, vec_from_glam, GVec, Point3, Real, Vec3};
@@ -88,6 +95,8 @@ pub enum SignSource {
     WindingNumber,
     /// The point lies on the surface (or there is none): no sign test was needed.
     Surface,
+    /// A point cloud's implicit surface: the sign of `(p − c)·∇f(c)`.
+    Cloud,
 }
 
 /// Why a mesh was rejected by [`ObjectSdf::try_new`].
@@ -156,9 +165,29 @@ pub struct ObjectSdf {
     /// Above this distance the normal is `(p − c)/|p − c|`.
     normal_eps: Real,
     defects: DefectCounts,
+    /// The point-cloud backend; when set, every query is answered from it (no mesh).
+    cloud: Option<std::sync::Arc<CloudSurface>>,
 }
 
 impl ObjectSdf {
+    /// Signed distance to an oriented point cloud's implicit surface (module docs).
+    pub fn from_cloud(surface: CloudSurface) -> Self {
+        Self {
+            trimesh: None,
+            features: Vec::new(),
+            triangles: Vec::new(),
+            surface_eps: 0.0,
+            normal_eps: 0.0,
+            defects: DefectCounts::default(),
+            cloud: Some(std::sync::Arc::new(surface)),
+        }
+    }
+
+    /// The cloud surface, when this field is built from a point cloud.
+    pub fn cloud(&self) -> Option<&CloudSurface> {
+        self.cloud.as_deref()
+    }
+
     /// Builds the acceleration structures for `mesh`.
     ///
     /// Faces with an out-of-range index or a non-finite corner are left out (with a warning);
@@ -222,6 +251,7 @@ impl ObjectSdf {
             surface_eps: 1e-12 * scale,
             normal_eps: 1e-10 * scale,
             defects,
+            cloud: None,
         }
     }
 
@@ -249,6 +279,9 @@ impl ObjectSdf {
     /// from `p` (or `p` is not finite). The BVH search is cut off at `max_distance`, so far
     /// points cost only a few box tests.
     pub fn query_with_max_distance(&self, p: &Point3, max_distance: Real) -> Option<SdfQuery> {
+        if let Some(cloud) = &self.cloud {
+            return cloud.query_with_max_distance(p, max_distance);
+        }
         let q = to_glam(p);
         if !q.is_finite() {
             return None;
@@ -261,6 +294,9 @@ impl ObjectSdf {
 
     /// [`ObjectSdf::query`] together with the test that decided the sign.
     pub fn query_traced(&self, p: &Point3) -> (SdfQuery, SignSource) {
+        if let Some(cloud) = &self.cloud {
+            return (cloud.query(p), SignSource::Cloud);
+        }
         let q = to_glam(p);
         if !q.is_finite() {
             return (SdfQuery::nan(), SignSource::Surface);
@@ -317,8 +353,12 @@ impl ObjectSdf {
     }
 
     /// The generalized winding number of the surface about `p`: 1 inside and 0 outside a
-    /// closed, outward surface, in between across holes. Exact, O(faces).
+    /// closed, outward surface, in between across holes. Exact, O(faces). For a point cloud:
+    /// 1 where the signed distance is negative, else 0.
     pub fn winding_number(&self, p: &Point3) -> Real {
+        if let Some(cloud) = &self.cloud {
+            return if cloud.query(p).distance < 0.0 { 1.0 } else { 0.0 };
+        }
         self.winding_number_glam(to_glam(p))
     }
 
@@ -560,7 +600,20 @@ impl ObjectSdf {
     /// unbounded, `∂n̂/∂p` is reported as 0.
     ///
     /// A non-finite `p`, or a mesh without faces, gives NaN derivatives.
+    ///
+    /// For a point cloud the surface is smooth: the feature is always
+    /// [`ClosestFeature::Face`] and the derivatives carry its curvature
+    /// ([`CloudSurface::query_with_jacobian`]).
     pub fn query_with_jacobian(&self, p: &Point3) -> SdfJacobian {
+        if let Some(cloud) = &self.cloud {
+            let j = cloud.query_with_jacobian(p);
+            return SdfJacobian {
+                query: j.query,
+                feature: ClosestFeature::Face,
+                dclosest: j.dclosest,
+                dnormal: j.dnormal,
+            };
+        }
         let q = to_glam(p);
         let nan = Mat3::from_element(Real::NAN);
         let fallback = SdfJacobian {
