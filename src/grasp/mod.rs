@@ -2,6 +2,7 @@
 //! the configuration alone, and the `dexgrasp.grasps/1` JSON format.
 
 pub mod certify;
+pub mod diversity;
 pub mod json;
 pub mod scene;
 
