@@ -16,10 +16,15 @@
 //! eigenvalue of the covariance of its `k` nearest neighbours (PCA; Hoppe et al. 1992),
 //! `C = (1/k) Σⱼ (pⱼ − p̄)(pⱼ − p̄)ᵀ`. PCA gives a line, not a direction; the direction is
 //! propagated along a minimum spanning tree of the symmetric k-NN graph with edge weight
-//! `1 − |n̂ᵢ · n̂ⱼ|` (so it travels across flat regions before it crosses an edge), flipping
-//! `n̂ⱼ` whenever `n̂ᵢ · n̂ⱼ < 0`. Each connected part of the graph starts from its highest
-//! point, whose outward normal points up for an object standing on a table (or, when that
-//! normal is nearly horizontal, away from the part's centroid).
+//! `1 − |n̂ᵢ · n̂ⱼ| + |ê · n̂ᵢ| + |ê · n̂ⱼ|`, `ê` the unit edge direction (so it travels across
+//! flat regions before it crosses an edge, and never jumps across a thin wall), flipping
+//! `n̂ⱼ` whenever `n̂ᵢ · n̂ⱼ < 0`. The trees grow from roots whose orientation is clear: in each
+//! connected part of the graph, every point whose normal line passes near the part's
+//! centroid `c` (`|n̂ · r̂| ≥ 0.8`, `r̂` the unit direction from `c`) is oriented away from `c`
+//! and starts a tree (a multi-source Prim). A crease or a recessed lid is thereby reached from
+//! its own roots instead of across the crease, where PCA normals blur and a single tree
+//! flipped whole faces (a soup-can lid, on the real scan). A part without such a point starts
+//! from its highest point, whose outward normal points up for an object on a table.
 
 use super::mesh_io::{scale_suggestion, MAX_EXTENT, MIN_EXTENT};
 use crate::math::{Mat3, Point3, Real, Vec3};
@@ -35,6 +40,9 @@ pub const MAX_CLOUD_POINTS: usize = 5_000_000;
 pub const MAX_CLOUD_FILE_BYTES: u64 = 1 << 30;
 /// Points with z below this (metres) are on or under the table and are dropped.
 pub const TABLE_CLEARANCE: Real = 0.002;
+/// A point whose normal line passes this close to its part's centroid, `|n̂·r̂| ≥` this with
+/// `r̂` the unit direction from the centroid, roots the orientation (module docs).
+const RADIAL_ROOT: Real = 0.8;
 /// Neighbours used by [`estimate_normals`] by default (the point itself included).
 pub const DEFAULT_NORMAL_NEIGHBOURS: usize = 16;
 
@@ -262,7 +270,10 @@ impl PointCloud {
             cells.entry(key).or_default().push(i);
         }
         let mut points = Vec::with_capacity(cells.len());
-        let mut normals = self.normals.as_ref().map(|_| Vec::with_capacity(cells.len()));
+        let mut normals = self
+            .normals
+            .as_ref()
+            .map(|_| Vec::with_capacity(cells.len()));
         for members in cells.values() {
             let mean = members
                 .iter()
@@ -333,7 +344,11 @@ impl std::fmt::Debug for PointIndex {
 impl PointIndex {
     /// Builds the tree; `None` for an empty or non-finite set.
     pub fn new(points: &[Point3]) -> Option<Self> {
-        if points.is_empty() || points.iter().any(|p| !p.coords.iter().all(|x| x.is_finite())) {
+        if points.is_empty()
+            || points
+                .iter()
+                .any(|p| !p.coords.iter().all(|x| x.is_finite()))
+        {
             return None;
         }
         let raw: Vec<[Real; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
@@ -406,10 +421,7 @@ pub fn estimate_normals(points: &[Point3], k: usize) -> Result<Vec<Vec3>, CloudE
     let index = PointIndex::new(points).ok_or_else(|| few(k))?;
     let kk = NonZeroUsize::new(k).ok_or_else(|| few(k))?;
     let neighbours: Vec<Vec<usize>> = points.iter().map(|p| index.nearest_k(p, kk)).collect();
-    let mut normals: Vec<Vec3> = neighbours
-        .iter()
-        .map(|nb| pca_normal(points, nb))
-        .collect();
+    let mut normals: Vec<Vec3> = neighbours.iter().map(|nb| pca_normal(points, nb)).collect();
     orient_normals(points, &neighbours, &mut normals);
     Ok(normals)
 }
@@ -448,7 +460,7 @@ impl Ord for Weight {
     }
 }
 
-/// Prim's minimum spanning tree over the symmetric k-NN graph, weight `1 − |n̂ᵢ·n̂ⱼ|`,
+/// Prim's minimum spanning tree over the symmetric k-NN graph, weight [`edge_weight`],
 /// flipping each newly reached normal to agree with the one it was reached from.
 fn orient_normals(points: &[Point3], neighbours: &[Vec<usize>], normals: &mut [Vec3]) {
     let n = points.len();
@@ -477,37 +489,66 @@ fn orient_normals(points: &[Point3], neighbours: &[Vec<usize>], normals: &mut [V
             .iter()
             .fold(Vec3::zeros(), |a, &i| a + points[i].coords)
             / part.len() as Real;
-        let ns = normals[seed];
-        let up = if ns.z.abs() >= 0.3 {
-            ns.z
-        } else {
-            ns.dot(&(points[seed].coords - centroid))
-        };
-        if up < 0.0 {
-            normals[seed] = -ns;
-        }
-        done[seed] = true;
+        // Roots: every point whose normal line passes near the centroid, oriented away from
+        // it; without any, the highest point, oriented up (or away from the centroid).
         let mut heap = BinaryHeap::new();
+        for &i in &part {
+            let r = points[i].coords - centroid;
+            if normals[i].dot(&r).abs() >= RADIAL_ROOT * r.norm() {
+                heap.push(Reverse((Weight(0.0), i, i)));
+            }
+        }
+        if heap.is_empty() {
+            heap.push(Reverse((Weight(0.0), seed, seed)));
+        }
         let push = |heap: &mut BinaryHeap<_>, i: usize, normals: &[Vec3], done: &[bool]| {
             for &j in &adj[i] {
                 if !done[j] {
-                    let w = 1.0 - normals[i].dot(&normals[j]).abs();
-                    heap.push(Reverse((Weight(w), j, i)));
+                    heap.push(Reverse((Weight(edge_weight(points, normals, i, j)), j, i)));
                 }
             }
         };
-        push(&mut heap, seed, normals, &done);
         while let Some(Reverse((_, j, from))) = heap.pop() {
             if done[j] {
                 continue;
             }
-            if normals[j].dot(&normals[from]) < 0.0 {
+            let flip = if from == j {
+                let nj = normals[j];
+                let up = if j == seed
+                    && nj.z.abs() >= 0.3
+                    && nj.dot(&(points[j].coords - centroid)).abs()
+                        < RADIAL_ROOT * (points[j].coords - centroid).norm()
+                {
+                    nj.z
+                } else {
+                    nj.dot(&(points[j].coords - centroid))
+                };
+                up < 0.0
+            } else {
+                normals[j].dot(&normals[from]) < 0.0
+            };
+            if flip {
                 normals[j] = -normals[j];
             }
             done[j] = true;
             push(&mut heap, j, normals, &done);
         }
     }
+}
+
+/// The cost of carrying an orientation from `i` to `j`: `1 − |n̂ᵢ·n̂ⱼ| + |ê·n̂ᵢ| + |ê·n̂ⱼ|` with
+/// `ê` the unit direction from `pᵢ` to `pⱼ`. The last two terms are 0 when each point lies in
+/// the other's tangent plane (one smooth sheet) and near 2 across a thin wall, where the
+/// normals are antiparallel and `1 − |n̂ᵢ·n̂ⱼ|` alone would call the pair cheap.
+fn edge_weight(points: &[Point3], normals: &[Vec3], i: usize, j: usize) -> Real {
+    let e = points[j] - points[i];
+    let len = e.norm();
+    let across = if len > 0.0 {
+        (e.dot(&normals[i]).abs() + e.dot(&normals[j]).abs()) / len
+    } else {
+        0.0
+    };
+    1.0 - normals[i].dot(&normals[j]).abs() + across
 }
 
 /// The not-yet-oriented points reachable from `seed`.
@@ -663,8 +704,13 @@ fn parse_error(path: &Path, format: &'static str, message: impl Into<String>) ->
 /// Plain text: `x y z` or `x y z nx ny nz` per line, separated by spaces, tabs or commas;
 /// blank lines and `#` / `//` comments skipped. Every data line has the same column count.
 fn parse_xyz(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
-    let text = std::str::from_utf8(bytes)
-        .map_err(|e| parse_error(path, "XYZ", format!("not UTF-8 text ({e}); save it as plain text")))?;
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        parse_error(
+            path,
+            "XYZ",
+            format!("not UTF-8 text ({e}); save it as plain text"),
+        )
+    })?;
     let mut points = Vec::new();
     let mut normals: Vec<[Real; 3]> = Vec::new();
     let mut columns = None;
@@ -744,7 +790,11 @@ fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
             _ => None,
         }
     };
-    let verts = ply.payload.get("vertex").map(Vec::as_slice).unwrap_or_default();
+    let verts = ply
+        .payload
+        .get("vertex")
+        .map(Vec::as_slice)
+        .unwrap_or_default();
     let has_normals = verts
         .first()
         .is_some_and(|v| ["nx", "ny", "nz"].iter().all(|k| v.contains_key(*k)));
@@ -781,7 +831,11 @@ mod tests {
             .map(|i| Point3::new((i % 10) as Real * 0.01, (i / 10) as Real * 0.01, 0.05))
             .collect();
         let n = estimate_normals(&pts, 8).unwrap();
-        assert!(n.iter().all(|n| (n - Vec3::z()).norm() < 1e-9), "{:?}", n[0]);
+        assert!(
+            n.iter().all(|n| (n - Vec3::z()).norm() < 1e-9),
+            "{:?}",
+            n[0]
+        );
     }
 
     #[test]
@@ -812,21 +866,38 @@ mod tests {
             Point3::new(0.0015, 0.0015, 0.0015),
             Point3::new(0.051, 0.0, 0.0),
         ];
-        let c = PointCloud::new("t", pts, None).voxel_downsample(0.01).unwrap();
+        let c = PointCloud::new("t", pts, None)
+            .voxel_downsample(0.01)
+            .unwrap();
         assert_eq!(c.points.len(), 2);
         assert_eq!(c.points[0], Point3::new(0.0015, 0.0015, 0.0015));
-        assert!(PointCloud::new("t", vec![], None).voxel_downsample(0.0).is_err());
+        assert!(PointCloud::new("t", vec![], None)
+            .voxel_downsample(0.0)
+            .is_err());
     }
 
     #[test]
     fn validate_names_the_bad_point() {
         let mut c = PointCloud::new(
             "f.xyz",
-            vec![Point3::new(0.0, 0.0, 0.1), Point3::new(0.1, Real::INFINITY, 0.1)],
+            vec![
+                Point3::new(0.0, 0.0, 0.1),
+                Point3::new(0.1, Real::INFINITY, 0.1),
+            ],
             None,
         );
         let e = c.validate().unwrap_err();
-        assert!(matches!(e, CloudError::NonFinite { point: 1, field: "y", .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                CloudError::NonFinite {
+                    point: 1,
+                    field: "y",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let mut mm = PointCloud::new(
             "mm.xyz",
             vec![Point3::new(0.0, 0.0, 10.0), Point3::new(60.0, 0.0, 100.0)],

@@ -53,7 +53,10 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
     let data;
     loop {
         if pos >= bytes.len() {
-            return Err(err(path, "the header has no DATA line; is this a PCD file?"));
+            return Err(err(
+                path,
+                "the header has no DATA line; is this a PCD file?",
+            ));
         }
         let end = bytes[pos..]
             .iter()
@@ -73,7 +76,10 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
             vals.iter()
                 .map(|v| {
                     v.parse::<usize>().map_err(|_| {
-                        err(path, format!("header {what}: `{v}` is not a non-negative integer"))
+                        err(
+                            path,
+                            format!("header {what}: `{v}` is not a non-negative integer"),
+                        )
                     })
                 })
                 .collect()
@@ -89,7 +95,10 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
                         "F" => Ok(Kind::F),
                         "I" => Ok(Kind::I),
                         "U" => Ok(Kind::U),
-                        other => Err(err(path, format!("header TYPE: `{other}` is not F, I or U"))),
+                        other => Err(err(
+                            path,
+                            format!("header TYPE: `{other}` is not F, I or U"),
+                        )),
                     })
                     .collect::<Result<_, _>>()?
             }
@@ -98,11 +107,17 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
             "HEIGHT" => width_height.1 = ints("HEIGHT")?.first().copied(),
             "POINTS" => points = ints("POINTS")?.first().copied(),
             "DATA" => {
-                data = vals.first().map(|s| s.to_ascii_lowercase()).unwrap_or_default();
+                data = vals
+                    .first()
+                    .map(|s| s.to_ascii_lowercase())
+                    .unwrap_or_default();
                 break;
             }
             other => {
-                return Err(err(path, format!("unknown header line `{other}`; is this a PCD v0.7 file?")))
+                return Err(err(
+                    path,
+                    format!("unknown header line `{other}`; is this a PCD v0.7 file?"),
+                ))
             }
         }
     }
@@ -140,20 +155,31 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
         if !ok {
             return Err(err(
                 path,
-                format!("field `{}`: TYPE {:?} with SIZE {} is not a PCD type", f.name, f.kind, f.size),
+                format!(
+                    "field `{}`: TYPE {:?} with SIZE {} is not a PCD type",
+                    f.name, f.kind, f.size
+                ),
             ));
         }
     }
     let n = match (points, width_height) {
         (Some(p), _) => p,
         (None, (Some(w), Some(h))) => w * h,
-        _ => return Err(err(path, "the header has neither POINTS nor WIDTH and HEIGHT")),
+        _ => {
+            return Err(err(
+                path,
+                "the header has neither POINTS nor WIDTH and HEIGHT",
+            ))
+        }
     };
     let find = |name: &str| fields.iter().position(|f| f.name == name);
     let (Some(ix), Some(iy), Some(iz)) = (find("x"), find("y"), find("z")) else {
         return Err(err(
             path,
-            format!("FIELDS `{}` lack x, y or z; export the point positions", names.join(" ")),
+            format!(
+                "FIELDS `{}` lack x, y or z; export the point positions",
+                names.join(" ")
+            ),
         ));
     };
     let normal_idx = match (find("normal_x"), find("normal_y"), find("normal_z")) {
@@ -169,7 +195,9 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
     let values: Vec<Vec<Real>> = match data.as_str() {
         "ascii" => ascii_values(path, body, &fields, n, &wanted)?,
         "binary" => {
-            let need = n.checked_mul(record).ok_or_else(|| err(path, "POINTS is too large"))?;
+            let need = n
+                .checked_mul(record)
+                .ok_or_else(|| err(path, "POINTS is too large"))?;
             if body.len() < need {
                 return Err(err(
                     path,
@@ -180,13 +208,21 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
         }
         "binary_compressed" => {
             if body.len() < 8 {
-                return Err(err(path, "binary_compressed data lacks its two size words; the file is truncated"));
+                return Err(err(
+                    path,
+                    "binary_compressed data lacks its two size words; the file is truncated",
+                ));
             }
             let csize = u32::from_le_bytes([body[0], body[1], body[2], body[3]]) as usize;
             let rsize = u32::from_le_bytes([body[4], body[5], body[6], body[7]]) as usize;
-            let need = n.checked_mul(record).ok_or_else(|| err(path, "POINTS is too large"))?;
+            let need = n
+                .checked_mul(record)
+                .ok_or_else(|| err(path, "POINTS is too large"))?;
             if rsize != need {
-                return Err(err(path, format!("binary_compressed raw size {rsize} ≠ POINTS {n} × {record}")));
+                return Err(err(
+                    path,
+                    format!("binary_compressed raw size {rsize} ≠ POINTS {n} × {record}"),
+                ));
             }
             if body.len() < 8 + csize {
                 return Err(err(path, "binary_compressed block is truncated"));
@@ -202,7 +238,9 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
             ))
         }
     };
-    let pts = (0..n).map(|i| [values[0][i], values[1][i], values[2][i]]).collect();
+    let pts = (0..n)
+        .map(|i| [values[0][i], values[1][i], values[2][i]])
+        .collect();
     let normals = normal_idx.map(|_| {
         (0..n)
             .map(|i| [values[3][i], values[4][i], values[5][i]])
@@ -246,7 +284,10 @@ fn ascii_values(
         if vals.len() != width {
             return Err(err(
                 path,
-                format!("data row {rows}: {} values where the header declares {width}", vals.len()),
+                format!(
+                    "data row {rows}: {} values where the header declares {width}",
+                    vals.len()
+                ),
             ));
         }
         for (slot, &f) in wanted.iter().enumerate() {
@@ -255,7 +296,10 @@ fn ascii_values(
                 // PCL writes "nan"; Rust parses "NaN" and "nan" alike, so only junk is left here.
                 Err(err(
                     path,
-                    format!("data row {rows}: field {} `{s}` is not a number", fields[f].name),
+                    format!(
+                        "data row {rows}: field {} `{s}` is not a number",
+                        fields[f].name
+                    ),
                 ))
             })?;
             out[slot].push(v);
@@ -263,7 +307,10 @@ fn ascii_values(
         rows += 1;
     }
     if rows < n {
-        return Err(err(path, format!("ascii DATA has {rows} rows, POINTS says {n}; the file is truncated")));
+        return Err(err(
+            path,
+            format!("ascii DATA has {rows} rows, POINTS says {n}; the file is truncated"),
+        ));
     }
     Ok(out)
 }

@@ -447,7 +447,11 @@ mod tests {
             let x = Point3::from(u * (r + d));
             let q = s.query_with_jacobian(&x);
             assert!(q.converged, "{q:?}");
-            assert!((q.query.distance - d).abs() < 2e-4, "{} vs {d}", q.query.distance);
+            assert!(
+                (q.query.distance - d).abs() < 2e-4,
+                "{} vs {d}",
+                q.query.distance
+            );
             assert!((q.query.normal - u).norm() < 2e-2, "{:?}", q.query.normal);
             let p = Mat3::identity() - u * u.transpose();
             let rho = r + d;

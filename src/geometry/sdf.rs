@@ -357,7 +357,11 @@ impl ObjectSdf {
     /// 1 where the signed distance is negative, else 0.
     pub fn winding_number(&self, p: &Point3) -> Real {
         if let Some(cloud) = &self.cloud {
-            return if cloud.query(p).distance < 0.0 { 1.0 } else { 0.0 };
+            return if cloud.query(p).distance < 0.0 {
+                1.0
+            } else {
+                0.0
+            };
         }
         self.winding_number_glam(to_glam(p))
     }

@@ -39,7 +39,9 @@ pub const DEFAULT_CLUSTER_DISTANCE: Real = 0.03;
 #[non_exhaustive]
 pub enum DiversityError {
     /// The limits of a joint are not an interval.
-    #[error("joint {joint}: limits [{lower}, {upper}] are not a finite interval with lower < upper")]
+    #[error(
+        "joint {joint}: limits [{lower}, {upper}] are not a finite interval with lower < upper"
+    )]
     BadLimits {
         /// The joint.
         joint: usize,
@@ -116,7 +118,9 @@ pub fn mean_joint_entropy(
     bins: usize,
 ) -> Result<Real, DiversityError> {
     if limits.is_empty() {
-        return Err(DiversityError::BadParameter("no joints to average over".into()));
+        return Err(DiversityError::BadParameter(
+            "no joints to average over".into(),
+        ));
     }
     for (g, q) in grasps.iter().enumerate() {
         if q.len() != limits.len() {
@@ -222,7 +226,10 @@ pub fn cluster_placements(
                     expected: first.len(),
                 });
             }
-            if let Some(i) = p.iter().position(|x| !x.coords.iter().all(|v| v.is_finite())) {
+            if let Some(i) = p
+                .iter()
+                .position(|x| !x.coords.iter().all(|v| v.is_finite()))
+            {
                 return Err(DiversityError::NonFinite { grasp: g, index: i });
             }
         }
@@ -365,7 +372,10 @@ mod tests {
         let want = -(0.75 * (0.75 as Real).ln() + 0.25 * (0.25 as Real).ln());
         assert!((h - want).abs() < 1e-12);
         // Ends: the upper limit and a value just past it land in the last bin.
-        assert_eq!(joint_entropy(&[1.0, 1.0 + 1e-12], 0.0, 1.0, 100).unwrap(), 0.0);
+        assert_eq!(
+            joint_entropy(&[1.0, 1.0 + 1e-12], 0.0, 1.0, 100).unwrap(),
+            0.0
+        );
         let g: Vec<Vec<Real>> = vec![vec![0.1, 5.0], vec![0.9, 5.0]];
         let refs: Vec<&[Real]> = g.iter().map(Vec::as_slice).collect();
         let m = mean_joint_entropy(&refs, &[(0.0, 1.0), (0.0, 10.0)], 100).unwrap();
@@ -438,6 +448,9 @@ mod tests {
         assert_eq!(pick_spread(&c, 2), vec![0, 1]);
         assert_eq!(pick_spread(&c, 50).len(), 12);
         // Deterministic: the same input gives the same labels.
-        assert_eq!(cluster_placements(&ps, DEFAULT_CLUSTER_DISTANCE).unwrap(), c);
+        assert_eq!(
+            cluster_placements(&ps, DEFAULT_CLUSTER_DISTANCE).unwrap(),
+            c
+        );
     }
 }

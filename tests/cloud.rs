@@ -1,0 +1,283 @@
+//! The point-cloud path against the same object with its mesh: clouds sampled from the real
+//! YCB scans standing on the table, their estimated normals, the cloud surface's signed
+//! distance, closest points and normals against the mesh `ObjectSdf`, and a soup-can grasp
+//! refined on the cloud and certified against the real scan.
+
+mod common;
+
+use common::{ycb_dir, YCB_NAMES};
+use dexgrasp::geometry::cloud::{estimate_normals, PointCloud, TABLE_CLEARANCE};
+use dexgrasp::geometry::cloud_sdf::CloudSurfaceConfig;
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_disk, SurfaceSample};
+use dexgrasp::geometry::sdf::ObjectSdf;
+use dexgrasp::geometry::Mesh;
+use dexgrasp::grasp::certify::{certify, CertifyConfig};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::math::{Iso3, Point3, Real};
+use dexgrasp::optimisation::{refine, RefineConfig};
+
+/// Cloud spacing: the Poisson-disk distance of the collision samples, 1.5 mm.
+const SPACING: Real = 0.0015;
+
+/// The real scan standing in its most likely rest pose: the world mesh and the pose.
+fn standing(name: &str) -> (Object, Iso3, Mesh) {
+    let object = Object::from_catalogue(name, Some(&ycb_dir())).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let pose = poses[0].body_to_world;
+    let world = object.mesh.transformed(&pose);
+    (object, pose, world)
+}
+
+/// A cloud as a camera ring would give it: Poisson-disk points of the world mesh, those on
+/// the table dropped, no normals.
+fn cloud_of(world: &Mesh, seed: u64) -> (PointCloud, Vec<SurfaceSample>) {
+    let samples: Vec<SurfaceSample> = sample_poisson_disk(world, SPACING, None, seed)
+        .unwrap()
+        .into_iter()
+        .filter(|s| s.point.z >= TABLE_CLEARANCE)
+        .collect();
+    let cloud = PointCloud::new(
+        format!("cloud of {}", world.source),
+        samples.iter().map(|s| s.point).collect(),
+        None,
+    );
+    (cloud, samples)
+}
+
+fn quantile(v: &mut [Real], q: Real) -> Real {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as Real * q).round() as usize]
+}
+
+/// Surface samples of the world mesh at least 1 cm above the table (clear of the unseen base).
+fn probes(world: &Mesh, n: usize, seed: u64) -> Vec<SurfaceSample> {
+    sample_area_weighted(world, n, seed)
+        .unwrap()
+        .into_iter()
+        .filter(|s| s.point.z >= 0.01)
+        .collect()
+}
+
+/// Features thinner than this are below the cloud's resolution: 16 neighbours at 1.5 mm
+/// spacing span about 3 mm, so PCA sees a thinner wall (the soup can's 2 mm rim lip) as one
+/// sheet.
+const RESOLVABLE: Real = 0.004;
+
+/// Whether the scan at surface point `p` with normal `n` is one sheet at the cloud's
+/// resolution: the mesh distance is −4 mm at 4 mm behind it and +4 mm at 4 mm in front of it
+/// (to within 1 mm).
+fn resolvable(mesh: &ObjectSdf, p: &Point3, n: &dexgrasp::math::Vec3) -> bool {
+    let back = mesh.signed_distance(&(p - n * RESOLVABLE));
+    let front = mesh.signed_distance(&(p + n * RESOLVABLE));
+    (back + RESOLVABLE).abs() < 0.001 && (front - RESOLVABLE).abs() < 0.001
+}
+
+#[test]
+fn estimated_normals_match_the_scan_normals() {
+    for name in YCB_NAMES {
+        let (_, _, world) = standing(name);
+        let mesh_sdf = ObjectSdf::new(&world);
+        let (cloud, samples) = cloud_of(&world, 1);
+        let normals = estimate_normals(&cloud.points, 16).unwrap();
+        let all: Vec<(bool, Real)> = samples
+            .iter()
+            .zip(&normals)
+            .map(|(s, n)| {
+                let a = s.normal.dot(n).clamp(-1.0, 1.0).acos().to_degrees();
+                (resolvable(&mesh_sdf, &s.point, &s.normal), a)
+            })
+            .collect();
+        let raw_flipped = all.iter().filter(|(_, a)| *a > 90.0).count() as Real / all.len() as Real;
+        let mut angles: Vec<Real> = all.iter().filter(|(r, _)| *r).map(|(_, a)| *a).collect();
+        let flipped = angles.iter().filter(|&&a| a > 90.0).count() as Real / angles.len() as Real;
+        let median = quantile(&mut angles, 0.5);
+        let p90 = quantile(&mut angles, 0.9);
+        eprintln!(
+            "{name}: {} points ({} resolvable), normal error median {median:.2}°, p90 {p90:.2}°, flipped {:.3} % (all points: {:.3} %)",
+            cloud.points.len(),
+            angles.len(),
+            100.0 * flipped,
+            100.0 * raw_flipped
+        );
+        assert!(
+            raw_flipped <= 0.05,
+            "{name}: {:.3} % of all flipped",
+            100.0 * raw_flipped
+        );
+        assert!(flipped <= 0.005, "{name}: {:.3} % flipped", 100.0 * flipped);
+        assert!(median <= 3.0 && p90 <= 15.0, "{name}: {median}° / {p90}°");
+    }
+}
+
+#[test]
+fn cloud_surface_matches_the_scan_near_the_surface() {
+    let mut worst = (0.0, 0.0, 0.0);
+    for name in YCB_NAMES {
+        let (_, _, world) = standing(name);
+        let mesh_sdf = ObjectSdf::new(&world);
+        let (cloud, _) = cloud_of(&world, 2);
+        let object = Object::from_cloud(name, cloud, None, CloudSurfaceConfig::default()).unwrap();
+        let cloud_sdf = &object.sdf;
+        assert!(cloud_sdf.cloud().is_some());
+        // The tip band and a little beyond: offsets 2–14 mm outside along the mesh normal.
+        let mut dd = Vec::new();
+        let mut dc = Vec::new();
+        let mut dn = Vec::new();
+        for (i, s) in probes(&world, 600, 3).iter().enumerate() {
+            let off = 0.002 + 0.012 * (i as Real * 0.618034).fract();
+            let x = s.point + s.normal * off;
+            let (m, c) = (mesh_sdf.query(&x), cloud_sdf.query(&x));
+            // Only probes whose own face is nearest, and whose nearest surface is a sheet the
+            // cloud resolves.
+            if (m.distance - off).abs() > 0.25 * off
+                || !resolvable(&mesh_sdf, &m.closest, &m.normal)
+            {
+                continue;
+            }
+            dd.push((c.distance - m.distance).abs());
+            dc.push((c.closest - m.closest).norm());
+            dn.push(c.normal.dot(&m.normal).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        let (d50, d95) = (quantile(&mut dd, 0.5), quantile(&mut dd, 0.95));
+        let (c50, c95) = (quantile(&mut dc, 0.5), quantile(&mut dc, 0.95));
+        let (n50, n95) = (quantile(&mut dn, 0.5), quantile(&mut dn, 0.95));
+        eprintln!(
+            "{name}: {} probes, |Δd| median {:.3} mm p95 {:.3} mm, |Δc| median {:.3} mm p95 {:.3} mm, normal median {n50:.2}° p95 {n95:.2}°, support R {:.2} mm",
+            dd.len(),
+            1e3 * d50,
+            1e3 * d95,
+            1e3 * c50,
+            1e3 * c95,
+            1e3 * object.sdf.cloud().unwrap().support_radius()
+        );
+        worst = (
+            Real::max(worst.0, d95),
+            Real::max(worst.1, c95),
+            Real::max(worst.2, n95),
+        );
+        // The tip band is 3.6 mm wide and IK aims at its middle: ±0.5 mm keeps a tip inside.
+        assert!(d95 <= 0.0005, "{name}: distance p95 {d95}");
+        assert!(c95 <= 0.002, "{name}: closest-point p95 {c95}");
+        // Normal errors sit on the creases the surface rounds over R ≈ 6 mm; the median is
+        // what most contacts see.
+        assert!(
+            n50 <= 3.0 && n95 <= 12.0,
+            "{name}: normal median {n50}°, p95 {n95}°"
+        );
+    }
+    eprintln!(
+        "worst p95 over the six scans: |Δd| {:.3} mm, |Δc| {:.3} mm, normal {:.2}°",
+        1e3 * worst.0,
+        1e3 * worst.1,
+        worst.2
+    );
+}
+
+#[test]
+fn signs_agree_with_the_scan_at_3_and_10_mm() {
+    for name in YCB_NAMES {
+        let (_, _, world) = standing(name);
+        let mesh_sdf = ObjectSdf::new(&world);
+        let (cloud, _) = cloud_of(&world, 4);
+        let object = Object::from_cloud(name, cloud, None, CloudSurfaceConfig::default()).unwrap();
+        for off in [0.003, -0.003, 0.010, -0.010] {
+            let mut agree = 0usize;
+            let mut total = 0usize;
+            for s in probes(&world, 400, 5) {
+                let x = s.point + s.normal * off;
+                let mq = mesh_sdf.query(&x);
+                let m = mq.distance;
+                // Only where the mesh agrees the probe is about `off` from the surface (not
+                // across a thin wall or a concavity) and its nearest surface is resolvable.
+                if (m - off).abs() > 0.25 * off.abs()
+                    || !resolvable(&mesh_sdf, &mq.closest, &mq.normal)
+                {
+                    continue;
+                }
+                total += 1;
+                let ok = object.sdf.signed_distance(&x).signum() == m.signum();
+                agree += usize::from(ok);
+            }
+            let rate = agree as Real / total as Real;
+            eprintln!(
+                "{name}: offset {:+.0} mm, sign agreement {agree}/{total}",
+                1e3 * off
+            );
+            assert!(
+                total >= 100 && rate >= 0.99,
+                "{name} at {off}: {agree}/{total}"
+            );
+        }
+    }
+}
+
+/// 120° placements on the real soup-can scan, refined on a cloud of the scan: at least two of
+/// three certify on the cloud, and every one that does certifies, from the configuration
+/// alone, on the real mesh.
+#[test]
+fn soup_can_grasp_refined_on_the_cloud_certifies_on_the_scan() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", Some(&ycb_dir())).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let upright = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.99)
+        .expect("the can has an upright rest pose")
+        .body_to_world;
+    let mesh_scene = Scene::new(&model, &object, upright);
+    let world = object.mesh.transformed(&upright);
+    let (cloud, _) = cloud_of(&world, 6);
+    let cloud_object =
+        Object::from_cloud("soup can cloud", cloud, None, CloudSurfaceConfig::default()).unwrap();
+    eprintln!(
+        "cloud object: {} points, mass {:.3} kg, com error {:.2} mm",
+        cloud_object.mesh.vertices.len(),
+        cloud_object.mass,
+        1e3 * (cloud_object.com - upright * object.com).norm()
+    );
+    let cloud_scene = Scene::new(&model, &cloud_object, Iso3::identity());
+    let config = RefineConfig::default();
+    let cfg_mesh = CertifyConfig::for_scene(&mesh_scene);
+    let cfg_cloud = CertifyConfig::for_scene(&cloud_scene);
+    let mut on_cloud_certified = 0;
+    for offset in [40.0, 200.0, 300.0] {
+        // Mid-height points on the side at 120° spacing, 4 cm from the axis (projected onto
+        // the surface by the refinement).
+        let p: Vec<Point3> = [offset, offset + 120.0, offset + 240.0]
+            .iter()
+            .map(|d: &Real| {
+                let t = d.to_radians();
+                upright * (object.com + nalgebra::Vector3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+            })
+            .collect();
+        let on_mesh = refine(&mesh_scene, &p, &config, true).unwrap();
+        let mesh_cert = certify(&mesh_scene, on_mesh.config(), &cfg_mesh).unwrap();
+        let on_cloud = refine(&cloud_scene, &p, &config, true).unwrap();
+        let cloud_cert = certify(&cloud_scene, on_cloud.config(), &cfg_cloud).unwrap();
+        let cross = certify(&mesh_scene, on_cloud.config(), &cfg_mesh).unwrap();
+        eprintln!(
+            "offset {offset}: mesh-refined certifies on mesh {} | cloud-refined certifies on cloud {} and on the scan {} (tip d on scan {:?} mm, J {:.2e}, clearance {:.2} mm) {:?}",
+            mesh_cert.certified,
+            cloud_cert.certified,
+            cross.certified,
+            cross.metrics.tip_signed_distances.iter().map(|d| (1e4 * d).round() / 10.0).collect::<Vec<_>>(),
+            cross.metrics.wrench_residual,
+            1e3 * cross.metrics.min_link_clearance,
+            cross.failures
+        );
+        // Whatever certifies on the cloud must certify on the real scan, from q alone.
+        assert_eq!(
+            cloud_cert.certified, cross.certified,
+            "{:?}",
+            cross.failures
+        );
+        on_cloud_certified += usize::from(cloud_cert.certified);
+    }
+    assert!(
+        on_cloud_certified >= 2,
+        "{on_cloud_certified}/3 certify on the cloud"
+    );
+}
