@@ -281,3 +281,198 @@ fn soup_can_grasp_refined_on_the_cloud_certifies_on_the_scan() {
         "{on_cloud_certified}/3 certify on the cloud"
     );
 }
+
+mod files {
+    use dexgrasp::geometry::cloud::{load_cloud, CloudError};
+    use dexgrasp::math::Real;
+    use std::io::Write;
+    use std::path::PathBuf;
+
+    /// Points of a 6 cm cube's top and sides, 2 cm above the table, with normals.
+    fn rows() -> Vec<[Real; 6]> {
+        let mut out = Vec::new();
+        for i in 0..7 {
+            for j in 0..7 {
+                let (x, y) = (0.01 * i as Real, 0.01 * j as Real);
+                out.push([x, y, 0.08, 0.0, 0.0, 1.0]);
+                out.push([x, 0.0, 0.02 + y, 0.0, -1.0, 0.0]);
+            }
+        }
+        out
+    }
+
+    fn write(dir: &tempfile::TempDir, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = dir.path().join(name);
+        std::fs::File::create(&p).unwrap().write_all(bytes).unwrap();
+        p
+    }
+
+    fn check_same(path: &PathBuf, with_normals: bool) {
+        let c = load_cloud(path, 1.0).unwrap_or_else(|e| panic!("{e}"));
+        let want = rows();
+        assert_eq!(c.points.len(), want.len(), "{}", path.display());
+        for (p, r) in c.points.iter().zip(&want) {
+            assert!((p - dexgrasp::math::Point3::new(r[0], r[1], r[2])).norm() < 1e-6);
+        }
+        assert_eq!(c.normals.is_some(), with_normals);
+        if let Some(n) = &c.normals {
+            assert!(n.iter().zip(&want).all(|(n, r)| (n.z - r[5]).abs() < 1e-6));
+        }
+    }
+
+    #[test]
+    fn xyz_ply_and_pcd_ascii_binary_compressed_read_the_same_points() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = rows();
+        let text: String = r
+            .iter()
+            .map(|v| format!("{} {} {} {} {} {}\n", v[0], v[1], v[2], v[3], v[4], v[5]))
+            .collect();
+        check_same(
+            &write(&dir, "a.xyz", format!("# comment\n\n{text}").as_bytes()),
+            true,
+        );
+        let xyz3: String = r
+            .iter()
+            .map(|v| format!("{},{},{}\n", v[0], v[1], v[2]))
+            .collect();
+        check_same(&write(&dir, "b.txt", xyz3.as_bytes()), false);
+
+        let ply_head = |fmt: &str| {
+            format!("ply\nformat {fmt} 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n", r.len())
+        };
+        check_same(
+            &write(
+                &dir,
+                "c.ply",
+                format!("{}{text}", ply_head("ascii")).as_bytes(),
+            ),
+            true,
+        );
+        let mut bin = ply_head("binary_little_endian").into_bytes();
+        for v in &r {
+            for x in v {
+                bin.extend_from_slice(&(*x as f32).to_le_bytes());
+            }
+        }
+        check_same(&write(&dir, "d.ply", &bin), true);
+
+        let pcd_head = |data: &str| {
+            format!("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z normal_x normal_y normal_z curvature\nSIZE 4 4 4 4 4 4 4\nTYPE F F F F F F F\nCOUNT 1 1 1 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {data}\n", n = r.len())
+        };
+        let ascii: String = r
+            .iter()
+            .map(|v| {
+                format!(
+                    "{} {} {} {} {} {} 0.5\n",
+                    v[0], v[1], v[2], v[3], v[4], v[5]
+                )
+            })
+            .collect();
+        check_same(
+            &write(
+                &dir,
+                "e.pcd",
+                format!("{}{ascii}", pcd_head("ascii")).as_bytes(),
+            ),
+            true,
+        );
+        let mut bin = pcd_head("binary").into_bytes();
+        for v in &r {
+            for x in v.iter().chain(&[0.5]) {
+                bin.extend_from_slice(&(*x as f32).to_le_bytes());
+            }
+        }
+        check_same(&write(&dir, "f.pcd", &bin), true);
+        // binary_compressed: field-major bytes in an LZF block of literal runs (≤ 32 bytes).
+        let mut raw = Vec::new();
+        for k in 0..7 {
+            for v in &r {
+                let x = if k < 6 { v[k] } else { 0.5 };
+                raw.extend_from_slice(&(x as f32).to_le_bytes());
+            }
+        }
+        let mut lzf = Vec::new();
+        for chunk in raw.chunks(32) {
+            lzf.push((chunk.len() - 1) as u8);
+            lzf.extend_from_slice(chunk);
+        }
+        let mut bin = pcd_head("binary_compressed").into_bytes();
+        bin.extend_from_slice(&(lzf.len() as u32).to_le_bytes());
+        bin.extend_from_slice(&(raw.len() as u32).to_le_bytes());
+        bin.extend_from_slice(&lzf);
+        check_same(&write(&dir, "g.pcd", &bin), true);
+    }
+
+    #[test]
+    fn bad_clouds_are_errors_naming_file_field_and_fix() {
+        let dir = tempfile::tempdir().unwrap();
+        let msg = |name: &str, body: &str| {
+            let p = write(&dir, name, body.as_bytes());
+            let e = load_cloud(&p, 1.0).unwrap_err();
+            let s = e.to_string();
+            assert!(s.contains(name), "{s}");
+            (e, s)
+        };
+        let (e, _) = msg("empty.xyz", "");
+        assert!(matches!(e, CloudError::Empty { .. }), "{e}");
+        let (e, s) = msg("nan.xyz", "0 0 0.05\n0.05 nan 0.05\n0.06 0.0 0.1\n");
+        assert!(
+            matches!(
+                e,
+                CloudError::NonFinite {
+                    point: 1,
+                    field: "y",
+                    ..
+                }
+            ),
+            "{s}"
+        );
+        let (e, s) = msg("mm.xyz", "0 0 5\n60 0 50\n30 30 80\n");
+        assert!(
+            matches!(e, CloudError::Units { .. }) && s.contains("--scale 0.001"),
+            "{s}"
+        );
+        let (e, s) = msg("ragged.xyz", "0 0 0.05\n0.05 0.05\n");
+        assert!(
+            matches!(e, CloudError::Parse { .. }) && s.contains("line 2"),
+            "{s}"
+        );
+        let (e, s) = msg("word.xyz", "0 0 0.05\n0.05 abc 0.05\n");
+        assert!(
+            s.contains("field y") && matches!(e, CloudError::Parse { .. }),
+            "{s}"
+        );
+        let (e, s) = msg("table.xyz", "0 0 0.001\n0.1 0 -0.02\n0.05 0.05 0.0\n");
+        assert!(
+            matches!(e, CloudError::Empty { .. }) && s.contains("table"),
+            "{s}"
+        );
+        let (e, _) = msg("zero_normal.xyz", "0 0 0.05 0 0 0\n0.1 0 0.05 0 0 1\n");
+        assert!(matches!(e, CloudError::BadNormal { point: 0, .. }), "{e}");
+        let (e, _) = msg("c.obj", "v 0 0 0\n");
+        assert!(matches!(e, CloudError::UnsupportedFormat { .. }), "{e}");
+        let (e, s) = msg("short.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA binary\n\x01\x02");
+        assert!(
+            matches!(e, CloudError::Parse { .. }) && s.contains("truncated"),
+            "{s}"
+        );
+        let (e, s) = msg("noxyz.pcd", "VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+        assert!(
+            matches!(e, CloudError::Parse { .. }) && s.contains("x, y or z"),
+            "{s}"
+        );
+        let p = write(&dir, "ok.xyz", b"0 0 0.05\n0.05 0 0.05\n0 0.05 0.1\n");
+        assert!(matches!(
+            load_cloud(&p, -1.0),
+            Err(CloudError::InvalidScale { .. })
+        ));
+        // Table points and all-NaN (no-return) points are dropped, the rest kept.
+        let p = write(
+            &dir,
+            "mixed.xyz",
+            b"0 0 0.001\nnan nan nan\n0 0 0.05\n0.05 0 0.05\n0 0.05 0.1\n",
+        );
+        assert_eq!(load_cloud(&p, 1.0).unwrap().points.len(), 3);
+    }
+}
