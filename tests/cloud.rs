@@ -286,7 +286,7 @@ mod files {
     use dexgrasp::geometry::cloud::{load_cloud, CloudError};
     use dexgrasp::math::Real;
     use std::io::Write;
-    use std::path::PathBuf;
+    use std::path::{Path, PathBuf};
 
     /// Points of a 6 cm cube's top and sides, 2 cm above the table, with normals.
     fn rows() -> Vec<[Real; 6]> {
@@ -307,7 +307,7 @@ mod files {
         p
     }
 
-    fn check_same(path: &PathBuf, with_normals: bool) {
+    fn check_same(path: &Path, with_normals: bool) {
         let c = load_cloud(path, 1.0).unwrap_or_else(|e| panic!("{e}"));
         let want = rows();
         assert_eq!(c.points.len(), want.len(), "{}", path.display());

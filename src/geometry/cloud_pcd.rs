@@ -292,15 +292,15 @@ fn ascii_values(
         }
         for (slot, &f) in wanted.iter().enumerate() {
             let s = vals[starts[f]];
-            let v = s.parse::<Real>().or_else(|_| {
-                // PCL writes "nan"; Rust parses "NaN" and "nan" alike, so only junk is left here.
-                Err(err(
+            // PCL writes "nan", which Rust parses like "NaN"; only junk fails here.
+            let v = s.parse::<Real>().map_err(|_| {
+                err(
                     path,
                     format!(
                         "data row {rows}: field {} `{s}` is not a number",
                         fields[f].name
                     ),
-                ))
+                )
             })?;
             out[slot].push(v);
         }

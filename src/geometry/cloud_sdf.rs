@@ -151,7 +151,7 @@ impl CloudSurface {
             }
             None => SUPPORT_SPACINGS * checked.median_spacing(),
         };
-        if !(radius > 0.0) {
+        if radius.is_nan() || radius <= 0.0 {
             return Err(CloudError::TooFewPoints {
                 source_name: cloud.source.clone(),
                 points: checked.points.len(),
@@ -235,7 +235,7 @@ impl CloudSurface {
             ha += big_omega * g + omega * n.transpose() + n * omega.transpose();
             hb += big_omega;
         });
-        if support == 0 || !(b > 0.0) {
+        if support == 0 || b.is_nan() || b <= 0.0 {
             return None;
         }
         let f = a / b;
@@ -283,7 +283,7 @@ impl CloudSurface {
             iterations = it + 1;
             let Some(e) = self.implicit(&c) else { break };
             let g2 = e.gradient.norm_squared();
-            if !(g2 > 1e-24) {
+            if g2.is_nan() || g2 <= 1e-24 {
                 break;
             }
             last = Some((c, e));
