@@ -34,6 +34,9 @@ pub enum Error {
     /// Writing, reading or generating a dataset failed.
     #[error(transparent)]
     Dataset(#[from] crate::dataset::DatasetError),
+    /// A diversity measure got bad input.
+    #[error(transparent)]
+    Diversity(#[from] crate::grasp::diversity::DiversityError),
     /// Building, writing or rendering a grasp scene failed.
     #[error(transparent)]
     Viz(#[from] crate::viz::VizError),

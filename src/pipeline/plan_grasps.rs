@@ -12,10 +12,18 @@
 //! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
 
 use crate::grasp::certify::{certify, CertifyConfig};
-use crate::grasp::json::GraspRecord;
+use crate::grasp::diversity::{
+    cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
+};
+use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
+use crate::hand::HandConfig;
 use crate::math::{Point3, Real};
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use crate::viz::foxglove::write_scene;
+use crate::viz::render::{render_grasp_png, RenderOptions};
+use crate::viz::scene::GraspFrame;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// A source of finger placements (world frame, order thumb, index, middle).
@@ -39,8 +47,8 @@ pub struct PlanConfig {
     pub seed: u64,
     /// Run the bilevel step (false: the paper's "CVAE + kinematics" ablation).
     pub bilevel: bool,
-    /// Two grasps are distinct when the RMS distance between their contact points (same
-    /// finger) exceeds this, metres.
+    /// Two grasps are distinct when their contact placements differ by more than this, metres
+    /// ([`placement_distance`]: the root of the summed squared distances, finger by finger).
     pub min_separation: Real,
     /// Optimiser settings.
     pub refine: RefineConfig,
@@ -66,6 +74,8 @@ impl Default for PlanConfig {
 pub struct PlannedGrasp {
     /// The grasp as written to `grasps.json` (certified).
     pub record: GraspRecord,
+    /// Its configuration q*.
+    pub config: HandConfig,
     /// Latent samples drawn since the previous accepted grasp, this one included.
     pub z_samples: usize,
     /// IK solves since the previous accepted grasp.
@@ -118,20 +128,13 @@ fn batch_seed(seed: u64, b: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// RMS over fingers of the distance between two grasps' contact points.
-fn placement_distance(a: &GraspRecord, b: &GraspRecord) -> Real {
-    let n = a.contacts.len().min(b.contacts.len()).max(1);
-    let sum: Real = a
+/// The contact points of a grasp record, in contact order.
+fn contact_points(record: &GraspRecord) -> Vec<Point3> {
+    record
         .contacts
         .iter()
-        .zip(&b.contacts)
-        .map(|(x, y)| {
-            (0..3)
-                .map(|k| (x.point[k] - y.point[k]).powi(2))
-                .sum::<Real>()
-        })
-        .sum();
-    (sum / n as Real).sqrt()
+        .map(|c| Point3::new(c.point[0], c.point[1], c.point[2]))
+        .collect()
 }
 
 /// Draws, refines and certifies placements until `config.grasps` distinct certified grasps or
@@ -209,11 +212,13 @@ pub fn plan(
                 &cert,
                 attempt_start.elapsed().as_secs_f64(),
             );
-            let duplicate = grasps
-                .iter()
-                .any(|g| placement_distance(&g.record, &record) <= config.min_separation);
+            let points = contact_points(&record);
+            let duplicate = grasps.iter().any(|g| {
+                placement_distance(&contact_points(&g.record), &points) <= config.min_separation
+            });
             let planned = PlannedGrasp {
                 record,
+                config: q,
                 z_samples: z_run,
                 ik_solves: ik_run,
                 bilevel_solves: bl_run,
@@ -242,6 +247,78 @@ pub fn plan(
         seconds: start.elapsed().as_secs_f64(),
         budget_exhausted,
     })
+}
+
+/// How diverse a set of grasps is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Diversity {
+    /// H_mean: the joint-angle entropy of DexGraspNet, nats (100 bins per joint over its
+    /// limits, averaged over the joints that move).
+    pub h_mean: Real,
+    /// Placement clusters of diameter ≤ [`DEFAULT_CLUSTER_DISTANCE`].
+    pub clusters: usize,
+}
+
+/// H_mean and the cluster count of `grasps` for the hand of `scene`.
+pub fn diversity(scene: &Scene, grasps: &[PlannedGrasp]) -> crate::Result<Diversity> {
+    let configs: Vec<HandConfig> = grasps.iter().map(|g| g.config.clone()).collect();
+    let placements: Vec<Vec<Point3>> = grasps.iter().map(|g| contact_points(&g.record)).collect();
+    Ok(Diversity {
+        h_mean: hand_joint_entropy(scene.model, &configs)?,
+        clusters: cluster_placements(&placements, DEFAULT_CLUSTER_DISTANCE)?.count,
+    })
+}
+
+/// Where a run's results go.
+#[derive(Clone, Debug, Default)]
+pub struct PlanOutputs {
+    /// `dexgrasp.grasps/1` JSON (written atomically).
+    pub json: PathBuf,
+    /// A Foxglove scene, one frame per grasp.
+    pub mcap: Option<PathBuf>,
+    /// A folder for one two-view picture per grasp.
+    pub png: Option<PathBuf>,
+}
+
+/// Writes the accepted grasps of `report` to `outputs`; returns the picture paths.
+pub fn write_outputs(
+    scene: &Scene,
+    report: &PlanReport,
+    outputs: &PlanOutputs,
+) -> crate::Result<Vec<PathBuf>> {
+    let mu = CertifyConfig::for_scene(scene).wrench.mu;
+    let records: Vec<GraspRecord> = report.grasps.iter().map(|g| g.record.clone()).collect();
+    write_atomic(&outputs.json, &GraspsFile::new(scene, mu, records))?;
+    if outputs.mcap.is_none() && outputs.png.is_none() {
+        return Ok(Vec::new());
+    }
+    let frames = report
+        .grasps
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            GraspFrame::from_record(
+                &format!("grasps[{i}]"),
+                scene.model,
+                &scene.object.mesh,
+                scene.body_to_world,
+                &g.record,
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(path) = &outputs.mcap {
+        if !frames.is_empty() {
+            write_scene(path, &frames)?;
+        }
+    }
+    let mut pictures = Vec::new();
+    if let Some(dir) = &outputs.png {
+        let options = RenderOptions::default();
+        for (i, frame) in frames.iter().enumerate() {
+            pictures.push(render_grasp_png(dir, i, frame, &options)?);
+        }
+    }
+    Ok(pictures)
 }
 
 #[cfg(test)]
