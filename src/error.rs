@@ -28,6 +28,12 @@ pub enum Error {
     /// Writing or reading a `dexgrasp.grasps/1` file failed.
     #[error(transparent)]
     GraspsFile(#[from] crate::grasp::json::GraspsFileError),
+    /// Loading, saving or running the CVAE failed.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    /// Training the CVAE failed.
+    #[error(transparent)]
+    Train(#[from] crate::pipeline::train::TrainError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -9,6 +9,7 @@
 //! | [`geometry`] | meshes, the YCB catalogue, signed distance, surface sampling, rest poses |
 //! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
+//! | [`model`] | the PointNet++ CVAE that proposes fingertip contacts (burn) |
 
 pub mod cli;
 pub mod error;
@@ -16,6 +17,7 @@ pub mod geometry;
 pub mod grasp;
 pub mod hand;
 pub mod math;
+pub mod model;
 pub mod optimisation;
 pub mod pipeline;
 pub mod wrench;

@@ -1,0 +1,139 @@
+//! The network's shape, saved as `config.json` beside the weights and read back by
+//! [`Proposer::load`](super::Proposer::load).
+
+use serde::{Deserialize, Serialize};
+
+/// One PointNet++ set-abstraction level.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetAbstractionConfig {
+    /// Number of centroids picked by farthest-point sampling; `None` groups all points into
+    /// one (the global level).
+    pub centroids: Option<usize>,
+    /// Ball-query radius in metres; for the global level, the length that scales the
+    /// coordinates.
+    pub radius: f32,
+    /// Neighbours per centroid (ignored by the global level, which takes every point).
+    pub samples: usize,
+    /// Widths of the shared MLP.
+    pub mlp: Vec<usize>,
+}
+
+/// Which network structure the CVAE uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// The original structure: encoder and decoder each run their own PointNet++ on the cloud,
+    /// with the grasp (encoder) or the latent (decoder) appended to every point's features.
+    PerGrasp,
+    /// One PointNet++ pass per cloud gives a global feature; the encoder and decoder are MLPs on
+    /// that feature concatenated with the grasp or the latent. The cloud pass is shared by all
+    /// grasps of a batch that come from the same cloud.
+    SharedCloud,
+}
+
+/// The CVAE's hyper-parameters (paper §3.3.2 and the original code).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CvaeConfig {
+    /// Network structure.
+    pub variant: Variant,
+    /// Points fed to the network (a subset of the cloud, centred on its centroid).
+    pub num_points: usize,
+    /// Latent size.
+    pub latent: usize,
+    /// The set-abstraction levels, the last one global.
+    pub set_abstraction: Vec<SetAbstractionConfig>,
+    /// Widths of the fully connected layers after the global feature.
+    pub fc: Vec<usize>,
+    /// Length in metres that scales grasp coordinates fed to the encoder and the decoder's
+    /// output (the network works in units of this length).
+    pub length_scale: f32,
+    /// Layer-normalisation epsilon.
+    pub norm_epsilon: f64,
+}
+
+impl Default for CvaeConfig {
+    /// The paper's model: SA(128, 0.02 m, 64, [32, 32, 64]), SA(32, 0.04 m, 128, [64, 64, 128]),
+    /// SA(global, [128, 128, 256]), FC 256 → 512 → 512, latent 3, 1024 points.
+    fn default() -> Self {
+        Self {
+            variant: Variant::PerGrasp,
+            num_points: 1024,
+            latent: 3,
+            set_abstraction: vec![
+                SetAbstractionConfig { centroids: Some(128), radius: 0.02, samples: 64, mlp: vec![32, 32, 64] },
+                SetAbstractionConfig { centroids: Some(32), radius: 0.04, samples: 128, mlp: vec![64, 64, 128] },
+                SetAbstractionConfig { centroids: None, radius: 0.1, samples: 0, mlp: vec![128, 128, 256] },
+            ],
+            fc: vec![512, 512],
+            length_scale: 0.1,
+            norm_epsilon: 1e-5,
+        }
+    }
+}
+
+impl CvaeConfig {
+    /// A much smaller network of the same structure, for tests.
+    pub fn tiny(variant: Variant) -> Self {
+        Self {
+            variant,
+            num_points: 128,
+            latent: 3,
+            set_abstraction: vec![
+                SetAbstractionConfig { centroids: Some(32), radius: 0.03, samples: 16, mlp: vec![16, 16] },
+                SetAbstractionConfig { centroids: Some(8), radius: 0.06, samples: 16, mlp: vec![16, 32] },
+                SetAbstractionConfig { centroids: None, radius: 0.1, samples: 0, mlp: vec![32, 32] },
+            ],
+            fc: vec![32, 32],
+            length_scale: 0.1,
+            norm_epsilon: 1e-5,
+        }
+    }
+
+    /// Checks the shape is usable; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.num_points == 0 {
+            return Err("num_points must be positive".into());
+        }
+        if self.latent == 0 {
+            return Err("latent must be positive".into());
+        }
+        if self.set_abstraction.is_empty() {
+            return Err("set_abstraction needs at least the global level".into());
+        }
+        let last = self.set_abstraction.len() - 1;
+        let mut n = self.num_points;
+        for (i, sa) in self.set_abstraction.iter().enumerate() {
+            if sa.mlp.is_empty() || sa.mlp.contains(&0) {
+                return Err(format!("set_abstraction[{i}].mlp must be non-empty positive widths"));
+            }
+            if !(sa.radius.is_finite() && sa.radius > 0.0) {
+                return Err(format!("set_abstraction[{i}].radius must be a positive length in metres"));
+            }
+            match sa.centroids {
+                None if i != last => return Err(format!("set_abstraction[{i}]: only the last level may be global")),
+                Some(_) if i == last => return Err(format!("set_abstraction[{i}]: the last level must be global (centroids: null)")),
+                Some(c) => {
+                    if c == 0 || c > n || sa.samples == 0 {
+                        return Err(format!(
+                            "set_abstraction[{i}]: centroids must be in 1..={n} and samples positive"
+                        ));
+                    }
+                    n = c;
+                }
+                None => {}
+            }
+        }
+        if self.fc.is_empty() || self.fc.contains(&0) {
+            return Err("fc must be non-empty positive widths".into());
+        }
+        if !(self.length_scale.is_finite() && self.length_scale > 0.0) {
+            return Err("length_scale must be a positive length in metres".into());
+        }
+        Ok(())
+    }
+
+    /// Width of the global cloud feature.
+    pub fn global_width(&self) -> usize {
+        *self.set_abstraction.last().and_then(|s| s.mlp.last()).unwrap_or(&0)
+    }
+}

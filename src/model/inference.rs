@@ -1,0 +1,88 @@
+//! [`Proposer`]: a trained CVAE decoder that proposes fingertip positions for a cloud.
+
+use super::config::CvaeConfig;
+use super::cvae::CvaeNet;
+use super::data::{standard_normal, subsample_centred, Batch, GroupedCloud};
+use super::store::{load_model, ModelFile};
+use super::{cpu_device, validate_cloud, ModelError};
+use crate::math::{Point3, Vec3};
+use burn::module::Module;
+use burn::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+/// Latent samples decoded per forward pass (bounds memory for large `n`).
+const CHUNK: usize = 64;
+
+/// A loaded model that samples `P ~ D(P | Ô, z)`, `z ~ N(0, I)` (paper §3.3.2, inference).
+#[derive(Debug, Clone)]
+pub struct Proposer {
+    file: ModelFile,
+    net: CvaeNet,
+    device: Device,
+}
+
+impl Proposer {
+    /// Loads a model folder written by `train --out DIR`, on the CPU backend.
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        Self::load_on(dir, &cpu_device())
+    }
+
+    /// Loads a model folder on `device`.
+    pub fn load_on(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        let device = device.clone().inner();
+        let (file, net) = load_model(dir, &device)?;
+        Ok(Self { file, net: net.valid(), device })
+    }
+
+    /// Wraps an in-memory network (e.g. right after training).
+    pub fn from_net(file: ModelFile, net: &CvaeNet, device: &Device) -> Self {
+        let device = device.clone().inner();
+        Self { file, net: net.valid().to_device(&device), device }
+    }
+
+    /// The model's config file contents.
+    pub fn model_file(&self) -> &ModelFile {
+        &self.file
+    }
+
+    /// The network's shape.
+    pub fn config(&self) -> &CvaeConfig {
+        &self.file.cvae
+    }
+
+    /// `n` fingertip triples (thumb, index, middle) for the cloud `points`/`normals` (world
+    /// frame), in the world frame.
+    ///
+    /// The cloud is subsampled to the model's `num_points` and centred on the subset's
+    /// centroid; the decoder's output is moved back by that centroid. Same inputs and `seed` →
+    /// same output (the subset and every `z` come from one ChaCha8 stream).
+    pub fn sample(&self, points: &[Point3], normals: &[Vec3], n: usize, seed: u64) -> Result<Vec<[Point3; 3]>, ModelError> {
+        validate_cloud(points, normals)?;
+        let cfg = self.config();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (cloud, centroid) = subsample_centred(points, normals, cfg.num_points, &mut rng);
+        let grouped = GroupedCloud::new(cloud, cfg);
+        let eps = standard_normal(n * cfg.latent, &mut rng);
+        let mut out = Vec::with_capacity(n);
+        for eps in eps.chunks(CHUNK * cfg.latent) {
+            let m = eps.len() / cfg.latent;
+            let batch = Batch { clouds: vec![grouped.clone()], cloud_of: vec![0; m], grasps: Vec::new(), eps: eps.to_vec() };
+            let tensors = batch.to_tensors(cfg, &self.device);
+            let p = self.net.sample(cfg, &tensors).into_data();
+            let p = p.as_slice::<f32>().expect("f32 output");
+            for row in p.chunks(9) {
+                let tip = |k: usize| {
+                    Point3::new(
+                        row[3 * k] as f64 + centroid[0],
+                        row[3 * k + 1] as f64 + centroid[1],
+                        row[3 * k + 2] as f64 + centroid[2],
+                    )
+                };
+                out.push([tip(0), tip(1), tip(2)]);
+            }
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,95 @@
+//! The learned proposal stage (paper §3.3.2): a PointNet++ conditional VAE that maps an object
+//! point cloud and a latent `z ~ N(0, I)` to three fingertip positions (thumb, index, middle).
+//!
+//! | file | content |
+//! |---|---|
+//! | [`sampling`] | farthest-point sampling and ball query (plain Rust, outside autodiff) |
+//! | [`pointnet2`] | set-abstraction levels and MLPs as burn modules |
+//! | [`cvae`] | encoder, decoder, loss Eq. (3) |
+//! | [`data`] | subsampling, centring, yaw/shift augmentation, batch tensors |
+//! | [`config`] | the network's shape, saved beside the weights |
+//! | [`store`] | model folders: weights (burnpack) + `config.json`, written atomically |
+//! | [`inference`] | [`Proposer`]: load a model folder, sample fingertips in the world frame |
+//!
+//! The backend is chosen at run time: [`cpu_device`] (burn's `flex`, pure Rust) by default, or
+//! a GPU through [`gpu_device`] when the crate is built with the `gpu` feature.
+
+pub mod config;
+pub mod cvae;
+pub mod data;
+pub mod inference;
+pub mod pointnet2;
+pub mod sampling;
+pub mod store;
+
+pub use config::{CvaeConfig, SetAbstractionConfig, Variant};
+pub use cvae::CvaeNet;
+pub use inference::Proposer;
+
+use burn::prelude::Device;
+use std::path::PathBuf;
+
+/// Errors of the model stage; each names the file or field and the fix.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// Reading or writing a model file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A model folder's `config.json` is missing a field, malformed or inconsistent.
+    #[error("{path}: {message}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// The weights file does not match the config (or is not a burnpack file).
+    #[error("{path}: {message}")]
+    Weights {
+        /// The file.
+        path: PathBuf,
+        /// burn's message.
+        message: String,
+    },
+    /// A cloud passed to the model is unusable.
+    #[error("invalid cloud: {0}")]
+    Cloud(String),
+}
+
+/// burn's pure-Rust CPU backend (`flex`), the default everywhere.
+pub fn cpu_device() -> Device {
+    Device::flex()
+}
+
+/// The GPU backend (wgpu: Vulkan, Metal or DX12), with the `gpu` feature.
+#[cfg(feature = "gpu")]
+pub fn gpu_device() -> Device {
+    Device::wgpu(Default::default())
+}
+
+/// Checks a cloud: same number of points and normals, at least one, all finite.
+pub fn validate_cloud(points: &[crate::math::Point3], normals: &[crate::math::Vec3]) -> Result<(), ModelError> {
+    if points.is_empty() {
+        return Err(ModelError::Cloud("the cloud has no points".into()));
+    }
+    if points.len() != normals.len() {
+        return Err(ModelError::Cloud(format!(
+            "{} points but {} normals; give one unit normal per point",
+            points.len(),
+            normals.len()
+        )));
+    }
+    if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(ModelError::Cloud(format!("point {i} is not finite ({:?})", points[i])));
+    }
+    if let Some(i) = normals.iter().position(|n| !n.iter().all(|v| v.is_finite()) || (n.norm() - 1.0).abs() > 1e-3) {
+        return Err(ModelError::Cloud(format!("normal {i} is not a finite unit vector ({:?})", normals[i])));
+    }
+    Ok(())
+}

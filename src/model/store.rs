@@ -1,0 +1,111 @@
+//! Model folders: `weights.bpk` (burnpack, burn's format) and `config.json`, each written to a
+//! temporary file then renamed, so a reader never sees a half-written model.
+
+use super::config::CvaeConfig;
+use super::cvae::CvaeNet;
+use super::ModelError;
+use burn::module::Module;
+use burn::prelude::Device;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The `format` tag of `config.json`.
+pub const FORMAT: &str = "dexgrasp.cvae/1";
+/// Weights file name in a model folder.
+pub const WEIGHTS_FILE: &str = "weights.bpk";
+/// Config file name in a model folder.
+pub const CONFIG_FILE: &str = "config.json";
+
+/// `config.json`: the network shape plus what training reached.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelFile {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// The network.
+    pub cvae: CvaeConfig,
+    /// Optimiser steps the weights were trained for.
+    pub steps: u64,
+    /// Held-out mean fingertip error at save time, cm (absent before any validation).
+    pub val_recon_cm: Option<f64>,
+}
+
+/// Writes `bytes` to `path` atomically (temporary file in the same folder, fsync, rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.{}.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+    let result = (|| {
+        let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|source| {
+        let _ = std::fs::remove_file(&tmp);
+        ModelError::Io { path: path.to_path_buf(), source }
+    })
+}
+
+/// Saves a network's weights as burnpack bytes at `path`.
+pub fn save_weights(net: &CvaeNet, path: &Path) -> Result<(), ModelError> {
+    let bytes = net
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| ModelError::Weights { path: path.to_path_buf(), message: e.to_string() })?;
+    write_atomic(path, &bytes)
+}
+
+/// Loads weights from `path` into a network of shape `config` on `device`.
+pub fn load_weights(config: &CvaeConfig, path: &Path, device: &Device) -> Result<CvaeNet, ModelError> {
+    let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+    let weights = |e: burn::store::RecordError| ModelError::Weights {
+        path: path.to_path_buf(),
+        message: format!("{e} (was it written by `train` for this config.json?)"),
+    };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(weights)?;
+    // Any initial values: every one is overwritten by the record.
+    let template = CvaeNet::new(config, &mut ChaCha8Rng::seed_from_u64(0), device);
+    template.try_load_record(record).map_err(weights)
+}
+
+/// Writes a model folder: `weights.bpk` then `config.json`.
+pub fn save_model(dir: &Path, net: &CvaeNet, file: &ModelFile) -> Result<(), ModelError> {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_path_buf(), source })?;
+    save_weights(net, &dir.join(WEIGHTS_FILE))?;
+    let mut text = serde_json::to_string_pretty(file).expect("ModelFile serialises");
+    text.push('\n');
+    write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())
+}
+
+/// Reads and checks a model folder's `config.json`.
+pub fn read_model_file(dir: &Path) -> Result<ModelFile, ModelError> {
+    let path = dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+    let config = |message: String| ModelError::Config { path: path.clone(), message };
+    let file: ModelFile = serde_json::from_str(&text)
+        .map_err(|e| config(format!("{e}; expected the config.json that `train --out DIR` writes")))?;
+    if file.format != FORMAT {
+        return Err(config(format!("format is {:?}, expected {FORMAT:?}", file.format)));
+    }
+    file.cvae.validate().map_err(|m| config(format!("cvae: {m}")))?;
+    Ok(file)
+}
+
+/// Loads a model folder on `device`.
+pub fn load_model(dir: &Path, device: &Device) -> Result<(ModelFile, CvaeNet), ModelError> {
+    let file = read_model_file(dir)?;
+    let net = load_weights(&file.cvae, &dir.join(WEIGHTS_FILE), device)?;
+    Ok((file, net))
+}
