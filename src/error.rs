@@ -40,6 +40,12 @@ pub enum Error {
     /// Building, writing or rendering a grasp scene failed.
     #[error(transparent)]
     Viz(#[from] crate::viz::VizError),
+    /// Loading, saving or running the CVAE failed.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    /// Training the CVAE failed.
+    #[error(transparent)]
+    Train(#[from] crate::pipeline::train::TrainError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -11,6 +11,7 @@
 //! | [`hand`] | URDF hand models, configuration q ∈ R²², kinematics, Jacobians, collision |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
 //! | [`viz`] | a grasp's posed scene as a Foxglove MCAP file or software-rendered PNGs |
+//! | [`model`] | the PointNet++ CVAE that proposes fingertip contacts (burn) |
 
 pub mod cli;
 pub mod dataset;
@@ -19,6 +20,7 @@ pub mod geometry;
 pub mod grasp;
 pub mod hand;
 pub mod math;
+pub mod model;
 pub mod optimisation;
 pub mod pipeline;
 pub mod viz;

@@ -2,3 +2,4 @@
 
 pub mod plan_grasps;
 pub mod refine_contacts;
+pub mod train;
