@@ -82,7 +82,17 @@ fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
 }
 
 fn main() {
-    let ycb = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/ycb/meshes");
+    // `cargo bench --bench refine -- WORD` runs only the scenes whose label contains WORD.
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let wanted = |label: &str| only.is_empty() || only.iter().any(|w| label.contains(w.as_str()));
+    // `$DEXGRASP_ASSETS`, else `../shared/assets` beside the repository (as the tests).
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets"));
+    let ycb = assets.join("ycb/meshes");
     let model = HandModel::allegro_right();
     let can =
         Object::from_catalogue("005_tomato_soup_can", Some(&ycb)).expect("real soup can scan");
@@ -97,7 +107,13 @@ fn main() {
             .expect("pose")
             .body_to_world
     };
-    run("soup_can_upright", &model, &can, pose(&can, true));
-    run("mustard_upright", &model, &mustard, pose(&mustard, true));
-    run("mustard_lying", &model, &mustard, pose(&mustard, false));
+    for (label, object, upright) in [
+        ("soup_can_upright", &can, true),
+        ("mustard_upright", &mustard, true),
+        ("mustard_lying", &mustard, false),
+    ] {
+        if wanted(label) {
+            run(label, &model, object, pose(object, upright));
+        }
+    }
 }

@@ -10,6 +10,7 @@ pub mod primitives;
 pub mod rest_pose;
 pub mod sample;
 pub mod sdf;
+pub mod sdf_grid;
 pub mod topology;
 
 pub use mesh::{Mesh, MeshDefect};

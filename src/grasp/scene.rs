@@ -3,12 +3,24 @@
 
 use crate::geometry::object::Object;
 use crate::geometry::sample::sample_poisson_disk;
+use crate::geometry::sdf_grid::SdfGrid;
 use crate::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider};
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3, Real};
+use std::sync::{Arc, OnceLock};
 
 /// Spacing of the object-surface samples used by the box clearance test, metres.
 pub const SURFACE_SAMPLE_SPACING: Real = 0.0015;
+
+/// Node spacing of the solvers' signed-distance grid, metres (trilinear error ≈ h²κ/8).
+pub const SOLVER_GRID_SPACING: Real = 0.0015;
+
+/// Padding of the solvers' grid around the object's bounding box, metres: beyond it every
+/// point is farther than any clearance the solvers refine.
+pub const SOLVER_GRID_PAD: Real = 0.012;
+
+/// The solvers' object-surface samples are thinned to one per cube of this side, metres.
+pub const SOLVER_SAMPLE_SPACING: Real = 0.0025;
 
 /// A hand, an object placed in the world and the table, ready for queries.
 pub struct Scene<'a> {
@@ -27,6 +39,9 @@ pub struct Scene<'a> {
     /// A characteristic length of the object (its bounding radius about the centre of mass),
     /// metres: the torque scale L of the wrench QP.
     pub object_radius: Real,
+    /// The solvers' object collider (same samples, the field through an [`SdfGrid`]), built
+    /// on first use by [`Scene::solver_object_collider`].
+    solver_object: OnceLock<ObjectCollider<'a>>,
 }
 
 impl<'a> Scene<'a> {
@@ -51,6 +66,32 @@ impl<'a> Scene<'a> {
             collider: HandCollider::new(model, ClearanceConfig::default()),
             object_collider: ObjectCollider::new(&object.sdf, body_to_world, &samples),
             object_radius,
+            solver_object: OnceLock::new(),
         }
+    }
+
+    /// The object collider for the optimisers' inner loop: the object's surface samples with
+    /// samples thinned to [`SOLVER_SAMPLE_SPACING`] and its field sampled once on an [`SdfGrid`] (body frame, [`SOLVER_GRID_SPACING`],
+    /// [`SOLVER_GRID_PAD`]), about 100× cheaper per query than the exact field. Certification
+    /// never uses it. Falls back to the exact field when the grid cannot be built.
+    pub fn solver_object_collider(&self) -> &ObjectCollider<'a> {
+        self.solver_object.get_or_init(|| {
+            let grid = self.object.mesh.aabb().and_then(|(lo, hi)| {
+                SdfGrid::build(
+                    &self.object.sdf,
+                    lo,
+                    hi,
+                    SOLVER_GRID_PAD,
+                    SOLVER_GRID_SPACING,
+                )
+                .map_err(|e| tracing::warn!("solver grid not built, using the exact field: {e}"))
+                .ok()
+            });
+            let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
+            match grid {
+                Some(g) => thinned.with_field(Arc::new(g)),
+                None => thinned,
+            }
+        })
     }
 }

@@ -34,6 +34,7 @@ use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
 use crate::math::{Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
+use std::sync::Arc;
 
 /// Sampling and refinement settings of the box-vs-object test.
 #[derive(Clone, Copy, Debug)]
@@ -111,12 +112,20 @@ pub struct ShapeClearance {
     pub gradient: DVector<Real>,
 }
 
+/// The field of an [`ObjectCollider`]: borrowed, or shared (e.g. a grid built for it).
+#[derive(Clone)]
+enum FieldRef<'a> {
+    Borrowed(&'a dyn SignedDistanceField),
+    Shared(Arc<dyn SignedDistanceField>),
+}
+
 /// An object placed in the world for collision tests: its field (body frame), its pose and
 /// dense surface samples.
+#[derive(Clone)]
 pub struct ObjectCollider<'a> {
-    field: &'a dyn SignedDistanceField,
+    field: FieldRef<'a>,
     body_to_world: Iso3,
-    samples: PointGrid,
+    samples: Arc<PointGrid>,
 }
 
 impl<'a> ObjectCollider<'a> {
@@ -129,17 +138,54 @@ impl<'a> ObjectCollider<'a> {
     ) -> Self {
         let world: Vec<Point3> = surface_points.iter().map(|p| body_to_world * p).collect();
         Self {
-            field,
+            field: FieldRef::Borrowed(field),
             body_to_world,
-            samples: PointGrid::new(world, 0.01),
+            samples: Arc::new(PointGrid::new(world, 0.01)),
         }
+    }
+
+    /// The same object, pose and surface samples answered through another field (body frame),
+    /// e.g. a sampled grid of the same object for an optimiser.
+    pub fn with_field(&self, field: Arc<dyn SignedDistanceField>) -> ObjectCollider<'a> {
+        Self {
+            field: FieldRef::Shared(field),
+            body_to_world: self.body_to_world,
+            samples: Arc::clone(&self.samples),
+        }
+    }
+
+    /// The same collider with its surface samples thinned to at most one per cube of side
+    /// `spacing` (the first in input order; deterministic). Coarser samples miss an overlap
+    /// only where the object's surface enters a box by less than about `spacing`²/(4R)
+    /// (R its radius of curvature) or at a corner by less than `spacing`/2.
+    pub fn thinned(&self, spacing: Real) -> ObjectCollider<'a> {
+        let mut seen = std::collections::HashSet::new();
+        let kept: Vec<Point3> = self
+            .samples
+            .points()
+            .iter()
+            .filter(|p| seen.insert(p.coords.map(|x| (x / spacing).floor() as i64)))
+            .copied()
+            .collect();
+        Self {
+            field: self.field.clone(),
+            body_to_world: self.body_to_world,
+            samples: Arc::new(PointGrid::new(kept, 0.01)),
+        }
+    }
+
+    /// Number of surface samples.
+    pub fn sample_count(&self) -> usize {
+        self.samples.points().len()
     }
 
     /// The field queried at a world point, answered in the world frame.
     pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
-        let q = self
-            .field
-            .query(&self.body_to_world.inverse_transform_point(p));
+        let local = self.body_to_world.inverse_transform_point(p);
+        let q = match &self.field {
+            FieldRef::Borrowed(f) => f.query(&local),
+            FieldRef::Shared(f) => f.query(&local),
+        };
         (
             q.distance,
             self.body_to_world * q.closest,
@@ -339,6 +385,11 @@ impl HandCollider {
             .samples
             .for_each_near(&(center - world_half), &(center + world_half), |_, x| {
                 let local = pose.inverse_transform_point(x);
+                // d ≥ the largest per-axis excess: such a sample cannot improve the best.
+                let excess = (local.coords.abs() - half_extents).max();
+                if excess >= best.distance {
+                    return;
+                }
                 let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
                 if d < best.distance {
                     best = Witness {

@@ -94,7 +94,12 @@ pub(crate) fn push_constraints(
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
         let mut entries = Vec::with_capacity(2);
         if object_bound < reach {
-            entries.extend(collider.object_clearance(scene.model, kin, &scene.object_collider, k));
+            entries.extend(collider.object_clearance(
+                scene.model,
+                kin,
+                scene.solver_object_collider(),
+                k,
+            ));
         }
         if table_bound < reach {
             entries.push(collider.table_clearance(scene.model, kin, k));

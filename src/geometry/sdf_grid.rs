@@ -1,0 +1,322 @@
+//! A sampled signed-distance grid: a fast approximation of any [`SignedDistanceField`] for an
+//! optimiser's inner loop (certification keeps the exact field).
+//!
+//! # Math
+//! The field D is sampled once at the nodes xᵢⱼₖ = o + h·(i, j, k) of a regular grid covering
+//! the object's bounding box padded by `pad`. Inside the grid D is the trilinear interpolant
+//!
+//! ```text
+//!   D̃(x) = Σ_{a,b,c ∈ {0,1}} w_a(u) w_b(v) w_c(w) D(x_{i+a, j+b, k+c}),   w_0(t) = 1 − t, w_1(t) = t,
+//! ```
+//!
+//! with (u, v, w) the position inside the cell, and its gradient ∇D̃ (exact for D̃; the
+//! normal is ∇D̃/‖∇D̃‖). Where D is smooth with principal curvatures κ the error is about
+//! h²κ/8 (0.03 mm for h = 1.5 mm on a 33 mm can); at creases it is at most of order h.
+//!
+//! Outside the grid every point is at least `pad` from the object's bounding box, so D(x) ≥
+//! f + ‖x − c‖ with c the closest grid point and f the smallest node value on the grid's
+//! boundary (the segment from x to any surface point crosses the boundary). That lower bound
+//! is returned there: far from the object the answer never overstates the clearance.
+
+use super::field::SignedDistanceField;
+use super::sdf::SdfQuery;
+use crate::math::{Point3, Real, Vec3};
+
+/// Why a grid could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SdfGridError {
+    /// Spacing or padding is not a positive finite length.
+    #[error("signed-distance grid: {name} = {value} m must be positive and finite")]
+    BadLength {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: Real,
+    },
+    /// The bounds are not finite or are inverted.
+    #[error("signed-distance grid: bounds are not finite or lo > hi")]
+    BadBounds,
+    /// The grid would have more nodes than `MAX_NODES`.
+    #[error("signed-distance grid: {nodes} nodes exceed the limit of {max}; raise the spacing")]
+    TooLarge {
+        /// Nodes asked for.
+        nodes: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// The field returned a non-finite value at a node.
+    #[error("signed-distance grid: the field is not finite at node ({x}, {y}, {z}) m")]
+    NonFinite {
+        /// Node position.
+        x: Real,
+        /// Node position.
+        y: Real,
+        /// Node position.
+        z: Real,
+    },
+}
+
+/// Largest grid accepted (16 M nodes, 64 MiB of `f32`).
+pub const MAX_NODES: usize = 1 << 24;
+
+/// A sampled signed-distance grid over a box (module docs).
+#[derive(Clone, Debug)]
+pub struct SdfGrid {
+    origin: Point3,
+    spacing: Real,
+    dims: [usize; 3],
+    values: Vec<f32>,
+    /// Smallest node value on the boundary: D ≥ this + distance to the grid outside it.
+    outside_floor: Real,
+}
+
+impl SdfGrid {
+    /// Samples `field` on the box `[lo − pad, hi + pad]` at `spacing` (metres). `lo`, `hi`
+    /// should bound the object so that everything outside the grid is at least `pad` away.
+    /// Nodes are evaluated on all available threads; the result does not depend on how many.
+    pub fn build(
+        field: &dyn SignedDistanceField,
+        lo: Point3,
+        hi: Point3,
+        pad: Real,
+        spacing: Real,
+    ) -> Result<Self, SdfGridError> {
+        for (name, value) in [("spacing", spacing), ("pad", pad)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SdfGridError::BadLength { name, value });
+            }
+        }
+        if !(lo
+            .coords
+            .iter()
+            .chain(hi.coords.iter())
+            .all(|x| x.is_finite()))
+            || (0..3).any(|a| lo[a] > hi[a])
+        {
+            return Err(SdfGridError::BadBounds);
+        }
+        let origin = lo - Vec3::repeat(pad);
+        let extent = hi - lo + Vec3::repeat(2.0 * pad);
+        let dims = [0, 1, 2].map(|a| (extent[a] / spacing).ceil() as usize + 1);
+        let nodes = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+        let nodes = match nodes {
+            Some(n) if n <= MAX_NODES => n,
+            n => {
+                return Err(SdfGridError::TooLarge {
+                    nodes: n.unwrap_or(usize::MAX),
+                    max: MAX_NODES,
+                })
+            }
+        };
+        let node = |i: usize| {
+            let (x, rest) = (i % dims[0], i / dims[0]);
+            let (y, z) = (rest % dims[1], rest / dims[1]);
+            origin + Vec3::new(x as Real, y as Real, z as Real) * spacing
+        };
+        let mut values = vec![0.0f32; nodes];
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let chunk = nodes.div_ceil(threads).max(1);
+        std::thread::scope(|s| {
+            for (c, out) in values.chunks_mut(chunk).enumerate() {
+                s.spawn(move || {
+                    for (k, v) in out.iter_mut().enumerate() {
+                        *v = field.query(&node(c * chunk + k)).distance as f32;
+                    }
+                });
+            }
+        });
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let p = node(i);
+            return Err(SdfGridError::NonFinite {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
+        }
+        let mut outside_floor = Real::INFINITY;
+        for (i, v) in values.iter().enumerate() {
+            let (x, rest) = (i % dims[0], i / dims[0]);
+            let (y, z) = (rest % dims[1], rest / dims[1]);
+            let on_boundary = [x, y, z]
+                .iter()
+                .zip(&dims)
+                .any(|(&c, &d)| c == 0 || c + 1 == d);
+            if on_boundary {
+                outside_floor = outside_floor.min(*v as Real);
+            }
+        }
+        Ok(Self {
+            origin,
+            spacing,
+            dims,
+            values,
+            outside_floor,
+        })
+    }
+
+    /// Node spacing h, metres.
+    pub fn spacing(&self) -> Real {
+        self.spacing
+    }
+
+    /// Nodes along x, y, z.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// The grid's box (node extremes).
+    pub fn bounds(&self) -> (Point3, Point3) {
+        let top = Vec3::new(
+            (self.dims[0] - 1) as Real,
+            (self.dims[1] - 1) as Real,
+            (self.dims[2] - 1) as Real,
+        ) * self.spacing;
+        (self.origin, self.origin + top)
+    }
+
+    #[inline]
+    fn at(&self, x: usize, y: usize, z: usize) -> Real {
+        self.values[(z * self.dims[1] + y) * self.dims[0] + x] as Real
+    }
+
+    /// D̃ and ∇D̃ at `p` (module docs), with the lower bound outside the grid.
+    pub fn value_and_gradient(&self, p: &Point3) -> (Real, Vec3) {
+        let (lo, hi) = self.bounds();
+        let c = Point3::from(
+            p.coords
+                .zip_zip_map(&lo.coords, &hi.coords, |x, l, h| x.clamp(l, h)),
+        );
+        let out = p - c;
+        let r = out.norm();
+        if r > 0.0 {
+            return (self.outside_floor + r, out / r);
+        }
+        let mut cell = [0usize; 3];
+        let mut t = [0.0; 3];
+        for a in 0..3 {
+            let u = (p[a] - self.origin[a]) / self.spacing;
+            let i = (u.floor().max(0.0) as usize).min(self.dims[a] - 2);
+            cell[a] = i;
+            t[a] = (u - i as Real).clamp(0.0, 1.0);
+        }
+        let [x, y, z] = cell;
+        let v = |a: usize, b: usize, c: usize| self.at(x + a, y + b, z + c);
+        let (c000, c100, c010, c110) = (v(0, 0, 0), v(1, 0, 0), v(0, 1, 0), v(1, 1, 0));
+        let (c001, c101, c011, c111) = (v(0, 0, 1), v(1, 0, 1), v(0, 1, 1), v(1, 1, 1));
+        let [u, s, w] = t;
+        let lerp = |a: Real, b: Real, t: Real| a + (b - a) * t;
+        // Along x first, then y, then z; the gradient by differentiating each stage.
+        let (x00, x10) = (lerp(c000, c100, u), lerp(c010, c110, u));
+        let (x01, x11) = (lerp(c001, c101, u), lerp(c011, c111, u));
+        let (y0, y1) = (lerp(x00, x10, s), lerp(x01, x11, s));
+        let value = lerp(y0, y1, w);
+        let dx0 = lerp(c100 - c000, c110 - c010, s);
+        let dx1 = lerp(c101 - c001, c111 - c011, s);
+        let dx = lerp(dx0, dx1, w);
+        let dy = lerp(x10 - x00, x11 - x01, w);
+        let dz = y1 - y0;
+        (value, Vec3::new(dx, dy, dz) / self.spacing)
+    }
+}
+
+impl SignedDistanceField for SdfGrid {
+    /// D̃, the normal ∇D̃/‖∇D̃‖ and the closest point estimate x − D̃·n̂.
+    fn query(&self, p: &Point3) -> SdfQuery {
+        let (distance, g) = self.value_and_gradient(p);
+        let norm = g.norm();
+        let normal = if norm > 1e-12 { g / norm } else { Vec3::z() };
+        SdfQuery {
+            distance,
+            closest: p - normal * distance,
+            normal,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::field::{HalfSpaceField, SphereField};
+
+    #[test]
+    fn a_plane_is_reproduced_exactly_inside_and_bounded_below_outside() {
+        // Trilinear interpolation is exact for an affine field.
+        let n = Vec3::new(1.0, 2.0, -0.5).normalize();
+        let field = HalfSpaceField {
+            normal: n,
+            offset: 0.01,
+        };
+        let lo = Point3::new(-0.02, -0.02, -0.02);
+        let grid = SdfGrid::build(&field, lo, Point3::new(0.02, 0.02, 0.02), 0.01, 0.003).unwrap();
+        for k in 0..50 {
+            let t = k as Real;
+            let p = Point3::new(
+                0.025 * (0.7 * t).sin(),
+                0.025 * (1.3 * t).cos(),
+                0.02 * t.sin(),
+            );
+            let q = grid.query(&p);
+            assert!((q.distance - field.query(&p).distance).abs() < 1e-6);
+            assert!((q.normal - n).norm() < 1e-5);
+        }
+        // Outside: a lower bound of the true distance.
+        for p in [Point3::new(0.2, 0.0, 0.0), Point3::new(-0.1, 0.3, 0.05)] {
+            let q = grid.query(&p);
+            assert!(q.distance <= field.query(&p).distance + 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_ball_is_matched_to_the_curvature_error_bound() {
+        let ball = SphereField {
+            center: Point3::new(0.001, -0.002, 0.0),
+            radius: 0.033,
+        };
+        let (lo, hi) = (
+            Point3::new(-0.035, -0.035, -0.035),
+            Point3::new(0.035, 0.035, 0.035),
+        );
+        let h = 0.0015;
+        let grid = SdfGrid::build(&ball, lo, hi, 0.01, h).unwrap();
+        let mut worst: Real = 0.0;
+        for k in 0..2000 {
+            let t = k as Real;
+            let dir = Vec3::new((0.37 * t).sin(), (0.71 * t).cos(), (0.13 * t).sin()).normalize();
+            let r = 0.025 + 0.015 * ((0.011 * t).sin() * 0.5 + 0.5);
+            let p = ball.center + dir * r;
+            let e = (grid.query(&p).distance - ball.query(&p).distance).abs();
+            worst = worst.max(e);
+        }
+        // h²κ/8 with κ = 1/(smallest radius queried) and a factor 3 for the three axes.
+        assert!(worst < 3.0 * h * h / (8.0 * 0.025), "worst {worst}");
+        assert!(worst > 0.0);
+    }
+
+    #[test]
+    fn bad_parameters_are_errors() {
+        let ball = SphereField {
+            center: Point3::origin(),
+            radius: 0.01,
+        };
+        let (lo, hi) = (
+            Point3::new(-0.01, -0.01, -0.01),
+            Point3::new(0.01, 0.01, 0.01),
+        );
+        assert!(matches!(
+            SdfGrid::build(&ball, lo, hi, 0.01, 0.0),
+            Err(SdfGridError::BadLength {
+                name: "spacing",
+                ..
+            })
+        ));
+        assert!(matches!(
+            SdfGrid::build(&ball, hi, lo, 0.01, 0.001),
+            Err(SdfGridError::BadBounds)
+        ));
+        assert!(matches!(
+            SdfGrid::build(&ball, lo, hi, 10.0, 1e-4),
+            Err(SdfGridError::TooLarge { .. })
+        ));
+    }
+}
