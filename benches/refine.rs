@@ -1,8 +1,11 @@
 //! Grasp refinement on the real scans: yield and time per attempt and per certified grasp.
 //!
-//! `cargo bench --bench refine` prints, per scene (soup can upright, mustard bottle upright and
-//! lying), the yield (certified ÷ attempted) and the median and p90 IK and bilevel times per
-//! attempt, plus the total time per certified grasp. One thread.
+//! `cargo bench --bench refine [-- WORD]` prints, per scene (soup can upright, mustard bottle
+//! upright and lying; only those whose label contains WORD when given), the yield (certified ÷
+//! attempted), the total time per certified grasp (all refinement and certification time over
+//! all attempts ÷ certified), and the median and p90 of the IK and bilevel times, solver runs,
+//! evaluations and IK tip error, over all attempts and over the certified ones. One thread;
+//! the scene setup (surface samples, the solvers' SDF grid) is timed separately.
 //!
 //! Placements are deterministic stand-ins for CVAE samples: three points around the vertical
 //! through the centre of mass, at the angles (θ, θ+120°, θ+240°) or (θ, θ+160°, θ+200°), at the
@@ -48,37 +51,82 @@ fn placements(scene: &Scene) -> Vec<Vec<Point3>> {
     out
 }
 
+/// What one attempt did.
+struct Sample {
+    ik_ms: Real,
+    bilevel_ms: Real,
+    ik_solves: usize,
+    ik_evaluations: usize,
+    bilevel_evaluations: usize,
+    /// IK's tangential tip error, mm.
+    ik_error_mm: Real,
+    certified: bool,
+}
+
+/// "median M p90 P" of `f` over `samples`.
+fn stat(samples: &[&Sample], f: impl Fn(&Sample) -> Real) -> String {
+    let mut v: Vec<Real> = samples.iter().map(|s| f(s)).collect();
+    format!(
+        "median {:.2} p90 {:.2}",
+        percentile(&mut v, 0.5),
+        percentile(&mut v, 0.9)
+    )
+}
+
 fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
+    let setup = Instant::now();
     let scene = Scene::new(model, object, body_to_world);
+    scene.solver_object_collider();
+    let setup_ms = 1e3 * setup.elapsed().as_secs_f64();
     let cfg = CertifyConfig::for_scene(&scene);
     let config = RefineConfig::default();
-    let (mut ik, mut bi, mut total) = (Vec::new(), Vec::new(), 0.0);
-    let mut certified = 0;
+    let mut samples = Vec::new();
+    let mut total = 0.0;
     let all = placements(&scene);
     for p in &all {
         let start = Instant::now();
         let Ok(out) = refine(&scene, p, &config, true) else {
+            total += start.elapsed().as_secs_f64();
             continue;
         };
-        let ok = certify(&scene, out.config(), &cfg)
+        let certified = certify(&scene, out.config(), &cfg)
             .map(|c| c.certified)
             .unwrap_or(false);
         total += start.elapsed().as_secs_f64();
-        ik.push(1e3 * out.ik.seconds());
-        bi.push(1e3 * out.bilevel.as_ref().map_or(0.0, |b| b.stats.seconds));
-        certified += usize::from(ok);
+        let bilevel = out.bilevel.as_ref();
+        samples.push(Sample {
+            ik_ms: 1e3 * out.ik.seconds(),
+            bilevel_ms: 1e3 * bilevel.map_or(0.0, |b| b.stats.seconds),
+            ik_solves: out.ik.solves(),
+            ik_evaluations: out.ik.evaluations(),
+            bilevel_evaluations: bilevel.map_or(0, |b| b.stats.evaluations),
+            ik_error_mm: 1e3 * out.ik.position_error,
+            certified,
+        });
     }
+    let every: Vec<&Sample> = samples.iter().collect();
+    let good: Vec<&Sample> = samples.iter().filter(|s| s.certified).collect();
+    let certified = good.len();
     println!(
-        "refine {label}: yield {certified}/{} = {:.2}; IK ms per attempt median {:.1} p90 {:.1}; \
-         bilevel ms per attempt median {:.2} p90 {:.2}; ms per certified grasp {:.1}",
+        "refine {label}: yield {certified}/{} = {:.2}; ms per certified grasp {:.1} (all time \
+         over all attempts, certify included, / certified); scene setup {setup_ms:.0} ms",
         all.len(),
         certified as Real / all.len() as Real,
-        percentile(&mut ik, 0.5),
-        percentile(&mut ik, 0.9),
-        percentile(&mut bi, 0.5),
-        percentile(&mut bi, 0.9),
         1e3 * total / certified.max(1) as Real,
     );
+    for (what, set) in [("per attempt", &every), ("per certified grasp", &good)] {
+        println!(
+            "  {what} (n = {}): IK ms {}; bilevel ms {}; IK solves {}; IK evaluations {}; \
+             bilevel evaluations {}; IK tip error mm {}",
+            set.len(),
+            stat(set, |s| s.ik_ms),
+            stat(set, |s| s.bilevel_ms),
+            stat(set, |s| s.ik_solves as Real),
+            stat(set, |s| s.ik_evaluations as Real),
+            stat(set, |s| s.bilevel_evaluations as Real),
+            stat(set, |s| s.ik_error_mm),
+        );
+    }
 }
 
 fn main() {

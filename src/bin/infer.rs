@@ -113,9 +113,14 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     for a in &report.attempts {
         let times = format!(
-            "IK {:.1} ms, bilevel {:.1} ms, certify {:.1} ms",
+            "IK {:.1} ms ({} solves, {} evaluations), bilevel {:.1} ms ({} solves, {} \
+             evaluations), certify {:.1} ms",
             1e3 * a.ik_seconds,
+            a.ik_solves,
+            a.ik_evaluations,
             1e3 * a.bilevel_seconds,
+            a.bilevel_solves,
+            a.bilevel_evaluations,
             1e3 * a.certify_seconds
         );
         if a.certified {

@@ -29,7 +29,7 @@
 //! This is exact wherever the witness pair is unique (the envelope theorem).
 
 use super::kinematics::Kinematics;
-use super::model::{CollisionGeometry, HandModel};
+use super::model::{CollisionGeometry, CollisionShape, HandModel, JointKind};
 use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
 use crate::math::{Iso3, Point3, Real, Vec3};
@@ -205,11 +205,31 @@ pub struct HandCollider {
 
 impl HandCollider {
     /// Collects every link's collision shapes. A sphere on a planner fingertip's link is
-    /// marked as that tip.
+    /// marked as that tip, and the boxes of the distal link carrying it are cut one tip radius
+    /// short of the tip centre ([`fingertip_pad_cut`]).
     pub fn new(model: &HandModel, config: ClearanceConfig) -> Self {
         let mut shapes = Vec::new();
         for (l, link) in model.links.iter().enumerate() {
-            for c in &link.collision {
+            // The planner tip centres carried rigidly by this link, in its frame.
+            let pads: Vec<(Point3, Real)> = model
+                .planner_fingers
+                .iter()
+                .filter_map(|&t| {
+                    let tip = &model.fingertips[t];
+                    let tip_link = &model.links[tip.link];
+                    (tip_link.parent == Some(l) && tip_link.joint == JointKind::Fixed)
+                        .then(|| (tip_link.origin * tip.offset, tip.radius))
+                })
+                .collect();
+            'shapes: for c in &link.collision {
+                let mut c = *c;
+                for &(center, radius) in &pads {
+                    match fingertip_pad_cut(&c, &center, radius) {
+                        Some(cut) => c = cut,
+                        None => continue 'shapes,
+                    }
+                }
+                let c = &c;
                 let planner_tip = match c.geometry {
                     CollisionGeometry::Sphere { .. } => model
                         .planner_fingers
@@ -422,6 +442,46 @@ impl HandCollider {
         }
         out
     }
+}
+
+/// The fingertip pad: a box of the distal link that reaches the tip centre `center` (link
+/// frame) of a planner tip of radius `r` is cut back along its long axis (the axis on which the
+/// tip centre lies farthest out) to end `r` before the tip centre.
+///
+/// The tip sphere is the contact model: it is pressed 0.1 r–0.4 r into the surface (the
+/// band), which stands for the soft pad deforming. The URDF's distal box is a coarse hull of
+/// the same finger segment, wider than the sphere (Allegro: 13.75 mm half-width against
+/// r = 12 mm) and reaching the tip centre, so it would overlap the surface whenever the tip
+/// is in the band, and no grasp could certify. Within one radius of the tip centre along the
+/// finger the fingertip is the pad, which the sphere already represents; behind that the cut
+/// box still must clear the object. A box that does not reach the tip region is unchanged
+/// (`Some` of it); a box wholly inside it is dropped (`None`).
+pub fn fingertip_pad_cut(
+    shape: &CollisionShape,
+    center: &Point3,
+    r: Real,
+) -> Option<CollisionShape> {
+    let CollisionGeometry::Box { half_extents: h } = shape.geometry else {
+        return Some(*shape);
+    };
+    let local = shape.origin.inverse_transform_point(center);
+    let axis = local.coords.iamax();
+    let sign = local[axis].signum();
+    let far = (sign * local[axis] - r).min(h[axis]);
+    if far >= h[axis] {
+        return Some(*shape);
+    }
+    if far <= -h[axis] {
+        return None;
+    }
+    let mut half = h;
+    half[axis] = 0.5 * (far + h[axis]);
+    let mut shift = Vec3::zeros();
+    shift[axis] = sign * 0.5 * (far - h[axis]);
+    Some(CollisionShape {
+        origin: shape.origin * Iso3::translation(shift.x, shift.y, shift.z),
+        geometry: CollisionGeometry::Box { half_extents: half },
+    })
 }
 
 /// The smallest clearance of a set, if any.

@@ -69,6 +69,11 @@ impl IkOutcome {
         self.attempts.iter().map(|a| a.seconds).sum()
     }
 
+    /// Total solver runs over all seeds (phase 1, phase 2 steps and fallbacks).
+    pub fn solves(&self) -> usize {
+        self.attempts.iter().map(|a| a.solves).sum()
+    }
+
     /// Total residual evaluations over all seeds.
     pub fn evaluations(&self) -> usize {
         self.attempts.iter().map(|a| a.evaluations).sum()

@@ -46,6 +46,8 @@ pub trait ResidualProblem {
 pub struct SolveStats {
     /// The problem's stopping test held at the returned iterate.
     pub converged: bool,
+    /// Solver runs (1 for one solve; summed by [`SolveStats::then`]).
+    pub solves: usize,
     /// Accepted steps.
     pub iterations: usize,
     /// Residual evaluations.
@@ -61,6 +63,7 @@ impl SolveStats {
     pub fn then(&self, next: &SolveStats) -> SolveStats {
         SolveStats {
             converged: next.converged,
+            solves: self.solves + next.solves,
             iterations: self.iterations + next.iterations,
             evaluations: self.evaluations + next.evaluations,
             seconds: self.seconds + next.seconds,
@@ -147,6 +150,7 @@ impl FeasibilitySolver for LevenbergMarquardt {
         clamp_free(model, &mut q, free);
         let mut res = problem.evaluate(&q)?;
         let mut stats = SolveStats {
+            solves: 1,
             evaluations: 1,
             ..Default::default()
         };

@@ -39,6 +39,14 @@ pub struct Attempt {
     pub failures: Vec<String>,
     /// IK time, seconds.
     pub ik_seconds: Real,
+    /// IK solver runs over all wrist seeds.
+    pub ik_solves: usize,
+    /// IK residual evaluations over all wrist seeds.
+    pub ik_evaluations: usize,
+    /// Bilevel solver runs (0 when skipped).
+    pub bilevel_solves: usize,
+    /// Bilevel residual evaluations (0 when skipped).
+    pub bilevel_evaluations: usize,
     /// Bilevel time, seconds (0 when skipped).
     pub bilevel_seconds: Real,
     /// Certification time, seconds.
@@ -81,6 +89,10 @@ pub fn run(
             certified: false,
             failures: Vec::new(),
             ik_seconds: 0.0,
+            ik_solves: 0,
+            ik_evaluations: 0,
+            bilevel_solves: 0,
+            bilevel_evaluations: 0,
             bilevel_seconds: 0.0,
             certify_seconds: 0.0,
             seconds: 0.0,
@@ -88,7 +100,13 @@ pub fn run(
         match refine(scene, &world, &config.refine, config.bilevel) {
             Ok(outcome) => {
                 attempt.ik_seconds = outcome.ik.seconds();
-                attempt.bilevel_seconds = outcome.bilevel.as_ref().map_or(0.0, |b| b.stats.seconds);
+                attempt.ik_solves = outcome.ik.solves();
+                attempt.ik_evaluations = outcome.ik.evaluations();
+                if let Some(b) = &outcome.bilevel {
+                    attempt.bilevel_seconds = b.stats.seconds;
+                    attempt.bilevel_solves = b.stats.solves;
+                    attempt.bilevel_evaluations = b.stats.evaluations;
+                }
                 let q = outcome.config().clone();
                 let t = Instant::now();
                 let cert = certify(scene, &q, &cert_cfg)?;
