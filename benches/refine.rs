@@ -4,8 +4,10 @@
 //! upright and lying; only those whose label contains WORD when given), the yield (certified ÷
 //! attempted), the total time per certified grasp (all refinement and certification time over
 //! all attempts ÷ certified), and the median and p90 of the IK and bilevel times, solver runs,
-//! evaluations and IK tip error, over all attempts and over the certified ones. One thread;
-//! the scene setup (surface samples, the solvers' SDF grid) is timed separately.
+//! evaluations and IK tip error, over all attempts and over the certified ones. Times are the
+//! CPU time of the bench's one thread (`CLOCK_THREAD_CPUTIME_ID`), so other load on the machine
+//! does not inflate them; the scene setup (surface samples, the solvers' SDF grid, which is
+//! built on all cores) is reported separately.
 //!
 //! Placements are deterministic stand-ins for CVAE samples: three points around the vertical
 //! through the centre of mass, at the angles (θ, θ+120°, θ+240°) or (θ, θ+160°, θ+200°), at the
@@ -17,9 +19,20 @@ use dexgrasp::grasp::certify::{certify, CertifyConfig};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
-use dexgrasp::optimisation::{refine, RefineConfig};
+use dexgrasp::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use std::path::PathBuf;
-use std::time::Instant;
+
+/// CPU seconds used by this thread so far (immune to other processes on a shared machine).
+fn cpu_seconds() -> Real {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant Linux supports.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    t.tv_sec as Real + 1e-9 * t.tv_nsec as Real
+}
 
 fn percentile(v: &mut [Real], p: Real) -> Real {
     if v.is_empty() {
@@ -74,33 +87,41 @@ fn stat(samples: &[&Sample], f: impl Fn(&Sample) -> Real) -> String {
 }
 
 fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
-    let setup = Instant::now();
+    let setup = cpu_seconds();
     let scene = Scene::new(model, object, body_to_world);
     scene.solver_object_collider();
-    let setup_ms = 1e3 * setup.elapsed().as_secs_f64();
+    let setup_ms = 1e3 * (cpu_seconds() - setup);
     let cfg = CertifyConfig::for_scene(&scene);
     let config = RefineConfig::default();
     let mut samples = Vec::new();
     let mut total = 0.0;
     let all = placements(&scene);
     for p in &all {
-        let start = Instant::now();
-        let Ok(out) = refine(&scene, p, &config, true) else {
-            total += start.elapsed().as_secs_f64();
+        // refine() step by step, so that IK and the bilevel step get their own CPU times.
+        let t0 = cpu_seconds();
+        let Ok(projected) = project_placement(&scene, p) else {
+            total += cpu_seconds() - t0;
             continue;
         };
-        let certified = certify(&scene, out.config(), &cfg)
+        let Ok(ik) = solve_ik(&scene, &projected, &config) else {
+            total += cpu_seconds() - t0;
+            continue;
+        };
+        let t1 = cpu_seconds();
+        let bilevel = solve_bilevel(&scene, &ik.config, &ik.targets, &config).ok();
+        let t2 = cpu_seconds();
+        let q = bilevel.as_ref().map_or(&ik.config, |b| &b.config);
+        let certified = certify(&scene, q, &cfg)
             .map(|c| c.certified)
             .unwrap_or(false);
-        total += start.elapsed().as_secs_f64();
-        let bilevel = out.bilevel.as_ref();
+        total += cpu_seconds() - t0;
         samples.push(Sample {
-            ik_ms: 1e3 * out.ik.seconds(),
-            bilevel_ms: 1e3 * bilevel.map_or(0.0, |b| b.stats.seconds),
-            ik_solves: out.ik.solves(),
-            ik_evaluations: out.ik.evaluations(),
-            bilevel_evaluations: bilevel.map_or(0, |b| b.stats.evaluations),
-            ik_error_mm: 1e3 * out.ik.position_error,
+            ik_ms: 1e3 * (t1 - t0),
+            bilevel_ms: 1e3 * (t2 - t1),
+            ik_solves: ik.solves(),
+            ik_evaluations: ik.evaluations(),
+            bilevel_evaluations: bilevel.as_ref().map_or(0, |b| b.stats.evaluations),
+            ik_error_mm: 1e3 * ik.position_error,
             certified,
         });
     }
@@ -108,15 +129,16 @@ fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
     let good: Vec<&Sample> = samples.iter().filter(|s| s.certified).collect();
     let certified = good.len();
     println!(
-        "refine {label}: yield {certified}/{} = {:.2}; ms per certified grasp {:.1} (all time \
-         over all attempts, certify included, / certified); scene setup {setup_ms:.0} ms",
+        "refine {label}: yield {certified}/{} = {:.2}; CPU ms per certified grasp {:.1} \
+         (all CPU time over all attempts, certify included, / certified); scene setup \
+         {setup_ms:.0} CPU ms (threads other than this one not counted)",
         all.len(),
         certified as Real / all.len() as Real,
         1e3 * total / certified.max(1) as Real,
     );
     for (what, set) in [("per attempt", &every), ("per certified grasp", &good)] {
         println!(
-            "  {what} (n = {}): IK ms {}; bilevel ms {}; IK solves {}; IK evaluations {}; \
+            "  {what} (n = {}): IK CPU ms {}; bilevel CPU ms {}; IK solves {}; IK evaluations {}; \
              bilevel evaluations {}; IK tip error mm {}",
             set.len(),
             stat(set, |s| s.ik_ms),

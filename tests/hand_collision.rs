@@ -255,8 +255,12 @@ fn clearance_gradients_match_central_differences() {
 #[test]
 fn box_clearance_on_the_real_mustard_scan_matches_parry_mesh_distance() {
     use dexgrasp::geometry::{catalogue, sample::sample_poisson_disk, sdf::ObjectSdf};
-    let ycb =
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/ycb/meshes");
+    let ycb = std::env::var_os("DEXGRASP_ASSETS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
+        })
+        .join("ycb/meshes");
     let mesh = catalogue::find("006_mustard_bottle")
         .unwrap()
         .load_scan(&ycb)

@@ -37,7 +37,9 @@
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
 use super::constraints::{push_constraints, solver_collider, tips, Rows};
-use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
+use super::solver::{
+    free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
+};
 use super::{OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
 use crate::hand::collision::HandCollider;
@@ -231,6 +233,20 @@ fn knuckle_length(model: &HandModel, t: usize) -> Real {
         (link.origin * tip.offset).coords.norm()
     } else {
         tip.offset.coords.norm()
+    }
+}
+
+/// Phase 1 stops once an accepted step lowers its cost by less than this fraction: it only
+/// has to find the basin that phase 2 polishes.
+const PHASE1_MIN_RELATIVE_DECREASE: Real = 1e-3;
+
+/// The phase-1 solver: `solver` with the looser stall test [`PHASE1_MIN_RELATIVE_DECREASE`].
+fn phase1_solver(solver: &LevenbergMarquardt) -> LevenbergMarquardt {
+    LevenbergMarquardt {
+        min_relative_decrease: solver
+            .min_relative_decrease
+            .max(PHASE1_MIN_RELATIVE_DECREASE),
+        ..*solver
     }
 }
 
@@ -429,7 +445,7 @@ pub fn solve_ik(
             normals: &normals,
             phase: Phase::Reach,
         };
-        let (q1, s1) = config.solver.solve(model, &mut reach, seed, &free)?;
+        let (q1, s1) = phase1_solver(&config.solver).solve(model, &mut reach, seed, &free)?;
         // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
         if !reached
             .iter()
