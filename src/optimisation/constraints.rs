@@ -115,20 +115,17 @@ pub(crate) fn push_constraints(
     ok
 }
 
-/// The collider the solvers use: the scene's, with boxes refined only within a few
-/// millimetres of the clearance margin (beyond it the cheap bound already clears the margin,
-/// so no hinge changes).
+/// The collider the solvers use: the scene's, with boxes refined only while their cheap bound
+/// is below the hinge threshold m + tolerance. Beyond it the bound already clears the
+/// threshold, so the set of active hinges is the same as with full refinement.
 pub(crate) fn solver_collider(scene: &Scene, config: &RefineConfig) -> HandCollider {
     let mut collider = scene.collider.clone();
     collider.config.margin = collider
         .config
         .margin
-        .min(config.clearance_margin + config.tolerance + SOLVER_REFINE_SLACK);
+        .min(config.clearance_margin + config.tolerance);
     collider
 }
-
-/// How far beyond the clearance margin the solvers' collider still refines boxes, metres.
-const SOLVER_REFINE_SLACK: Real = 4e-3;
 
 impl Rows {
     /// The stacked residuals (m × `dof` Jacobian).
