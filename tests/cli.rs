@@ -171,6 +171,38 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
     assert!(!ok && err.contains("--contacts"), "{err}");
 }
 
+/// `--no-ik` and `--no-bilevel` run the ablations: no bilevel step (0 solves), and the
+/// summary gives each attempt's solves and evaluations.
+#[test]
+fn infer_ablations_skip_the_bilevel_step_and_report_solves() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    for flag in ["--no-ik", "--no-bilevel"] {
+        let (_, stdout, err) = run(
+            "infer",
+            &[
+                "--object",
+                "005_tomato_soup_can",
+                "--rest-pose",
+                "1",
+                "--contacts",
+                &ring(40.0),
+                flag,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert!(stdout.contains("placement 0:"), "{flag}: {stdout}{err}");
+        assert!(
+            stdout.contains("bilevel 0.0 ms (0 solves, 0 evaluations)"),
+            "{flag}: {stdout}"
+        );
+        assert!(!stdout.contains("IK 0.0 ms (0 solves"), "{flag}: {stdout}");
+        let file = dexgrasp::grasp::json::read(&out).unwrap();
+        assert_eq!(file.grasps.len(), 1, "{flag}");
+    }
+}
+
 #[test]
 fn unfinished_stages_say_so_and_fail() {
     let (ok, _, err) = run("gen_dataset", &[]);

@@ -324,3 +324,65 @@ fn box_clearance_on_the_real_mustard_scan_matches_parry_mesh_distance() {
         "sweep must cover both ({apart}, {overlapping})"
     );
 }
+
+/// The distal boxes that carry a planner tip end one tip radius before the tip centre along the
+/// finger, with their cross-section and knuckle end unchanged; every other shape is the URDF's.
+#[test]
+fn distal_boxes_are_cut_one_tip_radius_short_of_the_planner_tip_centres() {
+    use dexgrasp::hand::collision::fingertip_pad_cut;
+    use dexgrasp::hand::model::CollisionShape;
+    let model = HandModel::allegro_right();
+    let collider = HandCollider::new(&model, ClearanceConfig::default());
+    let mut cut = 0;
+    let mut urdf_shapes = 0;
+    for (l, link) in model.links.iter().enumerate() {
+        let ours: Vec<_> = collider.shapes.iter().filter(|s| s.link == l).collect();
+        assert_eq!(ours.len(), link.collision.len(), "link {}", link.name);
+        let tip = model
+            .planner_fingers
+            .iter()
+            .map(|&t| &model.fingertips[t])
+            .find(|t| model.links[t.link].parent == Some(l));
+        for (shape, urdf) in ours.iter().zip(&link.collision) {
+            urdf_shapes += 1;
+            match (tip, urdf.geometry, shape.geometry) {
+                (
+                    Some(tip),
+                    CollisionGeometry::Box { half_extents: h0 },
+                    CollisionGeometry::Box { half_extents: h1 },
+                ) => {
+                    // Allegro distal box: z from 0 to 26.7 mm, tip centre at z = 26.7 mm.
+                    let centre = model.links[tip.link].origin * tip.offset;
+                    let far = shape.origin * Point3::new(0.0, 0.0, h1.z);
+                    let near = shape.origin * Point3::new(0.0, 0.0, -h1.z);
+                    let near0 = urdf.origin * Point3::new(0.0, 0.0, -h0.z);
+                    assert!(
+                        (far.z - (centre.z - tip.radius)).abs() < 1e-12,
+                        "{}",
+                        link.name
+                    );
+                    assert!((near - near0).norm() < 1e-12);
+                    assert_eq!((h1.x, h1.y), (h0.x, h0.y));
+                    cut += 1;
+                }
+                _ => assert_eq!(shape.origin, urdf.origin, "link {}", link.name),
+            }
+        }
+    }
+    assert_eq!(cut, 3, "thumb, index and middle distal boxes");
+    assert_eq!(urdf_shapes, collider.shapes.len());
+
+    // A box far from the tip is unchanged; one wholly inside the pad region is dropped.
+    let shape = |z: Real, hz: Real| CollisionShape {
+        origin: Iso3::translation(0.0, 0.0, z),
+        geometry: CollisionGeometry::Box {
+            half_extents: Vec3::new(0.01, 0.01, hz),
+        },
+    };
+    let tip = Point3::new(0.0, 0.0, 0.05);
+    assert_eq!(
+        fingertip_pad_cut(&shape(0.0, 0.01), &tip, 0.012),
+        Some(shape(0.0, 0.01))
+    );
+    assert_eq!(fingertip_pad_cut(&shape(0.045, 0.004), &tip, 0.012), None);
+}

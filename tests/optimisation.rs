@@ -258,3 +258,37 @@ fn soup_can_ring_certifies_and_one_sided_placement_does_not() {
         cert.failures
     );
 }
+
+/// `ik_band: false` (the "CVAE only" ablation): the nearest collision-free IK to the targets,
+/// no band hinges; the clearances still hold when recomputed from q alone, and the tips are
+/// close to their targets in full (not only tangentially).
+#[test]
+fn ik_without_the_band_is_collision_free_and_near_the_targets() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig {
+        ik_band: false,
+        ..RefineConfig::default()
+    };
+    let p = ring(&scene, [40.0, 160.0, 280.0]);
+    let out = refine(&scene, &p, &config, false).unwrap();
+    assert!(out.bilevel.is_none());
+    assert!(out.ik.constraints_hold);
+    let c = recompute(&scene, &out.ik.config, &config);
+    assert!(
+        c.clearance >= config.clearance_margin - config.tolerance - 1e-3,
+        "{}",
+        c.clearance
+    );
+    let kin = Kinematics::new(&model, &out.ik.config);
+    let full = kin
+        .planner_tip_centers(&model)
+        .iter()
+        .zip(&out.ik.targets)
+        .map(|(k, t)| (k - t).norm())
+        .fold(0.0, Real::max);
+    assert!((full - out.ik.position_error).abs() < 1e-12);
+    assert!(full <= IK_REACHED, "{full}");
+    assert!(out.ik.solves() > 0 && out.ik.evaluations() >= out.ik.solves());
+}

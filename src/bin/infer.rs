@@ -47,6 +47,10 @@ struct Args {
     /// Skip the bilevel step: IK only, then certify (the paper's "CVAE + kinematics").
     #[arg(long)]
     no_bilevel: bool,
+    /// The paper's "CVAE only" ablation: the nearest collision-free IK to the tip targets
+    /// without the tip distance band, no bilevel step, then certify.
+    #[arg(long)]
+    no_ik: bool,
 }
 
 fn main() -> ExitCode {
@@ -101,8 +105,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = RefineContactsConfig {
         placements,
         body_to_world,
-        bilevel: !args.no_bilevel,
-        refine: RefineConfig::default(),
+        bilevel: !(args.no_bilevel || args.no_ik),
+        refine: RefineConfig {
+            ik_band: !args.no_ik,
+            ..RefineConfig::default()
+        },
         out: args.out.clone(),
     };
     let bar = ProgressBar::new(config.placements.len() as u64).with_style(

@@ -84,6 +84,7 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
             &kin,
             &tcs,
             &jacs,
+            true,
             &mut rows,
         );
         Ok(rows.into_residuals(
@@ -142,6 +143,7 @@ pub fn solve_bilevel(
         &kin,
         &tcs,
         &jacs,
+        true,
         &mut Rows::default(),
     );
     Ok(BilevelOutcome {

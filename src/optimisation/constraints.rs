@@ -55,7 +55,8 @@ pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Mat
         .unzip()
 }
 
-/// Adds the band and clearance hinges; returns whether all constraints hold.
+/// Adds the band (when `band`) and clearance hinges; returns whether they all hold.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn push_constraints(
     scene: &Scene,
     collider: &HandCollider,
@@ -63,11 +64,12 @@ pub(crate) fn push_constraints(
     kin: &Kinematics,
     tips: &[TipContact],
     jacobians: &[Matrix3xX<Real>],
+    band: bool,
     rows: &mut Rows,
 ) -> bool {
     let (lo, hi) = config.inset_band(scene);
     let mut ok = true;
-    for (tc, jac) in tips.iter().zip(jacobians) {
+    for (tc, jac) in tips.iter().zip(jacobians).filter(|_| band) {
         let s = tc.signed_distance;
         let grad = jac.tr_mul(&tc.contact.normal);
         let wb = config.band_weight;

@@ -20,6 +20,10 @@
 //!    the hinges cannot all hold, w_p is lowered step by step (warm-started); if they still
 //!    fail, a weak-w_p solve from the raw seed is the fallback.
 //!
+//! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
+//! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
+//! and the position error is the full distance ‖Kᵢ − tᵢ‖.
+//!
 //! The position error is maxᵢ of the tangential distance ‖(I − n̂ᵢn̂ᵢᵀ)(Kᵢ − tᵢ)‖. A seed
 //! succeeds when the constraints hold and that error is at most `ik_position_tolerance`.
 //! Clearances use `constraints::solver_collider`: boxes refined only near the margin, and shapes whose
@@ -281,8 +285,13 @@ impl ResidualProblem for IkProblem<'_, '_> {
         }
         let (tcs, jacs) = tips(self.scene, &kin);
         let mut rows = Rows::default();
+        let band = self.config.ik_band;
         for (((tc, jac), t), n) in tcs.iter().zip(&jacs).zip(self.targets).zip(self.normals) {
-            push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
+            if band {
+                push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
+            } else {
+                rows.push_point(w, &tc.tip_center, t, jac);
+            }
         }
         let ok = push_constraints(
             self.scene,
@@ -291,9 +300,10 @@ impl ResidualProblem for IkProblem<'_, '_> {
             &kin,
             &tcs,
             &jacs,
+            band,
             &mut rows,
         );
-        let close = tangential_error(&tcs, self.targets, self.normals) <= tol;
+        let close = position_error(&tcs, self.targets, self.normals, band) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
     }
 }
@@ -314,14 +324,24 @@ fn push_tangential(
     }
 }
 
-/// maxᵢ of the tip centre's distance from its target in the tangent plane at p′ᵢ, metres.
-fn tangential_error(tips: &[TipContact], targets: &[Point3], normals: &[Vec3]) -> Real {
+/// maxᵢ of the tip centre's distance from its target, in the tangent plane at p′ᵢ when
+/// `tangential` (the band governs the normal part), else in full, metres.
+fn position_error(
+    tips: &[TipContact],
+    targets: &[Point3],
+    normals: &[Vec3],
+    tangential: bool,
+) -> Real {
     tips.iter()
         .zip(targets)
         .zip(normals)
         .map(|((tc, t), n)| {
             let e = tc.tip_center - t;
-            (e - n * n.dot(&e)).norm()
+            if tangential {
+                (e - n * n.dot(&e)).norm()
+            } else {
+                e.norm()
+            }
         })
         .fold(0.0, Real::max)
 }
@@ -375,7 +395,16 @@ fn violation(
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
-    push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
+    push_constraints(
+        scene,
+        collider,
+        config,
+        &kin,
+        &tcs,
+        &jacs,
+        config.ik_band,
+        &mut rows,
+    );
     rows.values.iter().map(|v| v * v).sum()
 }
 
@@ -391,8 +420,9 @@ fn assess(
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
-    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
-    (ok, tangential_error(&tcs, targets, normals))
+    let band = config.ik_band;
+    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, band, &mut rows);
+    (ok, position_error(&tcs, targets, normals, band))
 }
 
 /// IK over the seeds of [`wrist_seeds`], two phases per seed (module docs). A seed succeeds

@@ -90,6 +90,9 @@ pub struct RefineConfig {
     pub clearance_weight: Real,
     /// Stop trying wrist seeds once one gives an IK solution whose constraints hold.
     pub ik_first_success: bool,
+    /// IK enforces the tip band (false: the nearest collision-free IK to the targets, the
+    /// paper's "CVAE only" ablation; the bilevel step always enforces the band).
+    pub ik_band: bool,
     /// The nonlinear least-squares solver.
     pub solver: LevenbergMarquardt,
 }
@@ -111,6 +114,7 @@ impl Default for RefineConfig {
             band_weight: 1000.0,
             clearance_weight: 1000.0,
             ik_first_success: true,
+            ik_band: true,
             solver: LevenbergMarquardt::default(),
         }
     }
