@@ -292,3 +292,39 @@ fn ik_without_the_band_is_collision_free_and_near_the_targets() {
     assert!(full <= IK_REACHED, "{full}");
     assert!(out.ik.solves() > 0 && out.ik.evaluations() >= out.ik.solves());
 }
+
+/// The two cases on the real soup-can scan: three contacts 120° apart at mid-height
+/// certify; three on one side do not (the wrench check fails).
+#[test]
+fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
+        });
+    let model = HandModel::allegro_right();
+    let object =
+        Object::from_catalogue("005_tomato_soup_can", Some(&assets.join("ycb/meshes"))).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let upright = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.9)
+        .unwrap();
+    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let cfg = CertifyConfig::for_scene(&scene);
+    let spread = ring(&scene, [40.0, 160.0, 280.0]);
+    let out = refine(&scene, &spread, &RefineConfig::default(), true).unwrap();
+    let cert = certify(&scene, out.config(), &cfg).unwrap();
+    assert!(cert.certified, "{:?}", cert.failures);
+    assert!(cert.metrics.wrench_residual <= EPSILON);
+
+    let one_side = ring(&scene, [-30.0, 0.0, 30.0]);
+    let out = refine(&scene, &one_side, &RefineConfig::default(), true).unwrap();
+    let cert = certify(&scene, out.config(), &cfg).unwrap();
+    assert!(!cert.certified);
+    assert!(
+        cert.failures.iter().any(|f| f.starts_with("wrench: J")),
+        "{:?}",
+        cert.failures
+    );
+}

@@ -240,7 +240,7 @@ mod tests {
     use crate::geometry::field::{HalfSpaceField, SphereField};
 
     #[test]
-    fn a_plane_is_reproduced_exactly_inside_and_bounded_below_outside() {
+    fn a_plane_is_reproduced_exactly_inside_the_grid() {
         // Trilinear interpolation is exact for an affine field.
         let n = Vec3::new(1.0, 2.0, -0.5).normalize();
         let field = HalfSpaceField {
@@ -259,11 +259,6 @@ mod tests {
             let q = grid.query(&p);
             assert!((q.distance - field.query(&p).distance).abs() < 1e-6);
             assert!((q.normal - n).norm() < 1e-5);
-        }
-        // Outside: a lower bound of the true distance.
-        for p in [Point3::new(0.2, 0.0, 0.0), Point3::new(-0.1, 0.3, 0.05)] {
-            let q = grid.query(&p);
-            assert!(q.distance <= field.query(&p).distance + 1e-9);
         }
     }
 
@@ -291,6 +286,18 @@ mod tests {
         // h²κ/8 with κ = 1/(smallest radius queried) and a factor 3 for the three axes.
         assert!(worst < 3.0 * h * h / (8.0 * 0.025), "worst {worst}");
         assert!(worst > 0.0);
+        // Outside the grid (the ball lies within [lo, hi]): a lower bound, never above the
+        // true distance, and no lower than pad + the distance to the grid.
+        let (glo, ghi) = grid.bounds();
+        for p in [Point3::new(0.2, 0.0, 0.0), Point3::new(-0.1, 0.3, 0.05)] {
+            let q = grid.query(&p);
+            let c = Point3::from(
+                p.coords
+                    .zip_zip_map(&glo.coords, &ghi.coords, |x, l, h| x.clamp(l, h)),
+            );
+            assert!(q.distance <= ball.query(&p).distance + 1e-9);
+            assert!(q.distance >= 0.01 + (p - c).norm() - 1e-6);
+        }
     }
 
     #[test]
