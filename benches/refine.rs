@@ -1,8 +1,13 @@
 //! Grasp refinement on the real scans: yield and time per attempt and per certified grasp.
 //!
-//! `cargo bench --bench refine` prints, per scene (soup can upright, mustard bottle upright and
-//! lying), the yield (certified ÷ attempted) and the median and p90 IK and bilevel times per
-//! attempt, plus the total time per certified grasp. One thread.
+//! `cargo bench --bench refine [-- WORD]` prints, per scene (soup can upright, mustard bottle
+//! upright and lying; only those whose label contains WORD when given), the yield (certified ÷
+//! attempted), the total time per certified grasp (all refinement and certification time over
+//! all attempts ÷ certified), and the median and p90 of the IK and bilevel times, solver runs,
+//! evaluations and IK tip error, over all attempts and over the certified ones. Times are the
+//! CPU time of the bench's one thread (`CLOCK_THREAD_CPUTIME_ID`), so other load on the machine
+//! does not inflate them; the scene setup (surface samples, the solvers' SDF grid, which is
+//! built on all cores) is reported separately.
 //!
 //! Placements are deterministic stand-ins for CVAE samples: three points around the vertical
 //! through the centre of mass, at the angles (θ, θ+120°, θ+240°) or (θ, θ+160°, θ+200°), at the
@@ -14,9 +19,20 @@ use dexgrasp::grasp::certify::{certify, CertifyConfig};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
-use dexgrasp::optimisation::{refine, RefineConfig};
+use dexgrasp::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use std::path::PathBuf;
-use std::time::Instant;
+
+/// CPU seconds used by this thread so far (immune to other processes on a shared machine).
+fn cpu_seconds() -> Real {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant Linux supports.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    t.tv_sec as Real + 1e-9 * t.tv_nsec as Real
+}
 
 fn percentile(v: &mut [Real], p: Real) -> Real {
     if v.is_empty() {
@@ -48,41 +64,105 @@ fn placements(scene: &Scene) -> Vec<Vec<Point3>> {
     out
 }
 
+/// What one attempt did.
+struct Sample {
+    ik_ms: Real,
+    bilevel_ms: Real,
+    ik_solves: usize,
+    ik_evaluations: usize,
+    bilevel_evaluations: usize,
+    /// IK's tangential tip error, mm.
+    ik_error_mm: Real,
+    certified: bool,
+}
+
+/// "median M p90 P" of `f` over `samples`.
+fn stat(samples: &[&Sample], f: impl Fn(&Sample) -> Real) -> String {
+    let mut v: Vec<Real> = samples.iter().map(|s| f(s)).collect();
+    format!(
+        "median {:.2} p90 {:.2}",
+        percentile(&mut v, 0.5),
+        percentile(&mut v, 0.9)
+    )
+}
+
 fn run(label: &str, model: &HandModel, object: &Object, body_to_world: Iso3) {
+    let setup = cpu_seconds();
     let scene = Scene::new(model, object, body_to_world);
+    scene.solver_object_collider();
+    let setup_ms = 1e3 * (cpu_seconds() - setup);
     let cfg = CertifyConfig::for_scene(&scene);
     let config = RefineConfig::default();
-    let (mut ik, mut bi, mut total) = (Vec::new(), Vec::new(), 0.0);
-    let mut certified = 0;
+    let mut samples = Vec::new();
+    let mut total = 0.0;
     let all = placements(&scene);
     for p in &all {
-        let start = Instant::now();
-        let Ok(out) = refine(&scene, p, &config, true) else {
+        // refine() step by step, so that IK and the bilevel step get their own CPU times.
+        let t0 = cpu_seconds();
+        let Ok(projected) = project_placement(&scene, p) else {
+            total += cpu_seconds() - t0;
             continue;
         };
-        let ok = certify(&scene, out.config(), &cfg)
+        let Ok(ik) = solve_ik(&scene, &projected, &config) else {
+            total += cpu_seconds() - t0;
+            continue;
+        };
+        let t1 = cpu_seconds();
+        let bilevel = solve_bilevel(&scene, &ik.config, &ik.targets, &config).ok();
+        let t2 = cpu_seconds();
+        let q = bilevel.as_ref().map_or(&ik.config, |b| &b.config);
+        let certified = certify(&scene, q, &cfg)
             .map(|c| c.certified)
             .unwrap_or(false);
-        total += start.elapsed().as_secs_f64();
-        ik.push(1e3 * out.ik.seconds());
-        bi.push(1e3 * out.bilevel.as_ref().map_or(0.0, |b| b.stats.seconds));
-        certified += usize::from(ok);
+        total += cpu_seconds() - t0;
+        samples.push(Sample {
+            ik_ms: 1e3 * (t1 - t0),
+            bilevel_ms: 1e3 * (t2 - t1),
+            ik_solves: ik.solves(),
+            ik_evaluations: ik.evaluations(),
+            bilevel_evaluations: bilevel.as_ref().map_or(0, |b| b.stats.evaluations),
+            ik_error_mm: 1e3 * ik.position_error,
+            certified,
+        });
     }
+    let every: Vec<&Sample> = samples.iter().collect();
+    let good: Vec<&Sample> = samples.iter().filter(|s| s.certified).collect();
+    let certified = good.len();
     println!(
-        "refine {label}: yield {certified}/{} = {:.2}; IK ms per attempt median {:.1} p90 {:.1}; \
-         bilevel ms per attempt median {:.2} p90 {:.2}; ms per certified grasp {:.1}",
+        "refine {label}: yield {certified}/{} = {:.2}; CPU ms per certified grasp {:.1} \
+         (all CPU time over all attempts, certify included, / certified); scene setup \
+         {setup_ms:.0} CPU ms (threads other than this one not counted)",
         all.len(),
         certified as Real / all.len() as Real,
-        percentile(&mut ik, 0.5),
-        percentile(&mut ik, 0.9),
-        percentile(&mut bi, 0.5),
-        percentile(&mut bi, 0.9),
         1e3 * total / certified.max(1) as Real,
     );
+    for (what, set) in [("per attempt", &every), ("per certified grasp", &good)] {
+        println!(
+            "  {what} (n = {}): IK CPU ms {}; bilevel CPU ms {}; IK solves {}; IK evaluations {}; \
+             bilevel evaluations {}; IK tip error mm {}",
+            set.len(),
+            stat(set, |s| s.ik_ms),
+            stat(set, |s| s.bilevel_ms),
+            stat(set, |s| s.ik_solves as Real),
+            stat(set, |s| s.ik_evaluations as Real),
+            stat(set, |s| s.bilevel_evaluations as Real),
+            stat(set, |s| s.ik_error_mm),
+        );
+    }
 }
 
 fn main() {
-    let ycb = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/ycb/meshes");
+    // `cargo bench --bench refine -- WORD` runs only the scenes whose label contains WORD.
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let wanted = |label: &str| only.is_empty() || only.iter().any(|w| label.contains(w.as_str()));
+    // `$DEXGRASP_ASSETS`, else `../shared/assets` beside the repository (as the tests).
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets"));
+    let ycb = assets.join("ycb/meshes");
     let model = HandModel::allegro_right();
     let can =
         Object::from_catalogue("005_tomato_soup_can", Some(&ycb)).expect("real soup can scan");
@@ -97,7 +177,13 @@ fn main() {
             .expect("pose")
             .body_to_world
     };
-    run("soup_can_upright", &model, &can, pose(&can, true));
-    run("mustard_upright", &model, &mustard, pose(&mustard, true));
-    run("mustard_lying", &model, &mustard, pose(&mustard, false));
+    for (label, object, upright) in [
+        ("soup_can_upright", &can, true),
+        ("mustard_upright", &mustard, true),
+        ("mustard_lying", &mustard, false),
+    ] {
+        if wanted(label) {
+            run(label, &model, object, pose(object, upright));
+        }
+    }
 }

@@ -258,3 +258,73 @@ fn soup_can_ring_certifies_and_one_sided_placement_does_not() {
         cert.failures
     );
 }
+
+/// `ik_band: false` (the "CVAE only" ablation): the nearest collision-free IK to the targets,
+/// no band hinges; the clearances still hold when recomputed from q alone, and the tips are
+/// close to their targets in full (not only tangentially).
+#[test]
+fn ik_without_the_band_is_collision_free_and_near_the_targets() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig {
+        ik_band: false,
+        ..RefineConfig::default()
+    };
+    let p = ring(&scene, [40.0, 160.0, 280.0]);
+    let out = refine(&scene, &p, &config, false).unwrap();
+    assert!(out.bilevel.is_none());
+    assert!(out.ik.constraints_hold);
+    let c = recompute(&scene, &out.ik.config, &config);
+    assert!(
+        c.clearance >= config.clearance_margin - config.tolerance - 1e-3,
+        "{}",
+        c.clearance
+    );
+    let kin = Kinematics::new(&model, &out.ik.config);
+    let full = kin
+        .planner_tip_centers(&model)
+        .iter()
+        .zip(&out.ik.targets)
+        .map(|(k, t)| (k - t).norm())
+        .fold(0.0, Real::max);
+    assert!((full - out.ik.position_error).abs() < 1e-12);
+    assert!(full <= IK_REACHED, "{full}");
+    assert!(out.ik.solves() > 0 && out.ik.evaluations() >= out.ik.solves());
+}
+
+/// The two cases on the real soup-can scan: three contacts 120° apart at mid-height
+/// certify; three on one side do not (the wrench check fails).
+#[test]
+fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
+        });
+    let model = HandModel::allegro_right();
+    let object =
+        Object::from_catalogue("005_tomato_soup_can", Some(&assets.join("ycb/meshes"))).unwrap();
+    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+    let upright = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.9)
+        .unwrap();
+    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let cfg = CertifyConfig::for_scene(&scene);
+    let spread = ring(&scene, [40.0, 160.0, 280.0]);
+    let out = refine(&scene, &spread, &RefineConfig::default(), true).unwrap();
+    let cert = certify(&scene, out.config(), &cfg).unwrap();
+    assert!(cert.certified, "{:?}", cert.failures);
+    assert!(cert.metrics.wrench_residual <= EPSILON);
+
+    let one_side = ring(&scene, [-30.0, 0.0, 30.0]);
+    let out = refine(&scene, &one_side, &RefineConfig::default(), true).unwrap();
+    let cert = certify(&scene, out.config(), &cfg).unwrap();
+    assert!(!cert.certified);
+    assert!(
+        cert.failures.iter().any(|f| f.starts_with("wrench: J")),
+        "{:?}",
+        cert.failures
+    );
+}

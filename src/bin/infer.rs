@@ -47,6 +47,10 @@ struct Args {
     /// Skip the bilevel step: IK only, then certify (the paper's "CVAE + kinematics").
     #[arg(long)]
     no_bilevel: bool,
+    /// The paper's "CVAE only" ablation: the nearest collision-free IK to the tip targets
+    /// without the tip distance band, no bilevel step, then certify.
+    #[arg(long)]
+    no_ik: bool,
 }
 
 fn main() -> ExitCode {
@@ -101,8 +105,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = RefineContactsConfig {
         placements,
         body_to_world,
-        bilevel: !args.no_bilevel,
-        refine: RefineConfig::default(),
+        bilevel: !(args.no_bilevel || args.no_ik),
+        refine: RefineConfig {
+            ik_band: !args.no_ik,
+            ..RefineConfig::default()
+        },
         out: args.out.clone(),
     };
     let bar = ProgressBar::new(config.placements.len() as u64).with_style(
@@ -113,9 +120,14 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     for a in &report.attempts {
         let times = format!(
-            "IK {:.1} ms, bilevel {:.1} ms, certify {:.1} ms",
+            "IK {:.1} ms ({} solves, {} evaluations), bilevel {:.1} ms ({} solves, {} \
+             evaluations), certify {:.1} ms",
             1e3 * a.ik_seconds,
+            a.ik_solves,
+            a.ik_evaluations,
             1e3 * a.bilevel_seconds,
+            a.bilevel_solves,
+            a.bilevel_evaluations,
             1e3 * a.certify_seconds
         );
         if a.certified {

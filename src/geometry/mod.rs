@@ -14,6 +14,7 @@ pub mod primitives;
 pub mod rest_pose;
 pub mod sample;
 pub mod sdf;
+pub mod sdf_grid;
 pub mod topology;
 
 pub use cloud::{CloudError, PointCloud};

@@ -29,11 +29,12 @@
 //! This is exact wherever the witness pair is unique (the envelope theorem).
 
 use super::kinematics::Kinematics;
-use super::model::{CollisionGeometry, HandModel};
+use super::model::{CollisionGeometry, CollisionShape, HandModel, JointKind};
 use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
 use crate::math::{Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
+use std::sync::Arc;
 
 /// Sampling and refinement settings of the box-vs-object test.
 #[derive(Clone, Copy, Debug)]
@@ -111,12 +112,20 @@ pub struct ShapeClearance {
     pub gradient: DVector<Real>,
 }
 
+/// The field of an [`ObjectCollider`]: borrowed, or shared (e.g. a grid built for it).
+#[derive(Clone)]
+enum FieldRef<'a> {
+    Borrowed(&'a dyn SignedDistanceField),
+    Shared(Arc<dyn SignedDistanceField>),
+}
+
 /// An object placed in the world for collision tests: its field (body frame), its pose and
 /// dense surface samples.
+#[derive(Clone)]
 pub struct ObjectCollider<'a> {
-    field: &'a dyn SignedDistanceField,
+    field: FieldRef<'a>,
     body_to_world: Iso3,
-    samples: PointGrid,
+    samples: Arc<PointGrid>,
 }
 
 impl<'a> ObjectCollider<'a> {
@@ -129,17 +138,54 @@ impl<'a> ObjectCollider<'a> {
     ) -> Self {
         let world: Vec<Point3> = surface_points.iter().map(|p| body_to_world * p).collect();
         Self {
-            field,
+            field: FieldRef::Borrowed(field),
             body_to_world,
-            samples: PointGrid::new(world, 0.01),
+            samples: Arc::new(PointGrid::new(world, 0.01)),
         }
+    }
+
+    /// The same object, pose and surface samples answered through another field (body frame),
+    /// e.g. a sampled grid of the same object for an optimiser.
+    pub fn with_field(&self, field: Arc<dyn SignedDistanceField>) -> ObjectCollider<'a> {
+        Self {
+            field: FieldRef::Shared(field),
+            body_to_world: self.body_to_world,
+            samples: Arc::clone(&self.samples),
+        }
+    }
+
+    /// The same collider with its surface samples thinned to at most one per cube of side
+    /// `spacing` (the first in input order; deterministic). Coarser samples miss an overlap
+    /// only where the object's surface enters a box by less than about `spacing`²/(4R)
+    /// (R its radius of curvature) or at a corner by less than `spacing`/2.
+    pub fn thinned(&self, spacing: Real) -> ObjectCollider<'a> {
+        let mut seen = std::collections::HashSet::new();
+        let kept: Vec<Point3> = self
+            .samples
+            .points()
+            .iter()
+            .filter(|p| seen.insert(p.coords.map(|x| (x / spacing).floor() as i64)))
+            .copied()
+            .collect();
+        Self {
+            field: self.field.clone(),
+            body_to_world: self.body_to_world,
+            samples: Arc::new(PointGrid::new(kept, 0.01)),
+        }
+    }
+
+    /// Number of surface samples.
+    pub fn sample_count(&self) -> usize {
+        self.samples.points().len()
     }
 
     /// The field queried at a world point, answered in the world frame.
     pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
-        let q = self
-            .field
-            .query(&self.body_to_world.inverse_transform_point(p));
+        let local = self.body_to_world.inverse_transform_point(p);
+        let q = match &self.field {
+            FieldRef::Borrowed(f) => f.query(&local),
+            FieldRef::Shared(f) => f.query(&local),
+        };
         (
             q.distance,
             self.body_to_world * q.closest,
@@ -159,11 +205,31 @@ pub struct HandCollider {
 
 impl HandCollider {
     /// Collects every link's collision shapes. A sphere on a planner fingertip's link is
-    /// marked as that tip.
+    /// marked as that tip, and the boxes of the distal link carrying it are cut one tip radius
+    /// short of the tip centre ([`fingertip_pad_cut`]).
     pub fn new(model: &HandModel, config: ClearanceConfig) -> Self {
         let mut shapes = Vec::new();
         for (l, link) in model.links.iter().enumerate() {
-            for c in &link.collision {
+            // The planner tip centres carried rigidly by this link, in its frame.
+            let pads: Vec<(Point3, Real)> = model
+                .planner_fingers
+                .iter()
+                .filter_map(|&t| {
+                    let tip = &model.fingertips[t];
+                    let tip_link = &model.links[tip.link];
+                    (tip_link.parent == Some(l) && tip_link.joint == JointKind::Fixed)
+                        .then(|| (tip_link.origin * tip.offset, tip.radius))
+                })
+                .collect();
+            'shapes: for c in &link.collision {
+                let mut c = *c;
+                for &(center, radius) in &pads {
+                    match fingertip_pad_cut(&c, &center, radius) {
+                        Some(cut) => c = cut,
+                        None => continue 'shapes,
+                    }
+                }
+                let c = &c;
                 let planner_tip = match c.geometry {
                     CollisionGeometry::Sphere { .. } => model
                         .planner_fingers
@@ -339,6 +405,11 @@ impl HandCollider {
             .samples
             .for_each_near(&(center - world_half), &(center + world_half), |_, x| {
                 let local = pose.inverse_transform_point(x);
+                // d ≥ the largest per-axis excess: such a sample cannot improve the best.
+                let excess = (local.coords.abs() - half_extents).max();
+                if excess >= best.distance {
+                    return;
+                }
                 let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
                 if d < best.distance {
                     best = Witness {
@@ -371,6 +442,46 @@ impl HandCollider {
         }
         out
     }
+}
+
+/// The fingertip pad: a box of the distal link that reaches the tip centre `center` (link
+/// frame) of a planner tip of radius `r` is cut back along its long axis (the axis on which the
+/// tip centre lies farthest out) to end `r` before the tip centre.
+///
+/// The tip sphere is the contact model: it is pressed 0.1 r–0.4 r into the surface (the
+/// band), which stands for the soft pad deforming. The URDF's distal box is a coarse hull of
+/// the same finger segment, wider than the sphere (Allegro: 13.75 mm half-width against
+/// r = 12 mm) and reaching the tip centre, so it would overlap the surface whenever the tip
+/// is in the band, and no grasp could certify. Within one radius of the tip centre along the
+/// finger the fingertip is the pad, which the sphere already represents; behind that the cut
+/// box still must clear the object. A box that does not reach the tip region is unchanged
+/// (`Some` of it); a box wholly inside it is dropped (`None`).
+pub fn fingertip_pad_cut(
+    shape: &CollisionShape,
+    center: &Point3,
+    r: Real,
+) -> Option<CollisionShape> {
+    let CollisionGeometry::Box { half_extents: h } = shape.geometry else {
+        return Some(*shape);
+    };
+    let local = shape.origin.inverse_transform_point(center);
+    let axis = local.coords.iamax();
+    let sign = local[axis].signum();
+    let far = (sign * local[axis] - r).min(h[axis]);
+    if far >= h[axis] {
+        return Some(*shape);
+    }
+    if far <= -h[axis] {
+        return None;
+    }
+    let mut half = h;
+    half[axis] = 0.5 * (far + h[axis]);
+    let mut shift = Vec3::zeros();
+    shift[axis] = sign * 0.5 * (far - h[axis]);
+    Some(CollisionShape {
+        origin: shape.origin * Iso3::translation(shift.x, shift.y, shift.z),
+        geometry: CollisionGeometry::Box { half_extents: half },
+    })
 }
 
 /// The smallest clearance of a set, if any.

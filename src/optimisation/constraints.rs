@@ -55,7 +55,8 @@ pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Mat
         .unzip()
 }
 
-/// Adds the band and clearance hinges; returns whether all constraints hold.
+/// Adds the band (when `band`) and clearance hinges; returns whether they all hold.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn push_constraints(
     scene: &Scene,
     collider: &HandCollider,
@@ -63,11 +64,12 @@ pub(crate) fn push_constraints(
     kin: &Kinematics,
     tips: &[TipContact],
     jacobians: &[Matrix3xX<Real>],
+    band: bool,
     rows: &mut Rows,
 ) -> bool {
     let (lo, hi) = config.inset_band(scene);
     let mut ok = true;
-    for (tc, jac) in tips.iter().zip(jacobians) {
+    for (tc, jac) in tips.iter().zip(jacobians).filter(|_| band) {
         let s = tc.signed_distance;
         let grad = jac.tr_mul(&tc.contact.normal);
         let wb = config.band_weight;
@@ -94,7 +96,12 @@ pub(crate) fn push_constraints(
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
         let mut entries = Vec::with_capacity(2);
         if object_bound < reach {
-            entries.extend(collider.object_clearance(scene.model, kin, &scene.object_collider, k));
+            entries.extend(collider.object_clearance(
+                scene.model,
+                kin,
+                scene.solver_object_collider(),
+                k,
+            ));
         }
         if table_bound < reach {
             entries.push(collider.table_clearance(scene.model, kin, k));
@@ -110,20 +117,17 @@ pub(crate) fn push_constraints(
     ok
 }
 
-/// The collider the solvers use: the scene's, with boxes refined only within a few
-/// millimetres of the clearance margin (beyond it the cheap bound already clears the margin,
-/// so no hinge changes).
+/// The collider the solvers use: the scene's, with boxes refined only while their cheap bound
+/// is below the hinge threshold m + tolerance. Beyond it the bound already clears the
+/// threshold, so the set of active hinges is the same as with full refinement.
 pub(crate) fn solver_collider(scene: &Scene, config: &RefineConfig) -> HandCollider {
     let mut collider = scene.collider.clone();
     collider.config.margin = collider
         .config
         .margin
-        .min(config.clearance_margin + config.tolerance + SOLVER_REFINE_SLACK);
+        .min(config.clearance_margin + config.tolerance);
     collider
 }
-
-/// How far beyond the clearance margin the solvers' collider still refines boxes, metres.
-const SOLVER_REFINE_SLACK: Real = 4e-3;
 
 impl Rows {
     /// The stacked residuals (m × `dof` Jacobian).

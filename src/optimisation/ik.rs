@@ -20,6 +20,10 @@
 //!    the hinges cannot all hold, w_p is lowered step by step (warm-started); if they still
 //!    fail, a weak-w_p solve from the raw seed is the fallback.
 //!
+//! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
+//! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
+//! and the position error is the full distance ‖Kᵢ − tᵢ‖.
+//!
 //! The position error is maxᵢ of the tangential distance ‖(I − n̂ᵢn̂ᵢᵀ)(Kᵢ − tᵢ)‖. A seed
 //! succeeds when the constraints hold and that error is at most `ik_position_tolerance`.
 //! Clearances use `constraints::solver_collider`: boxes refined only near the margin, and shapes whose
@@ -37,7 +41,9 @@
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
 use super::constraints::{push_constraints, solver_collider, tips, Rows};
-use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
+use super::solver::{
+    free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
+};
 use super::{OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
 use crate::hand::collision::HandCollider;
@@ -67,6 +73,11 @@ impl IkOutcome {
     /// Total seconds over all seeds.
     pub fn seconds(&self) -> Real {
         self.attempts.iter().map(|a| a.seconds).sum()
+    }
+
+    /// Total solver runs over all seeds (phase 1, phase 2 steps and fallbacks).
+    pub fn solves(&self) -> usize {
+        self.attempts.iter().map(|a| a.solves).sum()
     }
 
     /// Total residual evaluations over all seeds.
@@ -229,6 +240,20 @@ fn knuckle_length(model: &HandModel, t: usize) -> Real {
     }
 }
 
+/// Phase 1 stops once an accepted step lowers its cost by less than this fraction: it only
+/// has to find the basin that phase 2 polishes.
+const PHASE1_MIN_RELATIVE_DECREASE: Real = 1e-3;
+
+/// The phase-1 solver: `solver` with the looser stall test [`PHASE1_MIN_RELATIVE_DECREASE`].
+fn phase1_solver(solver: &LevenbergMarquardt) -> LevenbergMarquardt {
+    LevenbergMarquardt {
+        min_relative_decrease: solver
+            .min_relative_decrease
+            .max(PHASE1_MIN_RELATIVE_DECREASE),
+        ..*solver
+    }
+}
+
 /// Relative weight of the phase-1 knuckle residuals.
 const KNUCKLE_WEIGHT: Real = 0.3;
 
@@ -260,8 +285,13 @@ impl ResidualProblem for IkProblem<'_, '_> {
         }
         let (tcs, jacs) = tips(self.scene, &kin);
         let mut rows = Rows::default();
+        let band = self.config.ik_band;
         for (((tc, jac), t), n) in tcs.iter().zip(&jacs).zip(self.targets).zip(self.normals) {
-            push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
+            if band {
+                push_tangential(&mut rows, w, &tc.tip_center, t, n, jac);
+            } else {
+                rows.push_point(w, &tc.tip_center, t, jac);
+            }
         }
         let ok = push_constraints(
             self.scene,
@@ -270,9 +300,10 @@ impl ResidualProblem for IkProblem<'_, '_> {
             &kin,
             &tcs,
             &jacs,
+            band,
             &mut rows,
         );
-        let close = tangential_error(&tcs, self.targets, self.normals) <= tol;
+        let close = position_error(&tcs, self.targets, self.normals, band) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
     }
 }
@@ -293,14 +324,24 @@ fn push_tangential(
     }
 }
 
-/// maxᵢ of the tip centre's distance from its target in the tangent plane at p′ᵢ, metres.
-fn tangential_error(tips: &[TipContact], targets: &[Point3], normals: &[Vec3]) -> Real {
+/// maxᵢ of the tip centre's distance from its target, in the tangent plane at p′ᵢ when
+/// `tangential` (the band governs the normal part), else in full, metres.
+fn position_error(
+    tips: &[TipContact],
+    targets: &[Point3],
+    normals: &[Vec3],
+    tangential: bool,
+) -> Real {
     tips.iter()
         .zip(targets)
         .zip(normals)
         .map(|((tc, t), n)| {
             let e = tc.tip_center - t;
-            (e - n * n.dot(&e)).norm()
+            if tangential {
+                (e - n * n.dot(&e)).norm()
+            } else {
+                e.norm()
+            }
         })
         .fold(0.0, Real::max)
 }
@@ -354,7 +395,16 @@ fn violation(
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
-    push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
+    push_constraints(
+        scene,
+        collider,
+        config,
+        &kin,
+        &tcs,
+        &jacs,
+        config.ik_band,
+        &mut rows,
+    );
     rows.values.iter().map(|v| v * v).sum()
 }
 
@@ -370,8 +420,9 @@ fn assess(
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tips(scene, &kin);
     let mut rows = Rows::default();
-    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, &mut rows);
-    (ok, tangential_error(&tcs, targets, normals))
+    let band = config.ik_band;
+    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, band, &mut rows);
+    (ok, position_error(&tcs, targets, normals, band))
 }
 
 /// IK over the seeds of [`wrist_seeds`], two phases per seed (module docs). A seed succeeds
@@ -424,7 +475,7 @@ pub fn solve_ik(
             normals: &normals,
             phase: Phase::Reach,
         };
-        let (q1, s1) = config.solver.solve(model, &mut reach, seed, &free)?;
+        let (q1, s1) = phase1_solver(&config.solver).solve(model, &mut reach, seed, &free)?;
         // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
         if !reached
             .iter()
