@@ -21,23 +21,40 @@ pub struct ObjectArgs {
     pub ycb_dir: Option<PathBuf>,
     /// Any triangle mesh (OBJ, STL or PLY) instead of a catalogue object; its file frame is
     /// the body frame.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", group = "object_file")]
     pub mesh: Option<PathBuf>,
-    /// Factor applied to --mesh coordinates to get metres (0.001 for a mesh in millimetres).
-    #[arg(long, default_value_t = 1.0, requires = "mesh")]
+    /// A point cloud of the object standing on the table (PLY, PCD or `x y z [nx ny nz]`
+    /// text; world frame, metres, table top at z = 0) instead of a mesh: normals are estimated
+    /// when absent and the planner works on a surface fitted to the points.
+    #[arg(long, value_name = "FILE", group = "object_file", conflicts_with = "object")]
+    pub cloud: Option<PathBuf>,
+    /// Factor applied to --mesh or --cloud coordinates to get metres (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0, requires = "object_file")]
     pub scale: Real,
-    /// Mass of a --mesh object in kg.
-    #[arg(long, requires = "mesh")]
+    /// Mass of a --mesh or --cloud object in kg (a cloud's default: 500 kg/m³ × its volume).
+    #[arg(long, requires = "object_file")]
     pub mass: Option<Real>,
 }
 
 impl ObjectArgs {
     /// Loads the selected object.
     pub fn load(&self) -> Result<Object, ObjectError> {
-        match &self.mesh {
-            Some(path) => Object::from_file(path, self.scale, self.mass),
-            None => Object::from_catalogue(&self.object, self.ycb_dir.as_deref()),
+        match (&self.mesh, &self.cloud) {
+            (Some(path), _) => Object::from_file(path, self.scale, self.mass),
+            (None, Some(path)) => {
+                let cloud = crate::geometry::cloud::load_cloud(path, self.scale)?;
+                let name = path
+                    .file_stem()
+                    .map_or_else(|| "cloud".into(), |s| s.to_string_lossy().into_owned());
+                Object::from_cloud(name, cloud, self.mass, Default::default())
+            }
+            (None, None) => Object::from_catalogue(&self.object, self.ycb_dir.as_deref()),
         }
+    }
+
+    /// True when the object is a point cloud in the world frame (no rest pose to choose).
+    pub fn is_cloud(&self) -> bool {
+        self.mesh.is_none() && self.cloud.is_some()
     }
 }
 

@@ -10,6 +10,9 @@ pub enum Error {
     /// Loading or validating a point cloud failed.
     #[error(transparent)]
     Cloud(#[from] crate::geometry::cloud::CloudError),
+    /// Sampling points on a surface failed.
+    #[error(transparent)]
+    Sample(#[from] crate::geometry::sample::SampleError),
     /// An object name is not in the catalogue.
     #[error(transparent)]
     Catalogue(#[from] crate::geometry::catalogue::CatalogueError),

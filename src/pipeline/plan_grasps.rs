@@ -18,7 +18,9 @@ use crate::grasp::diversity::{
 use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
-use crate::math::{Point3, Real};
+use crate::geometry::sample::sample_poisson_count;
+use crate::math::{Point3, Real, Vec3};
+use crate::model::Proposer;
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use crate::viz::foxglove::write_scene;
 use crate::viz::render::{render_grasp_png, RenderOptions};
@@ -30,6 +32,63 @@ use std::time::Instant;
 pub trait PlacementProposer {
     /// `count` placements for batch seed `seed`; the same seed gives the same placements.
     fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>>;
+}
+
+/// The CVAE as a [`PlacementProposer`]: z ~ N(0, I) decoded for one observed cloud.
+pub struct CvaeProposer<'a> {
+    /// The trained model.
+    pub model: &'a Proposer,
+    /// The observed cloud, world frame.
+    pub points: Vec<Point3>,
+    /// Its outward unit normals.
+    pub normals: Vec<Vec3>,
+}
+
+impl PlacementProposer for CvaeProposer<'_> {
+    fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
+        Ok(self.model.sample(&self.points, &self.normals, count, seed)?)
+    }
+}
+
+/// Points closer to the table than this are left out of an observed cloud, metres: a camera
+/// does not see the face the object stands on.
+pub const TABLE_MARGIN: Real = 0.002;
+
+/// The cloud the network observes, world frame: `n` Poisson-disk samples of the object's
+/// mesh placed by the scene, or, for an object given as a cloud, its own points; points within
+/// [`TABLE_MARGIN`] of the table left out. Normals are the surface's outward normals.
+pub fn observed_cloud(
+    scene: &Scene,
+    n: usize,
+    seed: u64,
+) -> crate::Result<(Vec<Point3>, Vec<Vec3>)> {
+    let object = scene.object;
+    let (points, normals): (Vec<Point3>, Vec<Vec3>) = if object.mesh.faces.is_empty() {
+        object
+            .mesh
+            .vertices
+            .iter()
+            .map(|p| {
+                let q = object.sdf.query(p);
+                (scene.body_to_world * p, scene.body_to_world.rotation * q.normal)
+            })
+            .unzip()
+    } else {
+        sample_poisson_count(&object.mesh, n, seed)?
+            .iter()
+            .map(|s| {
+                (
+                    scene.body_to_world * s.point,
+                    (scene.body_to_world.rotation * s.normal).normalize(),
+                )
+            })
+            .unzip()
+    };
+    Ok(points
+        .into_iter()
+        .zip(normals)
+        .filter(|(p, _)| p.z >= TABLE_MARGIN)
+        .unzip())
 }
 
 /// How many grasps to find, with what effort.
