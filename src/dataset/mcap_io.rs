@@ -197,6 +197,38 @@ impl DatasetWriter {
         self.write(self.grasp_channel, log_time, data)
     }
 
+    /// Adds a JSON channel on `topic` with JSON Schema `schema` named `schema_name`; returns
+    /// its id for [`DatasetWriter::write_json`]. Readers of the dataset skip such channels.
+    pub fn add_json_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &serde_json::Value,
+    ) -> Result<u16, DatasetError> {
+        let path = self.path.clone();
+        let data = serde_json::to_vec(schema).map_err(|e| self.invalid(e.to_string()))?;
+        let w = self.writer.as_mut().expect("writer is open until finish");
+        let mcap_err = |source| DatasetError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        let id = w
+            .add_schema(schema_name, "jsonschema", &data)
+            .map_err(&mcap_err)?;
+        w.add_channel(id, topic, "json", &BTreeMap::new())
+            .map_err(mcap_err)
+    }
+
+    /// Writes JSON bytes on a channel from [`DatasetWriter::add_json_channel`].
+    pub fn write_json(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<(), DatasetError> {
+        self.write(channel, log_time, data)
+    }
+
     /// Finishes the MCAP file (summary, footer), syncs it and renames it over the target.
     pub fn finish(mut self) -> Result<(), DatasetError> {
         let path = self.path.clone();

@@ -4,9 +4,17 @@
 //! - [`records`]: [`CloudRecord`], [`DatasetGrasp`], [`Dataset`] and their JSON messages and
 //!   schemas (`/clouds` as `foxglove.PointCloud`, `/grasps`, `/meta`).
 //! - [`mcap_io`]: [`DatasetWriter`] (chunked, zstd, atomic) and [`read_dataset`] (streamed).
+//! - [`candidates`]: candidate contact points, the network-input cloud, the hand's span.
+//! - [`triples`]: enumeration of all candidate triples and the pruning stages before IK.
+//! - [`units`]: work units, the resume journal, shard files, merge and assembly.
+//!
+//! The generator itself is [`crate::pipeline::gen_dataset`].
 
+pub mod candidates;
 pub mod mcap_io;
 pub mod records;
+pub mod triples;
+pub mod units;
 
 pub use mcap_io::{read_dataset, DatasetWriter};
 pub use records::{CloudRecord, Dataset, DatasetGrasp};

@@ -1,3 +1,4 @@
 //! The binaries' jobs as library functions: a stage config in, a report out.
 
+pub mod gen_dataset;
 pub mod refine_contacts;

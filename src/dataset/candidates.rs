@@ -1,0 +1,182 @@
+//! Candidate contact points, the network-input cloud, and the hand's span (paper §3.3.1).
+//!
+//! - Candidates: `n` well-spread surface points with their normals (exactly `n` by weighted
+//!   sample elimination, [`sample_poisson_count`]), placed in the world by the rest pose; the
+//!   points within `table_margin` of the table (z < margin) are left out, since no fingertip
+//!   reaches under the object.
+//! - Cloud: the same sampler with another seed and `cloud_points` points, world frame, table at
+//!   z = 0, every point kept: the input the network sees.
+//! - Hand span: the largest distance between each pair of planner tip centres over the joint
+//!   ranges, estimated from forward kinematics at random joint values. A contact pair further
+//!   apart than that (plus twice the band's depth, since contacts lie up to d_max from the
+//!   tip centres) cannot be reached by that pair of fingers.
+
+use crate::geometry::object::Object;
+use crate::geometry::sample::{sample_poisson_count, SampleError};
+use crate::hand::{HandConfig, HandModel, Kinematics};
+use crate::math::{Iso3, Point3, Real, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Surface points with outward unit normals, world frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfacePoints {
+    /// Points, metres.
+    pub points: Vec<Point3>,
+    /// Unit outward normals, same length.
+    pub normals: Vec<Vec3>,
+}
+
+impl SurfacePoints {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+/// `n` surface points of `object` placed by `body_to_world` (module docs), unfiltered.
+pub fn sample_surface(
+    object: &Object,
+    body_to_world: &Iso3,
+    n: usize,
+    seed: u64,
+) -> Result<SurfacePoints, SampleError> {
+    let samples = sample_poisson_count(&object.mesh, n, seed)?;
+    Ok(SurfacePoints {
+        points: samples.iter().map(|s| body_to_world * s.point).collect(),
+        normals: samples
+            .iter()
+            .map(|s| (body_to_world.rotation * s.normal).normalize())
+            .collect(),
+    })
+}
+
+/// The candidate set: `n` points sampled on the whole surface, those below `table_margin`
+/// (world z) left out, the rest in sampling order.
+pub fn sample_candidates(
+    object: &Object,
+    body_to_world: &Iso3,
+    n: usize,
+    table_margin: Real,
+    seed: u64,
+) -> Result<SurfacePoints, SampleError> {
+    let all = sample_surface(object, body_to_world, n, seed)?;
+    let (points, normals) = all
+        .points
+        .into_iter()
+        .zip(all.normals)
+        .filter(|(p, _)| p.z >= table_margin)
+        .unzip();
+    Ok(SurfacePoints { points, normals })
+}
+
+/// Largest tip-centre distance of each planner-finger pair: `max[a][b]` for fingers a, b in
+/// contact order (thumb, index, middle for the Allegro hand).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandSpan {
+    /// Symmetric, zero diagonal, metres.
+    pub max: Vec<Vec<Real>>,
+}
+
+impl HandSpan {
+    /// Estimates the span from `samples` joint vectors drawn uniformly within the limits (held
+    /// joints at their values), deterministic in `seed`. The sampled maximum is at most the
+    /// true one; `slack` (metres, added to every entry) covers the gap.
+    pub fn estimate(model: &HandModel, samples: usize, slack: Real, seed: u64) -> Self {
+        let k = model.planner_fingers.len();
+        let mut max = vec![vec![0.0; k]; k];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut q = HandConfig::neutral(model, Iso3::identity());
+        let mut kin = Kinematics::new(model, &q);
+        for _ in 0..samples {
+            for (v, j) in q.joints.iter_mut().zip(&model.joints) {
+                *v = if j.upper > j.lower {
+                    rng.random_range(j.lower..=j.upper)
+                } else {
+                    j.lower
+                };
+            }
+            for &(j, v) in &model.held_joints {
+                q.joints[j] = v;
+            }
+            kin.update(model, &q);
+            let tips = kin.planner_tip_centers(model);
+            for a in 0..k {
+                for b in a + 1..k {
+                    let d = (tips[a] - tips[b]).norm();
+                    if d > max[a][b] {
+                        max[a][b] = d;
+                        max[b][a] = d;
+                    }
+                }
+            }
+        }
+        for (a, row) in max.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                if a != b {
+                    *v += slack;
+                }
+            }
+        }
+        Self { max }
+    }
+
+    /// True when contacts `p` (contact order) may be reached: each pair no further apart than
+    /// its span plus `2 · depth` (contacts lie up to `depth` from their tip centres).
+    pub fn admits(&self, p: &[Point3], depth: Real) -> bool {
+        for a in 0..p.len() {
+            for b in a + 1..p.len() {
+                if (p[a] - p[b]).norm() > self.max[a][b] + 2.0 * depth {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn candidates_leave_out_the_table_band_and_are_deterministic() {
+        let object = Object::from_catalogue("009_gelatin_box", None).unwrap();
+        let pose = Iso3::translation(0.0, 0.0, 0.0125);
+        let a = sample_candidates(&object, &pose, 200, 0.015, 5).unwrap();
+        let b = sample_candidates(&object, &pose, 200, 0.015, 5).unwrap();
+        assert_eq!(a, b);
+        assert!(a.len() < 200 && a.len() > 20, "{}", a.len());
+        assert!(a.points.iter().all(|p| p.z >= 0.015));
+        let all = sample_surface(&object, &pose, 200, 5).unwrap();
+        let low = all.points.iter().filter(|p| p.z < 0.015).count();
+        assert_eq!(a.len() + low, 200);
+    }
+
+    #[test]
+    fn hand_span_is_symmetric_and_bounds_sampled_configurations() {
+        let model = HandModel::allegro_right();
+        let span = HandSpan::estimate(&model, 5000, 0.0, 1);
+        assert_eq!(span.max.len(), 3);
+        for a in 0..3 {
+            assert_eq!(span.max[a][a], 0.0);
+            for b in 0..3 {
+                assert_eq!(span.max[a][b], span.max[b][a]);
+            }
+        }
+        // Index and middle sit side by side: their span is the smallest.
+        assert!(span.max[1][2] < span.max[0][1] && span.max[1][2] < span.max[0][2]);
+        // Independent configurations never exceed the estimate by much.
+        let other = HandSpan::estimate(&model, 2000, 0.0, 99);
+        for a in 0..3 {
+            for b in 0..3 {
+                assert!(other.max[a][b] <= span.max[a][b] + 0.005);
+            }
+        }
+    }
+}

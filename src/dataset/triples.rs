@@ -1,0 +1,373 @@
+//! Enumeration of all C(N, 3) candidate triples and the cheap pruning stages before IK
+//! (issue 5, stages 1–4), cheapest first.
+//!
+//! 1. **Distance**: every pair at least `min_pair_distance` apart (3 cm, as in the original
+//!    code).
+//! 2. **Friction cones**: a necessary condition for force balance. The finger forces lie in
+//!    the cones Cᵢ of half-angle α = atan μ about the inward normals uᵢ = −n̂ᵢ, and they are
+//!    nonzero (f_min > 0). If some direction d has uᵢ·d > sin α for every i, each cone lies
+//!    in the open half-space d·f > 0 (the angle between any f ∈ Cᵢ and d is below
+//!    ∠(uᵢ, d) + α < π/2), so Σ fᵢ = 0 is impossible and the triple is dropped. The witnesses
+//!    tried are the normalised sums of every non-empty subset of {u₁, u₂, u₃}.
+//! 3. **Hand span**: for each of the 6 assignments of the triple to (thumb, index, middle),
+//!    each finger pair must be within the hand's span ([`HandSpan::admits`]); the triple
+//!    survives with the assignments that pass.
+//! 4. **Wrench QP**: J ≤ `j_max` (Eq. 5 at μ = `mu`, the exact cone, f_min = 1 N, torque
+//!    length = the object's radius) by the dense solver. J does not depend on the assignment.
+//!
+//! The friction coefficient of stages 2 and 4 (0.4, the original code's dataset filter) is at
+//! least the certificate's (0.3): any triple a stage drops could not certify either.
+//!
+//! Stages 1–3 cost nanoseconds per triple and run on all C(N, 3) triples, in parallel over the
+//! first index with rayon, collected in index order. Stage 4 costs ~10 µs per triple, so
+//! [`select_attempts`] runs it lazily over the survivors in the caller's (shuffled) order and
+//! stops once a cap of IK attempts is filled. Triples whose candidate contacts already close
+//! at the certificate's friction and ε go first, and within them the assignments whose thumb
+//! opposes the fingers, since those certify far more often; the rest follow. Nothing here
+//! depends on the number of threads.
+
+use super::candidates::{HandSpan, SurfacePoints};
+use crate::math::{Point3, Real, Vec3};
+use crate::wrench::dense::DenseWrenchQp;
+use crate::wrench::qp::WrenchStatus;
+use crate::wrench::{Contact, WrenchConfig, WrenchError};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The 6 assignments: `PERMUTATIONS[k][f]` is the position in the triple of finger f
+/// (contact order: thumb, index, middle).
+pub const PERMUTATIONS: [[usize; 3]; 6] = [
+    [0, 1, 2],
+    [0, 2, 1],
+    [1, 0, 2],
+    [1, 2, 0],
+    [2, 0, 1],
+    [2, 1, 0],
+];
+
+/// Parameters of stages 1–4.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PruneConfig {
+    /// Stage 1: smallest distance between two contacts, metres.
+    pub min_pair_distance: Real,
+    /// Stages 2 and 4: friction coefficient μ.
+    pub mu: Real,
+    /// Stage 4: largest J, N² (f_min = 1 N).
+    pub j_max: Real,
+    /// Stage 3: how far a contact may lie from its tip centre (the band's d_max), metres.
+    pub tip_depth: Real,
+}
+
+impl Default for PruneConfig {
+    fn default() -> Self {
+        Self {
+            min_pair_distance: 0.03,
+            mu: 0.4,
+            j_max: 1e-4,
+            tip_depth: 0.9 * 0.012,
+        }
+    }
+}
+
+/// How many triples reached and passed each stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PruneCounts {
+    /// C(N, 3).
+    pub enumerated: u64,
+    /// Passed stage 1.
+    pub distance: u64,
+    /// Passed stage 2.
+    pub friction: u64,
+    /// Passed stage 3 (at least one assignment in span).
+    pub span: u64,
+    /// Given to stage 4 (all stage-3 survivors unless a cap stopped the selection early).
+    pub qp_tested: u64,
+    /// Passed stage 4.
+    pub qp: u64,
+    /// Of those, closing at the certificate's friction and ε on the candidate contacts.
+    pub closing: u64,
+}
+
+impl PruneCounts {
+    /// Adds `o` to `self`.
+    pub fn add(&mut self, o: &PruneCounts) {
+        self.enumerated += o.enumerated;
+        self.distance += o.distance;
+        self.friction += o.friction;
+        self.span += o.span;
+        self.qp_tested += o.qp_tested;
+        self.qp += o.qp;
+        self.closing += o.closing;
+    }
+}
+
+/// A triple that passed stages 1–3: candidate indices `i < j < k` and the bit mask of the
+/// [`PERMUTATIONS`] in span.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Survivor {
+    /// Candidate indices, ascending.
+    pub triple: [u32; 3],
+    /// Bit `k` set when `PERMUTATIONS[k]` passed stage 3.
+    pub assignments: u8,
+}
+
+impl Survivor {
+    /// The assignments in span as (thumb, index, middle) candidate indices, in
+    /// [`PERMUTATIONS`] order.
+    pub fn ordered(&self) -> impl Iterator<Item = [u32; 3]> + '_ {
+        PERMUTATIONS
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| self.assignments & (1 << k) != 0)
+            .map(|(_, p)| [self.triple[p[0]], self.triple[p[1]], self.triple[p[2]]])
+    }
+}
+
+/// Stage 2 (module docs): false when a witness direction shows the friction cones cannot
+/// balance. `inward` are the unit inward normals −n̂ᵢ.
+pub fn cones_may_balance(inward: &[Vec3; 3], mu: Real) -> bool {
+    let s = mu / (1.0 + mu * mu).sqrt();
+    for mask in 1u8..8 {
+        let d: Vec3 = (0..3)
+            .filter(|i| mask & (1 << i) != 0)
+            .map(|i| inward[i])
+            .sum();
+        let n = d.norm();
+        if n < 1e-12 {
+            continue;
+        }
+        let d = d / n;
+        if inward.iter().all(|u| u.dot(&d) > s) {
+            return false;
+        }
+    }
+    true
+}
+
+/// Stages 1–3 over all triples of `cands` (module docs): the survivors in lexicographic
+/// order and the counts. Runs on the current rayon pool.
+pub fn enumerate_triples(
+    cands: &SurfacePoints,
+    span: &HandSpan,
+    cfg: &PruneConfig,
+) -> (Vec<Survivor>, PruneCounts) {
+    let n = cands.len();
+    let d2 = cfg.min_pair_distance * cfg.min_pair_distance;
+    let p = &cands.points;
+    let inward: Vec<Vec3> = cands.normals.iter().map(|n| -n).collect();
+    let per_first: Vec<(Vec<Survivor>, PruneCounts)> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut out = Vec::new();
+            let mut c = PruneCounts::default();
+            for j in i + 1..n {
+                let far_ij = (p[i] - p[j]).norm_squared() >= d2;
+                for k in j + 1..n {
+                    c.enumerated += 1;
+                    if !(far_ij
+                        && (p[i] - p[k]).norm_squared() >= d2
+                        && (p[j] - p[k]).norm_squared() >= d2)
+                    {
+                        continue;
+                    }
+                    c.distance += 1;
+                    if !cones_may_balance(&[inward[i], inward[j], inward[k]], cfg.mu) {
+                        continue;
+                    }
+                    c.friction += 1;
+                    let t = [i, j, k];
+                    let mut mask = 0u8;
+                    for (b, perm) in PERMUTATIONS.iter().enumerate() {
+                        let placed = [p[t[perm[0]]], p[t[perm[1]]], p[t[perm[2]]]];
+                        if span.admits(&placed, cfg.tip_depth) {
+                            mask |= 1 << b;
+                        }
+                    }
+                    if mask == 0 {
+                        continue;
+                    }
+                    c.span += 1;
+                    out.push(Survivor {
+                        triple: [i as u32, j as u32, k as u32],
+                        assignments: mask,
+                    });
+                }
+            }
+            (out, c)
+        })
+        .collect();
+    let mut counts = PruneCounts::default();
+    let mut survivors = Vec::new();
+    for (s, c) in per_first {
+        counts.add(&c);
+        survivors.extend(s);
+    }
+    (survivors, counts)
+}
+
+/// The wrench QPs of stage 4 and of the ordering: Eq. (5) at the prune's μ and at the
+/// certificate's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpStage {
+    /// Stage 4's QP (μ = the prune's friction).
+    pub prune: WrenchConfig,
+    /// Stage 4 keeps J ≤ this, N².
+    pub j_max: Real,
+    /// The certificate's QP (μ = 0.3 by default).
+    pub certificate: WrenchConfig,
+    /// The certificate's ε, N².
+    pub certificate_j: Real,
+}
+
+/// Survivors examined per parallel batch of [`select_attempts`].
+const QP_BATCH: usize = 256;
+
+/// The thumb's normal points away from the fingers' mean normal by at least this cosine for
+/// an assignment to count as opposing (ordering only).
+pub const OPPOSITION_COSINE: Real = -0.25;
+
+/// True when the thumb opposes the two fingers: n̂_thumb · (n̂_index + n̂_middle)/2 ≤
+/// [`OPPOSITION_COSINE`] (outward normals in contact order). On the Allegro hand the
+/// certified grasps of every object tried had this value at −0.42 or below, the others
+/// mostly near 0; it orders the attempts and never drops one.
+pub fn thumb_opposes(normals: &[Vec3; 3]) -> bool {
+    normals[0].dot(&(normals[1] + normals[2])) / 2.0 <= OPPOSITION_COSINE
+}
+
+/// Stage 4 and the ordering (module docs) over `survivors` in the given order: IK attempts
+/// (thumb, index, middle candidate indices), at most `cap`, and the stage-4 counts
+/// (`qp_tested`, `qp`, `closing`).
+///
+/// The attempts come in four tiers, each in survivor order: closing triples with the thumb
+/// opposing ([`thumb_opposes`]), closing triples otherwise, then the other stage-4 survivors
+/// likewise. With a cap, the selection stops once the first tier holds `cap` attempts.
+pub fn select_attempts(
+    survivors: &[Survivor],
+    cands: &SurfacePoints,
+    com: &Point3,
+    qps: &QpStage,
+    cap: Option<usize>,
+) -> Result<(Vec<[u32; 3]>, PruneCounts), WrenchError> {
+    DenseWrenchQp::new(3, qps.prune)?;
+    DenseWrenchQp::new(3, qps.certificate)?;
+    let cap = cap.unwrap_or(usize::MAX);
+    let mut counts = PruneCounts::default();
+    let mut tiers: [Vec<[u32; 3]>; 4] = Default::default();
+    let j_of = |qp: &mut DenseWrenchQp, cs: &[Contact; 3]| match qp.solve(cs, com) {
+        Ok(s) if !matches!(s.status, WrenchStatus::SolverFailed(_)) => s.j,
+        _ => Real::INFINITY,
+    };
+    'batches: for batch in survivors.chunks(QP_BATCH) {
+        let verdicts: Vec<(bool, bool)> = batch
+            .par_iter()
+            .map_init(
+                || {
+                    (
+                        DenseWrenchQp::new(3, qps.prune).expect("validated above"),
+                        DenseWrenchQp::new(3, qps.certificate).expect("validated above"),
+                    )
+                },
+                |(loose, tight), s| {
+                    let cs = s.triple.map(|m| Contact {
+                        point: cands.points[m as usize],
+                        normal: cands.normals[m as usize],
+                    });
+                    if j_of(loose, &cs) > qps.j_max {
+                        return (false, false);
+                    }
+                    (true, j_of(tight, &cs) <= qps.certificate_j)
+                },
+            )
+            .collect();
+        for (s, (passed, closing)) in batch.iter().zip(verdicts) {
+            counts.qp_tested += 1;
+            if !passed {
+                continue;
+            }
+            counts.qp += 1;
+            counts.closing += closing as u64;
+            for a in s.ordered() {
+                let n = a.map(|m| cands.normals[m as usize]);
+                let tier = 2 * (!closing) as usize + (!thumb_opposes(&n)) as usize;
+                if tiers[tier].len() < cap {
+                    tiers[tier].push(a);
+                }
+            }
+            if tiers[0].len() >= cap {
+                break 'batches;
+            }
+        }
+    }
+    let mut attempts: Vec<[u32; 3]> = tiers.into_iter().flatten().collect();
+    attempts.truncate(cap);
+    Ok((attempts, counts))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wrench::qp::solve_wrench;
+
+    fn unit(x: Real, y: Real, z: Real) -> Vec3 {
+        Vec3::new(x, y, z).normalize()
+    }
+
+    #[test]
+    fn cone_test_matches_the_qp_on_clear_cases() {
+        // Three fingers pressing down on a table-like top face can never balance.
+        let down = unit(0.0, 0.0, -1.0);
+        assert!(!cones_may_balance(&[down, down, down], 0.4));
+        // Slightly tilted inward normals, all within 20° of straight down, still cannot.
+        let t: Real = 0.35;
+        let a = [
+            unit(t.sin(), 0.0, -t.cos()),
+            unit(-0.5 * t.sin(), 0.866 * t.sin(), -t.cos()),
+            unit(-0.5 * t.sin(), -0.866 * t.sin(), -t.cos()),
+        ];
+        assert!(!cones_may_balance(&a, 0.4));
+        // 120° around a cylinder's equator: balanced without friction.
+        let e = [
+            unit(1.0, 0.0, 0.0),
+            unit(-0.5, 0.866, 0.0),
+            unit(-0.5, -0.866, 0.0),
+        ];
+        assert!(cones_may_balance(&e, 0.4));
+    }
+
+    #[test]
+    fn every_triple_the_cone_test_drops_has_no_closure() {
+        // Random contacts on a sphere: whenever stage 2 drops a triple, the exact-cone QP
+        // finds J > 0 (no balancing forces), so the stage never drops a feasible triple.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let cfg = WrenchConfig::dataset(0.05);
+        let (mut dropped, mut kept_closure) = (0, 0);
+        for _ in 0..3000 {
+            let cs: Vec<Contact> = (0..3)
+                .map(|_| {
+                    let n = unit(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    );
+                    Contact {
+                        point: Point3::from(n * 0.04),
+                        normal: n,
+                    }
+                })
+                .collect();
+            let inward = [-cs[0].normal, -cs[1].normal, -cs[2].normal];
+            let s = solve_wrench(&cs, &Point3::origin(), &cfg).unwrap();
+            if !cones_may_balance(&inward, cfg.mu) {
+                dropped += 1;
+                assert!(s.j > 1e-4, "dropped a triple with J = {}", s.j);
+            } else if s.j <= 1e-4 {
+                kept_closure += 1;
+            }
+        }
+        assert!(
+            dropped > 500 && kept_closure > 20,
+            "{dropped} {kept_closure}"
+        );
+    }
+}

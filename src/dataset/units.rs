@@ -1,0 +1,667 @@
+//! Work units: the fixed decomposition of the IK work, the resume journal, shard files, and
+//! the assembly of the final file.
+//!
+//! # Decomposition
+//! Each (object, rest pose), identified by its `cloud_id`, has an ordered list of IK attempts
+//! (assigned triples, see [`crate::pipeline::gen_dataset`]) cut into units of a fixed number
+//! of attempts. A unit is keyed by (`cloud_id`, `unit`); the global order is by `cloud_id`,
+//! then `unit`. Nothing in the decomposition depends on the thread count or the shard.
+//!
+//! # Shards
+//! `--shard K/N` (0 ≤ K < N) owns the units whose global index g has g mod N = K: round
+//! robin, so every shard gets a share of every object. A shard writes a shard file: an MCAP
+//! with the shard's `/meta` (configuration and plan), every `/clouds` message, and one
+//! `/units` message per owned unit. [`merge_shards`] checks that the shards share one plan
+//! and cover 0..N once each, then assembles exactly as a single process would.
+//!
+//! # Resume
+//! Finished units are journaled in `OUT.partial/`, one JSON file per unit, each written to a
+//! temporary file and renamed, beside a `header.json` holding the configuration; a rerun with
+//! the same configuration loads them and runs only the others. Grasp messages are stored as
+//! their exact JSON bytes, so a resumed run writes the same bytes as an uninterrupted one.
+//!
+//! # Assembly
+//! For each pose in order, units are taken in order and their grasps appended; with a cap
+//! of M grasps per pose, assembly stops at the unit that reaches M and truncates to M. The
+//! counts in `/meta` are summed over the units taken, so they do not depend on which later
+//! units happened to run.
+
+use super::mcap_io::temp_path_beside;
+use super::records::CloudRecord;
+use super::triples::PruneCounts;
+use super::{DatasetError, DatasetWriter};
+use crate::grasp::json::ObjectRecord;
+use crate::math::Real;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Topic of a shard file's unit results.
+pub const UNITS_TOPIC: &str = "/units";
+/// `schema` of a shard file's `/meta`.
+pub const SHARD_SCHEMA: &str = "dexgrasp.dataset-shard/1";
+/// `schema` of a journal's `header.json`.
+const JOURNAL_SCHEMA: &str = "dexgrasp.dataset-journal/1";
+
+/// A unit's key: (cloud id, unit index within that pose).
+pub type UnitKey = (u32, u32);
+
+/// Counts of one unit's IK attempts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UnitStats {
+    /// Assigned triples given to IK.
+    pub attempts: u64,
+    /// IK reached the targets with the band, clearance and limit constraints holding.
+    pub ik_passed: u64,
+    /// `certify` passed (after the bilevel step).
+    pub certified: u64,
+    /// Attempts whose refinement returned an error (counted, not fatal).
+    pub errors: u64,
+}
+
+impl UnitStats {
+    /// Adds `o` to `self`.
+    pub fn add(&mut self, o: &UnitStats) {
+        self.attempts += o.attempts;
+        self.ik_passed += o.ik_passed;
+        self.certified += o.certified;
+        self.errors += o.errors;
+    }
+}
+
+/// A finished unit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnitResult {
+    /// The pose's cloud id.
+    pub cloud_id: u32,
+    /// Unit index within the pose.
+    pub unit: u32,
+    /// Counts.
+    pub stats: UnitStats,
+    /// Wall time of the unit, seconds (reported, never written to the dataset).
+    pub seconds: Real,
+    /// The certified grasps' `/grasps` messages, exact JSON, in attempt order.
+    pub grasps: Vec<String>,
+}
+
+impl UnitResult {
+    /// The unit's key.
+    pub fn key(&self) -> UnitKey {
+        (self.cloud_id, self.unit)
+    }
+}
+
+/// One (object, rest pose) of the plan: what every process computes identically before IK.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PosePlan {
+    /// Cloud id (index in the plan).
+    pub cloud_id: u32,
+    /// Catalogue name.
+    pub object: String,
+    /// Rest pose index, most probable first.
+    pub rest_pose: usize,
+    /// Probability of the rest pose.
+    pub probability: Real,
+    /// The spec's object block with this rest pose's world pose.
+    pub object_block: ObjectRecord,
+    /// Candidate points kept (above the table margin).
+    pub candidates: usize,
+    /// Stage 1–4 counts.
+    pub prune: PruneCounts,
+    /// IK attempts planned (after the cap).
+    pub attempts: u64,
+    /// Units the attempts are cut into.
+    pub units: u32,
+}
+
+/// The whole plan: the configuration record and every pose.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// The generator's configuration (everything the output depends on).
+    pub config: serde_json::Value,
+    /// The seed.
+    pub seed: u64,
+    /// Grasps kept per pose at most (`None`: all).
+    pub max_grasps_per_pose: Option<usize>,
+    /// The poses, by cloud id.
+    pub poses: Vec<PosePlan>,
+}
+
+impl Plan {
+    /// Every unit key in global order.
+    pub fn unit_keys(&self) -> Vec<UnitKey> {
+        self.poses
+            .iter()
+            .flat_map(|p| (0..p.units).map(move |u| (p.cloud_id, u)))
+            .collect()
+    }
+}
+
+/// A share of the work: shard `index` of `count` (0 ≤ index < count).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// K, from 0.
+    pub index: u32,
+    /// N.
+    pub count: u32,
+}
+
+impl Shard {
+    /// Parses `K/N` with 0 ≤ K < N.
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let bad = || {
+            format!(
+                "--shard `{text}`: expected K/N with 0 ≤ K < N, e.g. --shard 0/4 … --shard 3/4 \
+                 (K is a 0-based job index such as $SLURM_ARRAY_TASK_ID or $JOB_COMPLETION_INDEX)"
+            )
+        };
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let index: u32 = k.trim().parse().map_err(|_| bad())?;
+        let count: u32 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// True when this shard owns the unit at global index `g`.
+    pub fn owns(&self, g: usize) -> bool {
+        g % self.count as usize == self.index as usize
+    }
+}
+
+/// The resume journal of one output file (module docs).
+pub struct Journal {
+    dir: PathBuf,
+}
+
+/// The journal folder of output `out`: `OUT.partial`.
+pub fn journal_dir(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_os_string();
+    s.push(".partial");
+    PathBuf::from(s)
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, synced, renamed.
+pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    let tmp = temp_path_beside(path);
+    let result = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(io_err(path))
+}
+
+impl Journal {
+    /// Opens (or creates) the journal of `out` for configuration `header` and loads the
+    /// finished units. A journal made with another configuration is an error that says how
+    /// to proceed; leftover temporary files of a killed run are removed.
+    pub fn open(
+        out: &Path,
+        header: &serde_json::Value,
+    ) -> Result<(Journal, Vec<UnitResult>), DatasetError> {
+        let dir = journal_dir(out);
+        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        let header_path = dir.join("header.json");
+        let header = serde_json::json!({"schema": JOURNAL_SCHEMA, "run": header});
+        let invalid = |path: &Path, message: String| DatasetError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        if header_path.exists() {
+            let text = std::fs::read(&header_path).map_err(io_err(&header_path))?;
+            let old: serde_json::Value = serde_json::from_slice(&text).map_err(|e| {
+                invalid(
+                    &header_path,
+                    format!("unreadable journal header ({e}); delete {}", dir.display()),
+                )
+            })?;
+            if old != header {
+                return Err(invalid(
+                    &header_path,
+                    format!(
+                        "the partial output in {} was made with a different configuration; \
+                         rerun with the same options to resume it, or delete the folder to \
+                         start afresh",
+                        dir.display()
+                    ),
+                ));
+            }
+        } else {
+            let bytes = serde_json::to_vec_pretty(&header).expect("header serialises");
+            write_file_atomic(&header_path, &bytes)?;
+        }
+        let mut units = Vec::new();
+        let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map_err(io_err(&dir))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        names.sort();
+        for path in names {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+            let Some(name) = name else { continue };
+            if name.ends_with(".tmp") {
+                let _ = std::fs::remove_file(&path);
+            } else if name.starts_with("unit-") && name.ends_with(".json") {
+                let text = std::fs::read(&path).map_err(io_err(&path))?;
+                let r: UnitResult = serde_json::from_slice(&text).map_err(|e| {
+                    invalid(
+                        &path,
+                        format!("unreadable unit record ({e}); delete this file and rerun"),
+                    )
+                })?;
+                units.push(r);
+            }
+        }
+        Ok((Journal { dir }, units))
+    }
+
+    /// Records a finished unit (atomically).
+    pub fn record(&self, r: &UnitResult) -> Result<(), DatasetError> {
+        let path = self
+            .dir
+            .join(format!("unit-{:05}-{:07}.json", r.cloud_id, r.unit));
+        let bytes = serde_json::to_vec(r).expect("unit results serialise");
+        write_file_atomic(&path, &bytes)
+    }
+
+    /// Removes the journal once the output it belongs to is in place.
+    pub fn remove(self) -> Result<(), DatasetError> {
+        std::fs::remove_dir_all(&self.dir).map_err(io_err(&self.dir))
+    }
+
+    /// The journal folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+/// Per-pose outcome of the assembly.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PoseOutcome {
+    /// Cloud id.
+    pub cloud_id: u32,
+    /// Units taken.
+    pub units_used: u32,
+    /// Counts over the units taken.
+    pub stats: UnitStats,
+    /// Grasps written (≤ the cap).
+    pub grasps: u64,
+}
+
+/// The `/meta` message of a final dataset from its plan and the per-pose outcomes.
+pub fn dataset_meta(plan: &Plan, outcomes: &[PoseOutcome]) -> serde_json::Value {
+    let mut objects: Vec<serde_json::Value> = Vec::new();
+    let mut names: Vec<&str> = Vec::new();
+    for p in &plan.poses {
+        if !names.contains(&p.object.as_str()) {
+            names.push(&p.object);
+        }
+    }
+    let mut total = serde_json::Map::new();
+    let mut totals = (PruneCounts::default(), UnitStats::default(), 0u64);
+    for name in names {
+        let mut prune = PruneCounts::default();
+        let mut stats = UnitStats::default();
+        let mut grasps = 0;
+        let mut poses = Vec::new();
+        for (p, o) in plan
+            .poses
+            .iter()
+            .zip(outcomes)
+            .filter(|(p, _)| p.object == name)
+        {
+            prune.add(&p.prune);
+            stats.add(&o.stats);
+            grasps += o.grasps;
+            poses.push(serde_json::json!({
+                "rest_pose": p.rest_pose,
+                "cloud_id": p.cloud_id,
+                "probability": p.probability,
+                "pose": p.object_block.pose,
+                "candidates": p.candidates,
+                "triples": p.prune,
+                "ik_attempts_planned": p.attempts,
+                "units_planned": p.units,
+                "units_used": o.units_used,
+                "ik": o.stats,
+                "grasps": o.grasps,
+            }));
+        }
+        totals.0.add(&prune);
+        totals.1.add(&stats);
+        totals.2 += grasps;
+        objects.push(serde_json::json!({
+            "name": name,
+            "triples": prune,
+            "ik": stats,
+            "grasps": grasps,
+            "poses": poses,
+        }));
+    }
+    total.insert(
+        "triples".into(),
+        serde_json::to_value(totals.0).expect("counts"),
+    );
+    total.insert("ik".into(), serde_json::to_value(totals.1).expect("counts"));
+    total.insert("grasps".into(), totals.2.into());
+    serde_json::json!({
+        "schema": super::records::META_SCHEMA,
+        "crate_version": env!("CARGO_PKG_VERSION"),
+        "seed": plan.seed,
+        "config": plan.config,
+        "objects": objects,
+        "totals": total,
+    })
+}
+
+/// For each pose, the units assembly takes (module docs), or the first missing unit.
+pub fn units_needed(
+    plan: &Plan,
+    have: &BTreeMap<UnitKey, UnitResult>,
+) -> Result<Vec<(u32, u32)>, UnitKey> {
+    let mut used = Vec::with_capacity(plan.poses.len());
+    for p in &plan.poses {
+        let mut grasps = 0usize;
+        let mut n = 0;
+        for u in 0..p.units {
+            if plan.max_grasps_per_pose.is_some_and(|m| grasps >= m) {
+                break;
+            }
+            let r = have.get(&(p.cloud_id, u)).ok_or((p.cloud_id, u))?;
+            grasps += r.grasps.len();
+            n = u + 1;
+        }
+        used.push((p.cloud_id, n));
+    }
+    Ok(used)
+}
+
+/// True when unit `key` cannot change the output: the earlier units of its pose are all
+/// present and already hold the cap's worth of grasps.
+pub fn unit_is_redundant(plan: &Plan, have: &BTreeMap<UnitKey, UnitResult>, key: UnitKey) -> bool {
+    let Some(m) = plan.max_grasps_per_pose else {
+        return false;
+    };
+    let mut grasps = 0;
+    for u in 0..key.1 {
+        match have.get(&(key.0, u)) {
+            Some(r) => grasps += r.grasps.len(),
+            None => return false,
+        }
+        if grasps >= m {
+            return true;
+        }
+    }
+    false
+}
+
+/// Writes the final dataset to `out` (atomically) from the plan, the clouds and the unit
+/// results; returns the per-pose outcomes. A unit the assembly needs but `have` lacks is an
+/// error naming it.
+pub fn assemble(
+    plan: &Plan,
+    clouds: &[CloudRecord],
+    have: &BTreeMap<UnitKey, UnitResult>,
+    out: &Path,
+) -> Result<Vec<PoseOutcome>, DatasetError> {
+    let used = units_needed(plan, have).map_err(|(c, u)| DatasetError::Invalid {
+        path: out.to_path_buf(),
+        message: format!("cannot assemble: unit {u} of cloud {c} has not been run"),
+    })?;
+    let mut outcomes = Vec::with_capacity(plan.poses.len());
+    let mut messages: Vec<Vec<&str>> = Vec::with_capacity(plan.poses.len());
+    for (p, &(_, n)) in plan.poses.iter().zip(&used) {
+        let mut stats = UnitStats::default();
+        let mut grasps: Vec<&str> = Vec::new();
+        for u in 0..n {
+            let r = &have[&(p.cloud_id, u)];
+            stats.add(&r.stats);
+            grasps.extend(r.grasps.iter().map(String::as_str));
+        }
+        if let Some(m) = plan.max_grasps_per_pose {
+            grasps.truncate(m);
+        }
+        outcomes.push(PoseOutcome {
+            cloud_id: p.cloud_id,
+            units_used: n,
+            stats,
+            grasps: grasps.len() as u64,
+        });
+        messages.push(grasps);
+    }
+    let mut w = DatasetWriter::new(out)?;
+    w.write_meta(&dataset_meta(plan, &outcomes))?;
+    for (p, c) in plan.poses.iter().zip(clouds) {
+        w.write_cloud_with_object(c, &p.object_block)?;
+    }
+    for (p, grasps) in plan.poses.iter().zip(&messages) {
+        for g in grasps {
+            w.write_grasp_bytes(p.cloud_id, g.as_bytes())?;
+        }
+    }
+    w.finish()?;
+    Ok(outcomes)
+}
+
+/// The JSON Schema of a shard file's `/units` messages.
+fn units_schema() -> serde_json::Value {
+    serde_json::json!({
+        "title": "dexgrasp.DatasetUnit",
+        "description": "One finished work unit of a gen_dataset shard: its key, counts, wall \
+            time and the exact /grasps messages it produced.",
+        "type": "object",
+        "properties": {
+            "cloud_id": {"type": "integer"}, "unit": {"type": "integer"},
+            "stats": {"type": "object"}, "seconds": {"type": "number"},
+            "grasps": {"type": "array", "items": {"type": "string"}}
+        }
+    })
+}
+
+/// Writes shard `shard`'s file: `/meta` with the plan, every cloud, and the given units.
+pub fn write_shard(
+    out: &Path,
+    plan: &Plan,
+    shard: Shard,
+    clouds: &[CloudRecord],
+    units: &[&UnitResult],
+) -> Result<(), DatasetError> {
+    let mut w = DatasetWriter::new(out)?;
+    let meta = serde_json::json!({
+        "schema": SHARD_SCHEMA,
+        "crate_version": env!("CARGO_PKG_VERSION"),
+        "shard": shard,
+        "plan": plan,
+    });
+    w.write_meta(&meta)?;
+    for (p, c) in plan.poses.iter().zip(clouds) {
+        w.write_cloud_with_object(c, &p.object_block)?;
+    }
+    let ch = w.add_json_channel(UNITS_TOPIC, "dexgrasp.DatasetUnit", &units_schema())?;
+    for (i, r) in units.iter().enumerate() {
+        let bytes = serde_json::to_vec(r).expect("unit results serialise");
+        w.write_json(ch, i as u64, &bytes)?;
+    }
+    w.finish()
+}
+
+/// A shard file read back.
+pub struct ShardFile {
+    /// Its shard.
+    pub shard: Shard,
+    /// The plan it was made under.
+    pub plan: Plan,
+    /// Its clouds.
+    pub clouds: Vec<CloudRecord>,
+    /// Its units.
+    pub units: Vec<UnitResult>,
+}
+
+/// Reads a shard file written by [`write_shard`].
+pub fn read_shard(path: &Path) -> Result<ShardFile, DatasetError> {
+    let invalid = |message: String| DatasetError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let mut meta: Option<serde_json::Value> = None;
+    let mut clouds = Vec::new();
+    let mut units = Vec::new();
+    for m in mcap::io::MessageReader::new(std::io::BufReader::new(file)) {
+        let m = m.map_err(|source| DatasetError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        match m.channel.topic.as_str() {
+            super::records::META_TOPIC => {
+                meta = Some(
+                    serde_json::from_slice(&m.data).map_err(|e| invalid(format!("/meta: {e}")))?,
+                )
+            }
+            super::records::CLOUDS_TOPIC => clouds.push(
+                super::records::decode_cloud(&m.data)
+                    .map_err(|e| invalid(format!("/clouds message {}: {e}", clouds.len())))?,
+            ),
+            UNITS_TOPIC => units.push(
+                serde_json::from_slice::<UnitResult>(&m.data)
+                    .map_err(|e| invalid(format!("/units message {}: {e}", units.len())))?,
+            ),
+            _ => {}
+        }
+    }
+    let meta = meta.ok_or_else(|| invalid("no /meta message: not a gen_dataset shard".into()))?;
+    if meta["schema"] != SHARD_SCHEMA {
+        return Err(invalid(format!(
+            "/meta schema is {}, not {SHARD_SCHEMA}: give the files written by `gen_dataset --shard K/N`",
+            meta["schema"]
+        )));
+    }
+    let shard: Shard = serde_json::from_value(meta["shard"].clone())
+        .map_err(|e| invalid(format!("/meta shard: {e}")))?;
+    let plan: Plan = serde_json::from_value(meta["plan"].clone())
+        .map_err(|e| invalid(format!("/meta plan: {e}")))?;
+    if clouds.len() != plan.poses.len() {
+        return Err(invalid(format!(
+            "{} clouds for {} poses in the plan",
+            clouds.len(),
+            plan.poses.len()
+        )));
+    }
+    Ok(ShardFile {
+        shard,
+        plan,
+        clouds,
+        units,
+    })
+}
+
+/// Merges shard files into the final dataset `out`: they must share one plan and cover
+/// shards 0..N exactly once, and every unit a shard owns must be in it. The output is
+/// identical to a single-process run.
+pub fn merge_shards(
+    paths: &[PathBuf],
+    out: &Path,
+) -> Result<(Plan, Vec<PoseOutcome>, Vec<UnitResult>), DatasetError> {
+    let invalid = |path: &Path, message: String| DatasetError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let first = paths
+        .first()
+        .ok_or_else(|| invalid(out, "no shard files to merge".into()))?;
+    let mut plan: Option<(Plan, Vec<CloudRecord>)> = None;
+    let mut seen: BTreeMap<u32, PathBuf> = BTreeMap::new();
+    let mut have: BTreeMap<UnitKey, UnitResult> = BTreeMap::new();
+    let mut count = None;
+    for path in paths {
+        let s = read_shard(path)?;
+        match &plan {
+            None => plan = Some((s.plan.clone(), s.clouds.clone())),
+            Some((p, c)) => {
+                if *p != s.plan || *c != s.clouds {
+                    return Err(invalid(
+                        path,
+                        format!(
+                            "made with a different configuration or plan than {}; merge only \
+                             shards of one command",
+                            first.display()
+                        ),
+                    ));
+                }
+            }
+        }
+        if *count.get_or_insert(s.shard.count) != s.shard.count {
+            return Err(invalid(
+                path,
+                format!(
+                    "is shard {}/{}, but {} is one of {} shards",
+                    s.shard.index,
+                    s.shard.count,
+                    first.display(),
+                    count.unwrap_or(0)
+                ),
+            ));
+        }
+        if let Some(other) = seen.insert(s.shard.index, path.clone()) {
+            return Err(invalid(
+                path,
+                format!(
+                    "shard {} given twice (also {})",
+                    s.shard.index,
+                    other.display()
+                ),
+            ));
+        }
+        let (p, _) = plan.as_ref().expect("set above");
+        let keys = p.unit_keys();
+        let owned: Vec<UnitKey> = keys
+            .iter()
+            .enumerate()
+            .filter(|(g, _)| s.shard.owns(*g))
+            .map(|(_, k)| *k)
+            .collect();
+        for u in s.units {
+            have.insert(u.key(), u);
+        }
+        if let Some(k) = owned.iter().find(|k| !have.contains_key(k)) {
+            return Err(invalid(
+                path,
+                format!(
+                    "lacks unit {} of cloud {}: the shard did not finish; rerun it",
+                    k.1, k.0
+                ),
+            ));
+        }
+    }
+    let n = count.unwrap_or(0);
+    if let Some(missing) = (0..n).find(|k| !seen.contains_key(k)) {
+        return Err(invalid(
+            out,
+            format!("shard {missing}/{n} is missing: give all {n} shard files"),
+        ));
+    }
+    let (plan, clouds) = plan.expect("at least one shard");
+    let outcomes = assemble(&plan, &clouds, &have, out)?;
+    Ok((plan, outcomes, have.into_values().collect()))
+}
