@@ -1,0 +1,279 @@
+//! gen_dataset end to end on a tiny configuration (one object, one rest pose, a few IK
+//! attempts): the same bytes for 1 and 2 threads and for shards merged; a killed run resumed
+//! gives the uninterrupted run's bytes; bad input fails before any work.
+
+use dexgrasp::dataset::read_dataset;
+use dexgrasp::dataset::units::{journal_dir, Shard};
+use dexgrasp::geometry::object::Object;
+use dexgrasp::grasp::certify::{certify, CertifyConfig};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::pipeline::gen_dataset::{self, GenConfig, Preset, RunOptions};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn tiny() -> GenConfig {
+    GenConfig {
+        objects: vec!["tomato_soup_can".into()],
+        points: 48,
+        cloud_points: 64,
+        rest_poses: Some(1),
+        max_ik_per_pose: Some(4),
+        max_grasps_per_pose: Some(2),
+        unit_attempts: 1,
+        ..GenConfig::preset(Preset::Default)
+    }
+}
+
+fn run(
+    config: &GenConfig,
+    out: &Path,
+    threads: usize,
+    shard: Option<Shard>,
+) -> gen_dataset::GenReport {
+    let opts = RunOptions {
+        out: out.to_path_buf(),
+        threads: Some(threads),
+        shard,
+    };
+    gen_dataset::run(config, &HandModel::allegro_right(), &opts, &|_| {}).unwrap()
+}
+
+#[test]
+fn same_bytes_for_any_thread_count_and_for_merged_shards() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = tiny();
+    let one = dir.path().join("one.mcap");
+    let report = run(&config, &one, 1, None);
+    let two = dir.path().join("two.mcap");
+    run(&config, &two, 2, None);
+    let bytes = std::fs::read(&one).unwrap();
+    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 thread vs 2 threads");
+    assert!(
+        !journal_dir(&one).exists(),
+        "the journal is removed once the file is in place"
+    );
+
+    // The content is real: certified grasps on the cloud of the pose, counts that add up.
+    let d = read_dataset(&one).unwrap();
+    assert_eq!(d.clouds.len(), 1);
+    assert_eq!(d.clouds[0].points.len(), 64);
+    assert!(
+        !d.grasps.is_empty(),
+        "no certified grasp: {:?}",
+        report.objects
+    );
+    assert!(d.grasps.len() <= 2, "the cap of 2 grasps per pose");
+    let o = &d.meta["objects"][0];
+    assert_eq!(o["name"], "005_tomato_soup_can");
+    assert_eq!(o["grasps"].as_u64().unwrap(), d.grasps.len() as u64);
+    let t = &o["triples"];
+    let stage = |k: &str| t[k].as_u64().unwrap();
+    assert!(stage("enumerated") >= stage("distance") && stage("distance") >= stage("friction"));
+    assert!(stage("friction") >= stage("span") && stage("qp_tested") >= stage("qp"));
+    assert!(o["ik"]["certified"].as_u64().unwrap() >= d.grasps.len() as u64);
+
+    // Every grasp re-certifies from its configuration alone, on the rest pose it names.
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+    for g in &d.grasps {
+        assert!(g.grasp.certified);
+        assert_eq!(g.grasp.seconds, 0.0);
+        let pose = d.meta["objects"][0]["poses"][0]["pose"].clone();
+        let pose: dexgrasp::grasp::json::PoseRecord = serde_json::from_value(pose).unwrap();
+        let scene = Scene::new(&model, &object, pose.to_iso().unwrap());
+        let q = g.grasp.to_config(&names).unwrap();
+        let cert = certify(&scene, &q, &CertifyConfig::for_scene(&scene)).unwrap();
+        assert!(cert.certified, "{:?}", cert.failures);
+        // Same J up to the pose's round trip through the file (unit quaternion, 1e-16 level).
+        let (a, b) = (
+            cert.metrics.wrench_residual,
+            g.grasp.metrics.wrench_residual,
+        );
+        assert!((a - b).abs() <= 1e-12, "J {a} vs {b}");
+    }
+
+    // Shards 0/2 and 1/2 (in two calls), merged in either order: the same bytes.
+    let s0 = dir.path().join("s0.mcap");
+    let s1 = dir.path().join("s1.mcap");
+    run(&config, &s0, 1, Some(Shard { index: 0, count: 2 }));
+    run(&config, &s1, 2, Some(Shard { index: 1, count: 2 }));
+    let merged = dir.path().join("merged.mcap");
+    gen_dataset::merge(&[s1.clone(), s0.clone()], &merged).unwrap();
+    assert_eq!(
+        bytes,
+        std::fs::read(&merged).unwrap(),
+        "merged shards vs one process"
+    );
+
+    // A missing shard or a shard of another configuration is refused.
+    let e = gen_dataset::merge(&[s0.clone()], &dir.path().join("m2.mcap"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("shard 1/2 is missing"), "{e}");
+    let other = dir.path().join("other.mcap");
+    run(
+        &GenConfig {
+            seed: 9,
+            max_ik_per_pose: Some(1),
+            ..config.clone()
+        },
+        &other,
+        1,
+        Some(Shard { index: 1, count: 2 }),
+    );
+    let e = gen_dataset::merge(&[s0, other], &dir.path().join("m3.mcap"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("different configuration"), "{e}");
+}
+
+fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_gen_dataset"))
+}
+
+fn tiny_args(out: &Path) -> Vec<String> {
+    [
+        "--objects",
+        "tomato_soup_can",
+        "--points",
+        "48",
+        "--cloud-points",
+        "64",
+        "--rest-poses",
+        "1",
+        "--max-ik-per-pose",
+        "6",
+        "--max-grasps-per-pose",
+        "6",
+        "--unit-attempts",
+        "1",
+        "--threads",
+        "1",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect()
+}
+
+fn units_done(out: &Path) -> usize {
+    std::fs::read_dir(journal_dir(out)).map_or(0, |d| {
+        d.filter_map(Result::ok)
+            .filter(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                n.starts_with("unit-") && n.ends_with(".json")
+            })
+            .count()
+    })
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.mcap");
+    let st = Command::new(bin()).args(tiny_args(&full)).output().unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+
+    let out = dir.path().join("killed.mcap");
+    let mut child = Command::new(bin())
+        .args(tiny_args(&out))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while units_done(&out) < 2 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it was killed"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(120), "no unit finished");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let done = units_done(&out);
+    assert!(done >= 2 && done < 6, "{done} units journaled");
+    assert!(!out.exists(), "no output before the run finishes");
+
+    // Another configuration does not reuse the journal.
+    let mut other = tiny_args(&out);
+    other.extend(["--seed".into(), "5".into()]);
+    let st = Command::new(bin()).args(&other).output().unwrap();
+    assert!(!st.status.success());
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains("different configuration"), "{err}");
+
+    let st = Command::new(bin()).args(tiny_args(&out)).output().unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        stdout.contains(&format!("{} resumed from the journal", done)),
+        "{stdout}"
+    );
+    assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
+    assert!(!journal_dir(&out).exists());
+}
+
+#[test]
+fn unknown_objects_list_the_valid_names() {
+    let st = Command::new(bin())
+        .args([
+            "--objects",
+            "tomato_soup_can,teapot",
+            "--out",
+            "/tmp/never.mcap",
+        ])
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains("unknown object `teapot`"), "{err}");
+    for n in [
+        "003_cracker_box",
+        "006_mustard_bottle",
+        "010_potted_meat_can",
+    ] {
+        assert!(err.contains(n), "{err}");
+    }
+}
+
+#[test]
+fn an_unwritable_output_fails_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, b"x").unwrap();
+    let out = file.join("dataset.mcap");
+    // The full default preset would plan six objects for tens of seconds first.
+    let t0 = Instant::now();
+    let st = Command::new(bin())
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "failed only after {:?}",
+        t0.elapsed()
+    );
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains(out.to_str().unwrap()), "{err}");
+    let st = Command::new(bin())
+        .args(["--shard", "2/2", "--out", "/tmp/x.mcap"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(!st.status.success() && err.contains("0 ≤ K < N"), "{err}");
+}
