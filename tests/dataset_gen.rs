@@ -109,7 +109,7 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
     );
 
     // A missing shard or a shard of another configuration is refused.
-    let e = gen_dataset::merge(&[s0.clone()], &dir.path().join("m2.mcap"))
+    let e = gen_dataset::merge(std::slice::from_ref(&s0), &dir.path().join("m2.mcap"))
         .unwrap_err()
         .to_string();
     assert!(e.contains("shard 1/2 is missing"), "{e}");
@@ -201,7 +201,7 @@ fn a_killed_run_resumes_to_the_same_bytes() {
     child.kill().unwrap();
     child.wait().unwrap();
     let done = units_done(&out);
-    assert!(done >= 2 && done < 6, "{done} units journaled");
+    assert!((2..6).contains(&done), "{done} units journaled");
     assert!(!out.exists(), "no output before the run finishes");
 
     // Another configuration does not reuse the journal.
