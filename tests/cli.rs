@@ -172,9 +172,12 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
 }
 
 #[test]
-fn unfinished_stages_say_so_and_fail() {
-    let (ok, _, err) = run("gen_dataset", &[]);
-    assert!(!ok && err.contains("not part of this release"), "{err}");
+fn gen_dataset_help_explains_sharding_and_merge() {
+    let (ok, out, _) = run("gen_dataset", &["--help"]);
+    assert!(
+        ok && out.contains("--shard") && out.contains("merge") && out.contains("--preset"),
+        "{out}"
+    );
 }
 
 /// The README's main command, as written there, runs and certifies its grasp.
