@@ -25,15 +25,26 @@ fn cylinder_data(clouds: usize, grasps: usize) -> TrainData {
         let mut normals = Vec::new();
         for _ in 0..2048 {
             let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            points.push(Point3::new(r * t.cos(), r * t.sin(), rng.random_range(0.0..h)));
+            points.push(Point3::new(
+                r * t.cos(),
+                r * t.sin(),
+                rng.random_range(0.0..h),
+            ));
             normals.push(Vec3::new(t.cos(), t.sin(), 0.0));
         }
-        data.clouds.push(TrainCloud { object: format!("can_{c}"), points, normals });
+        data.clouds.push(TrainCloud {
+            object: format!("can_{c}"),
+            points,
+            normals,
+        });
         for _ in 0..grasps {
             let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let z = rng.random_range(0.02..0.08);
             let tip = |a: f64| Point3::new(r * (t + a).cos(), r * (t + a).sin(), z);
-            data.grasps.push(TrainGrasp { cloud: c, contacts: [tip(0.0), tip(2.1), tip(-2.1)] });
+            data.grasps.push(TrainGrasp {
+                cloud: c,
+                contacts: [tip(0.0), tip(2.1), tip(-2.1)],
+            });
         }
     }
     data
@@ -41,7 +52,10 @@ fn cylinder_data(clouds: usize, grasps: usize) -> TrainData {
 
 fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
     let config = TrainConfig {
-        cvae: CvaeConfig { variant, ..CvaeConfig::default() },
+        cvae: CvaeConfig {
+            variant,
+            ..CvaeConfig::default()
+        },
         batch: 32,
         grasps_per_cloud: 8,
         ..TrainConfig::default()
@@ -51,7 +65,9 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
     let mut optim = train::adam(&config);
     let groups: Vec<Vec<usize>> = match variant {
         Variant::PerGrasp => (0..32).map(|g| vec![g * 7 % data.grasps.len()]).collect(),
-        Variant::SharedCloud => (0..4).map(|c| (0..8).map(|g| c * 64 + g).collect()).collect(),
+        Variant::SharedCloud => (0..4)
+            .map(|c| (0..8).map(|g| c * 64 + g).collect())
+            .collect(),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let t_group = Instant::now();
@@ -86,7 +102,10 @@ fn main() {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("model bench: paper-size CVAE, 1024 points, CPU (burn flex), threads: {threads}");
     let data = cylinder_data(4, 64);
-    let steps: usize = std::env::var("BENCH_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    let steps: usize = std::env::var("BENCH_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
         bench_training(variant, &data, steps);
     }
@@ -96,20 +115,44 @@ fn main() {
     let t = Instant::now();
     let reps = 20;
     for s in 0..reps {
-        let (cloud, _) = subsample_centred(&c.points, &c.normals, cfg.num_points, &mut ChaCha8Rng::seed_from_u64(s));
+        let (cloud, _) = subsample_centred(
+            &c.points,
+            &c.normals,
+            cfg.num_points,
+            &mut ChaCha8Rng::seed_from_u64(s),
+        );
         std::hint::black_box(GroupedCloud::new(cloud, &cfg));
     }
-    println!("grouping (subsample + FPS + ball query, 3 levels): {:.2} ms per cloud", 1e3 * t.elapsed().as_secs_f64() / reps as f64);
+    println!(
+        "grouping (subsample + FPS + ball query, 3 levels): {:.2} ms per cloud",
+        1e3 * t.elapsed().as_secs_f64() / reps as f64
+    );
 
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
-        let cfg = CvaeConfig { variant, ..CvaeConfig::default() };
+        let cfg = CvaeConfig {
+            variant,
+            ..CvaeConfig::default()
+        };
         let device = cpu_device();
         let net = CvaeNet::new(&cfg, &mut ChaCha8Rng::seed_from_u64(0), &device);
-        let p = Proposer::from_net(ModelFile { format: FORMAT.into(), cvae: cfg, steps: 0, val_recon_cm: None }, &net, &device);
+        let p = Proposer::from_net(
+            ModelFile {
+                format: FORMAT.into(),
+                cvae: cfg,
+                steps: 0,
+                val_recon_cm: None,
+            },
+            &net,
+            &device,
+        );
         let _ = p.sample(&c.points, &c.normals, 8, 0);
         let t = Instant::now();
         let n = 64;
         let _ = p.sample(&c.points, &c.normals, n, 1).expect("sample");
-        println!("sample {:<12}: {:.1} ms for {n} proposals", format!("{variant:?}"), 1e3 * t.elapsed().as_secs_f64());
+        println!(
+            "sample {:<12}: {:.1} ms for {n} proposals",
+            format!("{variant:?}"),
+            1e3 * t.elapsed().as_secs_f64()
+        );
     }
 }

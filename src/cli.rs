@@ -26,7 +26,12 @@ pub struct ObjectArgs {
     /// A point cloud of the object standing on the table (PLY, PCD or `x y z [nx ny nz]`
     /// text; world frame, metres, table top at z = 0) instead of a mesh: normals are estimated
     /// when absent and the planner works on a surface fitted to the points.
-    #[arg(long, value_name = "FILE", group = "object_file", conflicts_with = "object")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        group = "object_file",
+        conflicts_with = "object"
+    )]
     pub cloud: Option<PathBuf>,
     /// Factor applied to --mesh or --cloud coordinates to get metres (0.001 for millimetres).
     #[arg(long, default_value_t = 1.0, requires = "object_file")]

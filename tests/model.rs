@@ -3,18 +3,26 @@
 //! training loop (loss goes down, resume equals an uninterrupted run, determinism).
 //! Run in release: `cargo test --release --test model`.
 
+use burn::prelude::*;
 use dexgrasp::math::{Point3, Vec3};
 use dexgrasp::model::cvae::kl_divergence;
 use dexgrasp::model::sampling::{ball_query, farthest_point_sample};
 use dexgrasp::model::store::{ModelFile, FORMAT};
 use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, ModelError, Proposer, Variant};
 use dexgrasp::pipeline::train::{self, Duration, TrainCloud, TrainConfig, TrainData, TrainGrasp};
-use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn random_points(n: usize, rng: &mut impl Rng) -> Vec<[f32; 3]> {
-    (0..n).map(|_| [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)]).collect()
+    (0..n)
+        .map(|_| {
+            [
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            ]
+        })
+        .collect()
 }
 
 fn d2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
@@ -27,7 +35,10 @@ fn fps_brute(points: &[[f32; 3]], m: usize) -> Vec<usize> {
     while chosen.len() < m {
         let mut best = (0usize, -1.0f32);
         for (i, p) in points.iter().enumerate() {
-            let near = chosen.iter().map(|&c| d2(p, &points[c])).fold(f32::INFINITY, f32::min);
+            let near = chosen
+                .iter()
+                .map(|&c| d2(p, &points[c]))
+                .fold(f32::INFINITY, f32::min);
             if near > best.1 {
                 best = (i, near);
             }
@@ -60,7 +71,10 @@ fn farthest_point_sampling_matches_brute_force() {
 fn ball_query_matches_brute_force() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let pts = random_points(1024, &mut rng);
-    let centres: Vec<[f32; 3]> = farthest_point_sample(&pts, 128).into_iter().map(|i| pts[i]).collect();
+    let centres: Vec<[f32; 3]> = farthest_point_sample(&pts, 128)
+        .into_iter()
+        .map(|i| pts[i])
+        .collect();
     for &(r, k) in &[(0.02f32, 64usize), (0.04, 128), (0.3, 16)] {
         let got = ball_query(&pts, &centres, r, k);
         assert_eq!(got.len(), centres.len() * k);
@@ -69,7 +83,9 @@ fn ball_query_matches_brute_force() {
             let mut want: Vec<usize> = inside.iter().copied().take(k).collect();
             want.resize(k, inside[0]);
             assert_eq!(&got[i * k..(i + 1) * k], &want[..], "centroid {i}, r = {r}");
-            assert!(got[i * k..(i + 1) * k].iter().all(|&j| d2(&pts[j], c) < r * r));
+            assert!(got[i * k..(i + 1) * k]
+                .iter()
+                .all(|&j| d2(&pts[j], c) < r * r));
         }
     }
 }
@@ -86,17 +102,28 @@ fn kl_term_matches_numerical_integration() {
         (0..n)
             .map(|i| {
                 let x = a + (i as f64 + 0.5) * h;
-                let p = (-(x - m).powi(2) / (2.0 * s * s)).exp() / (s * (std::f64::consts::TAU).sqrt());
+                let p =
+                    (-(x - m).powi(2) / (2.0 * s * s)).exp() / (s * (std::f64::consts::TAU).sqrt());
                 let q = (-x * x / 2.0).exp() / (std::f64::consts::TAU).sqrt();
                 p * (p / q).ln() * h
             })
             .sum::<f64>()
     };
-    let want: f64 = (0..2).map(|r| (0..3).map(|j| quad(mu[r][j] as f64, logvar[r][j] as f64)).sum::<f64>()).sum::<f64>() / 2.0;
+    let want: f64 = (0..2)
+        .map(|r| {
+            (0..3)
+                .map(|j| quad(mu[r][j] as f64, logvar[r][j] as f64))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / 2.0;
     let device = cpu_device();
     let t = |v: [[f32; 3]; 2]| Tensor::<2>::from_data(TensorData::new(v.concat(), [2, 3]), &device);
     let got = kl_divergence(t(mu), t(logvar)).into_scalar::<f32>() as f64;
-    assert!((got - want).abs() < 1e-4 * want.max(1.0), "KL {got} vs quadrature {want}");
+    assert!(
+        (got - want).abs() < 1e-4 * want.max(1.0),
+        "KL {got} vs quadrature {want}"
+    );
     // Zero exactly at the prior.
     let zero = kl_divergence(t([[0.0; 3]; 2]), t([[0.0; 3]; 2])).into_scalar::<f32>();
     assert_eq!(zero, 0.0);
@@ -115,18 +142,29 @@ fn sphere_data(clouds: usize, grasps_per_cloud: usize, points: usize, seed: u64)
         for _ in 0..points {
             let z: f64 = rng.random_range(-1.0..1.0);
             let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            let n = Vec3::new((1.0 - z * z).sqrt() * phi.cos(), (1.0 - z * z).sqrt() * phi.sin(), z);
+            let n = Vec3::new(
+                (1.0 - z * z).sqrt() * phi.cos(),
+                (1.0 - z * z).sqrt() * phi.sin(),
+                z,
+            );
             pts.push(Point3::from(centre + r * n));
             nrm.push(n);
         }
-        data.clouds.push(TrainCloud { object: format!("sphere_{}", c % 3), points: pts, normals: nrm });
+        data.clouds.push(TrainCloud {
+            object: format!("sphere_{}", c % 3),
+            points: pts,
+            normals: nrm,
+        });
         for _ in 0..grasps_per_cloud {
             let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let tip = |k: f64| {
                 let t = a + k * std::f64::consts::TAU / 3.0;
                 Point3::from(centre + r * Vec3::new(t.cos(), t.sin(), 0.0))
             };
-            data.grasps.push(TrainGrasp { cloud: c, contacts: [tip(0.0), tip(1.0), tip(2.0)] });
+            data.grasps.push(TrainGrasp {
+                cloud: c,
+                contacts: [tip(0.0), tip(1.0), tip(2.0)],
+            });
         }
     }
     data
@@ -153,18 +191,36 @@ fn model_output_is_nine_numbers_per_sample() {
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
         let cfg = CvaeConfig::tiny(variant);
         let net = CvaeNet::new(&cfg, &mut ChaCha8Rng::seed_from_u64(0), &device);
-        let file = ModelFile { format: FORMAT.into(), cvae: cfg.clone(), steps: 0, val_recon_cm: None };
+        let file = ModelFile {
+            format: FORMAT.into(),
+            cvae: cfg.clone(),
+            steps: 0,
+            val_recon_cm: None,
+        };
         let proposer = Proposer::from_net(file, &net, &device);
         let data = sphere_data(1, 0, 300, 3);
-        let out = proposer.sample(&data.clouds[0].points, &data.clouds[0].normals, 70, 5).unwrap();
+        let out = proposer
+            .sample(&data.clouds[0].points, &data.clouds[0].normals, 70, 5)
+            .unwrap();
         assert_eq!(out.len(), 70, "{variant:?}");
-        assert!(out.iter().flatten().all(|p| p.iter().all(|v| v.is_finite())));
-        assert!(proposer.sample(&data.clouds[0].points, &data.clouds[0].normals, 0, 5).unwrap().is_empty());
+        assert!(out
+            .iter()
+            .flatten()
+            .all(|p| p.iter().all(|v| v.is_finite())));
+        assert!(proposer
+            .sample(&data.clouds[0].points, &data.clouds[0].normals, 0, 5)
+            .unwrap()
+            .is_empty());
 
         // The training forward pass: [B, 9] predictions.
         let tcfg = tiny_config(variant, 1);
         let data = sphere_data(2, 4, 300, 4);
-        let batch = train::build_batch(&data, &[vec![0, 1, 2, 3], vec![4, 5, 6, 7]], &tcfg, &mut ChaCha8Rng::seed_from_u64(1));
+        let batch = train::build_batch(
+            &data,
+            &[vec![0, 1, 2, 3], vec![4, 5, 6, 7]],
+            &tcfg,
+            &mut ChaCha8Rng::seed_from_u64(1),
+        );
         let t = batch.to_tensors(&tcfg.cvae, &device);
         let fwd = net.forward(&tcfg.cvae, &t, false);
         assert_eq!(fwd.prediction.dims(), [8, 9]);
@@ -184,12 +240,20 @@ fn training_reduces_the_loss_and_round_trips_through_the_model_folder() {
         let (first, last) = (h[0].loss, h[h.len() - 1].loss);
         assert!(last < 0.7 * first, "{variant:?}: loss {first} -> {last}");
         assert!(report.val_recon_cm.is_finite() && report.val_recon_cm > 0.0);
-        for f in ["weights.bpk", "config.json", "loss.csv", "loss.png", "checkpoint/state.json"] {
+        for f in [
+            "weights.bpk",
+            "config.json",
+            "loss.csv",
+            "loss.png",
+            "checkpoint/state.json",
+        ] {
             assert!(dir.path().join(f).is_file(), "{variant:?}: {f} missing");
         }
         let csv = std::fs::read_to_string(dir.path().join("loss.csv")).unwrap();
         assert_eq!(csv.lines().count(), 9);
-        assert!(std::fs::read(dir.path().join("loss.png")).unwrap().starts_with(b"\x89PNG"));
+        assert!(std::fs::read(dir.path().join("loss.png"))
+            .unwrap()
+            .starts_with(b"\x89PNG"));
 
         // Load the folder twice: identical samples, and the same as for the same seed again.
         let a = Proposer::load(dir.path()).unwrap();
@@ -212,7 +276,10 @@ fn resumed_run_equals_uninterrupted_run() {
     let parts = tempfile::tempdir().unwrap();
     let config = tiny_config(Variant::SharedCloud, 10);
     let a = train::run(&data, &config, whole.path(), false, &cpu_device(), |_| {}).unwrap();
-    let first = TrainConfig { duration: Duration::Steps(5), ..config.clone() };
+    let first = TrainConfig {
+        duration: Duration::Steps(5),
+        ..config.clone()
+    };
     train::run(&data, &first, parts.path(), false, &cpu_device(), |_| {}).unwrap();
     let b = train::run(&data, &config, parts.path(), true, &cpu_device(), |_| {}).unwrap();
     assert_eq!(b.resumed_from, 5);
@@ -220,14 +287,23 @@ fn resumed_run_equals_uninterrupted_run() {
     assert_eq!(a.history, b.history);
     assert_eq!(a.val_recon_cm, b.val_recon_cm);
     let c = &data.clouds[1];
-    let pa = Proposer::load(whole.path()).unwrap().sample(&c.points, &c.normals, 5, 1).unwrap();
-    let pb = Proposer::load(parts.path()).unwrap().sample(&c.points, &c.normals, 5, 1).unwrap();
+    let pa = Proposer::load(whole.path())
+        .unwrap()
+        .sample(&c.points, &c.normals, 5, 1)
+        .unwrap();
+    let pb = Proposer::load(parts.path())
+        .unwrap()
+        .sample(&c.points, &c.normals, 5, 1)
+        .unwrap();
     assert_eq!(pa, pb);
 
     // A different config cannot resume this checkpoint.
     let other = TrainConfig { batch: 4, ..config };
     let err = train::run(&data, &other, parts.path(), true, &cpu_device(), |_| {}).unwrap_err();
-    assert!(err.to_string().contains("different training config"), "{err}");
+    assert!(
+        err.to_string().contains("different training config"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -235,11 +311,19 @@ fn bad_inputs_are_clear_errors() {
     let device = cpu_device();
     let cfg = CvaeConfig::tiny(Variant::PerGrasp);
     let net = CvaeNet::new(&cfg, &mut ChaCha8Rng::seed_from_u64(0), &device);
-    let file = ModelFile { format: FORMAT.into(), cvae: cfg, steps: 0, val_recon_cm: None };
+    let file = ModelFile {
+        format: FORMAT.into(),
+        cvae: cfg,
+        steps: 0,
+        val_recon_cm: None,
+    };
     let p = Proposer::from_net(file, &net, &device);
     let mut data = sphere_data(1, 0, 50, 1);
     let c = &mut data.clouds[0];
-    assert!(matches!(p.sample(&[], &[], 3, 0), Err(ModelError::Cloud(_))));
+    assert!(matches!(
+        p.sample(&[], &[], 3, 0),
+        Err(ModelError::Cloud(_))
+    ));
     let e = p.sample(&c.points, &c.normals[..10], 3, 0).unwrap_err();
     assert!(e.to_string().contains("50 points but 10 normals"), "{e}");
     c.points[3].x = f64::NAN;
@@ -251,13 +335,30 @@ fn bad_inputs_are_clear_errors() {
     assert!(e.to_string().contains("config.json"), "{e}");
     std::fs::write(dir.path().join("config.json"), "{\"format\": \"other\"}").unwrap();
     let e = Proposer::load(dir.path()).unwrap_err();
-    assert!(e.to_string().contains("config.json") && e.to_string().contains("train --out"), "{e}");
+    assert!(
+        e.to_string().contains("config.json") && e.to_string().contains("train --out"),
+        "{e}"
+    );
 
     let data = sphere_data(1, 1, 50, 1);
-    let e = train::run(&data, &tiny_config(Variant::PerGrasp, 2), dir.path(), false, &device, |_| {}).unwrap_err();
+    let e = train::run(
+        &data,
+        &tiny_config(Variant::PerGrasp, 2),
+        dir.path(),
+        false,
+        &device,
+        |_| {},
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("at least 2"), "{e}");
     let data = sphere_data(3, 2, 50, 1);
-    let holdout = TrainConfig { holdout_object: Some("banana".into()), ..tiny_config(Variant::PerGrasp, 2) };
+    let holdout = TrainConfig {
+        holdout_object: Some("banana".into()),
+        ..tiny_config(Variant::PerGrasp, 2)
+    };
     let e = train::run(&data, &holdout, dir.path(), false, &device, |_| {}).unwrap_err();
-    assert!(e.to_string().contains("banana") && e.to_string().contains("sphere_0"), "{e}");
+    assert!(
+        e.to_string().contains("banana") && e.to_string().contains("sphere_0"),
+        "{e}"
+    );
 }

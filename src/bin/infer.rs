@@ -5,11 +5,12 @@ use clap::Parser;
 use dexgrasp::cli::{parse_placement, parse_pose, read_placements, HandArgs, ObjectArgs};
 use dexgrasp::geometry::rest_pose::{stable_rest_poses, RestPoseConfig};
 use dexgrasp::grasp::Scene;
-use dexgrasp::optimisation::RefineConfig;
 use dexgrasp::math::Iso3;
 use dexgrasp::model::Proposer;
+use dexgrasp::optimisation::RefineConfig;
 use dexgrasp::pipeline::plan_grasps::{
-    diversity, observed_cloud, plan, write_outputs, CvaeProposer, PlanConfig, PlanOutputs,
+    diversity, observed_cloud, plan, write_outputs, write_views, CvaeProposer, PlanConfig,
+    PlanOutputs,
 };
 use dexgrasp::pipeline::refine_contacts::{self, RefineContactsConfig};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -179,6 +180,16 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         report.written,
         args.out.display()
     );
+    let outputs = PlanOutputs {
+        json: args.out.clone(),
+        mcap: args.mcap.clone(),
+        png: args.png.clone(),
+    };
+    if outputs.mcap.is_some() || outputs.png.is_some() {
+        let written = dexgrasp::grasp::json::read(&args.out)?;
+        let pictures = write_views(&scene, &written.grasps, &outputs)?;
+        report_views(&outputs, written.grasps.len(), pictures.len());
+    }
     Ok(if report.certified() > 0 {
         ExitCode::SUCCESS
     } else {
@@ -238,7 +249,11 @@ fn run_model(args: &Args, scene: &Scene) -> anyhow::Result<ExitCode> {
             g.z_samples,
             g.ik_solves,
             g.bilevel_solves,
-            if g.spare { " (near an earlier grasp)" } else { "" }
+            if g.spare {
+                " (near an earlier grasp)"
+            } else {
+                ""
+            }
         );
     }
     let r = &report.rejections;
@@ -274,19 +289,26 @@ fn run_model(args: &Args, scene: &Scene) -> anyhow::Result<ExitCode> {
         );
     }
     println!("wrote {}", args.out.display());
-    if let Some(m) = &args.mcap {
-        if !report.grasps.is_empty() {
-            println!("wrote {}", m.display());
-        }
-    }
-    if let Some(d) = &args.png {
-        println!("wrote {} pictures to {}", pictures.len(), d.display());
-    }
+    report_views(&outputs, report.grasps.len(), pictures.len());
     Ok(if report.grasps.is_empty() {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// Says where the scene and pictures went.
+fn report_views(outputs: &PlanOutputs, grasps: usize, pictures: usize) {
+    if let Some(m) = &outputs.mcap {
+        if grasps > 0 {
+            println!("wrote {} ({grasps} frames)", m.display());
+        } else {
+            println!("no grasps, so no scene written to {}", m.display());
+        }
+    }
+    if let Some(d) = &outputs.png {
+        println!("wrote {pictures} pictures to {}", d.display());
+    }
 }
 
 /// The model folder shipped with the source tree.

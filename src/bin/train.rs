@@ -97,10 +97,17 @@ fn run(args: Args) -> Result<()> {
     let device = device(args.device)?;
     let data = train::load_datasets(&args.dataset)?;
     if data.grasps.is_empty() {
-        bail!("{}: no grasps in the dataset(s); run gen_dataset for longer", args.dataset[0].display());
+        bail!(
+            "{}: no grasps in the dataset(s); run gen_dataset for longer",
+            args.dataset[0].display()
+        );
     }
     let config = TrainConfig {
-        cvae: CvaeConfig { variant: args.variant, num_points: args.points, ..CvaeConfig::default() },
+        cvae: CvaeConfig {
+            variant: args.variant,
+            num_points: args.points,
+            ..CvaeConfig::default()
+        },
         batch: args.batch,
         grasps_per_cloud: args.grasps_per_cloud,
         learning_rate: args.lr,
@@ -126,12 +133,15 @@ fn run(args: Args) -> Result<()> {
         config.batch
     );
     let bar = ProgressBar::new(0).with_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}").expect("valid template"),
+        ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
+            .expect("valid template"),
     );
     let report = train::run(&data, &config, &args.out, args.resume, &device, |p| {
         bar.set_length(p.total);
         bar.set_position(p.step);
-        let val = p.val_recon_cm.map_or(String::new(), |v| format!("  val {v:.2} cm"));
+        let val = p
+            .val_recon_cm
+            .map_or(String::new(), |v| format!("  val {v:.2} cm"));
         bar.set_message(format!("loss {:.4}{val}", p.loss));
     })
     .with_context(|| format!("training into {}", args.out.display()))?;

@@ -60,9 +60,24 @@ impl Default for CvaeConfig {
             num_points: 1024,
             latent: 3,
             set_abstraction: vec![
-                SetAbstractionConfig { centroids: Some(128), radius: 0.02, samples: 64, mlp: vec![32, 32, 64] },
-                SetAbstractionConfig { centroids: Some(32), radius: 0.04, samples: 128, mlp: vec![64, 64, 128] },
-                SetAbstractionConfig { centroids: None, radius: 0.1, samples: 0, mlp: vec![128, 128, 256] },
+                SetAbstractionConfig {
+                    centroids: Some(128),
+                    radius: 0.02,
+                    samples: 64,
+                    mlp: vec![32, 32, 64],
+                },
+                SetAbstractionConfig {
+                    centroids: Some(32),
+                    radius: 0.04,
+                    samples: 128,
+                    mlp: vec![64, 64, 128],
+                },
+                SetAbstractionConfig {
+                    centroids: None,
+                    radius: 0.1,
+                    samples: 0,
+                    mlp: vec![128, 128, 256],
+                },
             ],
             fc: vec![512, 512],
             length_scale: 0.1,
@@ -79,9 +94,24 @@ impl CvaeConfig {
             num_points: 128,
             latent: 3,
             set_abstraction: vec![
-                SetAbstractionConfig { centroids: Some(32), radius: 0.03, samples: 16, mlp: vec![16, 16] },
-                SetAbstractionConfig { centroids: Some(8), radius: 0.06, samples: 16, mlp: vec![16, 32] },
-                SetAbstractionConfig { centroids: None, radius: 0.1, samples: 0, mlp: vec![32, 32] },
+                SetAbstractionConfig {
+                    centroids: Some(32),
+                    radius: 0.03,
+                    samples: 16,
+                    mlp: vec![16, 16],
+                },
+                SetAbstractionConfig {
+                    centroids: Some(8),
+                    radius: 0.06,
+                    samples: 16,
+                    mlp: vec![16, 32],
+                },
+                SetAbstractionConfig {
+                    centroids: None,
+                    radius: 0.1,
+                    samples: 0,
+                    mlp: vec![32, 32],
+                },
             ],
             fc: vec![32, 32],
             length_scale: 0.1,
@@ -104,14 +134,26 @@ impl CvaeConfig {
         let mut n = self.num_points;
         for (i, sa) in self.set_abstraction.iter().enumerate() {
             if sa.mlp.is_empty() || sa.mlp.contains(&0) {
-                return Err(format!("set_abstraction[{i}].mlp must be non-empty positive widths"));
+                return Err(format!(
+                    "set_abstraction[{i}].mlp must be non-empty positive widths"
+                ));
             }
             if !(sa.radius.is_finite() && sa.radius > 0.0) {
-                return Err(format!("set_abstraction[{i}].radius must be a positive length in metres"));
+                return Err(format!(
+                    "set_abstraction[{i}].radius must be a positive length in metres"
+                ));
             }
             match sa.centroids {
-                None if i != last => return Err(format!("set_abstraction[{i}]: only the last level may be global")),
-                Some(_) if i == last => return Err(format!("set_abstraction[{i}]: the last level must be global (centroids: null)")),
+                None if i != last => {
+                    return Err(format!(
+                        "set_abstraction[{i}]: only the last level may be global"
+                    ))
+                }
+                Some(_) if i == last => {
+                    return Err(format!(
+                        "set_abstraction[{i}]: the last level must be global (centroids: null)"
+                    ))
+                }
                 Some(c) => {
                     if c == 0 || c > n || sa.samples == 0 {
                         return Err(format!(
@@ -134,6 +176,10 @@ impl CvaeConfig {
 
     /// Width of the global cloud feature.
     pub fn global_width(&self) -> usize {
-        *self.set_abstraction.last().and_then(|s| s.mlp.last()).unwrap_or(&0)
+        *self
+            .set_abstraction
+            .last()
+            .and_then(|s| s.mlp.last())
+            .unwrap_or(&0)
     }
 }

@@ -71,13 +71,25 @@ impl CvaeNet {
     }
 
     /// `E(z | P̄, Ô)`: `grasp` `[B, 9]` in units of `length_scale` → `(μ, log σ²)`.
-    fn encode(&self, batch: &BatchTensors, shared: Option<&Tensor<2>>, grasp: Tensor<2>, latent: usize) -> (Tensor<2>, Tensor<2>) {
+    fn encode(
+        &self,
+        batch: &BatchTensors,
+        shared: Option<&Tensor<2>>,
+        grasp: Tensor<2>,
+        latent: usize,
+    ) -> (Tensor<2>, Tensor<2>) {
         let out = match (&self.encoder_cloud, shared) {
             (Some(net), _) => {
-                let f = net.forward(batch.clouds.normals.clone(), &batch.clouds.levels, Some(&grasp));
+                let f = net.forward(
+                    batch.clouds.normals.clone(),
+                    &batch.clouds.levels,
+                    Some(&grasp),
+                );
                 self.encoder_head.forward(f)
             }
-            (None, Some(f)) => self.encoder_head.forward(Tensor::cat(vec![f.clone(), grasp], 1)),
+            (None, Some(f)) => self
+                .encoder_head
+                .forward(Tensor::cat(vec![f.clone(), grasp], 1)),
             (None, None) => unreachable!("SharedCloud encode needs the shared feature"),
         };
         let mu = out.clone().narrow(1, 0, latent);
@@ -92,14 +104,18 @@ impl CvaeNet {
                 let f = net.forward(batch.clouds.normals.clone(), &batch.clouds.levels, Some(&z));
                 self.decoder_head.forward(f)
             }
-            (None, Some(f)) => self.decoder_head.forward(Tensor::cat(vec![f.clone(), z], 1)),
+            (None, Some(f)) => self
+                .decoder_head
+                .forward(Tensor::cat(vec![f.clone(), z], 1)),
             (None, None) => unreachable!("SharedCloud decode needs the shared feature"),
         }
     }
 
     fn shared_per_grasp(&self, config: &CvaeConfig, batch: &BatchTensors) -> Option<Tensor<2>> {
-        (config.variant == Variant::SharedCloud)
-            .then(|| self.shared_features(&batch.clouds).select(0, batch.cloud_of.clone()))
+        (config.variant == Variant::SharedCloud).then(|| {
+            self.shared_features(&batch.clouds)
+                .select(0, batch.cloud_of.clone())
+        })
     }
 
     /// Encoder then decoder on a training batch: `z = μ + σ ε` with the batch's `ε`
@@ -109,15 +125,24 @@ impl CvaeNet {
         let target = batch.grasps.clone().expect("a training batch has grasps");
         let shared = self.shared_per_grasp(config, batch);
         let (mu, logvar) = self.encode(batch, shared.as_ref(), target.div_scalar(s), config.latent);
-        let z = if use_mean { mu.clone() } else { mu.clone() + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone() };
+        let z = if use_mean {
+            mu.clone()
+        } else {
+            mu.clone() + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone()
+        };
         let prediction = self.decode(batch, shared.as_ref(), z).mul_scalar(s);
-        Forward { prediction, mu, logvar }
+        Forward {
+            prediction,
+            mu,
+            logvar,
+        }
     }
 
     /// The decoder alone with `z = ε` (inference): `[B, 9]` fingertips, metres, network frame.
     pub fn sample(&self, config: &CvaeConfig, batch: &BatchTensors) -> Tensor<2> {
         let shared = self.shared_per_grasp(config, batch);
-        self.decode(batch, shared.as_ref(), batch.eps.clone()).mul_scalar(config.length_scale)
+        self.decode(batch, shared.as_ref(), batch.eps.clone())
+            .mul_scalar(config.length_scale)
     }
 }
 
@@ -148,7 +173,9 @@ pub fn loss(forward: &Forward, target: Tensor<2>) -> Loss {
 /// `D_KL(N(μ, diag e^{logvar}) ‖ N(0, I)) = −½ Σ_j (1 + logvar_j − μ_j² − e^{logvar_j})`,
 /// averaged over the batch rows. `mu`, `logvar`: `[B, latent]`. Returns `[1]`.
 pub fn kl_divergence(mu: Tensor<2>, logvar: Tensor<2>) -> Tensor<1> {
-    let per_row = (logvar.clone().add_scalar(1.0) - mu.powi_scalar(2) - logvar.exp()).sum_dim(1).mul_scalar(-0.5);
+    let per_row = (logvar.clone().add_scalar(1.0) - mu.powi_scalar(2) - logvar.exp())
+        .sum_dim(1)
+        .mul_scalar(-0.5);
     per_row.mean()
 }
 

@@ -26,7 +26,12 @@ pub struct NetCloud {
 /// With fewer than `n` points every point is kept and the rest are drawn again (with
 /// replacement), which only duplicates points. Returns the centred cloud and the centroid (the
 /// world position of the network frame's origin).
-pub fn subsample_centred(points: &[Point3], normals: &[Vec3], n: usize, rng: &mut impl Rng) -> (NetCloud, [Real; 3]) {
+pub fn subsample_centred(
+    points: &[Point3],
+    normals: &[Vec3],
+    n: usize,
+    rng: &mut impl Rng,
+) -> (NetCloud, [Real; 3]) {
     let idx: Vec<usize> = if points.len() >= n {
         let mut v = sample_indices(rng, points.len(), n).into_vec();
         v.sort_unstable();
@@ -45,9 +50,33 @@ pub fn subsample_centred(points: &[Point3], normals: &[Vec3], n: usize, rng: &mu
     for ck in &mut c {
         *ck /= idx.len() as Real;
     }
-    let pts = idx.iter().map(|&i| [(points[i].x - c[0]) as f32, (points[i].y - c[1]) as f32, (points[i].z - c[2]) as f32]).collect();
-    let nrm = idx.iter().map(|&i| [normals[i].x as f32, normals[i].y as f32, normals[i].z as f32]).collect();
-    (NetCloud { points: pts, normals: nrm }, c)
+    let pts = idx
+        .iter()
+        .map(|&i| {
+            [
+                (points[i].x - c[0]) as f32,
+                (points[i].y - c[1]) as f32,
+                (points[i].z - c[2]) as f32,
+            ]
+        })
+        .collect();
+    let nrm = idx
+        .iter()
+        .map(|&i| {
+            [
+                normals[i].x as f32,
+                normals[i].y as f32,
+                normals[i].z as f32,
+            ]
+        })
+        .collect();
+    (
+        NetCloud {
+            points: pts,
+            normals: nrm,
+        },
+        c,
+    )
 }
 
 /// A rigid augmentation in the centred frame: a yaw `ψ` about the vertical (the table normal)
@@ -63,13 +92,20 @@ pub struct Augmentation {
 
 impl Augmentation {
     /// The identity.
-    pub const NONE: Self = Self { yaw: 0.0, shift: [0.0, 0.0] };
+    pub const NONE: Self = Self {
+        yaw: 0.0,
+        shift: [0.0, 0.0],
+    };
 
     /// A uniform yaw in [−π, π) and a uniform shift in [−max_shift, max_shift]².
     pub fn random(max_shift: f32, rng: &mut impl Rng) -> Self {
         let yaw = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
         let s = max_shift.max(0.0);
-        let shift = if s > 0.0 { [rng.random_range(-s..=s), rng.random_range(-s..=s)] } else { [0.0, 0.0] };
+        let shift = if s > 0.0 {
+            [rng.random_range(-s..=s), rng.random_range(-s..=s)]
+        } else {
+            [0.0, 0.0]
+        };
         Self { yaw, shift }
     }
 
@@ -122,19 +158,30 @@ impl GroupedCloud {
             let inv_r = 1.0 / sa.radius;
             match sa.centroids {
                 Some(m) => {
-                    let centres: Vec<[f32; 3]> = farthest_point_sample(&xyz, m).into_iter().map(|i| xyz[i]).collect();
+                    let centres: Vec<[f32; 3]> = farthest_point_sample(&xyz, m)
+                        .into_iter()
+                        .map(|i| xyz[i])
+                        .collect();
                     let neighbours = ball_query(&xyz, &centres, sa.radius, sa.samples);
                     let mut offsets = Vec::with_capacity(neighbours.len() * 3);
                     for (row, &j) in neighbours.iter().enumerate() {
                         let c = centres[row / sa.samples];
                         offsets.extend((0..3).map(|k| (xyz[j][k] - c[k]) * inv_r));
                     }
-                    levels.push(LevelGrouping { neighbours, offsets, prev_points: xyz.len() });
+                    levels.push(LevelGrouping {
+                        neighbours,
+                        offsets,
+                        prev_points: xyz.len(),
+                    });
                     xyz = centres;
                 }
                 None => {
                     let offsets = xyz.iter().flat_map(|p| p.map(|v| v * inv_r)).collect();
-                    levels.push(LevelGrouping { neighbours: (0..xyz.len()).collect(), offsets, prev_points: xyz.len() });
+                    levels.push(LevelGrouping {
+                        neighbours: (0..xyz.len()).collect(),
+                        offsets,
+                        prev_points: xyz.len(),
+                    });
                 }
             }
         }
@@ -155,7 +202,10 @@ impl CloudTensors {
     /// Stacks `clouds` (in order, repeats allowed) into batch tensors on `device`.
     pub fn new(clouds: &[&GroupedCloud], config: &CvaeConfig, device: &Device) -> Self {
         let n = config.num_points;
-        let normals: Vec<f32> = clouds.iter().flat_map(|c| c.cloud.normals.iter().flatten().copied()).collect();
+        let normals: Vec<f32> = clouds
+            .iter()
+            .flat_map(|c| c.cloud.normals.iter().flatten().copied())
+            .collect();
         let normals = Tensor::from_data(TensorData::new(normals, [clouds.len() * n, 3]), device);
         let mut levels = Vec::with_capacity(config.set_abstraction.len());
         for (l, sa) in config.set_abstraction.iter().enumerate() {
@@ -173,9 +223,15 @@ impl CloudTensors {
                 idx.extend(g.neighbours.iter().map(|&j| (j + b * g.prev_points) as i64));
                 off.extend_from_slice(&g.offsets);
             }
-            let neighbours = (!global).then(|| Tensor::from_data(TensorData::new(idx, [clouds.len() * rows]), device));
+            let neighbours = (!global)
+                .then(|| Tensor::from_data(TensorData::new(idx, [clouds.len() * rows]), device));
             let offsets = Tensor::from_data(TensorData::new(off, [clouds.len() * rows, 3]), device);
-            levels.push(LevelTensors { neighbours, offsets, centroids, samples });
+            levels.push(LevelTensors {
+                neighbours,
+                offsets,
+                centroids,
+                samples,
+            });
         }
         Self { normals, levels }
     }
@@ -239,7 +295,10 @@ impl Batch {
             clouds: CloudTensors::new(&clouds, config, device),
             cloud_of: Tensor::from_data(TensorData::new(cloud_of, [b]), device),
             grasps,
-            eps: Tensor::from_data(TensorData::new(self.eps.clone(), [b, config.latent]), device),
+            eps: Tensor::from_data(
+                TensorData::new(self.eps.clone(), [b, config.latent]),
+                device,
+            ),
         }
     }
 }

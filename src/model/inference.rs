@@ -33,13 +33,21 @@ impl Proposer {
     pub fn load_on(dir: &Path, device: &Device) -> Result<Self, ModelError> {
         let device = device.clone().inner();
         let (file, net) = load_model(dir, &device)?;
-        Ok(Self { file, net: net.valid(), device })
+        Ok(Self {
+            file,
+            net: net.valid(),
+            device,
+        })
     }
 
     /// Wraps an in-memory network (e.g. right after training).
     pub fn from_net(file: ModelFile, net: &CvaeNet, device: &Device) -> Self {
         let device = device.clone().inner();
-        Self { file, net: net.valid().to_device(&device), device }
+        Self {
+            file,
+            net: net.valid().to_device(&device),
+            device,
+        }
     }
 
     /// The model's config file contents.
@@ -58,7 +66,13 @@ impl Proposer {
     /// The cloud is subsampled to the model's `num_points` and centred on the subset's
     /// centroid; the decoder's output is moved back by that centroid. Same inputs and `seed` →
     /// same output (the subset and every `z` come from one ChaCha8 stream).
-    pub fn sample(&self, points: &[Point3], normals: &[Vec3], n: usize, seed: u64) -> Result<Vec<[Point3; 3]>, ModelError> {
+    pub fn sample(
+        &self,
+        points: &[Point3],
+        normals: &[Vec3],
+        n: usize,
+        seed: u64,
+    ) -> Result<Vec<[Point3; 3]>, ModelError> {
         validate_cloud(points, normals)?;
         let cfg = self.config();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -68,7 +82,12 @@ impl Proposer {
         let mut out = Vec::with_capacity(n);
         for eps in eps.chunks(CHUNK * cfg.latent) {
             let m = eps.len() / cfg.latent;
-            let batch = Batch { clouds: vec![grouped.clone()], cloud_of: vec![0; m], grasps: Vec::new(), eps: eps.to_vec() };
+            let batch = Batch {
+                clouds: vec![grouped.clone()],
+                cloud_of: vec![0; m],
+                grasps: Vec::new(),
+                eps: eps.to_vec(),
+            };
             let tensors = batch.to_tensors(cfg, &self.device);
             let p = self.net.sample(cfg, &tensors).into_data();
             let p = p.as_slice::<f32>().expect("f32 output");

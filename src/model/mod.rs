@@ -74,7 +74,10 @@ pub fn gpu_device() -> Device {
 }
 
 /// Checks a cloud: same number of points and normals, at least one, all finite.
-pub fn validate_cloud(points: &[crate::math::Point3], normals: &[crate::math::Vec3]) -> Result<(), ModelError> {
+pub fn validate_cloud(
+    points: &[crate::math::Point3],
+    normals: &[crate::math::Vec3],
+) -> Result<(), ModelError> {
     if points.is_empty() {
         return Err(ModelError::Cloud("the cloud has no points".into()));
     }
@@ -86,10 +89,19 @@ pub fn validate_cloud(points: &[crate::math::Point3], normals: &[crate::math::Ve
         )));
     }
     if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(ModelError::Cloud(format!("point {i} is not finite ({:?})", points[i])));
+        return Err(ModelError::Cloud(format!(
+            "point {i} is not finite ({:?})",
+            points[i]
+        )));
     }
-    if let Some(i) = normals.iter().position(|n| !n.iter().all(|v| v.is_finite()) || (n.norm() - 1.0).abs() > 1e-3) {
-        return Err(ModelError::Cloud(format!("normal {i} is not a finite unit vector ({:?})", normals[i])));
+    if let Some(i) = normals
+        .iter()
+        .position(|n| !n.iter().all(|v| v.is_finite()) || (n.norm() - 1.0).abs() > 1e-3)
+    {
+        return Err(ModelError::Cloud(format!(
+            "normal {i} is not a finite unit vector ({:?})",
+            normals[i]
+        )));
     }
     Ok(())
 }

@@ -35,16 +35,37 @@ pub fn dense(d_in: usize, d_out: usize, bias: bool, rng: &mut impl Rng, device: 
 }
 
 /// The `d_in` input columns of a layer whose full fan-in is `fan_in`, initialised as that layer.
-fn dense_block(d_in: usize, d_out: usize, fan_in: usize, bias: bool, rng: &mut impl Rng, device: &Device) -> Linear {
+fn dense_block(
+    d_in: usize,
+    d_out: usize,
+    fan_in: usize,
+    bias: bool,
+    rng: &mut impl Rng,
+    device: &Device,
+) -> Linear {
     let k = 1.0 / (fan_in as f32).sqrt();
-    let mut draw = |n: usize| (0..n).map(|_| rng.random_range(-k..k)).collect::<Vec<f32>>();
-    let weight = Param::from_tensor(Tensor::from_data(TensorData::new(draw(d_in * d_out), [d_in, d_out]), device));
-    let bias = bias.then(|| Param::from_tensor(Tensor::from_data(TensorData::new(draw(d_out), [d_out]), device)));
+    let mut draw = |n: usize| {
+        (0..n)
+            .map(|_| rng.random_range(-k..k))
+            .collect::<Vec<f32>>()
+    };
+    let weight = Param::from_tensor(Tensor::from_data(
+        TensorData::new(draw(d_in * d_out), [d_in, d_out]),
+        device,
+    ));
+    let bias = bias.then(|| {
+        Param::from_tensor(Tensor::from_data(
+            TensorData::new(draw(d_out), [d_out]),
+            device,
+        ))
+    });
     Linear { weight, bias }
 }
 
 fn norm(width: usize, epsilon: f64, device: &Device) -> LayerNorm {
-    LayerNormConfig::new(width).with_epsilon(epsilon).init(device)
+    LayerNormConfig::new(width)
+        .with_epsilon(epsilon)
+        .init(device)
 }
 
 /// One level's precomputed grouping for a batch of `clouds` clouds, as tensors.
@@ -92,13 +113,32 @@ impl SetAbstraction {
         let feature_in = dense_block(d_feature, w0, fan_in, true, rng, device);
         let offset_in = dense_block(3, w0, fan_in, false, rng, device);
         let cond_in = (d_cond > 0).then(|| dense_block(d_cond, w0, fan_in, false, rng, device));
-        let layers = config.mlp.windows(2).map(|w| dense(w[0], w[1], true, rng, device)).collect();
-        let norms = config.mlp.iter().map(|&w| norm(w, epsilon, device)).collect();
-        Self { feature_in, offset_in, cond_in, layers, norms }
+        let layers = config
+            .mlp
+            .windows(2)
+            .map(|w| dense(w[0], w[1], true, rng, device))
+            .collect();
+        let norms = config
+            .mlp
+            .iter()
+            .map(|&w| norm(w, epsilon, device))
+            .collect();
+        Self {
+            feature_in,
+            offset_in,
+            cond_in,
+            layers,
+            norms,
+        }
     }
 
     /// `features`: `[clouds·N, C_in]`; `cond`: `[clouds, d_cond]`. Returns `[clouds·S, C_out]`.
-    pub fn forward(&self, features: Tensor<2>, level: &LevelTensors, cond: Option<&Tensor<2>>) -> Tensor<2> {
+    pub fn forward(
+        &self,
+        features: Tensor<2>,
+        level: &LevelTensors,
+        cond: Option<&Tensor<2>>,
+    ) -> Tensor<2> {
         let projected = self.feature_in.forward(features);
         let gathered = match &level.neighbours {
             Some(idx) => projected.select(0, idx.clone()),
@@ -131,11 +171,24 @@ pub struct PointNet2 {
 impl PointNet2 {
     /// Input features per point are the 3 normal components; `d_cond` conditioning inputs enter
     /// the first level.
-    pub fn new(config: &[SetAbstractionConfig], d_cond: usize, epsilon: f64, rng: &mut impl Rng, device: &Device) -> Self {
+    pub fn new(
+        config: &[SetAbstractionConfig],
+        d_cond: usize,
+        epsilon: f64,
+        rng: &mut impl Rng,
+        device: &Device,
+    ) -> Self {
         let mut d_feature = 3;
         let mut levels = Vec::with_capacity(config.len());
         for (i, sa) in config.iter().enumerate() {
-            levels.push(SetAbstraction::new(sa, d_feature, if i == 0 { d_cond } else { 0 }, epsilon, rng, device));
+            levels.push(SetAbstraction::new(
+                sa,
+                d_feature,
+                if i == 0 { d_cond } else { 0 },
+                epsilon,
+                rng,
+                device,
+            ));
             d_feature = *sa.mlp.last().expect("validated config");
         }
         Self { levels }
@@ -143,7 +196,12 @@ impl PointNet2 {
 
     /// `normals`: `[clouds·N, 3]`, `levels`: one grouping per level, `cond`: `[clouds, d_cond]`.
     /// Returns the global feature `[clouds, C]`.
-    pub fn forward(&self, normals: Tensor<2>, levels: &[LevelTensors], cond: Option<&Tensor<2>>) -> Tensor<2> {
+    pub fn forward(
+        &self,
+        normals: Tensor<2>,
+        levels: &[LevelTensors],
+        cond: Option<&Tensor<2>>,
+    ) -> Tensor<2> {
         let mut f = normals;
         for (i, (sa, level)) in self.levels.iter().zip(levels).enumerate() {
             f = sa.forward(f, level, if i == 0 { cond } else { None });
@@ -162,10 +220,20 @@ pub struct Mlp {
 
 impl Mlp {
     /// `d_in → hidden[0] → … → hidden[last] → d_out`.
-    pub fn new(d_in: usize, hidden: &[usize], d_out: usize, epsilon: f64, rng: &mut impl Rng, device: &Device) -> Self {
+    pub fn new(
+        d_in: usize,
+        hidden: &[usize],
+        d_out: usize,
+        epsilon: f64,
+        rng: &mut impl Rng,
+        device: &Device,
+    ) -> Self {
         let mut widths = vec![d_in];
         widths.extend_from_slice(hidden);
-        let layers = widths.windows(2).map(|w| dense(w[0], w[1], true, rng, device)).collect();
+        let layers = widths
+            .windows(2)
+            .map(|w| dense(w[0], w[1], true, rng, device))
+            .collect();
         let norms = hidden.iter().map(|&w| norm(w, epsilon, device)).collect();
         let out = dense(*widths.last().expect("d_in"), d_out, true, rng, device);
         Self { layers, norms, out }

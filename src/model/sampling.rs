@@ -46,7 +46,12 @@ pub fn farthest_point_sample(points: &[[f32; 3]], m: usize) -> Vec<usize> {
 /// Returns a row-major `centroids.len() × k` index table. A centroid with fewer than `k`
 /// neighbours repeats its first neighbour; one with none (impossible when the centroids are
 /// drawn from `points`) gets index 0 everywhere.
-pub fn ball_query(points: &[[f32; 3]], centroids: &[[f32; 3]], radius: f32, k: usize) -> Vec<usize> {
+pub fn ball_query(
+    points: &[[f32; 3]],
+    centroids: &[[f32; 3]],
+    radius: f32,
+    k: usize,
+) -> Vec<usize> {
     let r2 = radius * radius;
     let mut out = Vec::with_capacity(centroids.len() * k);
     for c in centroids {

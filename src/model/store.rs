@@ -42,10 +42,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.{}.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
     let result = (|| {
-        let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp)?;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
@@ -53,7 +63,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     })();
     result.map_err(|source| {
         let _ = std::fs::remove_file(&tmp);
-        ModelError::Io { path: path.to_path_buf(), source }
+        ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }
 
@@ -63,13 +76,23 @@ pub fn save_weights(net: &CvaeNet, path: &Path) -> Result<(), ModelError> {
         .clone()
         .into_record()
         .into_bytes()
-        .map_err(|e| ModelError::Weights { path: path.to_path_buf(), message: e.to_string() })?;
+        .map_err(|e| ModelError::Weights {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
     write_atomic(path, &bytes)
 }
 
 /// Loads weights from `path` into a network of shape `config` on `device`.
-pub fn load_weights(config: &CvaeConfig, path: &Path, device: &Device) -> Result<CvaeNet, ModelError> {
-    let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+pub fn load_weights(
+    config: &CvaeConfig,
+    path: &Path,
+    device: &Device,
+) -> Result<CvaeNet, ModelError> {
+    let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let weights = |e: burn::store::RecordError| ModelError::Weights {
         path: path.to_path_buf(),
         message: format!("{e} (was it written by `train` for this config.json?)"),
@@ -82,7 +105,10 @@ pub fn load_weights(config: &CvaeConfig, path: &Path, device: &Device) -> Result
 
 /// Writes a model folder: `weights.bpk` then `config.json`.
 pub fn save_model(dir: &Path, net: &CvaeNet, file: &ModelFile) -> Result<(), ModelError> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_path_buf(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     save_weights(net, &dir.join(WEIGHTS_FILE))?;
     let mut text = serde_json::to_string_pretty(file).expect("ModelFile serialises");
     text.push('\n');
@@ -92,14 +118,28 @@ pub fn save_model(dir: &Path, net: &CvaeNet, file: &ModelFile) -> Result<(), Mod
 /// Reads and checks a model folder's `config.json`.
 pub fn read_model_file(dir: &Path) -> Result<ModelFile, ModelError> {
     let path = dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
-    let config = |message: String| ModelError::Config { path: path.clone(), message };
-    let file: ModelFile = serde_json::from_str(&text)
-        .map_err(|e| config(format!("{e}; expected the config.json that `train --out DIR` writes")))?;
+    let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let config = |message: String| ModelError::Config {
+        path: path.clone(),
+        message,
+    };
+    let file: ModelFile = serde_json::from_str(&text).map_err(|e| {
+        config(format!(
+            "{e}; expected the config.json that `train --out DIR` writes"
+        ))
+    })?;
     if file.format != FORMAT {
-        return Err(config(format!("format is {:?}, expected {FORMAT:?}", file.format)));
+        return Err(config(format!(
+            "format is {:?}, expected {FORMAT:?}",
+            file.format
+        )));
     }
-    file.cvae.validate().map_err(|m| config(format!("cvae: {m}")))?;
+    file.cvae
+        .validate()
+        .map_err(|m| config(format!("cvae: {m}")))?;
     Ok(file)
 }
 

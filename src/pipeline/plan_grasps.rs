@@ -11,6 +11,8 @@
 //! For every accepted grasp the report gives its repeats, counted since the previous accepted
 //! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
 
+use crate::geometry::mesh::Mesh;
+use crate::geometry::sample::sample_poisson_count;
 use crate::grasp::certify::{certify, CertifyConfig};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
@@ -18,8 +20,7 @@ use crate::grasp::diversity::{
 use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
-use crate::geometry::sample::sample_poisson_count;
-use crate::math::{Point3, Real, Vec3};
+use crate::math::{least_aligned_axis, Point3, Real, Vec3};
 use crate::model::Proposer;
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use crate::viz::foxglove::write_scene;
@@ -46,7 +47,9 @@ pub struct CvaeProposer<'a> {
 
 impl PlacementProposer for CvaeProposer<'_> {
     fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
-        Ok(self.model.sample(&self.points, &self.normals, count, seed)?)
+        Ok(self
+            .model
+            .sample(&self.points, &self.normals, count, seed)?)
     }
 }
 
@@ -70,7 +73,10 @@ pub fn observed_cloud(
             .iter()
             .map(|p| {
                 let q = object.sdf.query(p);
-                (scene.body_to_world * p, scene.body_to_world.rotation * q.normal)
+                (
+                    scene.body_to_world * p,
+                    scene.body_to_world.rotation * q.normal,
+                )
             })
             .unzip()
     } else {
@@ -347,28 +353,43 @@ pub fn write_outputs(
 ) -> crate::Result<Vec<PathBuf>> {
     let mu = CertifyConfig::for_scene(scene).wrench.mu;
     let records: Vec<GraspRecord> = report.grasps.iter().map(|g| g.record.clone()).collect();
-    write_atomic(&outputs.json, &GraspsFile::new(scene, mu, records))?;
-    if outputs.mcap.is_none() && outputs.png.is_none() {
+    write_atomic(&outputs.json, &GraspsFile::new(scene, mu, records.clone()))?;
+    write_views(scene, &records, outputs)
+}
+
+/// Writes the Foxglove scene and the pictures of `outputs` (if asked for) for `records` in
+/// `scene`; returns the picture paths. Nothing is written for no records.
+pub fn write_views(
+    scene: &Scene,
+    records: &[GraspRecord],
+    outputs: &PlanOutputs,
+) -> crate::Result<Vec<PathBuf>> {
+    if records.is_empty() || (outputs.mcap.is_none() && outputs.png.is_none()) {
         return Ok(Vec::new());
     }
-    let frames = report
-        .grasps
+    // A cloud object has no faces: its pictures show a splat per point instead.
+    let splats;
+    let mesh = if scene.object.mesh.faces.is_empty() {
+        splats = cloud_splats(scene);
+        &splats
+    } else {
+        &scene.object.mesh
+    };
+    let frames = records
         .iter()
         .enumerate()
-        .map(|(i, g)| {
+        .map(|(i, r)| {
             GraspFrame::from_record(
                 &format!("grasps[{i}]"),
                 scene.model,
-                &scene.object.mesh,
+                mesh,
                 scene.body_to_world,
-                &g.record,
+                r,
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
     if let Some(path) = &outputs.mcap {
-        if !frames.is_empty() {
-            write_scene(path, &frames)?;
-        }
+        write_scene(path, &frames)?;
     }
     let mut pictures = Vec::new();
     if let Some(dir) = &outputs.png {
@@ -378,6 +399,31 @@ pub fn write_outputs(
         }
     }
     Ok(pictures)
+}
+
+/// Side of the triangle drawn for each point of a cloud object, metres.
+const SPLAT_SIZE: Real = 0.003;
+
+/// A triangle in the tangent plane at each point of a cloud object (body frame), so a surface
+/// known only by its points can be drawn.
+fn cloud_splats(scene: &Scene) -> Mesh {
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for p in &scene.object.mesh.vertices {
+        let n = scene.object.sdf.query(p).normal;
+        let a = n.cross(&least_aligned_axis(&n)).normalize();
+        let b = n.cross(&a);
+        let k = vertices.len() as u32;
+        for t in [0.0, 2.0943951023931953, 4.1887902047863905] {
+            vertices.push(p + SPLAT_SIZE * 0.58 * (a * Real::cos(t) + b * Real::sin(t)));
+        }
+        faces.push([k, k + 1, k + 2]);
+    }
+    Mesh::new(
+        format!("{} (splats)", scene.object.mesh.source),
+        vertices,
+        faces,
+    )
 }
 
 #[cfg(test)]

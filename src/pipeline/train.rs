@@ -9,8 +9,12 @@
 
 use crate::math::{Point3, Vec3};
 use crate::model::cvae::{fingertip_distance_sum, loss, CvaeNet};
-use crate::model::data::{standard_normal, subsample_centred, Augmentation, Batch, Fingertips, GroupedCloud};
-use crate::model::store::{load_weights, save_model, save_weights, write_atomic, ModelFile, FORMAT};
+use crate::model::data::{
+    standard_normal, subsample_centred, Augmentation, Batch, Fingertips, GroupedCloud,
+};
+use crate::model::store::{
+    load_weights, save_model, save_weights, write_atomic, ModelFile, FORMAT,
+};
 use crate::model::{validate_cloud, CvaeConfig, ModelError, Variant};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -248,12 +252,17 @@ pub fn split(data: &TrainData, config: &TrainConfig) -> Result<Split, TrainError
 }
 
 fn check(data: &TrainData, config: &TrainConfig) -> Result<(), TrainError> {
-    config.cvae.validate().map_err(|m| TrainError::Invalid(format!("model config: {m}")))?;
+    config
+        .cvae
+        .validate()
+        .map_err(|m| TrainError::Invalid(format!("model config: {m}")))?;
     let bad = |m: String| Err(TrainError::Invalid(m));
     if config.batch == 0 {
         return bad("--batch must be at least 1".into());
     }
-    if config.cvae.variant == Variant::SharedCloud && (config.grasps_per_cloud == 0 || config.batch % config.grasps_per_cloud != 0) {
+    if config.cvae.variant == Variant::SharedCloud
+        && (config.grasps_per_cloud == 0 || config.batch % config.grasps_per_cloud != 0)
+    {
         return bad(format!(
             "--grasps-per-cloud {} must divide --batch {}",
             config.grasps_per_cloud, config.batch
@@ -272,15 +281,22 @@ fn check(data: &TrainData, config: &TrainConfig) -> Result<(), TrainError> {
         return bad("--val-every, --checkpoint-every and --val-max must be at least 1".into());
     }
     match config.duration {
-        Duration::Epochs(0) | Duration::Steps(0) => return bad("--epochs / --steps must be at least 1".into()),
+        Duration::Epochs(0) | Duration::Steps(0) => {
+            return bad("--epochs / --steps must be at least 1".into())
+        }
         _ => {}
     }
     for (i, c) in data.clouds.iter().enumerate() {
-        validate_cloud(&c.points, &c.normals).map_err(|e| TrainError::Invalid(format!("cloud {i} ({}): {e}", c.object)))?;
+        validate_cloud(&c.points, &c.normals)
+            .map_err(|e| TrainError::Invalid(format!("cloud {i} ({}): {e}", c.object)))?;
     }
     for (i, g) in data.grasps.iter().enumerate() {
         if g.cloud >= data.clouds.len() {
-            return bad(format!("grasp {i} names cloud {} but there are {}", g.cloud, data.clouds.len()));
+            return bad(format!(
+                "grasp {i} names cloud {} but there are {}",
+                g.cloud,
+                data.clouds.len()
+            ));
         }
         if !g.contacts.iter().all(|p| p.iter().all(|v| v.is_finite())) {
             return bad(format!("grasp {i}: a contact point is not finite"));
@@ -307,11 +323,18 @@ impl Plan {
         let steps_per_epoch = match config.cvae.variant {
             Variant::PerGrasp => train.len().div_ceil(config.batch),
             Variant::SharedCloud => {
-                let chunks: usize = by_cloud.iter().map(|g| g.len().div_ceil(config.grasps_per_cloud)).sum();
+                let chunks: usize = by_cloud
+                    .iter()
+                    .map(|g| g.len().div_ceil(config.grasps_per_cloud))
+                    .sum();
                 chunks.div_ceil(config.batch / config.grasps_per_cloud)
             }
         } as u64;
-        Self { train: train.to_vec(), by_cloud, steps_per_epoch: steps_per_epoch.max(1) }
+        Self {
+            train: train.to_vec(),
+            by_cloud,
+            steps_per_epoch: steps_per_epoch.max(1),
+        }
     }
 
     /// The batches of `epoch`: each batch a list of groups sharing one cloud instance.
@@ -322,7 +345,10 @@ impl Plan {
             Variant::PerGrasp => {
                 let mut order = self.train.clone();
                 order.shuffle(&mut rng);
-                order.chunks(config.batch).map(|b| b.iter().map(|&g| vec![g]).collect()).collect()
+                order
+                    .chunks(config.batch)
+                    .map(|b| b.iter().map(|&g| vec![g]).collect())
+                    .collect()
             }
             Variant::SharedCloud => {
                 let mut chunks = Vec::new();
@@ -332,7 +358,10 @@ impl Plan {
                     chunks.extend(g.chunks(config.grasps_per_cloud).map(<[usize]>::to_vec));
                 }
                 chunks.shuffle(&mut rng);
-                chunks.chunks(config.batch / config.grasps_per_cloud).map(<[Vec<usize>]>::to_vec).collect()
+                chunks
+                    .chunks(config.batch / config.grasps_per_cloud)
+                    .map(<[Vec<usize>]>::to_vec)
+                    .collect()
             }
         }
     }
@@ -340,24 +369,43 @@ impl Plan {
 
 /// Grasp contacts in a cloud instance's network frame: minus the centroid, then augmented.
 fn grasp_in_frame(contacts: &[Point3; 3], centroid: &[f64; 3], aug: &Augmentation) -> Fingertips {
-    contacts.map(|p| aug.apply([(p.x - centroid[0]) as f32, (p.y - centroid[1]) as f32, (p.z - centroid[2]) as f32]))
+    contacts.map(|p| {
+        aug.apply([
+            (p.x - centroid[0]) as f32,
+            (p.y - centroid[1]) as f32,
+            (p.z - centroid[2]) as f32,
+        ])
+    })
 }
 
 /// Builds one training batch: each group of grasp indices (all of one cloud) gets one cloud
 /// instance (subset, centring, augmentation); every grasp gets its `ε`.
-pub fn build_batch(data: &TrainData, groups: &[Vec<usize>], config: &TrainConfig, rng: &mut ChaCha8Rng) -> Batch {
+pub fn build_batch(
+    data: &TrainData,
+    groups: &[Vec<usize>],
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+) -> Batch {
     let cfg = &config.cvae;
-    let mut batch = Batch { clouds: Vec::new(), cloud_of: Vec::new(), grasps: Vec::new(), eps: Vec::new() };
+    let mut batch = Batch {
+        clouds: Vec::new(),
+        cloud_of: Vec::new(),
+        grasps: Vec::new(),
+        eps: Vec::new(),
+    };
     for group in groups {
         let cloud = &data.clouds[data.grasps[group[0]].cloud];
-        let (mut net_cloud, centroid) = subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
+        let (mut net_cloud, centroid) =
+            subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
         let aug = Augmentation::random(config.max_shift, rng);
         aug.apply_cloud(&mut net_cloud);
         let k = batch.clouds.len();
         batch.clouds.push(GroupedCloud::new(net_cloud, cfg));
         for &g in group {
             batch.cloud_of.push(k);
-            batch.grasps.push(grasp_in_frame(&data.grasps[g].contacts, &centroid, &aug));
+            batch
+                .grasps
+                .push(grasp_in_frame(&data.grasps[g].contacts, &centroid, &aug));
         }
     }
     batch.eps = standard_normal(batch.len() * cfg.latent, rng);
@@ -400,17 +448,32 @@ fn validation_batches(data: &TrainData, val: &[usize], config: &TrainConfig) -> 
     batches
 }
 
-fn build_batch_fixed(data: &TrainData, groups: &[Vec<usize>], config: &TrainConfig, rng: &mut ChaCha8Rng) -> Batch {
+fn build_batch_fixed(
+    data: &TrainData,
+    groups: &[Vec<usize>],
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+) -> Batch {
     let cfg = &config.cvae;
-    let mut batch = Batch { clouds: Vec::new(), cloud_of: Vec::new(), grasps: Vec::new(), eps: Vec::new() };
+    let mut batch = Batch {
+        clouds: Vec::new(),
+        cloud_of: Vec::new(),
+        grasps: Vec::new(),
+        eps: Vec::new(),
+    };
     for group in groups {
         let cloud = &data.clouds[data.grasps[group[0]].cloud];
-        let (net_cloud, centroid) = subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
+        let (net_cloud, centroid) =
+            subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
         let k = batch.clouds.len();
         batch.clouds.push(GroupedCloud::new(net_cloud, cfg));
         for &g in group {
             batch.cloud_of.push(k);
-            batch.grasps.push(grasp_in_frame(&data.grasps[g].contacts, &centroid, &Augmentation::NONE));
+            batch.grasps.push(grasp_in_frame(
+                &data.grasps[g].contacts,
+                &centroid,
+                &Augmentation::NONE,
+            ));
         }
     }
     batch.eps = vec![0.0; batch.len() * cfg.latent];
@@ -440,11 +503,19 @@ fn checkpoint_dir(out: &Path) -> PathBuf {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
-    move |source| ModelError::Io { path: path.to_path_buf(), source }
+    move |source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Writes a checkpoint folder atomically: a fresh temporary folder, then renamed over the old.
-fn write_checkpoint(out: &Path, net: &CvaeNet, optim: &ModuleOptimizer, state: &CheckpointState) -> Result<(), TrainError> {
+fn write_checkpoint(
+    out: &Path,
+    net: &CvaeNet,
+    optim: &ModuleOptimizer,
+    state: &CheckpointState,
+) -> Result<(), TrainError> {
     let dir = checkpoint_dir(out);
     let tmp = out.join(".checkpoint.tmp");
     let old = out.join(".checkpoint.old");
@@ -453,9 +524,10 @@ fn write_checkpoint(out: &Path, net: &CvaeNet, optim: &ModuleOptimizer, state: &
     }
     std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
     save_weights(net, &tmp.join("weights.bpk"))?;
-    let bytes = optim
-        .into_bytes()
-        .map_err(|e| ModelError::Weights { path: tmp.join("optimizer.bpk"), message: e.to_string() })?;
+    let bytes = optim.into_bytes().map_err(|e| ModelError::Weights {
+        path: tmp.join("optimizer.bpk"),
+        message: e.to_string(),
+    })?;
     write_atomic(&tmp.join("optimizer.bpk"), &bytes)?;
     let text = serde_json::to_string_pretty(state).expect("state serialises");
     write_atomic(&tmp.join("state.json"), text.as_bytes())?;
@@ -474,22 +546,36 @@ fn write_checkpoint(out: &Path, net: &CvaeNet, optim: &ModuleOptimizer, state: &
 
 /// Reads the newest complete checkpoint (`checkpoint/`, or `.checkpoint.old/` when a run was
 /// killed between the two renames).
-fn read_checkpoint(out: &Path, device: &Device) -> Result<Option<(CheckpointState, CvaeNet, ModuleOptimizer)>, TrainError> {
-    let dir = [checkpoint_dir(out), out.join(".checkpoint.old")].into_iter().find(|d| d.join("state.json").is_file());
+fn read_checkpoint(
+    out: &Path,
+    device: &Device,
+) -> Result<Option<(CheckpointState, CvaeNet, ModuleOptimizer)>, TrainError> {
+    let dir = [checkpoint_dir(out), out.join(".checkpoint.old")]
+        .into_iter()
+        .find(|d| d.join("state.json").is_file());
     let Some(dir) = dir else { return Ok(None) };
     let path = dir.join("state.json");
     let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-    let state: CheckpointState = serde_json::from_str(&text)
-        .map_err(|e| TrainError::Checkpoint { path: path.clone(), message: format!("{e}; delete the folder to start afresh") })?;
+    let state: CheckpointState =
+        serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+            path: path.clone(),
+            message: format!("{e}; delete the folder to start afresh"),
+        })?;
     if state.format != CHECKPOINT_FORMAT {
-        return Err(TrainError::Checkpoint { path, message: format!("format {:?}, expected {CHECKPOINT_FORMAT:?}", state.format) });
+        return Err(TrainError::Checkpoint {
+            path,
+            message: format!("format {:?}, expected {CHECKPOINT_FORMAT:?}", state.format),
+        });
     }
     let net = load_weights(&state.config.cvae, &dir.join("weights.bpk"), device)?;
     let opath = dir.join("optimizer.bpk");
     let bytes = std::fs::read(&opath).map_err(io_err(&opath))?;
     let optim = adam(&state.config)
         .from_bytes(Bytes::from_bytes_vec(bytes))
-        .map_err(|e| ModelError::Weights { path: opath.clone(), message: e.to_string() })?;
+        .map_err(|e| ModelError::Weights {
+            path: opath.clone(),
+            message: e.to_string(),
+        })?;
     Ok(Some((state, net, optim)))
 }
 
@@ -535,7 +621,10 @@ pub fn train_step(
 fn write_csv(out: &Path, history: &[LogRow]) -> Result<(), TrainError> {
     let mut s = String::from("step,epoch,loss,recon_m,kl,val_recon_cm\n");
     for r in history {
-        s.push_str(&format!("{},{:.4},{:.6e},{:.6e},{:.6e},{:.4}\n", r.step, r.epoch, r.loss, r.recon_m, r.kl, r.val_recon_cm));
+        s.push_str(&format!(
+            "{},{:.4},{:.6e},{:.6e},{:.6e},{:.4}\n",
+            r.step, r.epoch, r.loss, r.recon_m, r.kl, r.val_recon_cm
+        ));
     }
     Ok(write_atomic(&out.join("loss.csv"), s.as_bytes())?)
 }
@@ -566,12 +655,18 @@ pub fn run(
 
     let mut history = Vec::new();
     let mut start = 0;
-    let (mut net, mut optim) = match resume.then(|| read_checkpoint(out, &device)).transpose()?.flatten() {
+    let (mut net, mut optim) = match resume
+        .then(|| read_checkpoint(out, &device))
+        .transpose()?
+        .flatten()
+    {
         Some((state, net, optim)) => {
             let path = checkpoint_dir(out).join("state.json");
-            let mismatch = |what: &str| TrainError::Checkpoint {
+            let mismatch = |what: &str| {
+                TrainError::Checkpoint {
                 path: path.clone(),
                 message: format!("the checkpoint was made with a different {what}; rerun with the same arguments or without --resume into a fresh --out"),
+            }
             };
             let mut same = state.config.clone();
             same.duration = config.duration;
@@ -581,7 +676,9 @@ pub fn run(
                 return Err(mismatch("model config (--variant or size)"));
             }
             if same != *config {
-                return Err(mismatch("training config (batch, seed, lr, split or augmentation)"));
+                return Err(mismatch(
+                    "training config (batch, seed, lr, split or augmentation)",
+                ));
             }
             if state.train_grasps != split.train.len() || state.val_grasps != split.val.len() {
                 return Err(mismatch("dataset"));
@@ -653,13 +750,23 @@ pub fn run(
             };
             write_checkpoint(out, &net, &optim, &state)?;
         }
-        progress(&Progress { step: done, total, loss: last_loss, val_recon_cm: val_cm });
+        progress(&Progress {
+            step: done,
+            total,
+            loss: last_loss,
+            val_recon_cm: val_cm,
+        });
     }
     let val_recon_cm = match val_cm {
         Some(v) => v,
         None => validate(&net, &config.cvae, &val_batches, &device),
     };
-    let file = ModelFile { format: FORMAT.into(), cvae: config.cvae.clone(), steps: total, val_recon_cm: Some(val_recon_cm) };
+    let file = ModelFile {
+        format: FORMAT.into(),
+        cvae: config.cvae.clone(),
+        steps: total,
+        val_recon_cm: Some(val_recon_cm),
+    };
     save_model(out, &net, &file)?;
     Ok(TrainReport {
         steps: total,
@@ -772,33 +879,56 @@ mod plot {
     }
 
     /// Draws one panel at `x0` of width `w`: axes, min/max labels, the curve.
-    fn panel(cv: &mut Canvas, x0: f64, w: f64, title: &str, pts: &[(f64, f64)], log: bool, colour: [u8; 3]) {
+    fn panel(
+        cv: &mut Canvas,
+        x0: f64,
+        w: f64,
+        title: &str,
+        pts: &[(f64, f64)],
+        log: bool,
+        colour: [u8; 3],
+    ) {
         let (top, bottom) = (40.0, H as f64 - 40.0);
         let (left, right) = (x0 + 70.0, x0 + w - 20.0);
         let axis = [60, 60, 60];
         cv.line((left, top), (left, bottom), axis);
         cv.line((left, bottom), (right, bottom), axis);
         cv.text(left as i64, 12, title, [0, 0, 0]);
-        let pts: Vec<(f64, f64)> = pts.iter().filter(|p| p.1.is_finite() && (!log || p.1 > 0.0)).copied().collect();
+        let pts: Vec<(f64, f64)> = pts
+            .iter()
+            .filter(|p| p.1.is_finite() && (!log || p.1 > 0.0))
+            .copied()
+            .collect();
         if pts.is_empty() {
             return;
         }
         let tf = |v: f64| if log { v.log10() } else { v };
         let (xmin, xmax) = (0.0, pts.iter().map(|p| p.0).fold(1.0, f64::max));
         let ymin = pts.iter().map(|p| tf(p.1)).fold(f64::INFINITY, f64::min);
-        let mut ymax = pts.iter().map(|p| tf(p.1)).fold(f64::NEG_INFINITY, f64::max);
+        let mut ymax = pts
+            .iter()
+            .map(|p| tf(p.1))
+            .fold(f64::NEG_INFINITY, f64::max);
         if ymax - ymin < 1e-12 {
             ymax = ymin + 1.0;
         }
         let map = |(x, y): (f64, f64)| {
-            (left + (x - xmin) / (xmax - xmin) * (right - left), bottom - (tf(y) - ymin) / (ymax - ymin) * (bottom - top))
+            (
+                left + (x - xmin) / (xmax - xmin) * (right - left),
+                bottom - (tf(y) - ymin) / (ymax - ymin) * (bottom - top),
+            )
         };
         let inv = |t: f64| if log { 10f64.powf(t) } else { t };
         cv.text(x0 as i64 + 4, top as i64 - 4, &fmt(inv(ymax)), axis);
         cv.text(x0 as i64 + 4, bottom as i64 - 10, &fmt(inv(ymin)), axis);
         cv.text(left as i64 - 4, bottom as i64 + 8, "0", axis);
         let last = format!("{} steps", xmax as u64);
-        cv.text(right as i64 - 8 * last.len() as i64, bottom as i64 + 8, &last, axis);
+        cv.text(
+            right as i64 - 8 * last.len() as i64,
+            bottom as i64 + 8,
+            &last,
+            axis,
+        );
         if pts.len() == 1 {
             let (x, y) = map(pts[0]);
             cv.line((x - 3.0, y), (x + 3.0, y), colour);
@@ -810,11 +940,32 @@ mod plot {
 
     /// Encodes the two panels as an RGB PNG.
     pub(super) fn loss_png(history: &[LogRow]) -> Vec<u8> {
-        let mut cv = Canvas { px: vec![255; 3 * W * H] };
+        let mut cv = Canvas {
+            px: vec![255; 3 * W * H],
+        };
         let loss: Vec<(f64, f64)> = history.iter().map(|r| (r.step as f64, r.loss)).collect();
-        let val: Vec<(f64, f64)> = history.iter().map(|r| (r.step as f64, r.val_recon_cm)).collect();
-        panel(&mut cv, 0.0, W as f64 / 2.0, "train loss (log)", &loss, true, [30, 90, 200]);
-        panel(&mut cv, W as f64 / 2.0, W as f64 / 2.0, "val recon (cm)", &val, false, [200, 60, 30]);
+        let val: Vec<(f64, f64)> = history
+            .iter()
+            .map(|r| (r.step as f64, r.val_recon_cm))
+            .collect();
+        panel(
+            &mut cv,
+            0.0,
+            W as f64 / 2.0,
+            "train loss (log)",
+            &loss,
+            true,
+            [30, 90, 200],
+        );
+        panel(
+            &mut cv,
+            W as f64 / 2.0,
+            W as f64 / 2.0,
+            "val recon (cm)",
+            &val,
+            false,
+            [200, 60, 30],
+        );
         let mut out = Vec::new();
         {
             let mut enc = png::Encoder::new(&mut out, W as u32, H as u32);
