@@ -71,11 +71,14 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
         last = l.total;
     }
     let secs = t0.elapsed().as_secs_f64();
+    let net_secs = secs - build;
     println!(
-        "train {:<12} batch 32: {:7.1} ms/step, {:6.1} grasps/s (batch building {:.1} ms/step of it; one batch's grouping {:.1} ms; loss {:.3})",
+        "train {:<12} batch 32: {:7.1} ms/step, {:6.1} grasps/s; network only (forward + backward + Adam) {:7.1} ms/step, {:6.1} grasps/s; batch building {:.1} ms/step (first {:.1} ms); loss {:.3}",
         format!("{variant:?}"),
         1e3 * secs / steps as f64,
         32.0 * steps as f64 / secs,
+        1e3 * net_secs / steps as f64,
+        32.0 * steps as f64 / net_secs,
         1e3 * build / steps as f64,
         group_ms,
         last
