@@ -34,6 +34,9 @@ pub enum Error {
     /// Training the CVAE failed.
     #[error(transparent)]
     Train(#[from] crate::pipeline::train::TrainError),
+    /// Writing, reading or generating a dataset failed.
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -1,4 +1,5 @@
 //! The binaries' jobs as library functions: a stage config in, a report out.
 
+pub mod gen_dataset;
 pub mod refine_contacts;
 pub mod train;
