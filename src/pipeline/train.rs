@@ -123,6 +123,9 @@ pub enum TrainError {
     /// The model stage failed (I/O, weights, a bad cloud).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// A dataset file could not be read.
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
     /// The training set or the config cannot be used.
     #[error("{0}")]
     Invalid(String),
@@ -205,6 +208,38 @@ struct CheckpointState {
 }
 
 const CHECKPOINT_FORMAT: &str = "dexgrasp.train-checkpoint/1";
+
+/// Reads gen_dataset MCAP files into one training set. Cloud ids are per file, so each
+/// file's clouds are renumbered; a grasp whose cloud is missing is an error naming the file.
+pub fn load_datasets(paths: &[PathBuf]) -> Result<TrainData, TrainError> {
+    let mut data = TrainData::default();
+    for path in paths {
+        let ds = crate::dataset::read_dataset(path)?;
+        let mut index = std::collections::HashMap::new();
+        for c in ds.clouds {
+            index.insert(c.cloud_id, data.clouds.len());
+            data.clouds.push(TrainCloud {
+                object: c.object,
+                points: c.points,
+                normals: c.normals,
+            });
+        }
+        for (i, g) in ds.grasps.iter().enumerate() {
+            let cloud = *index.get(&g.cloud_id).ok_or_else(|| {
+                TrainError::Invalid(format!(
+                    "{}: grasp {i} names cloud_id {} but the file has no such cloud; regenerate it with gen_dataset",
+                    path.display(),
+                    g.cloud_id
+                ))
+            })?;
+            data.grasps.push(TrainGrasp {
+                cloud,
+                contacts: g.contact_points(),
+            });
+        }
+    }
+    Ok(data)
+}
 
 /// Train/validation split: grasp indices.
 #[derive(Debug, Clone)]
