@@ -247,6 +247,8 @@ fn readme_main_command_works() {
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     let (ok, stdout, err) = run("infer", &refs);
     assert!(ok, "{stdout}{err}");
-    assert!(stdout.contains("1 of 1 placements certified"), "{stdout}");
-    assert!(dexgrasp::grasp::json::read(&out).unwrap().grasps[0].certified);
+    assert!(stdout.contains("certified grasps from"), "{stdout}");
+    let grasps = dexgrasp::grasp::json::read(&out).unwrap().grasps;
+    assert_eq!(grasps.len(), 5, "{stdout}");
+    assert!(grasps.iter().all(|g| g.certified));
 }
