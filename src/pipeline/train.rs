@@ -296,7 +296,7 @@ fn check(data: &TrainData, config: &TrainConfig) -> Result<(), TrainError> {
         return bad("--batch must be at least 1".into());
     }
     if config.cvae.variant == Variant::SharedCloud
-        && (config.grasps_per_cloud == 0 || config.batch % config.grasps_per_cloud != 0)
+        && (config.grasps_per_cloud == 0 || !config.batch.is_multiple_of(config.grasps_per_cloud))
     {
         return bad(format!(
             "--grasps-per-cloud {} must divide --batch {}",
@@ -757,7 +757,7 @@ pub fn run(
         samples += batch.len();
 
         let done = step + 1;
-        if done % config.val_every == 0 || done == total {
+        if done.is_multiple_of(config.val_every) || done == total {
             let v = validate(&net, &config.cvae, &val_batches, &device);
             val_cm = Some(v);
             let n = acc_n.max(1) as f64;
@@ -774,7 +774,7 @@ pub fn run(
             let png = plot::loss_png(&history);
             write_atomic(&out.join("loss.png"), &png)?;
         }
-        if done % config.checkpoint_every == 0 || done == total {
+        if done.is_multiple_of(config.checkpoint_every) || done == total {
             let state = CheckpointState {
                 format: CHECKPOINT_FORMAT.into(),
                 step: done,
