@@ -167,8 +167,11 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
         &["--object-pose", "0 0 0 0 0 0 0", "--contacts", &ring(0.0)],
     );
     assert!(!ok && err.contains("--object-pose"), "{err}");
-    let (ok, _, err) = run("infer", &[]);
-    assert!(!ok && err.contains("--contacts"), "{err}");
+    let (ok, _, err) = run("infer", &["--model", "/nonexistent/model"]);
+    assert!(
+        !ok && err.contains("/nonexistent/model") && err.contains("--model"),
+        "{err}"
+    );
 }
 
 /// `--no-ik` and `--no-bilevel` run the ablations: no bilevel step (0 solves), and the

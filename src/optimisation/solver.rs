@@ -181,8 +181,13 @@ impl FeasibilitySolver for LevenbergMarquardt {
                 for k in 0..open.len() {
                     m[(k, k)] += lambda * (h_open[(k, k)] + 1e-6);
                 }
+                // A non-finite model (e.g. a NaN Jacobian) never factors: give up rather than
+                // raise the damping forever.
                 let Some(chol) = m.cholesky() else {
                     lambda *= 10.0;
+                    if !lambda.is_finite() || lambda > 1e8 {
+                        break;
+                    }
                     continue;
                 };
                 let step = -chol.solve(&g_open);
@@ -231,5 +236,37 @@ impl FeasibilitySolver for LevenbergMarquardt {
         stats.cost = cost(&res);
         stats.seconds = timer.elapsed().as_secs_f64();
         Ok((q, stats))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Iso3;
+
+    /// Unsatisfiable, with a NaN Jacobian: the damped system never factors.
+    struct NanJacobian;
+
+    impl ResidualProblem for NanJacobian {
+        fn evaluate(&mut self, _q: &HandConfig) -> Result<Residuals, OptimisationError> {
+            Ok(Residuals {
+                values: DVector::from_element(3, 1.0),
+                jacobian: DMatrix::from_element(3, 22, Real::NAN),
+                satisfied: false,
+            })
+        }
+    }
+
+    #[test]
+    fn a_nan_jacobian_ends_the_solve_instead_of_looping() {
+        let model = HandModel::allegro_right();
+        let start = HandConfig::neutral(&model, Iso3::identity());
+        let free = free_directions(&model);
+        let (q, stats) = LevenbergMarquardt::default()
+            .solve(&model, &mut NanJacobian, &start, &free)
+            .unwrap();
+        assert!(!stats.converged);
+        assert_eq!(stats.iterations, 0);
+        assert_eq!(q, start);
     }
 }

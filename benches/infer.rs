@@ -1,0 +1,175 @@
+//! `infer` end to end with the shipped CVAE: latency per certified grasp, certified grasps per
+//! z sample and diversity, on the six YCB objects (seen in training) and on shapes the model
+//! never saw.
+//!
+//! `cargo bench --bench infer [-- WORD]` runs, per object in its most probable rest pose, the
+//! observed cloud → CVAE proposals → projection, IK, bilevel step → certify loop of
+//! `pipeline::plan_grasps` until N = 10 distinct certified grasps, on one thread, and prints
+//! the median and p90 time per certified grasp (wall time from the previous accepted grasp,
+//! rejected samples included; the scene setup is reported separately), certified grasps per z
+//! sample, and H_mean with the placement-cluster count. The YCB objects are the real scans
+//! when `../shared/assets` (or `$DEXGRASP_ASSETS`) is there, else the built-in shapes.
+
+use dexgrasp::geometry::mesh::Mesh;
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::primitives::{box_mesh, revolve, sphere_mesh};
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::math::{Iso3, Point3, Real};
+use dexgrasp::model::Proposer;
+use dexgrasp::pipeline::plan_grasps::{diversity, observed_cloud, plan, CvaeProposer, PlanConfig};
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn ycb_dir() -> Option<PathBuf> {
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/assets")));
+    let dir = assets.join("ycb/meshes");
+    dir.is_dir().then_some(dir)
+}
+
+/// A regular tetrahedron of edge `a`, faces wound outward.
+fn tetrahedron(a: Real) -> Mesh {
+    let s = a / (2.0 * Real::sqrt(2.0));
+    let v = vec![
+        Point3::new(s, s, s),
+        Point3::new(s, -s, -s),
+        Point3::new(-s, s, -s),
+        Point3::new(-s, -s, s),
+    ];
+    let mut faces = vec![[0u32, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]];
+    for f in &mut faces {
+        let [a, b, c] = f.map(|i| v[i as usize]);
+        let outward = (b - a)
+            .cross(&(c - a))
+            .dot(&(a.coords + b.coords + c.coords));
+        if outward < 0.0 {
+            f.swap(1, 2);
+        }
+    }
+    Mesh::new("tetrahedron, 9 cm edge", v, faces)
+}
+
+fn unseen() -> Vec<Object> {
+    let density = 500.0;
+    let mk = |name: &str, mesh: Mesh| {
+        let volume = mesh.volume();
+        Object::from_mesh(name, mesh, Iso3::identity(), density * volume)
+    };
+    let bottle: Vec<(Real, Real)> = vec![
+        (0.0, 0.0),
+        (0.022, 0.0),
+        (0.022, 0.14),
+        (0.012, 0.17),
+        (0.012, 0.2),
+        (0.0, 0.2),
+    ];
+    vec![
+        mk("tetrahedron", tetrahedron(0.09)),
+        mk("sphere", sphere_mesh("sphere, r 4 cm", 0.04, 24)),
+        mk(
+            "thin_bottle",
+            revolve("thin bottle, r 2.2 cm, 20 cm", &bottle, 24),
+        ),
+        mk(
+            "flat_case",
+            box_mesh("flat case 16 x 10 x 3 cm", [0.08, 0.05, 0.015]),
+        ),
+    ]
+}
+
+fn percentile(v: &mut [Real], p: Real) -> Real {
+    v.sort_by(Real::total_cmp);
+    if v.is_empty() {
+        return Real::NAN;
+    }
+    v[((v.len() as Real - 1.0) * p).round() as usize]
+}
+
+fn main() {
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    let model = Proposer::load(&PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/model"
+    )))
+    .expect("the shipped model in data/model");
+    let hand = HandModel::allegro_right();
+    let ycb = ycb_dir();
+    let mut objects: Vec<(String, Object)> = [
+        "003_cracker_box",
+        "004_sugar_box",
+        "005_tomato_soup_can",
+        "006_mustard_bottle",
+        "009_gelatin_box",
+        "010_potted_meat_can",
+    ]
+    .iter()
+    .map(|n| {
+        let o = Object::from_catalogue(n, ycb.as_deref()).unwrap();
+        (format!("seen {n}"), o)
+    })
+    .collect();
+    objects.extend(
+        unseen()
+            .into_iter()
+            .map(|o| (format!("unseen {}", o.name), o)),
+    );
+    println!(
+        "objects: {} (YCB {})",
+        objects.len(),
+        if ycb.is_some() {
+            "real scans"
+        } else {
+            "built-in shapes"
+        }
+    );
+    let config = PlanConfig {
+        grasps: 10,
+        budget_seconds: 60.0,
+        ..PlanConfig::default()
+    };
+    let mut all_times = Vec::new();
+    for (label, object) in &objects {
+        if filter.as_ref().is_some_and(|f| !label.contains(f.as_str())) {
+            continue;
+        }
+        let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
+        let setup = Instant::now();
+        let scene = Scene::new(&hand, object, poses[0].body_to_world);
+        let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+        let _ = scene.solver_object_collider();
+        let setup = setup.elapsed().as_secs_f64();
+        let mut proposer = CvaeProposer {
+            model: &model,
+            points,
+            normals,
+        };
+        let report = plan(&scene, &mut proposer, &config, |_, _| {}).unwrap();
+        let mut t: Vec<Real> = report.grasps.iter().map(|g| 1e3 * g.seconds).collect();
+        all_times.extend(t.iter().copied());
+        let d = if report.grasps.is_empty() {
+            None
+        } else {
+            Some(diversity(&scene, &report.grasps).unwrap())
+        };
+        println!(
+            "infer {label}: {} grasps, {} z samples, certified per z sample {:.3}; ms per certified grasp median {:.1} p90 {:.1}; H_mean {:.3} nats, {} clusters; scene setup {:.0} ms",
+            report.grasps.len(),
+            report.z_samples,
+            report.certified as Real / report.z_samples.max(1) as Real,
+            percentile(&mut t, 0.5),
+            percentile(&mut t, 0.9),
+            d.map_or(Real::NAN, |d| d.h_mean),
+            d.map_or(0, |d| d.clusters),
+            1e3 * setup
+        );
+    }
+    println!(
+        "infer all: ms per certified grasp median {:.1} p90 {:.1} over {} grasps",
+        percentile(&mut all_times, 0.5),
+        percentile(&mut all_times, 0.9),
+        all_times.len()
+    );
+}
