@@ -73,20 +73,29 @@ impl<'a> Scene<'a> {
     /// The object collider for the optimisers' inner loop: the object's surface samples with
     /// samples thinned to [`SOLVER_SAMPLE_SPACING`] and its field sampled once on an [`SdfGrid`] (body frame, [`SOLVER_GRID_SPACING`],
     /// [`SOLVER_GRID_PAD`]), about 100× cheaper per query than the exact field. Certification
-    /// never uses it. Falls back to the exact field when the grid cannot be built.
+    /// never uses it. Falls back to the exact field when the grid cannot be built, and for an
+    /// object known only as a point cloud.
     pub fn solver_object_collider(&self) -> &ObjectCollider<'a> {
         self.solver_object.get_or_init(|| {
-            let grid = self.object.mesh.aabb().and_then(|(lo, hi)| {
-                SdfGrid::build(
-                    &self.object.sdf,
-                    lo,
-                    hi,
-                    SOLVER_GRID_PAD,
-                    SOLVER_GRID_SPACING,
-                )
-                .map_err(|e| tracing::warn!("solver grid not built, using the exact field: {e}"))
-                .ok()
-            });
+            // A cloud surface (no faces) is only defined near its points; sampled on a grid
+            // far from them it misleads the solvers, so they query it exactly.
+            let mesh = &self.object.mesh;
+            let grid = (!mesh.faces.is_empty())
+                .then(|| mesh.aabb())
+                .flatten()
+                .and_then(|(lo, hi)| {
+                    SdfGrid::build(
+                        &self.object.sdf,
+                        lo,
+                        hi,
+                        SOLVER_GRID_PAD,
+                        SOLVER_GRID_SPACING,
+                    )
+                    .map_err(|e| {
+                        tracing::warn!("solver grid not built, using the exact field: {e}")
+                    })
+                    .ok()
+                });
             let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
             match grid {
                 Some(g) => thinned.with_field(Arc::new(g)),
