@@ -13,6 +13,7 @@
 //! | [`viz`] | a grasp's posed scene as a Foxglove MCAP file or software-rendered PNGs |
 //! | [`model`] | the PointNet++ CVAE that proposes fingertip contacts (burn) |
 
+pub mod atomic_file;
 pub mod cli;
 pub mod dataset;
 pub mod error;

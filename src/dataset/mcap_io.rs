@@ -22,30 +22,13 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Target size of an uncompressed chunk, bytes.
 const CHUNK_SIZE: u64 = 1 << 20;
 /// Nanoseconds between the log times of consecutive clouds.
 const CLOUD_PERIOD_NS: u64 = 1_000_000_000;
 
-/// A temporary path beside `path`, unique in this process: `.NAME.PID.N.tmp`.
-pub fn temp_path_beside(path: &Path) -> PathBuf {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset.mcap".into());
-    dir.join(format!(
-        ".{name}.{}.{}.tmp",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ))
-}
+pub use crate::atomic_file::temp_path_beside;
 
 /// Writer of a dataset file (module docs). Typical use: `new`, `write_meta`, one
 /// `write_cloud` per (object, rest pose), `write_grasp` per grasp, `finish`.

@@ -26,7 +26,6 @@
 //! counts in `/meta` are summed over the units taken, so they do not depend on which later
 //! units happened to run.
 
-use super::mcap_io::temp_path_beside;
 use super::records::CloudRecord;
 use super::triples::PruneCounts;
 use super::{DatasetError, DatasetWriter};
@@ -34,7 +33,6 @@ use crate::grasp::json::ObjectRecord;
 use crate::math::Real;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Topic of a shard file's unit results.
@@ -195,21 +193,7 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, synced, renamed.
 pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
-    let tmp = temp_path_beside(path);
-    let result = (|| {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io_err(path))
+    crate::atomic_file::write_atomic(path, bytes).map_err(io_err(path))
 }
 
 impl Journal {

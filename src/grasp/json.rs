@@ -16,9 +16,7 @@ use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The value of the `schema` key.
 pub const SCHEMA: &str = "dexgrasp.grasps/1";
@@ -402,39 +400,10 @@ pub fn write_atomic(path: &Path, file: &GraspsFile) -> Result<(), GraspsFileErro
     let mut text = serde_json::to_string_pretty(file).map_err(|e| invalid(e.to_string()))?;
     text.push('\n');
 
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "grasps.json".into());
-    let tmp = dir.join(format!(
-        ".{name}.{}.{}.tmp",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let io = |source| GraspsFileError::Io {
+    crate::atomic_file::write_atomic(path, text.as_bytes()).map_err(|source| GraspsFileError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let result = (|| {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    Ok(())
+    })
 }
 
 /// Reads and validates a `dexgrasp.grasps/1` file; every error names `path`.
