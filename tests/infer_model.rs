@@ -2,6 +2,8 @@
 //! certified and written; a grasp planned on a point cloud alone also certifies against the
 //! object's mesh.
 
+mod common;
+
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::geometry::sample::sample_poisson_count;
@@ -74,17 +76,12 @@ fn a_point_cloud_alone_gives_grasps_that_certify_on_the_mesh() {
     // The built-in can standing upright, seen as 1500 points without normals and without
     // the face on the table.
     let model = HandModel::allegro_right();
-    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
-    let upright = poses
-        .iter()
-        .find(|p| p.facet_normal_body.y.abs() > 0.99)
-        .unwrap();
+    let (object, upright) = common::upright_soup_can();
     let dir = tempfile::tempdir().unwrap();
     let cloud = dir.path().join("can.xyz");
     let mut f = std::fs::File::create(&cloud).unwrap();
     for s in sample_poisson_count(&object.mesh, 1500, 7).unwrap() {
-        let p = upright.body_to_world * s.point;
+        let p = upright * s.point;
         if p.z > 0.003 {
             writeln!(f, "{} {} {}", p.x, p.y, p.z).unwrap();
         }
@@ -104,7 +101,7 @@ fn a_point_cloud_alone_gives_grasps_that_certify_on_the_mesh() {
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{stdout}{err}");
-    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let scene = Scene::new(&model, &object, upright);
     let (pass, total) = recertified(&scene, &out);
     assert!(total >= 1, "{stdout}");
     assert!(pass >= 1, "{pass} of {total} certify on the mesh\n{stdout}");

@@ -1,6 +1,8 @@
 //! Projection, IK and the bilevel step of §3.4 on the soup can, checked by recomputing every
 //! constraint from the final configuration, and by `certify` after the whole refinement.
 
+mod common;
+
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::grasp::certify::{certify, CertifyConfig};
@@ -21,13 +23,7 @@ const EPSILON: Real = 1e-7;
 const IK_REACHED: Real = 0.03;
 
 fn upright_can() -> (Object, Iso3) {
-    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
-    let pose = poses
-        .iter()
-        .find(|p| p.facet_normal_body.y.abs() > 0.99)
-        .expect("the can has an upright rest pose");
-    (object, pose.body_to_world)
+    common::upright_soup_can()
 }
 
 /// Points on the can's side at mid-height, at these angles (degrees) about its axis (body y).
@@ -220,13 +216,8 @@ fn ik_reaches_the_targets_and_the_bilevel_step_certifies() {
 #[test]
 fn soup_can_ring_certifies_and_one_sided_placement_does_not() {
     let model = HandModel::allegro_right();
-    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
-    let upright = poses
-        .iter()
-        .find(|p| p.facet_normal_body.y.abs() > 0.99)
-        .unwrap();
-    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let (object, upright) = upright_can();
+    let scene = Scene::new(&model, &object, upright);
     let cfg = CertifyConfig::for_scene(&scene);
 
     let mut certified = 0;

@@ -2,8 +2,9 @@
 //! with a scripted proposer: failures are rejected and counted, duplicates are set aside, the
 //! repeats per grasp add up, and every accepted grasp re-certifies from its written record.
 
+mod common;
+
 use dexgrasp::geometry::object::Object;
-use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::grasp::certify::{certify, CertifyConfig};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
@@ -34,13 +35,8 @@ fn ring(scene: &Scene, degrees: [Real; 3]) -> [Point3; 3] {
 #[test]
 fn rejects_resamples_and_keeps_distinct_certified_grasps() {
     let model = HandModel::allegro_right();
-    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
-    let upright = poses
-        .iter()
-        .find(|p| p.facet_normal_body.y.abs() > 0.99)
-        .unwrap();
-    let scene = Scene::new(&model, &object, upright.body_to_world);
+    let (object, upright) = common::upright_soup_can();
+    let scene = Scene::new(&model, &object, upright);
     let nan = Point3::new(Real::NAN, 0.0, 0.0);
     let mut proposer = Scripted {
         script: vec![

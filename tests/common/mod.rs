@@ -161,3 +161,21 @@ pub fn check_gradient_central_differences(
     assert!(worst < tol, "{what}: worst relative gradient error {worst}");
     s
 }
+
+/// The built-in soup can standing upright on the table: the object and its body → world pose.
+pub fn upright_soup_can() -> (dexgrasp::geometry::object::Object, dexgrasp::math::Iso3) {
+    let object =
+        dexgrasp::geometry::object::Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let poses = dexgrasp::geometry::rest_pose::stable_rest_poses(
+        &object.mesh,
+        &object.com,
+        &Default::default(),
+    )
+    .unwrap();
+    let pose = poses
+        .iter()
+        .find(|p| p.facet_normal_body.y.abs() > 0.99)
+        .expect("the can has an upright rest pose")
+        .body_to_world;
+    (object, pose)
+}
