@@ -421,6 +421,19 @@ pub fn build_batch(
     config: &TrainConfig,
     rng: &mut ChaCha8Rng,
 ) -> Batch {
+    assemble_batch(data, groups, config, rng, true)
+}
+
+/// One batch of `groups`: with `augment`, a random yaw and shift per cloud instance and a random
+/// `ε` per grasp (training); without, the plain centred clouds and `ε = 0`, i.e. `z = μ`
+/// (validation).
+fn assemble_batch(
+    data: &TrainData,
+    groups: &[Vec<usize>],
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+    augment: bool,
+) -> Batch {
     let cfg = &config.cvae;
     let mut batch = Batch {
         clouds: Vec::new(),
@@ -432,8 +445,13 @@ pub fn build_batch(
         let cloud = &data.clouds[data.grasps[group[0]].cloud];
         let (mut net_cloud, centroid) =
             subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
-        let aug = Augmentation::random(config.max_shift, rng);
-        aug.apply_cloud(&mut net_cloud);
+        let aug = if augment {
+            let aug = Augmentation::random(config.max_shift, rng);
+            aug.apply_cloud(&mut net_cloud);
+            aug
+        } else {
+            Augmentation::NONE
+        };
         let k = batch.clouds.len();
         batch.clouds.push(GroupedCloud::new(net_cloud, cfg));
         for &g in group {
@@ -443,7 +461,11 @@ pub fn build_batch(
                 .push(grasp_in_frame(&data.grasps[g].contacts, &centroid, &aug));
         }
     }
-    batch.eps = standard_normal(batch.len() * cfg.latent, rng);
+    batch.eps = if augment {
+        standard_normal(batch.len() * cfg.latent, rng)
+    } else {
+        vec![0.0; batch.len() * cfg.latent]
+    };
     batch
 }
 
@@ -470,7 +492,7 @@ fn validation_batches(data: &TrainData, val: &[usize], config: &TrainConfig) -> 
     let mut size = 0;
     for g in groups {
         if size + g.len() > config.batch && !current.is_empty() {
-            batches.push(build_batch_fixed(data, &current, config, &mut rng));
+            batches.push(assemble_batch(data, &current, config, &mut rng, false));
             current.clear();
             size = 0;
         }
@@ -478,41 +500,9 @@ fn validation_batches(data: &TrainData, val: &[usize], config: &TrainConfig) -> 
         current.push(g);
     }
     if !current.is_empty() {
-        batches.push(build_batch_fixed(data, &current, config, &mut rng));
+        batches.push(assemble_batch(data, &current, config, &mut rng, false));
     }
     batches
-}
-
-fn build_batch_fixed(
-    data: &TrainData,
-    groups: &[Vec<usize>],
-    config: &TrainConfig,
-    rng: &mut ChaCha8Rng,
-) -> Batch {
-    let cfg = &config.cvae;
-    let mut batch = Batch {
-        clouds: Vec::new(),
-        cloud_of: Vec::new(),
-        grasps: Vec::new(),
-        eps: Vec::new(),
-    };
-    for group in groups {
-        let cloud = &data.clouds[data.grasps[group[0]].cloud];
-        let (net_cloud, centroid) =
-            subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
-        let k = batch.clouds.len();
-        batch.clouds.push(GroupedCloud::new(net_cloud, cfg));
-        for &g in group {
-            batch.cloud_of.push(k);
-            batch.grasps.push(grasp_in_frame(
-                &data.grasps[g].contacts,
-                &centroid,
-                &Augmentation::NONE,
-            ));
-        }
-    }
-    batch.eps = vec![0.0; batch.len() * cfg.latent];
-    batch
 }
 
 /// Mean fingertip distance (cm) over `batches`, with `z = μ` (the reconstruction error the
