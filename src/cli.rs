@@ -97,6 +97,28 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// The one `main` of every binary: sets up logging, parses `A`, runs `run` and prints any
+/// error once, prefixed by the binary's name, as `NAME: error: CAUSE: CAUSE…`.
+///
+/// `run` returns the exit code of a finished run (a run can finish and still report failure,
+/// e.g. no grasp within the budget); an error exits with 1.
+pub fn main_with<A, F>(name: &str, run: F) -> std::process::ExitCode
+where
+    A: clap::Parser + std::fmt::Debug,
+    F: FnOnce(A) -> anyhow::Result<std::process::ExitCode>,
+{
+    init_logging();
+    let args = A::parse();
+    tracing::debug!(?args, "parsed");
+    match run(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// A short description of a loaded object: source, size, mass, centre of mass.
 pub fn describe_object(object: &Object) -> String {
     let (lo, hi) = object.mesh.aabb().unwrap_or_default();

@@ -112,14 +112,7 @@ struct RunArgs {
 }
 
 fn main() -> ExitCode {
-    dexgrasp::cli::init_logging();
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gen_dataset: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    dexgrasp::cli::main_with("gen_dataset", |a: Cli| run(a).map(|()| ExitCode::SUCCESS))
 }
 
 fn config(a: &RunArgs) -> GenConfig {

@@ -86,14 +86,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    dexgrasp::cli::init_logging();
-    match run(Args::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("infer: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    dexgrasp::cli::main_with("infer", run)
 }
 
 fn run(args: Args) -> anyhow::Result<ExitCode> {

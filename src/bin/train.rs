@@ -164,14 +164,5 @@ fn run(args: Args) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    dexgrasp::cli::init_logging();
-    let args = Args::parse();
-    tracing::debug!(?args, "parsed");
-    match run(args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    dexgrasp::cli::main_with("train", |a: Args| run(a).map(|()| ExitCode::SUCCESS))
 }

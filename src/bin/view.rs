@@ -62,14 +62,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    dexgrasp::cli::init_logging();
-    match run(Args::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("view: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    dexgrasp::cli::main_with("view", |a: Args| run(a).map(|()| ExitCode::SUCCESS))
 }
 
 fn load_object(args: &Args, file: &dexgrasp::grasp::json::GraspsFile) -> anyhow::Result<Mesh> {
