@@ -24,6 +24,7 @@ pub mod math;
 pub mod model;
 pub mod optimisation;
 pub mod pipeline;
+pub mod seed;
 pub mod viz;
 pub mod wrench;
 

@@ -295,20 +295,9 @@ struct PoseWork<'a> {
     seconds: Real,
 }
 
-/// SplitMix64 of a mix of (seed, tag, name, pose): independent, reproducible streams.
+/// The seed of stream (`tag`, object `name`, rest pose `pose`) of a run: see [`crate::seed`].
 pub fn derive_seed(seed: u64, tag: &str, name: &str, pose: usize) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in tag.bytes().chain([0]).chain(name.bytes()) {
-        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    let mut z = seed ^ h.rotate_left(17) ^ (pose as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    for _ in 0..2 {
-        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-    }
-    z
+    crate::seed::named_seed(seed, tag, name, pose)
 }
 
 fn invalid(path: &Path, message: String) -> crate::Error {

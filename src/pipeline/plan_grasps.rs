@@ -183,16 +183,6 @@ pub struct PlanReport {
     pub budget_exhausted: bool,
 }
 
-/// Seed of batch `b` of a run with seed `seed` (SplitMix64 of the pair, so batches differ).
-fn batch_seed(seed: u64, b: u64) -> u64 {
-    let mut z = seed
-        .wrapping_add(0x9e37_79b9_7f4a_7c15)
-        .wrapping_add(b.wrapping_mul(0xbf58_476d_1ce4_e5b9));
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 /// The contact points of a grasp record, in contact order.
 fn contact_points(record: &GraspRecord) -> Vec<Point3> {
     record
@@ -225,7 +215,7 @@ pub fn plan(
         z >= config.max_samples || start.elapsed().as_secs_f64() >= config.budget_seconds
     };
     'outer: while grasps.len() < config.grasps && !out_of_budget(z_samples) {
-        let seed = batch_seed(config.seed, batch_index);
+        let seed = crate::seed::indexed_seed(config.seed, batch_index);
         batch_index += 1;
         let batch = proposer.propose(config.batch.max(1), seed)?;
         for placement in batch {
@@ -424,16 +414,4 @@ fn cloud_splats(scene: &Scene) -> Mesh {
         vertices,
         faces,
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn batch_seeds_differ_and_repeat() {
-        assert_eq!(batch_seed(7, 3), batch_seed(7, 3));
-        assert_ne!(batch_seed(7, 3), batch_seed(7, 4));
-        assert_ne!(batch_seed(7, 0), batch_seed(8, 0));
-    }
 }
