@@ -1,145 +1,14 @@
 //! `gen_dataset`: regenerate the certified grasp dataset for the six YCB objects (MCAP).
 
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
-use dexgrasp::dataset::units::Shard;
-use dexgrasp::pipeline::gen_dataset::{self, GenConfig, Preset, Progress, RunOptions};
+use dexgrasp::cli::gen_dataset::{Cli, Command};
+use dexgrasp::pipeline::gen_dataset::{self, GenConfig, Progress, RunOptions};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// Regenerate the paper's training set (§3.3.1) with certified grasps.
-///
-/// For each YCB object and each stable rest pose on the table: sample candidate surface
-/// points, enumerate all triples, prune them cheapest first (pairwise distance ≥ 3 cm, a
-/// friction-cone balance condition, the hand's span, the wrench QP J ≤ 1e-4 at μ = 0.4), then
-/// run IK over the assignments of each surviving triple to (thumb, index, middle), the bilevel
-/// step, and `certify` from the final configuration alone. Certified grasps, the
-/// network-input clouds and a description of the run go to one MCAP file (channels /grasps,
-/// /clouds as foxglove.PointCloud, /meta).
-///
-/// The output depends only on the seed and the options, not on --threads or --shard. A
-/// killed run resumes from OUT.partial/ when rerun with the same command. With --shard K/N,
-/// N processes (e.g. a Slurm job array, K = $SLURM_ARRAY_TASK_ID) each write a shard file,
-/// and `gen_dataset merge --out FILE SHARD...` combines them into the same file a single
-/// process writes.
-#[derive(Parser, Debug)]
-#[command(version, about, long_about, args_conflicts_with_subcommands = true)]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
-    #[command(flatten)]
-    run: RunArgs,
-}
-
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Combine the shard files of `gen_dataset --shard K/N` runs into one dataset, identical
-    /// to a single-process run.
-    Merge {
-        /// The dataset to write.
-        #[arg(long)]
-        out: PathBuf,
-        /// The shard files, all N of them, in any order.
-        #[arg(required = true)]
-        shards: Vec<PathBuf>,
-    },
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum PresetArg {
-    /// All six objects, the 2 most probable rest poses, 256 candidates, at most 16 IK
-    /// attempts and 8 grasps per pose: a few minutes on 2 cores.
-    Default,
-    /// The paper's scale: all triples of 256 points, all rest poses, no caps (days of CPU).
-    Paper,
-}
-
-#[derive(clap::Args, Debug)]
-struct RunArgs {
-    /// Output MCAP file (with --shard: this shard's file, for `gen_dataset merge`).
-    #[arg(long, default_value = "dataset.mcap")]
-    out: PathBuf,
-    /// Starting configuration; the options below override it.
-    #[arg(long, value_enum, default_value = "default")]
-    preset: PresetArg,
-    /// `all`, or catalogue names separated by commas (003_cracker_box, 004_sugar_box,
-    /// 005_tomato_soup_can, 006_mustard_bottle, 009_gelatin_box, 010_potted_meat_can; short
-    /// names such as `mustard_bottle` work too).
-    #[arg(long, value_delimiter = ',', default_value = "all")]
-    objects: Vec<String>,
-    /// Folder of real YCB scans `NAME_textured.obj` (e.g. ../shared/assets/ycb/meshes);
-    /// default: built-in shapes of the objects' true dimensions.
-    #[arg(long, value_name = "DIR")]
-    ycb_dir: Option<PathBuf>,
-    /// Random seed; the output depends only on it and the options.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Candidate surface points per (object, rest pose), before those within 1.5 cm of the
-    /// table are left out [preset: 256].
-    #[arg(long)]
-    points: Option<usize>,
-    /// Points of each network-input cloud [preset: 2048].
-    #[arg(long)]
-    cloud_points: Option<usize>,
-    /// Use the K most probable rest poses of each object [default preset: 2; paper: all].
-    #[arg(long, value_name = "K")]
-    rest_poses: Option<usize>,
-    /// Use every rest pose (overrides the preset's --rest-poses).
-    #[arg(long, conflicts_with = "rest_poses")]
-    all_rest_poses: bool,
-    /// Keep at most M certified grasps per (object, rest pose) [default preset: 8; paper:
-    /// all].
-    #[arg(long, value_name = "M")]
-    max_grasps_per_pose: Option<usize>,
-    /// Give IK at most A attempts (assigned triples) per (object, rest pose), taken from a
-    /// seeded shuffle of the triples that pass the cheap stages [default preset: 16; paper:
-    /// all].
-    #[arg(long, value_name = "A")]
-    max_ik_per_pose: Option<usize>,
-    /// IK attempts per work unit: the grain of resume and sharding [default preset: 4;
-    /// paper: 16].
-    #[arg(long)]
-    unit_attempts: Option<usize>,
-    /// Worker threads (default: all cores). Does not change the output.
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Run only shard K of N (0 ≤ K < N) and write a shard file; see `gen_dataset merge`.
-    #[arg(long, value_name = "K/N")]
-    shard: Option<String>,
-    #[command(flatten)]
-    hand: dexgrasp::cli::HandArgs,
-}
+use std::sync::atomic::{AtomicU64, Ordering};
 
 fn main() -> ExitCode {
     dexgrasp::cli::main_with("gen_dataset", |a: Cli| run(a).map(|()| ExitCode::SUCCESS))
-}
-
-fn config(a: &RunArgs) -> GenConfig {
-    let mut c = GenConfig::preset(match a.preset {
-        PresetArg::Default => Preset::Default,
-        PresetArg::Paper => Preset::Paper,
-    });
-    if !(a.objects.len() == 1 && a.objects[0] == "all") {
-        c.objects = a.objects.clone();
-    }
-    c.ycb_dir = a.ycb_dir.clone();
-    c.seed = a.seed;
-    c.points = a.points.unwrap_or(c.points);
-    c.cloud_points = a.cloud_points.unwrap_or(c.cloud_points);
-    if a.all_rest_poses {
-        c.rest_poses = None;
-    } else if a.rest_poses.is_some() {
-        c.rest_poses = a.rest_poses;
-    }
-    if a.max_grasps_per_pose.is_some() {
-        c.max_grasps_per_pose = a.max_grasps_per_pose;
-    }
-    if a.max_ik_per_pose.is_some() {
-        c.max_ik_per_pose = a.max_ik_per_pose;
-    }
-    c.unit_attempts = a.unit_attempts.unwrap_or(c.unit_attempts);
-    c
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -154,20 +23,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let a = cli.run;
-    let config = config(&a);
-    let shard = a
-        .shard
-        .as_deref()
-        .map(Shard::parse)
-        .transpose()
-        .map_err(anyhow::Error::msg)?;
-    let hand = a.hand.load().context("loading the hand")?;
-    let opts = RunOptions {
-        out: a.out.clone(),
-        threads: a.threads,
-        shard,
-    };
+    let config = GenConfig::from(&cli.run);
+    let opts = RunOptions::try_from(&cli.run)?;
+    let hand = cli.run.hand.load().context("loading the hand")?;
     let plan_bar = ProgressBar::new(0).with_style(
         ProgressStyle::with_template("planning {bar:30} {pos}/{len} poses  {elapsed}")
             .expect("valid template"),
@@ -178,7 +36,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         )
         .expect("valid template"),
     );
-    let certified = std::sync::atomic::AtomicU64::new(0);
+    let certified = AtomicU64::new(0);
     let report = gen_dataset::run(&config, &hand, &opts, &|p| match p {
         Progress::Planned { done, total } => {
             plan_bar.set_length(total as u64);
@@ -196,29 +54,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             attempts,
             certified: c,
         } => {
-            let n = certified.fetch_add(c, std::sync::atomic::Ordering::Relaxed) + c;
+            let n = certified.fetch_add(c, Ordering::Relaxed) + c;
             bar.inc(attempts);
             bar.set_message(n.to_string());
         }
     })?;
     bar.finish_and_clear();
     print!("{}", gen_dataset::summary_table(&report));
-    let what = if shard.is_some() {
-        "shard file"
-    } else {
-        "dataset"
-    };
-    println!(
-        "{} units planned; {} run here, {} resumed from the journal, {} skipped (pose cap reached); \
-         planning {:.1} s, IK {:.1} s, total {:.1} s; {what} written to {}",
-        report.units_planned,
-        report.units_run,
-        report.units_resumed,
-        report.units_skipped,
-        report.plan_seconds,
-        report.unit_seconds,
-        report.seconds,
-        report.out.display()
-    );
+    println!("{}", report.run_line(opts.shard.is_some()));
     Ok(())
 }

@@ -12,8 +12,8 @@
 
 use super::records::{
     cloud_schema, decode_cloud, decode_grasp, decode_meta, default_object_block, encode_cloud,
-    encode_grasp, grasp_schema, meta_schema, CloudRecord, Dataset, DatasetGrasp, CLOUDS_TOPIC,
-    CLOUD_SCHEMA_NAME, GRASPS_TOPIC, GRASP_SCHEMA_NAME, META_SCHEMA_NAME, META_TOPIC,
+    encode_grasp, grasp_schema, meta_schema, CloudRecord, Dataset, DatasetGrasp, RecordError,
+    CLOUDS_TOPIC, CLOUD_SCHEMA_NAME, GRASPS_TOPIC, GRASP_SCHEMA_NAME, META_SCHEMA_NAME, META_TOPIC,
 };
 use super::DatasetError;
 use crate::grasp::json::ObjectRecord;
@@ -122,6 +122,14 @@ impl DatasetWriter {
         }
     }
 
+    fn record_error(&self, context: Option<String>, error: RecordError) -> DatasetError {
+        DatasetError::Record {
+            path: self.path.clone(),
+            context,
+            error,
+        }
+    }
+
     /// Writes the `/meta` message (a JSON object).
     pub fn write_meta(&mut self, meta: &serde_json::Value) -> Result<(), DatasetError> {
         if !meta.is_object() {
@@ -148,7 +156,7 @@ impl DatasetWriter {
         if self.objects.contains_key(&cloud.cloud_id) {
             return Err(self.invalid(format!("cloud {} written twice", cloud.cloud_id)));
         }
-        let data = encode_cloud(cloud).map_err(|m| self.invalid(m))?;
+        let data = encode_cloud(cloud).map_err(|error| self.record_error(None, error))?;
         self.write(
             self.cloud_channel,
             cloud.cloud_id as u64 * CLOUD_PERIOD_NS,
@@ -166,8 +174,9 @@ impl DatasetWriter {
             .get(&grasp.cloud_id)
             .cloned()
             .unwrap_or_else(|| default_object_block(&grasp.object));
-        let data = encode_grasp(grasp, &object)
-            .map_err(|m| self.invalid(format!("grasp on cloud {}: {m}", grasp.cloud_id)))?;
+        let data = encode_grasp(grasp, &object).map_err(|error| {
+            self.record_error(Some(format!("grasp on cloud {}", grasp.cloud_id)), error)
+        })?;
         self.write_grasp_bytes(grasp.cloud_id, &data)
     }
 
@@ -262,6 +271,13 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
         path: path.to_path_buf(),
         message,
     };
+    let record = |context: String| {
+        move |error| DatasetError::Record {
+            path: path.to_path_buf(),
+            context: Some(context),
+            error,
+        }
+    };
     let mut meta = None;
     let mut clouds: Vec<CloudRecord> = Vec::new();
     let mut grasps = Vec::new();
@@ -285,12 +301,11 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
                 if meta.is_some() {
                     return Err(invalid("more than one /meta message".into()));
                 }
-                meta =
-                    Some(decode_meta(&message.data).map_err(|m| invalid(format!("/meta: {m}")))?);
+                meta = Some(decode_meta(&message.data).map_err(record("/meta".into()))?);
             }
             CLOUDS_TOPIC => {
                 let c = decode_cloud(&message.data)
-                    .map_err(|m| invalid(format!("/clouds message {}: {m}", clouds.len())))?;
+                    .map_err(record(format!("/clouds message {}", clouds.len())))?;
                 if clouds.iter().any(|o| o.cloud_id == c.cloud_id) {
                     return Err(invalid(format!("cloud id {} appears twice", c.cloud_id)));
                 }
@@ -298,7 +313,7 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
             }
             _ => {
                 let (g, _) = decode_grasp(&message.data)
-                    .map_err(|m| invalid(format!("/grasps message {}: {m}", grasps.len())))?;
+                    .map_err(record(format!("/grasps message {}", grasps.len())))?;
                 grasps.push(g);
             }
         }

@@ -17,8 +17,9 @@ pub mod triples;
 pub mod units;
 
 pub use mcap_io::{read_dataset, DatasetWriter};
-pub use records::{CloudRecord, Dataset, DatasetGrasp};
+pub use records::{CloudRecord, Dataset, DatasetGrasp, RecordError};
 
+use crate::math::Real;
 use std::path::PathBuf;
 
 /// Why a dataset could not be written, read or generated. Every variant names the file.
@@ -41,6 +42,24 @@ pub enum DatasetError {
         /// What the mcap crate reported.
         source: mcap::McapError,
     },
+    /// A record breaks a rule of the format, or its message could not be made or parsed.
+    #[error("{}: {}{error}", path.display(), context_prefix(context))]
+    Record {
+        /// The file.
+        path: PathBuf,
+        /// Where in the file, e.g. `/clouds message 3` (`None`: the error names the record).
+        context: Option<String>,
+        /// What is wrong.
+        error: RecordError,
+    },
+    /// The generator's configuration is unusable (checked before any work starts).
+    #[error("{}: {error}", path.display())]
+    Config {
+        /// The output file of the run.
+        path: PathBuf,
+        /// What is wrong.
+        error: ConfigError,
+    },
     /// A record breaks a rule of the format; the message names the record and the field.
     #[error("{}: {message}", path.display())]
     Invalid {
@@ -49,4 +68,58 @@ pub enum DatasetError {
         /// What is wrong and where.
         message: String,
     },
+}
+
+fn context_prefix(context: &Option<String>) -> String {
+    context
+        .as_deref()
+        .map_or_else(String::new, |c| format!("{c}: "))
+}
+
+/// Why a generator configuration or a `--shard` value is unusable; the message names the
+/// option and the fix.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The object list is empty.
+    #[error("--objects: no objects; give `all` or catalogue names")]
+    NoObjects,
+    /// Fewer than 3 candidate points.
+    #[error("--points {0}: need at least 3 candidates")]
+    TooFewPoints(usize),
+    /// More candidate points than a `u32` index reaches.
+    #[error("--points {0}: too many")]
+    TooManyPoints(usize),
+    /// An empty network-input cloud.
+    #[error("--cloud-points 0: the cloud needs at least one point")]
+    NoCloudPoints,
+    /// Units of no attempts.
+    #[error("--unit-attempts 0: a unit needs at least one attempt")]
+    NoUnitAttempts,
+    /// No rest pose.
+    #[error("--rest-poses 0: use at least one rest pose")]
+    NoRestPoses,
+    /// No IK attempt per pose.
+    #[error("--max-ik-per-pose 0: allow at least one attempt")]
+    NoIkAttempts,
+    /// No grasp kept per pose.
+    #[error("--max-grasps-per-pose 0: keep at least one grasp")]
+    NoGrasps,
+    /// A length or coefficient is negative, NaN or infinite.
+    #[error("{name} = {value}: must be a finite, non-negative number")]
+    Negative {
+        /// The parameter, in words.
+        name: &'static str,
+        /// Its value.
+        value: Real,
+    },
+    /// The IK and bilevel parameters are unusable.
+    #[error(transparent)]
+    Refine(#[from] crate::optimisation::OptimisationError),
+    /// A `--shard` value is not `K/N` with 0 ≤ K < N.
+    #[error(
+        "--shard `{0}`: expected K/N with 0 ≤ K < N, e.g. --shard 0/4 … --shard 3/4 \
+         (K is a 0-based job index such as $SLURM_ARRAY_TASK_ID or $JOB_COMPLETION_INDEX)"
+    )]
+    Shard(String),
 }

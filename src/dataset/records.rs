@@ -201,31 +201,150 @@ pub fn default_object_block(name: &str) -> ObjectRecord {
     }
 }
 
-/// Checks a cloud's lengths, finiteness and unit normals; the message names the cloud.
-pub fn validate_cloud(cloud: &CloudRecord) -> Result<(), String> {
-    let at = format!(
-        "cloud {} ({} rest pose {})",
-        cloud.cloud_id, cloud.object, cloud.rest_pose
-    );
+/// Names a cloud in messages: `cloud ID (OBJECT rest pose K)`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CloudName {
+    /// The cloud id.
+    pub cloud_id: u32,
+    /// Catalogue name.
+    pub object: String,
+    /// Rest pose index.
+    pub rest_pose: usize,
+}
+
+impl CloudName {
+    fn of(cloud: &CloudRecord) -> Self {
+        Self {
+            cloud_id: cloud.cloud_id,
+            object: cloud.object.clone(),
+            rest_pose: cloud.rest_pose,
+        }
+    }
+}
+
+impl std::fmt::Display for CloudName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "cloud {} ({} rest pose {})",
+            self.cloud_id, self.object, self.rest_pose
+        )
+    }
+}
+
+/// Why a record breaks a rule of the format, or its message could not be made or parsed.
+/// Each variant names the record and the field.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// A cloud's points and normals differ in number.
+    #[error("{cloud}: {points} points but {normals} normals; give one normal per point")]
+    CloudLengths {
+        /// The cloud.
+        cloud: CloudName,
+        /// Points.
+        points: usize,
+        /// Normals.
+        normals: usize,
+    },
+    /// A cloud has no points.
+    #[error("{cloud}: no points")]
+    CloudEmpty {
+        /// The cloud.
+        cloud: CloudName,
+    },
+    /// A point or its normal has a NaN or infinite coordinate.
+    #[error("{cloud}: point {index} or its normal is not finite")]
+    CloudNotFinite {
+        /// The cloud.
+        cloud: CloudName,
+        /// The point.
+        index: usize,
+    },
+    /// A normal is not of unit length.
+    #[error("{cloud}: normal {index} has length {length}, not 1; normalise the normals")]
+    CloudNormalLength {
+        /// The cloud.
+        cloud: CloudName,
+        /// The point.
+        index: usize,
+        /// Its normal's length.
+        length: Real,
+    },
+    /// A `/clouds` message's `data` is not base64.
+    #[error("`data` is not base64: {0}")]
+    CloudBase64(base64::DecodeError),
+    /// A `/clouds` message's `data` is not a whole number of points.
+    #[error("`data` has {bytes} bytes, not a multiple of point_stride {stride}")]
+    CloudDataLength {
+        /// Bytes of `data`.
+        bytes: usize,
+        /// `point_stride`.
+        stride: usize,
+    },
+    /// A `/clouds` message lacks one of `x y z normal_x normal_y normal_z`.
+    #[error("no `{0}` field")]
+    CloudFieldMissing(&'static str),
+    /// A packed field is neither FLOAT64 nor FLOAT32.
+    #[error("field `{name}` has type {kind}; expected FLOAT64 (8) or FLOAT32 (7)")]
+    CloudFieldType {
+        /// The field.
+        name: &'static str,
+        /// Its `foxglove.NumericType`.
+        kind: u32,
+    },
+    /// A packed field ends beyond the point stride.
+    #[error("field `{name}` runs past point_stride {stride}")]
+    CloudFieldOffset {
+        /// The field.
+        name: &'static str,
+        /// `point_stride`.
+        stride: usize,
+    },
+    /// A dataset grasp does not have exactly three contacts.
+    #[error("{0} contacts; a dataset grasp has thumb, index and middle")]
+    GraspContacts(usize),
+    /// A grasp's friction coefficient is not a positive number.
+    #[error("friction {0} is not a positive number")]
+    GraspFriction(Real),
+    /// A grasp breaks a rule of `dexgrasp.grasps/1`; the message names the field.
+    #[error("{0}")]
+    GraspSpec(String),
+    /// `/meta` is not a JSON object.
+    #[error("not a JSON object")]
+    MetaNotObject,
+    /// A message is not JSON of its schema's shape, or could not be serialised.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+/// Checks a cloud's lengths, finiteness and unit normals; the error names the cloud.
+pub fn validate_cloud(cloud: &CloudRecord) -> Result<(), RecordError> {
     if cloud.points.len() != cloud.normals.len() {
-        return Err(format!(
-            "{at}: {} points but {} normals; give one normal per point",
-            cloud.points.len(),
-            cloud.normals.len()
-        ));
+        return Err(RecordError::CloudLengths {
+            cloud: CloudName::of(cloud),
+            points: cloud.points.len(),
+            normals: cloud.normals.len(),
+        });
     }
     if cloud.points.is_empty() {
-        return Err(format!("{at}: no points"));
+        return Err(RecordError::CloudEmpty {
+            cloud: CloudName::of(cloud),
+        });
     }
-    for (i, (p, n)) in cloud.points.iter().zip(&cloud.normals).enumerate() {
+    for (index, (p, n)) in cloud.points.iter().zip(&cloud.normals).enumerate() {
         if !p.coords.iter().chain(n.iter()).all(|x| x.is_finite()) {
-            return Err(format!("{at}: point {i} or its normal is not finite"));
+            return Err(RecordError::CloudNotFinite {
+                cloud: CloudName::of(cloud),
+                index,
+            });
         }
         if (n.norm() - 1.0).abs() > UNIT_TOL {
-            return Err(format!(
-                "{at}: normal {i} has length {}, not 1; normalise the normals",
-                n.norm()
-            ));
+            return Err(RecordError::CloudNormalLength {
+                cloud: CloudName::of(cloud),
+                index,
+                length: n.norm(),
+            });
         }
     }
     Ok(())
@@ -233,15 +352,12 @@ pub fn validate_cloud(cloud: &CloudRecord) -> Result<(), String> {
 
 /// Checks a grasp by the rules of `dexgrasp.grasps/1` (finite numbers, unit quaternions) and
 /// the dataset's (three contacts, finite friction).
-pub fn validate_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<(), String> {
+pub fn validate_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<(), RecordError> {
     if g.grasp.contacts.len() != 3 {
-        return Err(format!(
-            "{} contacts; a dataset grasp has thumb, index and middle",
-            g.grasp.contacts.len()
-        ));
+        return Err(RecordError::GraspContacts(g.grasp.contacts.len()));
     }
     if !(g.friction.is_finite() && g.friction > 0.0) {
-        return Err(format!("friction {} is not a positive number", g.friction));
+        return Err(RecordError::GraspFriction(g.friction));
     }
     // One-grasp document, so the spec's own validator checks every number and pose.
     let doc = GraspsFile {
@@ -255,11 +371,12 @@ pub fn validate_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<(), Str
         friction: g.friction,
         grasps: vec![g.grasp.clone()],
     };
-    doc.validate().map_err(|m| m.replace("grasps[0].", ""))
+    doc.validate()
+        .map_err(|m| RecordError::GraspSpec(m.to_string().replace("grasps[0].", "")))
 }
 
 /// The `/clouds` message bytes of `cloud` (validated).
-pub fn encode_cloud(cloud: &CloudRecord) -> Result<Vec<u8>, String> {
+pub fn encode_cloud(cloud: &CloudRecord) -> Result<Vec<u8>, RecordError> {
     validate_cloud(cloud)?;
     let mut data = Vec::with_capacity(POINT_STRIDE * cloud.points.len());
     for (p, n) in cloud.points.iter().zip(&cloud.normals) {
@@ -301,21 +418,21 @@ pub fn encode_cloud(cloud: &CloudRecord) -> Result<Vec<u8>, String> {
         object: cloud.object.clone(),
         rest_pose: cloud.rest_pose,
     };
-    serde_json::to_vec(&msg).map_err(|e| e.to_string())
+    Ok(serde_json::to_vec(&msg)?)
 }
 
 /// Parses a `/clouds` message (any field layout with FLOAT64 or FLOAT32 `x y z normal_*`).
-pub fn decode_cloud(bytes: &[u8]) -> Result<CloudRecord, String> {
-    let msg: CloudMessage = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+pub fn decode_cloud(bytes: &[u8]) -> Result<CloudRecord, RecordError> {
+    let msg: CloudMessage = serde_json::from_slice(bytes)?;
     let data = base64::engine::general_purpose::STANDARD
         .decode(msg.data.as_bytes())
-        .map_err(|e| format!("`data` is not base64: {e}"))?;
+        .map_err(RecordError::CloudBase64)?;
     let stride = msg.point_stride as usize;
     if stride == 0 || data.len() % stride != 0 {
-        return Err(format!(
-            "`data` has {} bytes, not a multiple of point_stride {stride}",
-            data.len()
-        ));
+        return Err(RecordError::CloudDataLength {
+            bytes: data.len(),
+            stride,
+        });
     }
     let mut readers = Vec::with_capacity(POINT_FIELDS.len());
     for name in POINT_FIELDS {
@@ -323,18 +440,14 @@ pub fn decode_cloud(bytes: &[u8]) -> Result<CloudRecord, String> {
             .fields
             .iter()
             .find(|f| f.name == name)
-            .ok_or_else(|| format!("no `{name}` field"))?;
+            .ok_or(RecordError::CloudFieldMissing(name))?;
         let size = match f.kind {
             FLOAT64 => 8,
             7 => 4,
-            k => {
-                return Err(format!(
-                    "field `{name}` has type {k}; expected FLOAT64 (8) or FLOAT32 (7)"
-                ))
-            }
+            kind => return Err(RecordError::CloudFieldType { name, kind }),
         };
         if f.offset as usize + size > stride {
-            return Err(format!("field `{name}` runs past point_stride {stride}"));
+            return Err(RecordError::CloudFieldOffset { name, stride });
         }
         readers.push((f.offset as usize, size));
     }
@@ -364,7 +477,7 @@ pub fn decode_cloud(bytes: &[u8]) -> Result<CloudRecord, String> {
 }
 
 /// The `/grasps` message bytes of `g` with object block `object` (validated).
-pub fn encode_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<Vec<u8>, String> {
+pub fn encode_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<Vec<u8>, RecordError> {
     validate_grasp(g, object)?;
     let r = &g.grasp;
     let msg = GraspMessage {
@@ -380,12 +493,12 @@ pub fn encode_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<Vec<u8>, 
         certified: r.certified,
         seconds: r.seconds,
     };
-    serde_json::to_vec(&msg).map_err(|e| e.to_string())
+    Ok(serde_json::to_vec(&msg)?)
 }
 
 /// Parses and validates a `/grasps` message; returns the grasp and its object block.
-pub fn decode_grasp(bytes: &[u8]) -> Result<(DatasetGrasp, ObjectRecord), String> {
-    let m: GraspMessage = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+pub fn decode_grasp(bytes: &[u8]) -> Result<(DatasetGrasp, ObjectRecord), RecordError> {
+    let m: GraspMessage = serde_json::from_slice(bytes)?;
     let g = DatasetGrasp {
         cloud_id: m.cloud_id,
         object: m.object.name.clone(),
@@ -557,10 +670,10 @@ pub fn meta_schema() -> serde_json::Value {
 }
 
 /// Parses `/meta` (a JSON object).
-pub fn decode_meta(bytes: &[u8]) -> Result<serde_json::Value, String> {
-    let v: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+pub fn decode_meta(bytes: &[u8]) -> Result<serde_json::Value, RecordError> {
+    let v: serde_json::Value = serde_json::from_slice(bytes)?;
     if !v.is_object() {
-        return Err("not a JSON object".into());
+        return Err(RecordError::MetaNotObject);
     }
     Ok(v)
 }

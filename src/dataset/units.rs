@@ -150,13 +150,8 @@ pub struct Shard {
 
 impl Shard {
     /// Parses `K/N` with 0 ≤ K < N.
-    pub fn parse(text: &str) -> Result<Shard, String> {
-        let bad = || {
-            format!(
-                "--shard `{text}`: expected K/N with 0 ≤ K < N, e.g. --shard 0/4 … --shard 3/4 \
-                 (K is a 0-based job index such as $SLURM_ARRAY_TASK_ID or $JOB_COMPLETION_INDEX)"
-            )
-        };
+    pub fn parse(text: &str) -> Result<Shard, super::ConfigError> {
+        let bad = || super::ConfigError::Shard(text.to_string());
         let (k, n) = text.split_once('/').ok_or_else(bad)?;
         let index: u32 = k.trim().parse().map_err(|_| bad())?;
         let count: u32 = n.trim().parse().map_err(|_| bad())?;
@@ -523,10 +518,15 @@ pub fn read_shard(path: &Path) -> Result<ShardFile, DatasetError> {
                     serde_json::from_slice(&m.data).map_err(|e| invalid(format!("/meta: {e}")))?,
                 )
             }
-            super::records::CLOUDS_TOPIC => clouds.push(
-                super::records::decode_cloud(&m.data)
-                    .map_err(|e| invalid(format!("/clouds message {}: {e}", clouds.len())))?,
-            ),
+            super::records::CLOUDS_TOPIC => {
+                clouds.push(super::records::decode_cloud(&m.data).map_err(|error| {
+                    DatasetError::Record {
+                        path: path.to_path_buf(),
+                        context: Some(format!("/clouds message {}", clouds.len())),
+                        error,
+                    }
+                })?)
+            }
             UNITS_TOPIC => units.push(
                 serde_json::from_slice::<UnitResult>(&m.data)
                     .map_err(|e| invalid(format!("/units message {}: {e}", units.len())))?,

@@ -58,7 +58,7 @@ pub enum OptimisationError {
 }
 
 /// Parameters of IK and the bilevel step. Lengths in metres, J in N².
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct RefineConfig {
     /// Lower end of the tip-centre signed-distance band, as a fraction of the tip radius.
     pub band_min_ratio: Real,

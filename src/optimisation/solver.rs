@@ -86,7 +86,7 @@ pub trait FeasibilitySolver {
 }
 
 /// Projected Levenberg–Marquardt (module docs).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct LevenbergMarquardt {
     /// Iteration limit (accepted steps).
     pub max_iterations: usize,

@@ -1,0 +1,136 @@
+//! `gen_dataset`: the certified grasp dataset of paper §3.3.1, generated in parallel,
+//! deterministically, resumably and in shards.
+//!
+//! # Stages
+//! For each object and each of its rest poses (most probable first, up to `rest_poses`):
+//! 1. **Plan** (every process computes it identically):
+//!    - the candidate set
+//!      ([`sample_candidates`](crate::dataset::candidates::sample_candidates): `points`
+//!      surface points, those within `table_margin` of the table left out);
+//!    - the network-input cloud (`cloud_points` points);
+//!    - all C(N, 3) triples through the pruning stages 1–4 of [`crate::dataset::triples`];
+//!    - the survivors shuffled by a seed derived from (seed, object, rest pose), so that a
+//!      cap takes an unbiased sample of them;
+//!    - each survivor contributing its in-span assignments (thumb, index, middle) as IK
+//!      attempts, the list cut at `max_ik_per_pose` and into units of `unit_attempts`.
+//! 2. **Units** (in parallel on a rayon pool; [`crate::dataset::units`]): each attempt is
+//!    - projected onto the surface
+//!      ([`project_placement`](crate::optimisation::project_placement));
+//!    - solved by IK over the wrist seeds ([`solve_ik`](crate::optimisation::solve_ik));
+//!    - if IK reached its targets with the constraints holding, refined by the bilevel step
+//!      of Eq. (6) ([`solve_bilevel`](crate::optimisation::solve_bilevel));
+//!    - certified from the final configuration alone
+//!      ([`certify`](crate::grasp::certify::certify)), falling back to the IK configuration
+//!      when q* does not certify.
+//!
+//!    Certified grasps are kept as `/grasps` messages.
+//! 3. **Assembly**: units in order, at most `max_grasps_per_pose` grasps per pose, into one
+//!    MCAP file ([`crate::dataset::units::assemble`]).
+//!
+//! # Determinism
+//! The output is a function of the configuration and the seed only. Sampling seeds are
+//! derived from (seed, object name, rest pose) by [`crate::seed::named_seed`], so an
+//! object's data do not depend on which other objects are in the run. The unit
+//! decomposition is fixed before any work starts, IK and certification are deterministic,
+//! units are assembled in key order, and timings stay out of the file (`seconds` is 0 in
+//! every grasp). The thread count and the sharding change only the wall time.
+//!
+//! # Files
+//! [`config`] holds the configuration and its checks, `plan` stage 1, `schedule` stages 2
+//! and 3 (the pool, the journal, shards and the writer), [`report`] the summary.
+
+pub mod config;
+mod plan;
+pub mod report;
+mod schedule;
+
+pub use config::{GenConfig, Preset, RunOptions};
+pub use report::{summary_table, GenReport, ObjectSummary};
+pub use schedule::Progress;
+
+use crate::dataset::units::Journal;
+use crate::dataset::DatasetError;
+use crate::hand::HandModel;
+use crate::math::Real;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Generates the dataset (or one shard of it) to `opts.out`; see the module docs. Finished
+/// units are journaled in `OUT.partial/`, so a rerun of a killed run resumes.
+pub fn run(
+    config: &GenConfig,
+    hand: &HandModel,
+    opts: &RunOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> crate::Result<GenReport> {
+    let t0 = Instant::now();
+    config.validate().map_err(|error| DatasetError::Config {
+        path: opts.out.clone(),
+        error,
+    })?;
+    let names = config.canonical_objects()?;
+    let record = config.record(&names, hand);
+    schedule::probe_writable(&opts.out)?;
+    let header = serde_json::json!({"config": record, "shard": opts.shard});
+    let (journal, journaled) = Journal::open(&opts.out, &header)?;
+    let pool = schedule::pool(opts)?;
+    let objects = plan::load_objects(config, &names, &pool)?;
+    let (work, plan) = plan::plan_poses(config, hand, &objects, record, &pool, progress)?;
+    let plan_seconds = t0.elapsed().as_secs_f64();
+
+    let units = schedule::run_units(
+        config, &work, &plan, &journal, journaled, opts.shard, &pool, progress,
+    )?;
+    let outcomes = schedule::write_output(&opts.out, opts.shard, &plan, &work, &units)?;
+    journal.remove()?;
+
+    let pose_seconds: Vec<Real> = work
+        .iter()
+        .map(|w| {
+            w.seconds
+                + units
+                    .done
+                    .values()
+                    .filter(|r| r.cloud_id == w.plan.cloud_id)
+                    .map(|r| r.seconds)
+                    .sum::<Real>()
+        })
+        .collect();
+    Ok(GenReport {
+        objects: report::summarise(&plan, &outcomes, &pose_seconds),
+        out: opts.out.clone(),
+        units_planned: plan.unit_keys().len(),
+        units_run: units.run,
+        units_resumed: units.resumed,
+        units_skipped: units.skipped,
+        plan_seconds,
+        unit_seconds: units.seconds,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Merges shard files into the dataset `out`, identical to a single-process run.
+pub fn merge(shards: &[PathBuf], out: &Path) -> crate::Result<GenReport> {
+    let t0 = Instant::now();
+    schedule::probe_writable(out)?;
+    let (plan, outcomes, units) = crate::dataset::units::merge_shards(shards, out)?;
+    let pose_seconds: Vec<Real> = plan
+        .poses
+        .iter()
+        .map(|p| {
+            units
+                .iter()
+                .filter(|r| r.cloud_id == p.cloud_id)
+                .map(|r| r.seconds)
+                .sum()
+        })
+        .collect();
+    Ok(GenReport {
+        objects: report::summarise(&plan, &outcomes, &pose_seconds),
+        out: out.to_path_buf(),
+        units_planned: plan.unit_keys().len(),
+        units_resumed: units.len(),
+        seconds: t0.elapsed().as_secs_f64(),
+        ..Default::default()
+    })
+}

@@ -1,0 +1,194 @@
+//! Stage 1, the plan: per object and rest pose, the candidates, the network-input cloud, the
+//! pruned and shuffled triples, and the list of IK attempts cut into work units. Every
+//! process computes it identically.
+
+use super::config::GenConfig;
+use super::schedule::Progress;
+use crate::dataset::candidates::{sample_candidates, sample_surface, HandSpan, SurfacePoints};
+use crate::dataset::records::CloudRecord;
+use crate::dataset::triples::{enumerate_triples, select_attempts, QpStage};
+use crate::dataset::units::{Plan, PosePlan};
+use crate::dataset::DatasetError;
+use crate::geometry::object::Object;
+use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig};
+use crate::grasp::certify::CertifyConfig;
+use crate::grasp::json::{ObjectRecord, PoseRecord};
+use crate::grasp::Scene;
+use crate::hand::HandModel;
+use crate::math::Real;
+use crate::seed::named_seed;
+use crate::wrench::WrenchConfig;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// A pose's plan with what the workers need.
+pub(super) struct PoseWork<'a> {
+    pub plan: PosePlan,
+    pub scene: Scene<'a>,
+    pub candidates: SurfacePoints,
+    pub cloud: CloudRecord,
+    pub attempts: Vec<[u32; 3]>,
+    /// Wall time of planning this pose, seconds.
+    pub seconds: Real,
+}
+
+fn invalid(path: PathBuf, message: String) -> crate::Error {
+    DatasetError::Invalid { path, message }.into()
+}
+
+/// Loads `names` (on `pool`) for [`plan_poses`].
+pub(super) fn load_objects(
+    config: &GenConfig,
+    names: &[&str],
+    pool: &rayon::ThreadPool,
+) -> crate::Result<Vec<Object>> {
+    Ok(pool.install(|| {
+        use rayon::prelude::*;
+        names
+            .par_iter()
+            .map(|n| Object::from_catalogue(n, config.ycb_dir.as_deref()))
+            .collect::<Result<_, _>>()
+    })?)
+}
+
+/// Plans every (object, rest pose) of `objects` in order (cloud ids 0, 1, …) and the whole
+/// [`Plan`] whose configuration record is `record`.
+pub(super) fn plan_poses<'a>(
+    config: &GenConfig,
+    hand: &'a HandModel,
+    objects: &'a [Object],
+    record: serde_json::Value,
+    pool: &rayon::ThreadPool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> crate::Result<(Vec<PoseWork<'a>>, Plan)> {
+    let span = HandSpan::estimate(
+        hand,
+        config.span_samples,
+        config.span_slack,
+        named_seed(config.seed, "span", &hand.name, 0),
+    );
+    let mut poses = Vec::new();
+    for o in objects {
+        let rest = stable_rest_poses(&o.mesh, &o.com, &RestPoseConfig::default()).map_err(|e| {
+            invalid(
+                PathBuf::from(&o.mesh.source),
+                format!("rest poses of {}: {e}", o.name),
+            )
+        })?;
+        let k = config.rest_poses.unwrap_or(usize::MAX).min(rest.len());
+        for (i, p) in rest.into_iter().take(k).enumerate() {
+            poses.push((o, i, p));
+        }
+    }
+    let total = poses.len();
+    let mut work: Vec<PoseWork> = Vec::with_capacity(total);
+    for (cloud_id, (o, i, p)) in poses.iter().enumerate() {
+        let w = pool.install(|| plan_pose(config, hand, o, *i, p, cloud_id as u32, &span))?;
+        work.push(w);
+        progress(Progress::Planned {
+            done: cloud_id + 1,
+            total,
+        });
+    }
+    let plan = Plan {
+        config: record,
+        seed: config.seed,
+        max_grasps_per_pose: config.max_grasps_per_pose,
+        poses: work.iter().map(|w| w.plan.clone()).collect(),
+    };
+    Ok((work, plan))
+}
+
+/// Plans one pose (module docs of [`super`], stage 1).
+#[allow(clippy::too_many_arguments)]
+fn plan_pose<'a>(
+    config: &GenConfig,
+    hand: &'a HandModel,
+    object: &'a Object,
+    pose_index: usize,
+    pose: &RestPose,
+    cloud_id: u32,
+    span: &HandSpan,
+) -> crate::Result<PoseWork<'a>> {
+    let start = Instant::now();
+    let name = object.name.as_str();
+    let scene = Scene::new(hand, object, pose.body_to_world);
+    let sample_err = |e: crate::geometry::sample::SampleError| {
+        invalid(
+            PathBuf::from(&object.mesh.source),
+            format!("sampling {name}: {e}"),
+        )
+    };
+    let candidates = sample_candidates(
+        object,
+        &pose.body_to_world,
+        config.points,
+        config.table_margin,
+        named_seed(config.seed, "candidates", name, pose_index),
+    )
+    .map_err(sample_err)?;
+    let cloud_points = sample_surface(
+        object,
+        &pose.body_to_world,
+        config.cloud_points,
+        named_seed(config.seed, "cloud", name, pose_index),
+    )
+    .map_err(sample_err)?;
+    let cloud = CloudRecord {
+        cloud_id,
+        object: name.to_string(),
+        rest_pose: pose_index,
+        points: cloud_points.points,
+        normals: cloud_points.normals,
+    };
+    let (mut survivors, mut prune) = enumerate_triples(&candidates, span, &config.prune);
+    let mut rng = ChaCha8Rng::seed_from_u64(named_seed(config.seed, "order", name, pose_index));
+    survivors.shuffle(&mut rng);
+    let cert = CertifyConfig::for_scene(&scene);
+    let qps = QpStage {
+        prune: WrenchConfig {
+            mu: config.prune.mu,
+            ..WrenchConfig::dataset(scene.object_radius)
+        },
+        j_max: config.prune.j_max,
+        certificate: cert.wrench,
+        certificate_j: cert.wrench_tol.max_j,
+    };
+    let (attempts, qp_counts) = select_attempts(
+        &survivors,
+        &candidates,
+        &scene.com_world,
+        &qps,
+        config.max_ik_per_pose,
+    )?;
+    drop(survivors);
+    prune.add(&qp_counts);
+    let units = attempts.len().div_ceil(config.unit_attempts) as u32;
+    let plan = PosePlan {
+        cloud_id,
+        object: name.to_string(),
+        rest_pose: pose_index,
+        probability: pose.probability,
+        object_block: ObjectRecord {
+            name: name.to_string(),
+            mesh: object.mesh.source.clone(),
+            mesh_to_object: PoseRecord::from_iso(&object.mesh_to_body),
+            pose: PoseRecord::from_iso(&pose.body_to_world),
+        },
+        candidates: candidates.len(),
+        prune,
+        attempts: attempts.len() as u64,
+        units,
+    };
+    Ok(PoseWork {
+        plan,
+        scene,
+        candidates,
+        cloud,
+        attempts,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}

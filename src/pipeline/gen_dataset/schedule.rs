@@ -1,0 +1,353 @@
+//! Stages 2 and 3: the units run on a rayon pool, journaled for resume, then assembled into
+//! the dataset or written as a shard file.
+//!
+//! Workers take units in global order from a shared counter, so each pose's early units
+//! finish first and a pose that reached its cap skips the rest (single process only: a shard
+//! cannot see the other shards' units).
+
+use super::config::{GenConfig, RunOptions};
+use super::plan::PoseWork;
+use crate::dataset::candidates::SurfacePoints;
+use crate::dataset::records::{encode_grasp, CloudRecord, DatasetGrasp};
+use crate::dataset::units::{
+    assemble, unit_is_redundant, write_shard, Journal, Plan, PoseOutcome, Shard, UnitKey,
+    UnitResult, UnitStats,
+};
+use crate::dataset::DatasetError;
+use crate::grasp::certify::{certify, Certificate, CertifyConfig};
+use crate::grasp::json::GraspRecord;
+use crate::grasp::Scene;
+use crate::hand::HandConfig;
+use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Progress reports of [`super::run`].
+#[derive(Clone, Copy, Debug)]
+pub enum Progress {
+    /// The plan of one pose is done.
+    Planned {
+        /// Poses planned so far.
+        done: usize,
+        /// Poses in all.
+        total: usize,
+    },
+    /// The units are about to run: `total` IK attempts in this process, `resumed` of them
+    /// already in the journal.
+    Start {
+        /// Attempts this process owns.
+        total: u64,
+        /// Attempts loaded from the journal.
+        resumed: u64,
+    },
+    /// A unit finished (or was skipped because its pose already holds its cap of grasps).
+    Unit {
+        /// Attempts of the unit.
+        attempts: u64,
+        /// Grasps it certified.
+        certified: u64,
+    },
+}
+
+/// Fails unless a file can be created beside `out` (before any work starts).
+pub(super) fn probe_writable(out: &Path) -> crate::Result<()> {
+    let tmp = crate::dataset::mcap_io::temp_path_beside(out);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .map_err(|source| DatasetError::Io {
+            path: out.to_path_buf(),
+            source,
+        })?;
+    let _ = std::fs::remove_file(&tmp);
+    Ok(())
+}
+
+/// The worker pool of `opts.threads` threads.
+pub(super) fn pool(opts: &RunOptions) -> crate::Result<rayon::ThreadPool> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = opts.threads {
+        builder = builder.num_threads(t.max(1));
+    }
+    builder.build().map_err(|e| {
+        DatasetError::Invalid {
+            path: opts.out.clone(),
+            message: format!("cannot start worker threads: {e}"),
+        }
+        .into()
+    })
+}
+
+/// What the workers share, behind one lock.
+struct WorkerState {
+    /// Finished units: loaded from the journal, then those run here.
+    done: BTreeMap<UnitKey, UnitResult>,
+    /// Units run by this process.
+    run: usize,
+    /// Units skipped because their pose already held its cap of grasps.
+    skipped: usize,
+    /// The first error; the workers stop once it is set.
+    error: Option<crate::Error>,
+}
+
+/// The units of this process after [`run_units`].
+pub(super) struct UnitsDone {
+    /// The units this process owns, in global order.
+    pub owned: Vec<UnitKey>,
+    /// Every finished unit.
+    pub done: BTreeMap<UnitKey, UnitResult>,
+    /// Units run here.
+    pub run: usize,
+    /// Owned units loaded from the journal.
+    pub resumed: usize,
+    /// Units skipped (pose cap reached).
+    pub skipped: usize,
+    /// Wall time of the units, seconds.
+    pub seconds: f64,
+}
+
+/// Runs the units of `plan` that `shard` owns and the journal lacks (stage 2).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn run_units(
+    config: &GenConfig,
+    work: &[PoseWork],
+    plan: &Plan,
+    journal: &Journal,
+    journaled: Vec<UnitResult>,
+    shard: Option<Shard>,
+    pool: &rayon::ThreadPool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> crate::Result<UnitsDone> {
+    let owned: Vec<UnitKey> = plan
+        .unit_keys()
+        .into_iter()
+        .enumerate()
+        .filter(|(g, _)| shard.is_none_or(|s| s.owns(*g)))
+        .map(|(_, k)| k)
+        .collect();
+    let mut done: BTreeMap<UnitKey, UnitResult> = BTreeMap::new();
+    for r in journaled {
+        let known = plan
+            .poses
+            .get(r.cloud_id as usize)
+            .is_some_and(|p| r.unit < p.units);
+        if !known {
+            return Err(DatasetError::Invalid {
+                path: journal.dir().to_path_buf(),
+                message: format!(
+                    "journal holds unit {} of cloud {}, which the plan lacks; delete {} to start afresh",
+                    r.unit,
+                    r.cloud_id,
+                    journal.dir().display()
+                ),
+            }
+            .into());
+        }
+        done.insert(r.key(), r);
+    }
+    let unit_len = |k: &UnitKey| -> u64 {
+        let w = &work[k.0 as usize];
+        let lo = k.1 as usize * config.unit_attempts;
+        (w.attempts.len().min(lo + config.unit_attempts) - lo) as u64
+    };
+    let (resumed, todo): (Vec<UnitKey>, Vec<UnitKey>) =
+        owned.iter().copied().partition(|k| done.contains_key(k));
+    progress(Progress::Start {
+        total: owned.iter().map(unit_len).sum(),
+        resumed: resumed.iter().map(unit_len).sum(),
+    });
+
+    let start = Instant::now();
+    let next = AtomicUsize::new(0);
+    let state = Mutex::new(WorkerState {
+        done,
+        run: 0,
+        skipped: 0,
+        error: None,
+    });
+    let skip_allowed = shard.is_none();
+    let threads = pool.current_num_threads();
+    pool.scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|_| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&key) = todo.get(i) else { break };
+                {
+                    let mut st = state.lock().expect("no worker panics holding the lock");
+                    if st.error.is_some() {
+                        break;
+                    }
+                    if skip_allowed && unit_is_redundant(plan, &st.done, key) {
+                        st.skipped += 1;
+                        drop(st);
+                        progress(Progress::Unit {
+                            attempts: unit_len(&key),
+                            certified: 0,
+                        });
+                        continue;
+                    }
+                }
+                let r = run_unit(&work[key.0 as usize], key.1, config);
+                let recorded = journal.record(&r);
+                let mut st = state.lock().expect("no worker panics holding the lock");
+                if let Err(e) = recorded {
+                    st.error.get_or_insert(e.into());
+                    break;
+                }
+                progress(Progress::Unit {
+                    attempts: r.stats.attempts,
+                    certified: r.stats.certified,
+                });
+                st.run += 1;
+                st.done.insert(key, r);
+            });
+        }
+    });
+    let state = state
+        .into_inner()
+        .expect("no worker panics holding the lock");
+    if let Some(e) = state.error {
+        return Err(e);
+    }
+    Ok(UnitsDone {
+        owned,
+        done: state.done,
+        run: state.run,
+        resumed: resumed.len(),
+        skipped: state.skipped,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Writes the output (stage 3): the assembled dataset, or with `shard` the shard file of the
+/// owned units. Returns the per-pose outcomes (for a shard: over all its owned units).
+pub(super) fn write_output(
+    out: &Path,
+    shard: Option<Shard>,
+    plan: &Plan,
+    work: &[PoseWork],
+    units: &UnitsDone,
+) -> crate::Result<Vec<PoseOutcome>> {
+    let clouds: Vec<CloudRecord> = work.iter().map(|w| w.cloud.clone()).collect();
+    let Some(shard) = shard else {
+        return Ok(assemble(plan, &clouds, &units.done, out)?);
+    };
+    let mine: Vec<&UnitResult> = units
+        .owned
+        .iter()
+        .filter_map(|k| units.done.get(k))
+        .collect();
+    write_shard(out, plan, shard, &clouds, &mine)?;
+    Ok(plan
+        .poses
+        .iter()
+        .map(|p| {
+            let mut stats = UnitStats::default();
+            let mut grasps = 0;
+            for r in mine.iter().filter(|r| r.cloud_id == p.cloud_id) {
+                stats.add(&r.stats);
+                grasps += r.grasps.len() as u64;
+            }
+            PoseOutcome {
+                cloud_id: p.cloud_id,
+                units_used: 0,
+                stats,
+                grasps,
+            }
+        })
+        .collect())
+}
+
+/// One IK attempt (module docs of [`super`], stage 2): the certificate and its
+/// configuration, or `Ok(None)` when it did not certify.
+fn run_attempt(
+    scene: &Scene,
+    cands: &SurfacePoints,
+    a: [u32; 3],
+    refine: &RefineConfig,
+    cert_cfg: &CertifyConfig,
+    stats: &mut UnitStats,
+) -> crate::Result<Option<(Certificate, HandConfig)>> {
+    let placement: Vec<_> = a.iter().map(|&i| cands.points[i as usize]).collect();
+    let projected = project_placement(scene, &placement)?;
+    let ik = solve_ik(scene, &projected, refine)?;
+    if !(ik.constraints_hold && ik.position_error <= refine.ik_position_tolerance) {
+        tracing::debug!("attempt {a:?}: IK failed");
+        return Ok(None);
+    }
+    stats.ik_passed += 1;
+    let b = solve_bilevel(scene, &ik.config, &ik.targets, refine)?;
+    let mut why = Vec::new();
+    for q in [b.config, ik.config] {
+        let cert = certify(scene, &q, cert_cfg)?;
+        if cert.certified {
+            tracing::debug!("attempt {a:?}: certified");
+            stats.certified += 1;
+            return Ok(Some((cert, q)));
+        }
+        why.push(cert.failures.join("; "));
+    }
+    tracing::debug!(
+        "attempt {a:?} not certified: q*: {}; q': {}",
+        why[0],
+        why[1]
+    );
+    Ok(None)
+}
+
+/// Runs one unit of `work`.
+fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
+    let start = Instant::now();
+    let n = config.unit_attempts;
+    let lo = unit as usize * n;
+    let hi = (lo + n).min(work.attempts.len());
+    let scene = &work.scene;
+    let cert_cfg = CertifyConfig::for_scene(scene);
+    let mut stats = UnitStats::default();
+    let mut grasps = Vec::new();
+    for &a in &work.attempts[lo..hi] {
+        stats.attempts += 1;
+        match run_attempt(
+            scene,
+            &work.candidates,
+            a,
+            &config.refine,
+            &cert_cfg,
+            &mut stats,
+        ) {
+            Ok(Some((cert, q))) => {
+                let g = DatasetGrasp {
+                    cloud_id: work.plan.cloud_id,
+                    object: work.plan.object.clone(),
+                    rest_pose: work.plan.rest_pose,
+                    assignment: a.map(|i| i as usize),
+                    friction: cert_cfg.wrench.mu,
+                    grasp: GraspRecord::from_certificate(scene, &q, &cert, 0.0),
+                };
+                match encode_grasp(&g, &work.plan.object_block) {
+                    Ok(bytes) => grasps.push(String::from_utf8(bytes).expect("JSON is UTF-8")),
+                    Err(e) => {
+                        tracing::warn!("certified grasp not encodable: {e}");
+                        stats.errors += 1;
+                    }
+                }
+            }
+            Ok(None) => {}
+            Err(e) => {
+                tracing::debug!("attempt {a:?} on cloud {}: {e}", work.plan.cloud_id);
+                stats.errors += 1;
+            }
+        }
+    }
+    UnitResult {
+        cloud_id: work.plan.cloud_id,
+        unit,
+        stats,
+        seconds: start.elapsed().as_secs_f64(),
+        grasps,
+    }
+}
