@@ -8,10 +8,11 @@
 //! Prints grasps (training samples) per second.
 
 use dexgrasp::math::{Point3, Vec3};
+use dexgrasp::model::data::{build_batch, TrainCloud, TrainData, TrainGrasp};
 use dexgrasp::model::data::{subsample_centred, GroupedCloud};
 use dexgrasp::model::store::{ModelFile, FORMAT};
+use dexgrasp::model::training::{self as train, TrainConfig};
 use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, Proposer, Variant};
-use dexgrasp::pipeline::train::{self, TrainCloud, TrainConfig, TrainData, TrainGrasp};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -71,7 +72,7 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let t_group = Instant::now();
-    let batch = train::build_batch(data, &groups, &config, &mut rng);
+    let batch = build_batch(data, &groups, &config, &mut rng);
     let group_ms = 1e3 * t_group.elapsed().as_secs_f64();
     // Warm-up (allocator, thread pool).
     (net, _) = train::train_step(net, &mut optim, &config, &batch, &device);
@@ -80,7 +81,7 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
     let mut last = 0.0;
     for _ in 0..steps {
         let tb = Instant::now();
-        let batch = train::build_batch(data, &groups, &config, &mut rng);
+        let batch = build_batch(data, &groups, &config, &mut rng);
         build += tb.elapsed().as_secs_f64();
         let (n, l) = train::train_step(net, &mut optim, &config, &batch, &device);
         net = n;

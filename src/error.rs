@@ -48,7 +48,7 @@ pub enum Error {
     Model(#[from] crate::model::ModelError),
     /// Training the CVAE failed.
     #[error(transparent)]
-    Train(#[from] crate::pipeline::train::TrainError),
+    Train(#[from] crate::model::TrainError),
 }
 
 /// `Result` with the crate's [`Error`].

@@ -6,10 +6,11 @@
 use burn::prelude::*;
 use dexgrasp::math::{Point3, Vec3};
 use dexgrasp::model::cvae::kl_divergence;
+use dexgrasp::model::data::{build_batch, TrainCloud, TrainData, TrainGrasp};
 use dexgrasp::model::sampling::{ball_query, farthest_point_sample};
 use dexgrasp::model::store::{ModelFile, FORMAT};
+use dexgrasp::model::training::{self as train, Duration, TrainConfig};
 use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, ModelError, Proposer, Variant};
-use dexgrasp::pipeline::train::{self, Duration, TrainCloud, TrainConfig, TrainData, TrainGrasp};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -215,7 +216,7 @@ fn model_output_is_nine_numbers_per_sample() {
         // The training forward pass: [B, 9] predictions.
         let tcfg = tiny_config(variant, 1);
         let data = sphere_data(2, 4, 300, 4);
-        let batch = train::build_batch(
+        let batch = build_batch(
             &data,
             &[vec![0, 1, 2, 3], vec![4, 5, 6, 7]],
             &tcfg,

@@ -1,6 +1,8 @@
 //! Argument groups shared by the binaries, and the small amount of glue that turns them into
 //! library objects. The binaries themselves only parse and call.
 
+pub mod train;
+
 use crate::geometry::object::{Object, ObjectError};
 use crate::hand::{HandError, HandModel};
 use crate::math::Real;

@@ -3,6 +3,16 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Why a [`CvaeConfig`] cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct ModelConfigError {
+    /// The field at fault, e.g. `set_abstraction[1].radius`.
+    pub field: String,
+    /// What is wrong, naming the field.
+    pub message: String,
+}
+
 /// One PointNet++ set-abstraction level.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetAbstractionConfig {
@@ -120,43 +130,55 @@ impl CvaeConfig {
     }
 
     /// Checks the shape is usable; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ModelConfigError> {
+        let err = |field: String, message: String| Err(ModelConfigError { field, message });
         if self.num_points == 0 {
-            return Err("num_points must be positive".into());
+            return err("num_points".into(), "num_points must be positive".into());
         }
         if self.latent == 0 {
-            return Err("latent must be positive".into());
+            return err("latent".into(), "latent must be positive".into());
         }
         if self.set_abstraction.is_empty() {
-            return Err("set_abstraction needs at least the global level".into());
+            return err(
+                "set_abstraction".into(),
+                "set_abstraction needs at least the global level".into(),
+            );
         }
         let last = self.set_abstraction.len() - 1;
         let mut n = self.num_points;
         for (i, sa) in self.set_abstraction.iter().enumerate() {
             if sa.mlp.is_empty() || sa.mlp.contains(&0) {
-                return Err(format!(
-                    "set_abstraction[{i}].mlp must be non-empty positive widths"
-                ));
+                return err(
+                    format!("set_abstraction[{i}].mlp"),
+                    format!("set_abstraction[{i}].mlp must be non-empty positive widths"),
+                );
             }
             if !(sa.radius.is_finite() && sa.radius > 0.0) {
-                return Err(format!(
-                    "set_abstraction[{i}].radius must be a positive length in metres"
-                ));
+                return err(
+                    format!("set_abstraction[{i}].radius"),
+                    format!("set_abstraction[{i}].radius must be a positive length in metres"),
+                );
             }
             match sa.centroids {
                 None if i != last => {
-                    return Err(format!(
-                        "set_abstraction[{i}]: only the last level may be global"
-                    ))
+                    return err(
+                        format!("set_abstraction[{i}].centroids"),
+                        format!("set_abstraction[{i}]: only the last level may be global"),
+                    )
                 }
                 Some(_) if i == last => {
-                    return Err(format!(
-                        "set_abstraction[{i}]: the last level must be global (centroids: null)"
-                    ))
+                    return err(
+                        format!("set_abstraction[{i}].centroids"),
+                        format!(
+                            "set_abstraction[{i}]: the last level must be global (centroids: null)"
+                        ),
+                    )
                 }
                 Some(c) => {
                     if c == 0 || c > n || sa.samples == 0 {
-                        return Err(format!(
+                        return err(
+                            format!("set_abstraction[{i}].centroids"),
+                            format!(
                             "set_abstraction[{i}]: centroids must be in 1..={n} and samples positive"
                         ));
                     }
@@ -166,10 +188,13 @@ impl CvaeConfig {
             }
         }
         if self.fc.is_empty() || self.fc.contains(&0) {
-            return Err("fc must be non-empty positive widths".into());
+            return err("fc".into(), "fc must be non-empty positive widths".into());
         }
         if !(self.length_scale.is_finite() && self.length_scale > 0.0) {
-            return Err("length_scale must be a positive length in metres".into());
+            return err(
+                "length_scale".into(),
+                "length_scale must be a positive length in metres".into(),
+            );
         }
         Ok(())
     }

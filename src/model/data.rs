@@ -1,13 +1,19 @@
 //! From a world-frame cloud and grasp to network inputs: point subset, centring, augmentation,
-//! grouping indices, and the batch tensors.
+//! grouping indices, and the batch tensors; and the training set behind them: gen_dataset
+//! MCAP files read into clouds and grasps, the train/validation split, each epoch's batches.
 
 use super::config::{CvaeConfig, Variant};
 use super::pointnet2::LevelTensors;
 use super::sampling::{ball_query, farthest_point_sample};
+use super::training::{TrainConfig, TrainError};
 use crate::math::{Point3, Real, Vec3};
 use burn::prelude::*;
 use rand::seq::index::sample as sample_indices;
-use rand::Rng;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 
 /// Three fingertip positions, thumb, index, middle, in metres.
 pub type Fingertips = [[f32; 3]; 3];
@@ -317,4 +323,287 @@ pub fn standard_normal(n: usize, rng: &mut impl Rng) -> Vec<f32> {
     }
     out.truncate(n);
     out
+}
+
+/// One cloud of the training data (world frame).
+#[derive(Debug, Clone)]
+pub struct TrainCloud {
+    /// Catalogue name of the object, for `--holdout-object`.
+    pub object: String,
+    /// Points, metres.
+    pub points: Vec<Point3>,
+    /// Unit outward normals, one per point.
+    pub normals: Vec<Vec3>,
+}
+
+/// One certified grasp: the index of its cloud and its contact points (thumb, index, middle).
+#[derive(Debug, Clone)]
+pub struct TrainGrasp {
+    /// Index into [`TrainData::clouds`].
+    pub cloud: usize,
+    /// Contact points, world frame, metres.
+    pub contacts: [Point3; 3],
+}
+
+/// An in-memory training set.
+#[derive(Debug, Clone, Default)]
+pub struct TrainData {
+    /// The clouds.
+    pub clouds: Vec<TrainCloud>,
+    /// The grasps.
+    pub grasps: Vec<TrainGrasp>,
+}
+
+/// Reads gen_dataset MCAP files into one training set. Cloud ids are per file, so each
+/// file's clouds are renumbered; a grasp whose cloud is missing is an error naming the file.
+pub fn load_datasets(paths: &[PathBuf]) -> Result<TrainData, TrainError> {
+    let mut data = TrainData::default();
+    for path in paths {
+        let ds = crate::dataset::read_dataset(path)?;
+        let mut index = std::collections::HashMap::new();
+        for c in ds.clouds {
+            index.insert(c.cloud_id, data.clouds.len());
+            data.clouds.push(TrainCloud {
+                object: c.object,
+                points: c.points,
+                normals: c.normals,
+            });
+        }
+        for (i, g) in ds.grasps.iter().enumerate() {
+            let cloud = *index.get(&g.cloud_id).ok_or_else(|| {
+                TrainError::Invalid(format!(
+                    "{}: grasp {i} names cloud_id {} but the file has no such cloud; regenerate it with gen_dataset",
+                    path.display(),
+                    g.cloud_id
+                ))
+            })?;
+            data.grasps.push(TrainGrasp {
+                cloud,
+                contacts: g.contact_points(),
+            });
+        }
+    }
+    if data.grasps.is_empty() {
+        if let Some(path) = paths.first() {
+            return Err(TrainError::Invalid(format!(
+                "{}: no grasps in the dataset(s); run gen_dataset for longer",
+                path.display()
+            )));
+        }
+    }
+    Ok(data)
+}
+
+/// Train/validation split: grasp indices.
+#[derive(Debug, Clone)]
+pub struct Split {
+    /// Training grasps.
+    pub train: Vec<usize>,
+    /// Held-out grasps.
+    pub val: Vec<usize>,
+}
+
+/// Splits by grasp (a seeded shuffle; `val_fraction` of them held out, at least one), or by
+/// object with `holdout_object`.
+pub fn split(data: &TrainData, config: &TrainConfig) -> Result<Split, TrainError> {
+    let n = data.grasps.len();
+    if let Some(object) = &config.holdout_object {
+        let (val, train): (Vec<usize>, Vec<usize>) =
+            (0..n).partition(|&i| &data.clouds[data.grasps[i].cloud].object == object);
+        if val.is_empty() {
+            let mut names: Vec<&str> = data.clouds.iter().map(|c| c.object.as_str()).collect();
+            names.sort_unstable();
+            names.dedup();
+            return Err(TrainError::Invalid(format!(
+                "--holdout-object {object}: no grasp of that object in the dataset (objects: {})",
+                names.join(", ")
+            )));
+        }
+        if train.is_empty() {
+            return Err(TrainError::Invalid(format!(
+                "--holdout-object {object}: every grasp is of that object, none is left to train on"
+            )));
+        }
+        return Ok(Split { train, val });
+    }
+    if n < 2 {
+        return Err(TrainError::Invalid(format!(
+            "the dataset has {n} grasp(s); training needs at least 2 (one held out)"
+        )));
+    }
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(config.seed ^ 0x5EED_5EED));
+    let n_val = ((config.val_fraction * n as f64).round() as usize).clamp(1, n - 1);
+    let val = idx[..n_val].to_vec();
+    let train = idx[n_val..].to_vec();
+    Ok(Split { train, val })
+}
+
+/// Each epoch's batches, as lists of grasp indices grouped by shared cloud instance.
+pub(super) struct Plan {
+    train: Vec<usize>,
+    /// Training grasps grouped by cloud (for SharedCloud).
+    by_cloud: Vec<Vec<usize>>,
+    pub(super) steps_per_epoch: u64,
+}
+
+impl Plan {
+    pub(super) fn new(data: &TrainData, train: &[usize], config: &TrainConfig) -> Self {
+        let mut map: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for &g in train {
+            map.entry(data.grasps[g].cloud).or_default().push(g);
+        }
+        let by_cloud: Vec<Vec<usize>> = map.into_values().collect();
+        let steps_per_epoch = match config.cvae.variant {
+            Variant::PerGrasp => train.len().div_ceil(config.batch),
+            Variant::SharedCloud => {
+                let chunks: usize = by_cloud
+                    .iter()
+                    .map(|g| g.len().div_ceil(config.grasps_per_cloud))
+                    .sum();
+                chunks.div_ceil(config.batch / config.grasps_per_cloud)
+            }
+        } as u64;
+        Self {
+            train: train.to_vec(),
+            by_cloud,
+            steps_per_epoch: steps_per_epoch.max(1),
+        }
+    }
+
+    /// The batches of `epoch`: each batch a list of groups sharing one cloud instance.
+    pub(super) fn epoch(&self, epoch: u64, config: &TrainConfig) -> Vec<Vec<Vec<usize>>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        rng.set_stream(epoch.wrapping_mul(2) + 1);
+        match config.cvae.variant {
+            Variant::PerGrasp => {
+                let mut order = self.train.clone();
+                order.shuffle(&mut rng);
+                order
+                    .chunks(config.batch)
+                    .map(|b| b.iter().map(|&g| vec![g]).collect())
+                    .collect()
+            }
+            Variant::SharedCloud => {
+                let mut chunks = Vec::new();
+                for grasps in &self.by_cloud {
+                    let mut g = grasps.clone();
+                    g.shuffle(&mut rng);
+                    chunks.extend(g.chunks(config.grasps_per_cloud).map(<[usize]>::to_vec));
+                }
+                chunks.shuffle(&mut rng);
+                chunks
+                    .chunks(config.batch / config.grasps_per_cloud)
+                    .map(<[Vec<usize>]>::to_vec)
+                    .collect()
+            }
+        }
+    }
+}
+
+/// Grasp contacts in a cloud instance's network frame: minus the centroid, then augmented.
+fn grasp_in_frame(contacts: &[Point3; 3], centroid: &[f64; 3], aug: &Augmentation) -> Fingertips {
+    contacts.map(|p| {
+        aug.apply([
+            (p.x - centroid[0]) as f32,
+            (p.y - centroid[1]) as f32,
+            (p.z - centroid[2]) as f32,
+        ])
+    })
+}
+
+/// Builds one training batch: each group of grasp indices (all of one cloud) gets one cloud
+/// instance (subset, centring, augmentation); every grasp gets its `ε`.
+pub fn build_batch(
+    data: &TrainData,
+    groups: &[Vec<usize>],
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+) -> Batch {
+    assemble_batch(data, groups, config, rng, true)
+}
+
+/// One batch of `groups`: with `augment`, a random yaw and shift per cloud instance and a random
+/// `ε` per grasp (training); without, the plain centred clouds and `ε = 0`, i.e. `z = μ`
+/// (validation).
+fn assemble_batch(
+    data: &TrainData,
+    groups: &[Vec<usize>],
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+    augment: bool,
+) -> Batch {
+    let cfg = &config.cvae;
+    let mut batch = Batch {
+        clouds: Vec::new(),
+        cloud_of: Vec::new(),
+        grasps: Vec::new(),
+        eps: Vec::new(),
+    };
+    for group in groups {
+        let cloud = &data.clouds[data.grasps[group[0]].cloud];
+        let (mut net_cloud, centroid) =
+            subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
+        let aug = if augment {
+            let aug = Augmentation::random(config.max_shift, rng);
+            aug.apply_cloud(&mut net_cloud);
+            aug
+        } else {
+            Augmentation::NONE
+        };
+        let k = batch.clouds.len();
+        batch.clouds.push(GroupedCloud::new(net_cloud, cfg));
+        for &g in group {
+            batch.cloud_of.push(k);
+            batch
+                .grasps
+                .push(grasp_in_frame(&data.grasps[g].contacts, &centroid, &aug));
+        }
+    }
+    batch.eps = if augment {
+        standard_normal(batch.len() * cfg.latent, rng)
+    } else {
+        vec![0.0; batch.len() * cfg.latent]
+    };
+    batch
+}
+
+/// The fixed validation batches: one un-augmented cloud instance per cloud, `z = μ`.
+pub(super) fn validation_batches(
+    data: &TrainData,
+    val: &[usize],
+    config: &TrainConfig,
+) -> Vec<Batch> {
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    rng.set_stream(0);
+    let mut chosen = val.to_vec();
+    if chosen.len() > config.val_max {
+        chosen.shuffle(&mut rng);
+        chosen.truncate(config.val_max);
+    }
+    let mut map: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for g in chosen {
+        map.entry(data.grasps[g].cloud).or_default().push(g);
+    }
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (_, grasps) in map {
+        groups.extend(grasps.chunks(config.batch).map(<[usize]>::to_vec));
+    }
+    // Pack whole groups into batches of at most `batch` grasps.
+    let mut batches = Vec::new();
+    let mut current: Vec<Vec<usize>> = Vec::new();
+    let mut size = 0;
+    for g in groups {
+        if size + g.len() > config.batch && !current.is_empty() {
+            batches.push(assemble_batch(data, &current, config, &mut rng, false));
+            current.clear();
+            size = 0;
+        }
+        size += g.len();
+        current.push(g);
+    }
+    if !current.is_empty() {
+        batches.push(assemble_batch(data, &current, config, &mut rng, false));
+    }
+    batches
 }

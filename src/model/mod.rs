@@ -6,14 +6,17 @@
 //! | [`sampling`] | farthest-point sampling and ball query (plain Rust, outside autodiff) |
 //! | [`pointnet2`] | set-abstraction levels and MLPs as burn modules |
 //! | [`cvae`] | encoder, decoder, loss Eq. (3) |
-//! | [`data`] | subsampling, centring, yaw/shift augmentation, batch tensors |
+//! | [`data`] | subsampling, centring, yaw/shift augmentation, batch tensors; the training set, its split and batches |
 //! | [`config`] | the network's shape, saved beside the weights |
 //! | [`store`] | model folders: weights (burnpack) + `config.json`, written atomically |
 //! | [`inference`] | [`Proposer`]: load a model folder, sample fingertips in the world frame |
+//! | [`training`] | the training config, one optimiser step, validation, the loop |
+//! | [`checkpoint`] | resumable checkpoints: weights, Adam state, history |
 //!
 //! The backend is chosen at run time: [`cpu_device`] (burn's `flex`, pure Rust) by default, or
 //! a GPU through [`gpu_device`] when the crate is built with the `gpu` feature.
 
+pub mod checkpoint;
 pub mod config;
 pub mod cvae;
 pub mod data;
@@ -21,10 +24,12 @@ pub mod inference;
 pub mod pointnet2;
 pub mod sampling;
 pub mod store;
+pub mod training;
 
-pub use config::{CvaeConfig, SetAbstractionConfig, Variant};
+pub use config::{CvaeConfig, ModelConfigError, SetAbstractionConfig, Variant};
 pub use cvae::CvaeNet;
 pub use inference::Proposer;
+pub use training::TrainError;
 
 use burn::prelude::Device;
 use std::path::PathBuf;

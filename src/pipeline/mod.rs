@@ -3,4 +3,3 @@
 pub mod gen_dataset;
 pub mod plan_grasps;
 pub mod refine_contacts;
-pub mod train;

@@ -9,8 +9,10 @@
 //!   messages in an MCAP file, one log time per grasp, each channel with its JSON schema.
 //! - [`render`]: a z-buffered software rasteriser; [`render::render_grasp_png`] draws a grasp
 //!   from two viewpoints side by side into a PNG.
+//! - [`plot`]: training loss curves as a PNG, through the renderer's encoder.
 
 pub mod foxglove;
+pub mod plot;
 pub mod render;
 pub mod scene;
 
