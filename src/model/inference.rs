@@ -66,6 +66,33 @@ impl Proposer {
     /// The cloud is subsampled to the model's `num_points` and centred on the subset's
     /// centroid; the decoder's output is moved back by that centroid. Same inputs and `seed` →
     /// same output (the subset and every `z` come from one ChaCha8 stream).
+    ///
+    /// # Example
+    /// ```
+    /// use dexgrasp::math::{Point3, Vec3};
+    /// use dexgrasp::model::Proposer;
+    ///
+    /// // The shipped model and a soup can on the table: the side of a cylinder of radius
+    /// // 3.4 cm and height 10 cm, normals pointing out.
+    /// let proposer = Proposer::load("data/model".as_ref())?;
+    /// let (mut points, mut normals) = (Vec::new(), Vec::new());
+    /// for i in 0..64 {
+    ///     let a = std::f64::consts::TAU * i as f64 / 64.0;
+    ///     for j in 0..32 {
+    ///         points.push(Point3::new(0.034 * a.cos(), 0.034 * a.sin(), 0.1 * (j as f64 + 0.5) / 32.0));
+    ///         normals.push(Vec3::new(a.cos(), a.sin(), 0.0));
+    ///     }
+    /// }
+    /// let tips = proposer.sample(&points, &normals, 8, 0)?;
+    /// assert_eq!(tips.len(), 8);
+    /// assert_eq!(tips, proposer.sample(&points, &normals, 8, 0)?);
+    /// // Every proposed fingertip lies near the can: within 3 cm of its side.
+    /// for p in tips.iter().flatten() {
+    ///     let off_side = (p.coords.xy().norm() - 0.034).abs();
+    ///     assert!(off_side < 0.03, "{p:?}");
+    /// }
+    /// # Ok::<(), dexgrasp::model::ModelError>(())
+    /// ```
     pub fn sample(
         &self,
         points: &[Point3],

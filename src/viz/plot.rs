@@ -156,6 +156,15 @@ fn panel(
 
 /// The two panels as an RGB PNG: `loss` (step, training loss) on a log scale on the left,
 /// `val` (step, held-out error in cm) on the right.
+///
+/// # Example
+/// ```
+/// let png = dexgrasp::viz::plot::loss_png(&[(1.0, 0.8), (2.0, 0.4)], &[(1.0, 3.0), (2.0, 2.5)]);
+/// assert_eq!(&png[1..4], b"PNG");
+/// // IHDR: 900 × 360 pixels.
+/// assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 900);
+/// assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 360);
+/// ```
 pub fn loss_png(loss: &[(f64, f64)], val: &[(f64, f64)]) -> Vec<u8> {
     let mut cv = Canvas {
         px: vec![255; 3 * W * H],
