@@ -355,7 +355,8 @@ pub struct TrainData {
 }
 
 /// Reads gen_dataset MCAP files into one training set. Cloud ids are per file, so each
-/// file's clouds are renumbered; a grasp whose cloud is missing is an error naming the file.
+/// file's clouds are renumbered; a grasp whose cloud is missing is an error naming the file,
+/// and so are files holding no grasp at all.
 pub fn load_datasets(paths: &[PathBuf]) -> Result<TrainData, TrainError> {
     let mut data = TrainData::default();
     for path in paths {

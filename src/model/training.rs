@@ -6,6 +6,9 @@
 //! from a ChaCha8 stream keyed by `(seed, s)`, and each epoch's order from `(seed, epoch)`. A
 //! run resumed from the checkpoint of step `s` therefore takes exactly the steps an
 //! uninterrupted run would have taken.
+//!
+//! The training set and its batches are in [`super::data`], checkpoints in
+//! [`super::checkpoint`], the loss-curve picture in [`crate::viz::plot`]; [`run`] is the loop.
 
 use super::checkpoint::{
     checkpoint_dir, io_err, read_checkpoint, write_checkpoint, CheckpointState, CHECKPOINT_FORMAT,
