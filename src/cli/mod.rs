@@ -2,6 +2,7 @@
 //! library objects. The binaries themselves only parse and call.
 
 pub mod gen_dataset;
+pub mod train;
 
 use crate::geometry::object::{Object, ObjectError};
 use crate::hand::{HandError, HandModel};
