@@ -8,8 +8,8 @@
 //! query `cloud_jacobian_queries_per_second` against `sdf_jacobian_queries_per_second`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use dexgrasp::geometry::cloud::{CloudSurface, CloudSurfaceConfig};
 use dexgrasp::geometry::cloud::{PointCloud, DEFAULT_NORMAL_NEIGHBOURS};
-use dexgrasp::geometry::cloud_sdf::{CloudSurface, CloudSurfaceConfig};
 use dexgrasp::geometry::mesh_io::load_mesh;
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_count, sample_poisson_disk};
 use dexgrasp::geometry::sdf::{ObjectSdf, SignSource};

@@ -6,8 +6,8 @@
 mod common;
 
 use common::{ycb_dir, YCB_NAMES};
+use dexgrasp::geometry::cloud::CloudSurfaceConfig;
 use dexgrasp::geometry::cloud::{estimate_normals, PointCloud, TABLE_CLEARANCE};
-use dexgrasp::geometry::cloud_sdf::CloudSurfaceConfig;
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_disk, SurfaceSample};

@@ -1,23 +1,38 @@
 //! The signed-distance interface that collision and optimisation code is written against.
 //!
-//! [`ObjectSdf`] (a mesh) implements it; so do the analytic [`SphereField`] and
-//! [`HalfSpaceField`], which give closed-form references for tests.
+//! An object's surface, [`super::sdf::ObjectSdf`] (a mesh or a point cloud), implements it;
+//! so do the analytic [`SphereField`] and [`HalfSpaceField`], which give closed-form
+//! references for tests.
 
-use super::sdf::{ObjectSdf, SdfQuery};
 use crate::math::{Point3, Real, Vec3};
+
+/// One signed-distance query's answer.
+#[derive(Clone, Copy, Debug)]
+pub struct SdfQuery {
+    /// Signed distance in metres, positive outside.
+    pub distance: Real,
+    /// Closest point on the surface.
+    pub closest: Point3,
+    /// Outward unit normal: the gradient of the signed distance at the query point.
+    pub normal: Vec3,
+}
+
+impl SdfQuery {
+    /// NaN in every field: the answer for a non-finite query point.
+    pub(crate) fn nan() -> Self {
+        Self {
+            distance: Real::NAN,
+            closest: Point3::new(Real::NAN, Real::NAN, Real::NAN),
+            normal: Vec3::new(Real::NAN, Real::NAN, Real::NAN),
+        }
+    }
+}
 
 /// A signed distance field: negative inside, positive outside, with closest point and
 /// outward unit normal (the field's gradient).
 pub trait SignedDistanceField: Send + Sync {
     /// Signed distance, closest surface point and outward normal at `p`.
     fn query(&self, p: &Point3) -> SdfQuery;
-}
-
-impl SignedDistanceField for ObjectSdf {
-    #[inline]
-    fn query(&self, p: &Point3) -> SdfQuery {
-        ObjectSdf::query(self, p)
-    }
 }
 
 /// The exact signed distance of a ball.

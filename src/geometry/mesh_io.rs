@@ -85,6 +85,27 @@ pub enum MeshError {
 /// every vertex by `scale` (e.g. 0.001 for a file in millimetres), and validates it.
 ///
 /// Polygons are triangulated by fan. The mesh's `source` is the path.
+///
+/// # Example
+///
+/// A tetrahedron written in millimetres, loaded in metres:
+///
+/// ```
+/// use dexgrasp::geometry::mesh_io::load_mesh;
+///
+/// let dir = std::env::temp_dir().join(format!("dexgrasp-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("tetra.obj");
+/// let obj = "v 0 0 0\nv 100 0 0\nv 0 100 0\nv 0 0 100\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+/// std::fs::write(&path, obj).unwrap();
+///
+/// let mesh = load_mesh(&path, 0.001).unwrap();
+/// assert_eq!((mesh.vertices.len(), mesh.faces.len()), (4, 4));
+/// let (lo, hi) = mesh.aabb().unwrap();
+/// assert!(((hi - lo).max() - 0.1).abs() < 1e-12);
+/// assert!((mesh.volume() - 0.1f64.powi(3) / 6.0).abs() < 1e-12);
+/// std::fs::remove_dir_all(&dir).unwrap();
+/// ```
 pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
     if !(scale.is_finite() && scale > 0.0) {
         return Err(MeshError::InvalidScale {

@@ -3,8 +3,6 @@
 
 pub mod catalogue;
 pub mod cloud;
-pub(crate) mod cloud_pcd;
-pub mod cloud_sdf;
 pub mod field;
 pub mod mesh;
 pub mod mesh_io;

@@ -10,8 +10,9 @@
 //! object radius come from the points.
 
 use super::catalogue::{find, CatalogueError};
-use super::cloud::{CloudError, PointCloud, DEFAULT_NORMAL_NEIGHBOURS};
-use super::cloud_sdf::{CloudSurface, CloudSurfaceConfig};
+use super::cloud::{
+    CloudError, CloudSurface, CloudSurfaceConfig, PointCloud, DEFAULT_NORMAL_NEIGHBOURS,
+};
 use super::mesh::Mesh;
 use super::mesh_io::{load_mesh, MeshError};
 use super::sdf::ObjectSdf;

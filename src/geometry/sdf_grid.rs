@@ -18,8 +18,8 @@
 //! boundary (the segment from x to any surface point crosses the boundary). That lower bound
 //! is returned there: far from the object the answer never overstates the clearance.
 
+use super::field::SdfQuery;
 use super::field::SignedDistanceField;
-use super::sdf::SdfQuery;
 use crate::math::{Point3, Real, Vec3};
 
 /// Why a grid could not be built.

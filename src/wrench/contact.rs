@@ -21,8 +21,9 @@
 //! `∂p/∂δ = (∂p/∂K) J_K` and `∂n̂/∂δ = (∂n̂/∂K) J_K` ([`TipContact::chain`]).
 
 use super::Contact;
+use crate::geometry::field::SdfQuery;
 use crate::geometry::field::{HalfSpaceField, SignedDistanceField, SphereField};
-use crate::geometry::sdf::{ObjectSdf, SdfQuery};
+use crate::geometry::sdf::ObjectSdf;
 use crate::math::{Iso3, Mat3, Point3, Real};
 use nalgebra::Matrix3xX;
 

@@ -15,7 +15,8 @@
 //! ...) are skipped. `VIEWPOINT` (the sensor pose) is not applied: PCL stores points in the
 //! cloud's own frame, which here must be the world frame.
 
-use super::cloud::{CloudError, Raw};
+use super::io::Raw;
+use super::CloudError;
 use crate::math::Real;
 use std::path::Path;
 

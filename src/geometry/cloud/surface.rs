@@ -38,7 +38,7 @@
 //!   ∂c/∂x = (I + d S)⁻¹ P,     ∂n̂/∂x = S (I + d S)⁻¹ P
 //! ```
 //!
-//! (for a sphere of radius ρ: `ρ/(ρ + d) P` and `P/(ρ + d)`, as for [`super::field::SphereField`];
+//! (for a sphere of radius ρ: `ρ/(ρ + d) P` and `P/(ρ + d)`, as for [`crate::geometry::field::SphereField`];
 //! for a plane: `P` and 0, as for a mesh face). `(I + d S)` is inverted in the tangent plane;
 //! its eigenvalues are clamped at [`MIN_FOCAL_FACTOR`] (near a focal point the closest point
 //! jumps and no derivative exists).
@@ -49,9 +49,9 @@
 //! the cloud (`|x − c| ≫ R`) the answer is the distance to the zero set near the nearest
 //! cloud point, which for a convex-enough object is the distance to the object.
 
-use super::cloud::{CloudError, PointCloud, PointIndex};
-use super::point_grid::PointGrid;
-use super::sdf::SdfQuery;
+use super::{CloudError, PointCloud, PointIndex};
+use crate::geometry::field::SdfQuery;
+use crate::geometry::point_grid::PointGrid;
 use crate::math::{least_aligned_axis, Mat3, Point3, Real, Vec3};
 use nalgebra::{Matrix2, Matrix3x2};
 
@@ -162,7 +162,7 @@ impl CloudSurface {
             source_name: cloud.source.clone(),
             why: String::new(),
         })?;
-        let (lo, hi) = super::cloud::bounds(&checked.points);
+        let (lo, hi) = super::bounds(&checked.points);
         let grid = PointGrid::new(checked.points.clone(), radius);
         Ok(Self {
             normals: checked.normals.take().unwrap_or_default(),
