@@ -1,4 +1,4 @@
-//! Reading a cloud file: PLY, PCD ([`super::pcd`]) or plain xyz, scaled, validated and
+//! Reading a cloud file: PLY, PCD (the `pcd` module) or plain xyz, scaled, validated and
 //! cleared of the table.
 
 use super::{CloudError, PointCloud, MAX_CLOUD_FILE_BYTES, MAX_CLOUD_POINTS, TABLE_CLEARANCE};

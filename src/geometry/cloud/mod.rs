@@ -11,12 +11,11 @@
 //! "no return" in organised clouds: they are dropped with a log line. Points below
 //! [`TABLE_CLEARANCE`] (on or under the table) are dropped with a log line too.
 //!
-//!
 //! # Normals
 //! See [`normals`]: k-NN PCA, oriented along a minimum spanning tree.
 //!
 //! # Parts
-//! [`io`] reads files ([`pcd`] the PCL format), [`normals`] estimates normals, [`index`]
+//! [`io`] reads files (`pcd` the PCL format), [`normals`] estimates normals, [`index`]
 //! finds neighbours, and [`surface`] answers signed-distance queries from the cloud.
 
 pub mod index;

@@ -48,9 +48,29 @@
 //! and a point behind it reads as outside when its nearest points are on the front. Far from
 //! the cloud (`|x − c| ≫ R`) the answer is the distance to the zero set near the nearest
 //! cloud point, which for a convex-enough object is the distance to the object.
+//!
+//! # Example
+//!
+//! On a plane the implicit function is exact: a point 8 mm above a 6 × 6 cm patch of points
+//! at z = 5 cm is 8 mm from the surface, with the closest point straight below.
+//!
+//! ```
+//! use dexgrasp::geometry::cloud::{CloudSurface, PointCloud};
+//! use dexgrasp::math::{Point3, Vec3};
+//!
+//! let points: Vec<Point3> = (0..900)
+//!     .map(|i| Point3::new((i % 30) as f64 * 0.002, (i / 30) as f64 * 0.002, 0.05))
+//!     .collect();
+//! let normals = Some(vec![Vec3::z(); points.len()]);
+//! let cloud = PointCloud::new("patch", points, normals);
+//! let surface = CloudSurface::new(&cloud, Default::default()).unwrap();
+//! let q = surface.query(&Point3::new(0.031, 0.027, 0.058));
+//! assert!((q.distance - 0.008).abs() < 1e-9);
+//! assert!((q.closest - Point3::new(0.031, 0.027, 0.05)).norm() < 1e-9);
+//! ```
 
 use super::{CloudError, PointCloud, PointIndex};
-use crate::geometry::field::SdfQuery;
+use crate::geometry::field::{SdfQuery, SignedDistanceField};
 use crate::geometry::point_grid::PointGrid;
 use crate::math::{least_aligned_axis, Mat3, Point3, Real, Vec3};
 use nalgebra::{Matrix2, Matrix3x2};
@@ -350,6 +370,13 @@ impl CloudSurface {
         }
         let q = self.query(x);
         (q.distance.abs() <= max_distance).then_some(q)
+    }
+}
+
+impl SignedDistanceField for CloudSurface {
+    #[inline]
+    fn query(&self, p: &Point3) -> SdfQuery {
+        CloudSurface::query(self, p)
     }
 }
 

@@ -59,7 +59,7 @@
 //!
 //! # Example
 //!
-//! A point 0.1 m outside the face of a unit-half-extent box, and one 0.2 m inside it:
+//! A 10 × 8 × 6 cm box: a point 10 cm outside its +x face, and one 2 cm below its top face:
 //!
 //! ```
 //! use dexgrasp::geometry::{primitives::box_mesh, sdf::ObjectSdf};
