@@ -6,7 +6,7 @@ use crate::math::{Point3, Real, Vec3};
 use std::path::Path;
 
 /// Loads a cloud from `.ply`, `.pcd` or `.xyz` / `.txt` (case-insensitive), multiplies every
-/// point by `scale`, validates it (module docs) and drops the points below
+/// point by `scale`, validates it ([`super`] module docs) and drops the points below
 /// [`TABLE_CLEARANCE`]. Normals are read when the file has them (`nx ny nz` in PLY,
 /// `normal_x normal_y normal_z` in PCD, columns 4–6 in xyz).
 pub fn load_cloud(path: &Path, scale: Real) -> Result<PointCloud, CloudError> {

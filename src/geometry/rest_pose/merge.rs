@@ -7,7 +7,7 @@ use super::RestPoseConfig;
 use crate::math::{Mat3, Real, Vec3};
 
 /// Yaw- and height-mirror-invariant description of the object posed on a facet (see the
-/// module docs), all in metres.
+/// [`super`] module docs), all in metres.
 pub(super) struct Signature([Real; 6]);
 
 /// Area-weighted first and second moments of the hull surface about `c`: the mean of x − c

@@ -1,4 +1,4 @@
-//! The mesh backend of [`super::MeshSdf`]: exact closest points from parry's BVH, signs
+//! The mesh backend of [`super::ObjectSdf`]: exact closest points from parry's BVH, signs
 //! from pseudo-normals with the winding number as fallback ([`super`] module docs).
 
 use super::pseudo_normal::{feature_slot, pseudo_normals, DefectCounts, FaceFeatures};

@@ -110,11 +110,12 @@ pub enum SdfError {
 
 /// The signed distance of an object's surface: a mesh or an oriented point cloud.
 ///
-/// Queries take `&self`, allocate nothing, and are safe to run from many threads.
+/// Queries take `&self`, allocate nothing, and are safe to run from many threads. Both
+/// backends are shared, so a clone is cheap.
 #[derive(Clone, Debug)]
 pub enum ObjectSdf {
     /// A triangle mesh: exact distance, pseudo-normal signs (module docs).
-    Mesh(MeshSdf),
+    Mesh(Arc<MeshSdf>),
     /// An oriented point cloud's implicit surface.
     Cloud(Arc<CloudSurface>),
 }
@@ -123,13 +124,13 @@ impl ObjectSdf {
     /// Builds the acceleration structures for `mesh` ([`MeshSdf::new`]: faces with bad
     /// indices or non-finite corners are left out).
     pub fn new(mesh: &Mesh) -> Self {
-        Self::Mesh(MeshSdf::new(mesh))
+        Self::Mesh(Arc::new(MeshSdf::new(mesh)))
     }
 
     /// Like [`ObjectSdf::new`], but rejects a mesh that fails [`Mesh::check_structure`]: empty,
     /// out-of-range indices or non-finite vertices.
     pub fn try_new(mesh: &Mesh) -> Result<Self, SdfError> {
-        MeshSdf::try_new(mesh).map(Self::Mesh)
+        MeshSdf::try_new(mesh).map(|m| Self::Mesh(Arc::new(m)))
     }
 
     /// Signed distance to an oriented point cloud's implicit surface (module docs).
