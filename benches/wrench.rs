@@ -12,7 +12,7 @@ use criterion::{criterion_group, Criterion};
 use dexgrasp::math::{Point3, Real, Vec3};
 use dexgrasp::wrench::dense::{solve_wrench_dense, DenseWrenchQp};
 use dexgrasp::wrench::qp::{solve_wrench, WrenchQp};
-use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchSolver};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;

@@ -15,7 +15,7 @@ use dexgrasp::math::{Point3, Real, Vec3};
 use dexgrasp::wrench::cone::{friction_margin, TangentBasis};
 use dexgrasp::wrench::dense::{solve_wrench_dense, DenseWrenchQp};
 use dexgrasp::wrench::qp::{solve_wrench, QpSettings, WrenchQp, WrenchSolution, WrenchStatus};
-use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError, WrenchSolver};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

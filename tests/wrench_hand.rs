@@ -8,9 +8,9 @@ use dexgrasp::geometry::field::SphereField;
 use dexgrasp::geometry::sdf::ObjectSdf;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
+use dexgrasp::optimisation::hand_j::hand_wrench;
 use dexgrasp::wrench::contact::ContactField;
 use dexgrasp::wrench::dense::DenseWrenchQp;
-use dexgrasp::wrench::hand_j::hand_wrench;
 use dexgrasp::wrench::qp::WrenchQp;
 use dexgrasp::wrench::{FrictionModel, WrenchConfig, WrenchSolver};
 

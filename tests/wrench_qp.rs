@@ -5,7 +5,7 @@ use dexgrasp::math::{Mat3, Point3, Real, Vec3};
 use dexgrasp::wrench::cone::{certify_friction, TangentBasis};
 use dexgrasp::wrench::gradient::chain_to_q;
 use dexgrasp::wrench::qp::{solve_wrench, WrenchQp, WrenchSolution, WrenchStatus};
-use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
+use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError, WrenchSolver};
 use nalgebra::Matrix3xX;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -30,7 +30,7 @@ use super::candidates::{HandSpan, SurfacePoints};
 use crate::math::{Point3, Real, Vec3};
 use crate::wrench::dense::DenseWrenchQp;
 use crate::wrench::qp::WrenchStatus;
-use crate::wrench::{Contact, WrenchConfig, WrenchError};
+use crate::wrench::{Contact, WrenchConfig, WrenchError, WrenchSolver};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

@@ -17,6 +17,7 @@
 //! constraints holding; J = 0 exactly is not required because ε certifies.
 
 use super::constraints::{push_constraints, solver_collider, tips, Rows};
+use super::hand_j::hand_wrench;
 use super::solver::{free_directions, FeasibilitySolver, ResidualProblem, Residuals, SolveStats};
 use super::{OptimisationError, RefineConfig};
 use crate::grasp::Scene;
@@ -24,7 +25,6 @@ use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Point3, Real};
 use crate::wrench::dense::DenseWrenchQp;
-use crate::wrench::hand_j::hand_wrench;
 use crate::wrench::WrenchConfig;
 
 /// The bilevel step's answer.

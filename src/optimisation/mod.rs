@@ -11,12 +11,16 @@
 //! 3. [`bilevel::solve_bilevel`]: Eq. (6) from q′: q* with J(q*) ≤ ε_target, the band, the
 //!    clearances and the limits, J and ∇_q J from the lower-level QP of Eq. (5).
 //!
+//! J(q) and ∇_q J, the lower level's value and gradient at a configuration, come from
+//! [`hand_j::hand_wrench`].
+//!
 //! Both steps are feasibility problems solved by a [`solver::FeasibilitySolver`] over the free
 //! directions (wrist and non-held joints; held joints never move). Nothing here certifies:
 //! [`crate::grasp::certify`] recomputes every constraint from the returned configuration.
 
 pub mod bilevel;
 pub(crate) mod constraints;
+pub mod hand_j;
 pub mod ik;
 pub mod project;
 pub mod solver;

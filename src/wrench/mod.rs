@@ -6,12 +6,12 @@
 //! - [`qp`]: J = min ‖Σ fᵢ‖² + ‖Σ (pᵢ − c) × fᵢ‖² / L², solved with clarabel, with a reusable
 //!   solver.
 //! - [`dense`]: the same problem with a dedicated dense interior-point method (≈3× faster).
+//! - [`solver`]: [`WrenchSolver`], the one interface of both.
 //! - [`gradient`]: ∇J with respect to contact points and normals by the envelope theorem, and
 //!   its chain to ∇_q J.
 //! - [`contact`]: contacts of fingertip spheres on an object, with how point and normal move
 //!   with the tip centre.
 //! - [`metrics`]: force and torque ratios, Ferrari–Canny ε (Q1).
-//! - [`hand_j`]: J(q) and ∇_q J for a hand configuration.
 //! - [`certificate`]: the recomputed wrench certificate (J, ratios, true cone, Q1).
 
 pub mod certificate;
@@ -19,43 +19,13 @@ pub mod cone;
 pub mod contact;
 pub mod dense;
 pub mod gradient;
-pub mod hand_j;
 pub mod metrics;
 pub mod qp;
+pub mod solver;
+
+pub use solver::WrenchSolver;
 
 use crate::math::{Point3, Real, Vec3};
-
-/// A solver of Eq. (5): clarabel ([`qp::WrenchQp`], the reference, used by the certificate)
-/// or the dense interior-point method ([`dense::DenseWrenchQp`], about 3× faster, for the
-/// optimiser's inner loop). Both return the same [`qp::WrenchSolution`].
-pub trait WrenchSolver {
-    /// Solves Eq. (5) for `contacts` about the centre of mass `com`.
-    fn solve(
-        &mut self,
-        contacts: &[Contact],
-        com: &Point3,
-    ) -> Result<qp::WrenchSolution, WrenchError>;
-}
-
-impl WrenchSolver for qp::WrenchQp {
-    fn solve(
-        &mut self,
-        contacts: &[Contact],
-        com: &Point3,
-    ) -> Result<qp::WrenchSolution, WrenchError> {
-        qp::WrenchQp::solve(self, contacts, com)
-    }
-}
-
-impl WrenchSolver for dense::DenseWrenchQp {
-    fn solve(
-        &mut self,
-        contacts: &[Contact],
-        com: &Point3,
-    ) -> Result<qp::WrenchSolution, WrenchError> {
-        dense::DenseWrenchQp::solve(self, contacts, com)
-    }
-}
 
 /// A point contact on the object: where the finger touches the surface and the outward unit
 /// surface normal there (world frame). The finger pushes along −normal.

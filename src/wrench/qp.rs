@@ -37,7 +37,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, S
 use crate::math::{is_finite3, skew, Point3, Real, UnitQuat, Vec3};
 use crate::wrench::cone::{FaceRow, TangentBasis};
 use crate::wrench::gradient::{grad_normal_circular, grad_normal_pyramid, grad_points};
-use crate::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError};
+use crate::wrench::{Contact, FrictionModel, WrenchConfig, WrenchError, WrenchSolver};
 
 /// Outcome of one solve of Eq. (5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,7 +84,7 @@ pub struct WrenchSolution {
     /// ∇_c J = −Σ ∇_{pᵢ}J, N²/m.
     pub grad_com: Vec3,
     /// Reference axis of each contact's tangent basis (pyramids); empty for the circular cone.
-    /// Pass them to [`WrenchQp::solve_with_axes`] to keep the pyramid's orientation fixed.
+    /// Pass them to [`WrenchSolver::solve_with_axes`] to keep the pyramid's orientation fixed.
     pub reference_axes: Vec<Vec3>,
 }
 
@@ -132,8 +132,8 @@ impl QpSettings {
     }
 }
 
-/// A reusable solver for Eq. (5): built once for a contact count and friction model, then
-/// re-solved for new contacts with clarabel's `update_P` / `update_A` / `update_b`.
+/// A reusable [`WrenchSolver`] for Eq. (5) with clarabel: built once for a contact count and
+/// friction model, then re-solved for new contacts with clarabel's `update_P` / `update_A` / `update_b`.
 pub struct WrenchQp {
     config: WrenchConfig,
     settings: QpSettings,
@@ -232,52 +232,6 @@ impl WrenchQp {
         })
     }
 
-    /// The configuration in use.
-    pub fn config(&self) -> &WrenchConfig {
-        &self.config
-    }
-
-    /// The number of contacts this solver takes.
-    pub fn contact_count(&self) -> usize {
-        self.k
-    }
-
-    /// Changes μ, f_min and L (the friction model must stay the same); takes effect at the
-    /// next solve.
-    pub fn set_config(&mut self, config: WrenchConfig) -> Result<(), WrenchError> {
-        validate_config(&config)?;
-        if config.friction != self.config.friction {
-            return Err(WrenchError::DimensionMismatch(
-                "set_config: the friction model fixes the problem structure".into(),
-            ));
-        }
-        self.config = config;
-        self.b = rhs(&config, self.k, self.faces.len());
-        self.b_dirty = true;
-        Ok(())
-    }
-
-    /// Solves Eq. (5) for these contacts about the centre of mass `com`; pyramids take each
-    /// reference axis from [`crate::wrench::cone::reference_axis`].
-    pub fn solve(
-        &mut self,
-        contacts: &[Contact],
-        com: &Point3,
-    ) -> Result<WrenchSolution, WrenchError> {
-        self.solve_inner(contacts, com, None)
-    }
-
-    /// [`WrenchQp::solve`] with a given reference axis per contact (pyramids; ignored by the
-    /// circular cone). Keeps a pyramid's orientation fixed across an optimiser's iterations.
-    pub fn solve_with_axes(
-        &mut self,
-        contacts: &[Contact],
-        com: &Point3,
-        axes: &[Vec3],
-    ) -> Result<WrenchSolution, WrenchError> {
-        self.solve_inner(contacts, com, Some(axes))
-    }
-
     fn solve_inner(
         &mut self,
         contacts: &[Contact],
@@ -325,6 +279,41 @@ impl WrenchQp {
                 solve_time_s,
             },
         )
+    }
+}
+
+impl WrenchSolver for WrenchQp {
+    fn config(&self) -> &WrenchConfig {
+        &self.config
+    }
+
+    fn contact_count(&self) -> usize {
+        self.k
+    }
+
+    fn set_config(&mut self, config: WrenchConfig) -> Result<(), WrenchError> {
+        validate_config(&config)?;
+        if config.friction != self.config.friction {
+            *self = Self::with_settings(self.k, config, self.settings)?;
+        } else {
+            self.config = config;
+            self.b = rhs(&config, self.k, self.faces.len());
+            self.b_dirty = true;
+        }
+        Ok(())
+    }
+
+    fn solve(&mut self, contacts: &[Contact], com: &Point3) -> Result<WrenchSolution, WrenchError> {
+        self.solve_inner(contacts, com, None)
+    }
+
+    fn solve_with_axes(
+        &mut self,
+        contacts: &[Contact],
+        com: &Point3,
+        axes: &[Vec3],
+    ) -> Result<WrenchSolution, WrenchError> {
+        self.solve_inner(contacts, com, Some(axes))
     }
 }
 
