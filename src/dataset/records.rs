@@ -255,7 +255,8 @@ pub fn validate_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<(), Str
         friction: g.friction,
         grasps: vec![g.grasp.clone()],
     };
-    doc.validate().map_err(|m| m.replace("grasps[0].", ""))
+    doc.validate()
+        .map_err(|m| m.to_string().replace("grasps[0].", ""))
 }
 
 /// The `/clouds` message bytes of `cloud` (validated).

@@ -110,6 +110,32 @@ pub struct Certificate {
 /// A configuration of the wrong size or with a non-finite value is an error; any failed
 /// check is reported in [`Certificate::failures`]. A wrench QP that cannot be set up on the
 /// tips' contacts (e.g. two contacts coincide) is a failure, not an error.
+///
+/// # Example
+/// The Allegro hand at rest high above the built-in soup can is not a grasp: every planner
+/// tip is far outside the contact band and nothing balances.
+/// ```
+/// use dexgrasp::geometry::object::Object;
+/// use dexgrasp::grasp::certify::{certify, CertifyConfig};
+/// use dexgrasp::grasp::Scene;
+/// use dexgrasp::hand::{HandConfig, HandModel};
+/// use dexgrasp::math::Iso3;
+///
+/// let model = HandModel::allegro_right();
+/// let can = Object::from_catalogue("005_tomato_soup_can", None)?;
+/// let scene = Scene::new(&model, &can, Iso3::translation(0.0, 0.0, 0.05));
+/// let cfg = CertifyConfig::for_scene(&scene);
+/// assert!((cfg.d_min - 0.0072).abs() < 1e-12 && (cfg.d_max - 0.0108).abs() < 1e-12);
+///
+/// let q = HandConfig::neutral(&model, Iso3::translation(0.0, 0.0, 0.4));
+/// let cert = certify(&scene, &q, &cfg)?;
+/// assert!(!cert.certified);
+/// let band = cert.failures.iter().filter(|f| f.contains("tip signed distance"));
+/// assert_eq!(band.count(), 3);
+/// assert!(cert.metrics.tip_signed_distances.iter().all(|&d| d > 0.3));
+/// assert!(cert.metrics.wrench_residual > cfg.wrench_tol.max_j);
+/// # Ok::<(), dexgrasp::Error>(())
+/// ```
 pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Result<Certificate> {
     let model = scene.model;
     q.check(model)?;

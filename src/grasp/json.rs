@@ -44,14 +44,74 @@ pub enum GraspsFileError {
         /// What serde_json reported (with line and column).
         source: serde_json::Error,
     },
+    /// The document could not be serialised.
+    #[error("{}: {source}", path.display())]
+    Serialize {
+        /// The file.
+        path: PathBuf,
+        /// What serde_json reported.
+        source: serde_json::Error,
+    },
     /// The document breaks a rule of the format (schema, a non-finite number, a quaternion
     /// that is not unit-norm).
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {source}", path.display())]
     Invalid {
         /// The file.
         path: PathBuf,
         /// Which value breaks which rule.
-        message: String,
+        source: RecordError,
+    },
+}
+
+/// Why a pose record is not a rigid pose.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum PoseError {
+    /// A position or quaternion value is NaN or infinite.
+    #[error("a pose value is not finite")]
+    NonFinite,
+    /// The quaternion is farther than 1e-6 from unit norm.
+    #[error("quaternion has norm {norm}, not 1")]
+    NotUnit {
+        /// The quaternion's norm.
+        norm: Real,
+    },
+}
+
+/// Which value of a grasps document or record breaks which rule of the format.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// The `schema` key is not [`SCHEMA`].
+    #[error("schema is `{found}`, expected `{SCHEMA}`")]
+    Schema {
+        /// The value in the document.
+        found: String,
+    },
+    /// A pose is not a rigid pose.
+    #[error("{field}: {source}")]
+    Pose {
+        /// The pose's key, e.g. `grasps[2].wrist`.
+        field: String,
+        /// What is wrong with it.
+        source: PoseError,
+    },
+    /// A grasp's wrist pose is not a rigid pose.
+    #[error(transparent)]
+    Wrist(PoseError),
+    /// A number is NaN or infinite (JSON has neither).
+    #[error("{field} has the non-finite value {value}")]
+    NonFinite {
+        /// The key, e.g. `grasps[0].metrics.force_ratio`.
+        field: String,
+        /// The value.
+        value: Real,
+    },
+    /// A joint of the hand is not in the record's `joints`.
+    #[error("joint `{name}` missing")]
+    MissingJoint {
+        /// The joint's URDF name.
+        name: String,
     },
 }
 
@@ -77,21 +137,21 @@ impl PoseRecord {
         }
     }
 
-    /// The pose, or a message when a value is not finite or the quaternion is not unit-norm
-    /// within 1e-6.
-    pub fn to_iso(&self) -> Result<Iso3, String> {
+    /// The pose; an error when a value is not finite or the quaternion is not unit-norm within
+    /// 1e-6.
+    pub fn to_iso(&self) -> Result<Iso3, PoseError> {
         if !self
             .position
             .iter()
             .chain(&self.quaternion)
             .all(|x| x.is_finite())
         {
-            return Err("a pose value is not finite".into());
+            return Err(PoseError::NonFinite);
         }
         let [w, x, y, z] = self.quaternion;
         let q = Quaternion::new(w, x, y, z);
         if (q.norm() - 1.0).abs() > UNIT_TOL {
-            return Err(format!("quaternion has norm {}, not 1", q.norm()));
+            return Err(PoseError::NotUnit { norm: q.norm() });
         }
         let [px, py, pz] = self.position;
         Ok(Iso3::from_parts(
@@ -288,15 +348,16 @@ impl GraspRecord {
     }
 
     /// The configuration this record describes for a hand whose joints are named
-    /// `joint_names` (in q order), or a message naming a missing joint or bad pose.
-    pub fn to_config(&self, joint_names: &[&str]) -> Result<HandConfig, String> {
-        let wrist = self.wrist.to_iso()?;
+    /// `joint_names` (in q order); an error names a missing joint or says what is wrong with
+    /// the wrist pose.
+    pub fn to_config(&self, joint_names: &[&str]) -> Result<HandConfig, RecordError> {
+        let wrist = self.wrist.to_iso().map_err(RecordError::Wrist)?;
         let joints = joint_names
             .iter()
             .map(|n| {
-                self.joints
-                    .get(n)
-                    .ok_or_else(|| format!("joint `{n}` missing"))
+                self.joints.get(n).ok_or_else(|| RecordError::MissingJoint {
+                    name: n.to_string(),
+                })
             })
             .collect::<Result<_, _>>()?;
         Ok(HandConfig { wrist, joints })
@@ -343,13 +404,19 @@ impl GraspsFile {
     }
 
     /// Checks the rules serde cannot: the schema string, every number finite (JSON has no
-    /// NaN), every quaternion unit-norm. The message names the offending value.
-    pub fn validate(&self) -> Result<(), String> {
+    /// NaN), every quaternion unit-norm. The error names the offending value.
+    pub fn validate(&self) -> Result<(), RecordError> {
         if self.schema != SCHEMA {
-            return Err(format!("schema is `{}`, expected `{SCHEMA}`", self.schema));
+            return Err(RecordError::Schema {
+                found: self.schema.clone(),
+            });
         }
-        let pose =
-            |what: &str, p: &PoseRecord| p.to_iso().map(|_| ()).map_err(|e| format!("{what}: {e}"));
+        let pose = |what: &str, p: &PoseRecord| {
+            p.to_iso().map(|_| ()).map_err(|source| RecordError::Pose {
+                field: what.to_string(),
+                source,
+            })
+        };
         pose("object.mesh_to_object", &self.object.mesh_to_object)?;
         pose("object.pose", &self.object.pose)?;
         finite("friction", &[self.friction])?;
@@ -381,9 +448,12 @@ impl GraspsFile {
     }
 }
 
-fn finite(what: &str, xs: &[Real]) -> Result<(), String> {
+fn finite(what: &str, xs: &[Real]) -> Result<(), RecordError> {
     match xs.iter().find(|x| !x.is_finite()) {
-        Some(x) => Err(format!("{what} has the non-finite value {x}")),
+        Some(&value) => Err(RecordError::NonFinite {
+            field: what.to_string(),
+            value,
+        }),
         None => Ok(()),
     }
 }
@@ -392,12 +462,15 @@ fn finite(what: &str, xs: &[Real]) -> Result<(), String> {
 /// the same folder, synced, then renamed over `path`. On failure the temporary file is removed
 /// and `path` is untouched.
 pub fn write_atomic(path: &Path, file: &GraspsFile) -> Result<(), GraspsFileError> {
-    let invalid = |message| GraspsFileError::Invalid {
+    file.validate().map_err(|source| GraspsFileError::Invalid {
         path: path.to_path_buf(),
-        message,
-    };
-    file.validate().map_err(invalid)?;
-    let mut text = serde_json::to_string_pretty(file).map_err(|e| invalid(e.to_string()))?;
+        source,
+    })?;
+    let mut text =
+        serde_json::to_string_pretty(file).map_err(|source| GraspsFileError::Serialize {
+            path: path.to_path_buf(),
+            source,
+        })?;
     text.push('\n');
 
     crate::atomic_file::write_atomic(path, text.as_bytes()).map_err(|source| GraspsFileError::Io {
@@ -417,10 +490,9 @@ pub fn read(path: &Path) -> Result<GraspsFile, GraspsFileError> {
             path: path.to_path_buf(),
             source,
         })?;
-    file.validate()
-        .map_err(|message| GraspsFileError::Invalid {
-            path: path.to_path_buf(),
-            message,
-        })?;
+    file.validate().map_err(|source| GraspsFileError::Invalid {
+        path: path.to_path_buf(),
+        source,
+    })?;
     Ok(file)
 }

@@ -34,6 +34,28 @@ pub struct Kinematics {
 impl Kinematics {
     /// Forward kinematics of `config`. The joint count must match the model (see
     /// [`HandConfig::check`]).
+    ///
+    /// # Example
+    /// The built-in Allegro hand at q = 0 with the wrist at the origin: the middle finger
+    /// points straight up the palm's z axis, its tip centre 231.2 mm from the wrist.
+    /// ```
+    /// use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
+    /// use dexgrasp::math::{Iso3, Point3, Vec3};
+    ///
+    /// let model = HandModel::allegro_right();
+    /// assert_eq!(model.dof(), 22); // wrist δp, δω and 16 joints
+    /// let q = HandConfig { wrist: Iso3::identity(), joints: vec![0.0; 16] };
+    /// let kin = Kinematics::new(&model, &q);
+    /// assert_eq!(kin.link_poses.len(), model.links.len());
+    /// let middle = kin.fingertip_center(&model, model.planner_fingers[2]);
+    /// assert!((middle - Point3::new(0.0, 0.0, 0.2312)).norm() < 1e-9);
+    ///
+    /// // Moving the wrist moves every tip with it.
+    /// let moved = HandConfig { wrist: Iso3::translation(0.1, 0.0, 0.0), ..q };
+    /// let kin = Kinematics::new(&model, &moved);
+    /// let tip = kin.fingertip_center(&model, model.planner_fingers[2]);
+    /// assert!((tip - (middle + Vec3::new(0.1, 0.0, 0.0))).norm() < 1e-12);
+    /// ```
     pub fn new(model: &HandModel, config: &HandConfig) -> Self {
         let mut k = Self {
             link_poses: Vec::with_capacity(model.links.len()),

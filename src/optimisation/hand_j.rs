@@ -37,6 +37,32 @@ pub struct HandWrench {
 /// Evaluates J(q) and ∇_q J for the configuration whose kinematics is `kin`, on an object
 /// with field `field` (body frame) at `body_to_world`, with centre of mass `com_world`.
 /// `qp` (either solver) must be built for as many contacts as the hand has planner fingers.
+///
+/// # Example
+/// The Allegro hand at rest 20 cm above the built-in soup can: its tips touch nothing, so no
+/// forces balance (J > 0), and ∇_q J has one entry per increment direction.
+/// ```
+/// use dexgrasp::geometry::object::Object;
+/// use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
+/// use dexgrasp::math::Iso3;
+/// use dexgrasp::optimisation::hand_j::hand_wrench;
+/// use dexgrasp::wrench::dense::DenseWrenchQp;
+/// use dexgrasp::wrench::WrenchConfig;
+///
+/// let model = HandModel::allegro_right();
+/// let can = Object::from_catalogue("005_tomato_soup_can", None)?;
+/// let q = HandConfig::neutral(&model, Iso3::translation(0.0, 0.0, 0.2));
+/// let kin = Kinematics::new(&model, &q);
+/// let mut qp = DenseWrenchQp::new(3, WrenchConfig::refinement(0.05))?;
+/// let body_to_world = Iso3::identity();
+/// let com = body_to_world * can.com;
+/// let w = hand_wrench(&mut qp, &model, &kin, &can.sdf, &body_to_world, &com)?;
+/// assert_eq!(w.tips.len(), 3);
+/// assert!(w.solution.j > 0.1 && !w.solution.is_closure());
+/// assert_eq!(w.grad_q.len(), model.dof());
+/// assert!(w.grad_q.iter().all(|g| g.is_finite()));
+/// # Ok::<(), dexgrasp::Error>(())
+/// ```
 pub fn hand_wrench<S: WrenchSolver + ?Sized, F: ContactField + ?Sized>(
     qp: &mut S,
     model: &HandModel,

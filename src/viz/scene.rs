@@ -344,7 +344,7 @@ pub fn mesh_from_record(object: &ObjectRecord, base: &Path) -> Result<Mesh, VizE
     let mesh_to_object = object
         .mesh_to_object
         .to_iso()
-        .map_err(|m| VizError::invalid("object.mesh_to_object", m))?;
+        .map_err(|m| VizError::invalid("object.mesh_to_object", m.to_string()))?;
     let mesh = load_mesh(&path, 1.0).map_err(|e| {
         VizError::invalid(
             what,

@@ -133,7 +133,39 @@ impl QpSettings {
 }
 
 /// A reusable [`WrenchSolver`] for Eq. (5) with clarabel: built once for a contact count and
-/// friction model, then re-solved for new contacts with clarabel's `update_P` / `update_A` / `update_b`.
+/// friction model, then re-solved for new contacts with clarabel's `update_P` / `update_A` /
+/// `update_b`.
+///
+/// # Example
+/// Three fingers at 120° around a cylinder of radius 3 cm balance (J ≈ 0, closure); three
+/// on one side cannot cancel their net push (J > 0).
+/// ```
+/// use dexgrasp::math::{Point3, Vec3};
+/// use dexgrasp::wrench::qp::WrenchQp;
+/// use dexgrasp::wrench::{Contact, WrenchConfig, WrenchSolver};
+///
+/// let ring = |degrees: [f64; 3]| -> Vec<Contact> {
+///     degrees
+///         .iter()
+///         .map(|d| {
+///             let n = Vec3::new(d.to_radians().cos(), d.to_radians().sin(), 0.0);
+///             Contact { point: Point3::from(n * 0.03), normal: n }
+///         })
+///         .collect()
+/// };
+/// let com = Point3::origin();
+/// let mut qp = WrenchQp::new(3, WrenchConfig::refinement(0.03))?; // μ = 0.3, f_min = 1 N
+///
+/// let balanced = qp.solve(&ring([0.0, 120.0, 240.0]), &com)?;
+/// assert!(balanced.is_closure() && balanced.j < 1e-9);
+/// for (f, c) in balanced.forces.iter().zip(ring([0.0, 120.0, 240.0])) {
+///     assert!(f.dot(&c.normal) <= -1.0 + 1e-6); // each finger pushes in with ≥ f_min
+/// }
+///
+/// let one_sided = qp.solve(&ring([0.0, 20.0, 40.0]), &com)?;
+/// assert!(!one_sided.is_closure() && one_sided.j > 1.0);
+/// # Ok::<(), dexgrasp::wrench::WrenchError>(())
+/// ```
 pub struct WrenchQp {
     config: WrenchConfig,
     settings: QpSettings,

@@ -11,6 +11,42 @@ use crate::wrench::{Contact, WrenchConfig, WrenchError};
 
 /// A reusable solver of Eq. (5), built once for a contact count and a [`WrenchConfig`], then
 /// solved for new contacts. Object-safe, so `&mut dyn WrenchSolver` takes either backend.
+///
+/// # Example
+/// Both backends on three contacts on one side of a cylinder, which cannot balance: the same
+/// J > 0 to the solvers' tolerance.
+/// ```
+/// use dexgrasp::math::{Point3, Vec3};
+/// use dexgrasp::wrench::dense::DenseWrenchQp;
+/// use dexgrasp::wrench::qp::WrenchQp;
+/// use dexgrasp::wrench::{Contact, WrenchConfig, WrenchSolver};
+///
+/// let contacts: Vec<Contact> = [0.0_f64, 30.0, 60.0]
+///     .iter()
+///     .map(|d| {
+///         let n = Vec3::new(d.to_radians().cos(), d.to_radians().sin(), 0.0);
+///         Contact { point: Point3::from(n * 0.03), normal: n }
+///     })
+///     .collect();
+/// let config = WrenchConfig::refinement(0.03);
+/// let mut solvers: [Box<dyn WrenchSolver>; 2] = [
+///     Box::new(WrenchQp::new(3, config)?),
+///     Box::new(DenseWrenchQp::new(3, config)?),
+/// ];
+/// let j: Vec<f64> = solvers
+///     .iter_mut()
+///     .map(|s| s.solve(&contacts, &Point3::origin()).map(|sol| sol.j))
+///     .collect::<Result<_, _>>()?;
+/// assert!(j[0] > 1.0 && (j[0] - j[1]).abs() < 1e-6 * j[0]);
+///
+/// // A larger f_min scales every force, so J grows with its square.
+/// let qp = &mut solvers[1];
+/// qp.set_config(WrenchConfig { f_min: 2.0, ..config })?;
+/// let j2 = qp.solve(&contacts, &Point3::origin())?.j;
+/// assert!((j2 - 4.0 * j[1]).abs() < 1e-6 * j2);
+/// assert_eq!(qp.contact_count(), 3);
+/// # Ok::<(), dexgrasp::wrench::WrenchError>(())
+/// ```
 pub trait WrenchSolver {
     /// The configuration in use.
     fn config(&self) -> &WrenchConfig;
