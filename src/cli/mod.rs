@@ -1,6 +1,9 @@
 //! Argument groups shared by the binaries, and the small amount of glue that turns them into
 //! library objects. The binaries themselves only parse and call.
 
+pub mod infer;
+pub mod view;
+
 use crate::geometry::object::{Object, ObjectError};
 use crate::hand::{HandError, HandModel};
 use crate::math::Real;
@@ -177,6 +180,24 @@ pub fn rest_pose_table(poses: &[crate::geometry::rest_pose::RestPose]) -> String
         ));
     }
     s
+}
+
+/// Why command-line arguments could not become a run's config.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ArgsError {
+    /// The object could not be loaded.
+    #[error("loading the object")]
+    Object(#[source] ObjectError),
+    /// The hand could not be loaded.
+    #[error("loading the hand")]
+    Hand(#[source] HandError),
+    /// A value could not be parsed.
+    #[error(transparent)]
+    Parse(#[from] ParseError),
+    /// The arguments ask for nothing, or for something impossible.
+    #[error("{0}")]
+    Invalid(String),
 }
 
 /// Why a command-line value could not be parsed.

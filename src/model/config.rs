@@ -18,6 +18,18 @@ pub struct SetAbstractionConfig {
     pub mlp: Vec<usize>,
 }
 
+/// The dataset's default cloud size (`gen_dataset --cloud-points`), which every shipped model
+/// observes.
+pub const DEFAULT_OBSERVED_POINTS: usize = 2048;
+
+fn default_observed_points() -> usize {
+    DEFAULT_OBSERVED_POINTS
+}
+
+fn is_default_observed_points(n: &usize) -> bool {
+    *n == DEFAULT_OBSERVED_POINTS
+}
+
 /// Which network structure the CVAE uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -38,6 +50,15 @@ pub struct CvaeConfig {
     pub variant: Variant,
     /// Points fed to the network (a subset of the cloud, centred on its centroid).
     pub num_points: usize,
+    /// Points in the cloud the network observes at inference, of which `num_points` are fed
+    /// to it: the dataset's cloud size. Files without it (all written before it existed) get
+    /// [`DEFAULT_OBSERVED_POINTS`]; it is written only when it differs, so they stay as
+    /// they were.
+    #[serde(
+        default = "default_observed_points",
+        skip_serializing_if = "is_default_observed_points"
+    )]
+    pub observed_points: usize,
     /// Latent size.
     pub latent: usize,
     /// The set-abstraction levels, the last one global.
@@ -58,6 +79,7 @@ impl Default for CvaeConfig {
         Self {
             variant: Variant::PerGrasp,
             num_points: 1024,
+            observed_points: DEFAULT_OBSERVED_POINTS,
             latent: 3,
             set_abstraction: vec![
                 SetAbstractionConfig {
@@ -92,6 +114,7 @@ impl CvaeConfig {
         Self {
             variant,
             num_points: 128,
+            observed_points: DEFAULT_OBSERVED_POINTS,
             latent: 3,
             set_abstraction: vec![
                 SetAbstractionConfig {

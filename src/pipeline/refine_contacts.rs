@@ -60,8 +60,8 @@ pub struct Attempt {
 pub struct RefineContactsReport {
     /// Every attempt, in input order.
     pub attempts: Vec<Attempt>,
-    /// Grasps written to the file (finite results, certified or not).
-    pub written: usize,
+    /// The grasps written to the file (finite results, certified or not), in input order.
+    pub records: Vec<GraspRecord>,
 }
 
 impl RefineContactsReport {
@@ -128,8 +128,10 @@ pub fn run(
         attempts.push(attempt);
         progress(index + 1, config.placements.len());
     }
-    let written = records.len();
     let file = GraspsFile::new(scene, cert_cfg.wrench.mu, records);
     write_atomic(&config.out, &file)?;
-    Ok(RefineContactsReport { attempts, written })
+    Ok(RefineContactsReport {
+        attempts,
+        records: file.grasps,
+    })
 }

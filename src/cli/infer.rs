@@ -1,0 +1,135 @@
+//! The `infer` command line and its conversion into a [`InferConfig`].
+
+use super::{parse_placement, parse_pose, read_placements, ArgsError, HandArgs, ObjectArgs};
+use crate::optimisation::RefineConfig;
+use crate::pipeline::infer::{default_model_dir, BodyPose, InferConfig, InferTask};
+use crate::pipeline::plan_grasps::{PlanConfig, PlanOutputs};
+use clap::Parser;
+use std::path::PathBuf;
+
+/// Plan N diverse, physically certified grasps on an object resting on a table.
+///
+/// By default the shipped CVAE (or `--model DIR`) proposes finger placements from the object's
+/// point cloud (z ~ N(0, I) through the decoder); each is projected onto the surface, solved by
+/// IK, refined by the bilevel optimisation (Eq. 6) and certified from its final configuration
+/// alone, rejecting and resampling until `--grasps N` distinct certified grasps or the budget.
+/// With `--contacts` or `--contacts-file` (thumb; index; middle in the object's body frame)
+/// the given placements are refined instead. The result is a `dexgrasp.grasps/1` JSON file,
+/// optionally a Foxglove scene (`--mcap`) and pictures (`--png`).
+#[derive(Parser, Debug)]
+#[command(version, about, long_about)]
+pub struct InferArgs {
+    #[command(flatten)]
+    pub object: ObjectArgs,
+    #[command(flatten)]
+    pub hand: HandArgs,
+    /// Print the object's stable rest poses on a table (top at z = 0), most probable first.
+    #[arg(long)]
+    pub list_rest_poses: bool,
+    /// One placement "x,y,z;x,y,z;x,y,z" (metres, body frame): thumb; index; middle.
+    #[arg(long, conflicts_with = "contacts_file")]
+    pub contacts: Option<String>,
+    /// A file of placements, one "x,y,z;x,y,z;x,y,z" per line (# comments allowed).
+    #[arg(long, value_name = "FILE")]
+    pub contacts_file: Option<PathBuf>,
+    /// Which rest pose (see --list-rest-poses) places the object on the table.
+    #[arg(long, default_value_t = 0, conflicts_with = "object_pose")]
+    pub rest_pose: usize,
+    /// Place the body frame in the world directly: "x y z qw qx qy qz" (metres), e.g. from a
+    /// perception system. Replaces --rest-pose.
+    #[arg(long, value_name = "POSE")]
+    pub object_pose: Option<String>,
+    /// Output grasps file (dexgrasp.grasps/1).
+    #[arg(long, default_value = "grasps.json")]
+    pub out: PathBuf,
+    /// A trained model folder (`train --out DIR`); default: the model shipped in data/model.
+    #[arg(long, value_name = "DIR")]
+    pub model: Option<PathBuf>,
+    /// N: certified grasps wanted from the model.
+    #[arg(long, default_value_t = 10)]
+    pub grasps: usize,
+    /// Seed of the latent samples and the observed cloud's sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Stop proposing after this many seconds, with fewer than N grasps if need be.
+    #[arg(long, default_value_t = 60.0)]
+    pub budget_seconds: f64,
+    /// Stop proposing after this many latent samples.
+    #[arg(long, default_value_t = 2000)]
+    pub max_samples: usize,
+    /// Write a Foxglove scene (MCAP, one frame per grasp) here.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Write one two-view picture per grasp (grasp_NNN.png) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub png: Option<PathBuf>,
+    /// Skip the bilevel step: IK only, then certify (the paper's "CVAE + kinematics").
+    #[arg(long)]
+    pub no_bilevel: bool,
+    /// The paper's "CVAE only" ablation: the nearest collision-free IK to the tip targets
+    /// without the tip distance band, no bilevel step, then certify.
+    #[arg(long)]
+    pub no_ik: bool,
+}
+
+impl TryFrom<InferArgs> for InferConfig {
+    type Error = ArgsError;
+
+    /// Loads the object and the hand and parses the placements and the pose; a listing of
+    /// rest poses parses neither.
+    fn try_from(args: InferArgs) -> Result<Self, ArgsError> {
+        let object = args.object.load().map_err(ArgsError::Object)?;
+        let hand = args.hand.load().map_err(ArgsError::Hand)?;
+        let bilevel = !(args.no_bilevel || args.no_ik);
+        // `--no-ik`: no tip band in IK.
+        let refine = RefineConfig {
+            ik_band: !args.no_ik,
+            ..RefineConfig::default()
+        };
+        let task = if args.list_rest_poses {
+            InferTask::ListRestPoses
+        } else {
+            match (&args.contacts, &args.contacts_file) {
+                (Some(c), _) => InferTask::Refine {
+                    placements: vec![parse_placement(c, "--contacts")?],
+                    bilevel,
+                    refine,
+                },
+                (None, Some(f)) => InferTask::Refine {
+                    placements: read_placements(f)?,
+                    bilevel,
+                    refine,
+                },
+                (None, None) => InferTask::Plan {
+                    model: args.model.clone().unwrap_or_else(default_model_dir),
+                    plan: PlanConfig {
+                        grasps: args.grasps,
+                        budget_seconds: args.budget_seconds,
+                        max_samples: args.max_samples,
+                        seed: args.seed,
+                        bilevel,
+                        refine,
+                        ..PlanConfig::default()
+                    },
+                },
+            }
+        };
+        let pose = match &args.object_pose {
+            _ if args.object.is_cloud() => BodyPose::World,
+            _ if args.list_rest_poses => BodyPose::RestPose(args.rest_pose),
+            Some(p) => BodyPose::Given(parse_pose(p)?),
+            None => BodyPose::RestPose(args.rest_pose),
+        };
+        Ok(InferConfig {
+            object,
+            hand,
+            pose,
+            task,
+            outputs: PlanOutputs {
+                json: args.out,
+                mcap: args.mcap,
+                png: args.png,
+            },
+        })
+    }
+}

@@ -1,0 +1,352 @@
+//! `infer`: certified grasps on an object resting on a table, by one of two pipelines.
+//!
+//! The object is placed by a stable rest pose (most probable first), by a given body → world
+//! pose, or, for a point cloud already on the table, as it stands. Then either the CVAE of a
+//! model folder proposes placements that [`plan_grasps::plan`] refines, certifies and filters
+//! until N distinct grasps (paper Fig. 2), or [`refine_contacts::run`] refines the placements
+//! given (paper §3.4). [`run`] prints what a user of the `infer` command reads, writes the
+//! grasps file, the Foxglove scene and the pictures, and returns the pipeline's report.
+
+use crate::cli::{describe_hand, describe_object, rest_pose_table};
+use crate::geometry::object::Object;
+use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig, RestPoseError};
+use crate::grasp::Scene;
+use crate::hand::HandModel;
+use crate::math::{Iso3, Point3};
+use crate::model::{ModelError, Proposer};
+use crate::optimisation::RefineConfig;
+use crate::pipeline::plan_grasps::{
+    self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlanConfig,
+    PlanOutputs, PlanReport,
+};
+use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+/// The model folder shipped with the source tree (`data/model`), used when none is given.
+pub fn default_model_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/data/model"))
+}
+
+/// Where the object's body frame is in the world.
+#[derive(Clone, Debug)]
+pub enum BodyPose {
+    /// Stable rest pose `k` of [`stable_rest_poses`] (0: the most probable).
+    RestPose(usize),
+    /// A given body → world pose, e.g. from a perception system.
+    Given(Iso3),
+    /// The body frame is the world frame: a point cloud already standing on the table, which
+    /// has no rest poses to choose from.
+    World,
+}
+
+/// What to do with the placed object.
+#[derive(Clone, Debug)]
+pub enum InferTask {
+    /// Print the object's stable rest poses and stop.
+    ListRestPoses,
+    /// Refine these placements (body frame, each thumb, index, middle) and certify them.
+    Refine {
+        /// The placements.
+        placements: Vec<Vec<Point3>>,
+        /// Run the bilevel step (false: the paper's "CVAE + kinematics" ablation).
+        bilevel: bool,
+        /// Optimiser settings.
+        refine: RefineConfig,
+    },
+    /// Propose placements with the CVAE of `model` until `plan.grasps` distinct certified
+    /// grasps or the budget; `plan.seed` also seeds the observed cloud's sampling.
+    Plan {
+        /// The model folder (`train --out DIR`).
+        model: PathBuf,
+        /// Budget, seed and optimiser settings.
+        plan: PlanConfig,
+    },
+}
+
+/// Everything one `infer` run needs.
+#[derive(Debug)]
+pub struct InferConfig {
+    /// The object, in its body frame.
+    pub object: Object,
+    /// The hand.
+    pub hand: HandModel,
+    /// Where the object stands.
+    pub pose: BodyPose,
+    /// Which pipeline runs.
+    pub task: InferTask,
+    /// Where the grasps, the scene and the pictures go.
+    pub outputs: PlanOutputs,
+}
+
+/// What a run found.
+#[derive(Clone, Debug)]
+pub enum InferReport {
+    /// The object's stable rest poses, most probable first.
+    RestPoses(Vec<RestPose>),
+    /// The outcome of every given placement.
+    Refined(RefineContactsReport),
+    /// The grasps the model's proposals gave.
+    Planned(PlanReport),
+}
+
+impl InferReport {
+    /// True when the run did what was asked: rest poses listed, at least one placement
+    /// certified, or at least one grasp planned.
+    pub fn succeeded(&self) -> bool {
+        match self {
+            InferReport::RestPoses(_) => true,
+            InferReport::Refined(r) => r.certified() > 0,
+            InferReport::Planned(r) => !r.grasps.is_empty(),
+        }
+    }
+}
+
+/// Why an `infer` run failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum InferError {
+    /// A cloud object has no rest poses to list.
+    #[error("--list-rest-poses: a --cloud object already stands on the table in the world frame")]
+    CloudHasNoRestPoses,
+    /// The rest poses could not be computed.
+    #[error("rest poses of {object}")]
+    RestPoses {
+        /// The object.
+        object: String,
+        /// The cause.
+        source: RestPoseError,
+    },
+    /// The rest pose asked for does not exist.
+    #[error(
+        "--rest-pose {index}: {object} has {count} rest poses (0..{}); see --list-rest-poses",
+        count.saturating_sub(1)
+    )]
+    NoSuchRestPose {
+        /// The index asked for.
+        index: usize,
+        /// The object.
+        object: String,
+        /// How many rest poses it has.
+        count: usize,
+    },
+    /// The model folder could not be loaded.
+    #[error(
+        "loading the model in {} (train one with `train --out DIR` and pass --model DIR, or \
+         give --contacts)",
+        dir.display()
+    )]
+    Model {
+        /// The model folder.
+        dir: PathBuf,
+        /// The cause.
+        source: ModelError,
+    },
+    /// A pipeline stage failed.
+    #[error(transparent)]
+    Pipeline(#[from] crate::Error),
+}
+
+/// Runs `config`: places the object, runs the chosen pipeline, writes the outputs and prints
+/// the summary lines of the `infer` command (a progress bar on stderr meanwhile).
+pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
+    let object = &config.object;
+    println!("{}", describe_object(object));
+    println!("{}", describe_hand(&config.hand));
+    let poses = || {
+        stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default()).map_err(|source| {
+            InferError::RestPoses {
+                object: object.name.clone(),
+                source,
+            }
+        })
+    };
+    if let InferTask::ListRestPoses = config.task {
+        if let BodyPose::World = config.pose {
+            return Err(InferError::CloudHasNoRestPoses);
+        }
+        let poses = poses()?;
+        print!("{}", rest_pose_table(&poses));
+        return Ok(InferReport::RestPoses(poses));
+    }
+    let body_to_world = match config.pose {
+        BodyPose::World => Iso3::identity(),
+        BodyPose::Given(pose) => pose,
+        BodyPose::RestPose(index) => {
+            let poses = poses()?;
+            let pose = poses.get(index).ok_or_else(|| InferError::NoSuchRestPose {
+                index,
+                object: object.name.clone(),
+                count: poses.len(),
+            })?;
+            pose.body_to_world
+        }
+    };
+    let scene = Scene::new(&config.hand, object, body_to_world);
+    match &config.task {
+        InferTask::ListRestPoses => unreachable!("handled above"),
+        InferTask::Refine {
+            placements,
+            bilevel,
+            refine,
+        } => {
+            let contacts = RefineContactsConfig {
+                placements: placements.clone(),
+                body_to_world,
+                bilevel: *bilevel,
+                refine: refine.clone(),
+                out: config.outputs.json.clone(),
+            };
+            run_refine(&scene, &contacts, &config.outputs).map(InferReport::Refined)
+        }
+        InferTask::Plan { model, plan } => {
+            run_plan(&scene, model, plan, &config.outputs).map(InferReport::Planned)
+        }
+    }
+}
+
+/// The contacts pipeline: refines the given placements, prints each outcome.
+fn run_refine(
+    scene: &Scene,
+    config: &RefineContactsConfig,
+    outputs: &PlanOutputs,
+) -> Result<RefineContactsReport, InferError> {
+    let bar = ProgressBar::new(config.placements.len() as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} placements  {per_sec}  ETA {eta}")
+            .expect("valid template"),
+    );
+    let report = refine_contacts::run(scene, config, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    for a in &report.attempts {
+        let times = format!(
+            "IK {:.1} ms ({} solves, {} evaluations), bilevel {:.1} ms ({} solves, {} \
+             evaluations), certify {:.1} ms",
+            1e3 * a.ik_seconds,
+            a.ik_solves,
+            a.ik_evaluations,
+            1e3 * a.bilevel_seconds,
+            a.bilevel_solves,
+            a.bilevel_evaluations,
+            1e3 * a.certify_seconds
+        );
+        if a.certified {
+            println!("placement {}: certified ({times})", a.index);
+        } else {
+            println!(
+                "placement {}: NOT certified ({times}): {}",
+                a.index,
+                a.failures.join("; ")
+            );
+        }
+    }
+    println!(
+        "{} of {} placements certified; {} grasps written to {}",
+        report.certified(),
+        report.attempts.len(),
+        report.records.len(),
+        config.out.display()
+    );
+    if outputs.mcap.is_some() || outputs.png.is_some() {
+        let pictures = write_views(scene, &report.records, outputs)?;
+        print_views(outputs, report.records.len(), pictures.len());
+    }
+    Ok(report)
+}
+
+/// The model pipeline: proposes with the CVAE, keeps N distinct certified grasps, prints the
+/// repeats per grasp, the rejections, the time per grasp and the diversity.
+fn run_plan(
+    scene: &Scene,
+    dir: &Path,
+    config: &PlanConfig,
+    outputs: &PlanOutputs,
+) -> Result<PlanReport, InferError> {
+    let model = Proposer::load(dir).map_err(|source| InferError::Model {
+        dir: dir.to_path_buf(),
+        source,
+    })?;
+    let (points, normals) = observed_cloud(scene, model.config().observed_points, config.seed)?;
+    println!(
+        "model {}: observed cloud of {} points",
+        dir.display(),
+        points.len()
+    );
+    let mut proposer = CvaeProposer {
+        model: &model,
+        points,
+        normals,
+    };
+    let bar = ProgressBar::new(config.grasps as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} grasps  {msg}  {elapsed}")
+            .expect("valid template"),
+    );
+    let report = plan_grasps::plan(scene, &mut proposer, config, |done, drawn| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("{drawn} z samples"));
+    })?;
+    bar.finish_and_clear();
+    let pictures = write_outputs(scene, &report, outputs)?;
+    for (i, g) in report.grasps.iter().enumerate() {
+        println!(
+            "grasp {i}: {:.1} ms, {} z samples, {} IK solves, {} bilevel solves{}",
+            1e3 * g.seconds,
+            g.z_samples,
+            g.ik_solves,
+            g.bilevel_solves,
+            if g.spare {
+                " (near an earlier grasp)"
+            } else {
+                ""
+            }
+        );
+    }
+    let r = &report.rejections;
+    println!(
+        "{} certified grasps from {} z samples in {:.2} s ({:.2} certified per z sample); \
+         rejected: {} by IK, {} by certification, {} errors, {} near-duplicates",
+        report.grasps.len(),
+        report.z_samples,
+        report.seconds,
+        report.certified as f64 / report.z_samples.max(1) as f64,
+        r.ik,
+        r.certify,
+        r.errors,
+        r.duplicate
+    );
+    if !report.grasps.is_empty() {
+        let mut t: Vec<f64> = report.grasps.iter().map(|g| g.seconds).collect();
+        t.sort_by(f64::total_cmp);
+        let d = diversity(scene, &report.grasps)?;
+        println!(
+            "per grasp: median {:.1} ms, p90 {:.1} ms; diversity: H_mean {:.3} nats, {} placement clusters",
+            1e3 * t[t.len() / 2],
+            1e3 * t[(t.len() * 9 / 10).min(t.len() - 1)],
+            d.h_mean,
+            d.clusters
+        );
+    }
+    if report.budget_exhausted {
+        println!(
+            "budget ended the run with {} of {} grasps (raise --budget-seconds or --max-samples)",
+            report.grasps.len(),
+            config.grasps
+        );
+    }
+    println!("wrote {}", outputs.json.display());
+    print_views(outputs, report.grasps.len(), pictures.len());
+    Ok(report)
+}
+
+/// Says where the scene and pictures went.
+fn print_views(outputs: &PlanOutputs, grasps: usize, pictures: usize) {
+    if let Some(m) = &outputs.mcap {
+        if grasps > 0 {
+            println!("wrote {} ({grasps} frames)", m.display());
+        } else {
+            println!("no grasps, so no scene written to {}", m.display());
+        }
+    }
+    if let Some(d) = &outputs.png {
+        println!("wrote {pictures} pictures to {}", d.display());
+    }
+}
