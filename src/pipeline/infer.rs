@@ -149,6 +149,30 @@ pub enum InferError {
 
 /// Runs `config`: places the object, runs the chosen pipeline, writes the outputs and prints
 /// the summary lines of the `infer` command (a progress bar on stderr meanwhile).
+///
+/// # Example
+///
+/// The rest poses of the built-in soup can: on its side (most probable) or upright.
+///
+/// ```
+/// use dexgrasp::geometry::object::Object;
+/// use dexgrasp::hand::HandModel;
+/// use dexgrasp::pipeline::infer::{run, BodyPose, InferConfig, InferReport, InferTask};
+///
+/// let config = InferConfig {
+///     object: Object::from_catalogue("005_tomato_soup_can", None)?,
+///     hand: HandModel::allegro_right(),
+///     pose: BodyPose::RestPose(0),
+///     task: InferTask::ListRestPoses,
+///     outputs: Default::default(),
+/// };
+/// let report = run(&config)?;
+/// let InferReport::RestPoses(poses) = &report else { unreachable!() };
+/// assert_eq!(poses.len(), 2);
+/// assert!(poses[0].probability > 0.8);
+/// assert!(report.succeeded());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
     let object = &config.object;
     println!("{}", describe_object(object));

@@ -194,6 +194,35 @@ fn contact_points(record: &GraspRecord) -> Vec<Point3> {
 
 /// Draws, refines and certifies placements until `config.grasps` distinct certified grasps or
 /// the budget. `progress` gets (accepted, samples drawn) after every placement.
+///
+/// # Example
+///
+/// Two grasps on the built-in soup can in its most probable rest pose, proposed by the
+/// shipped CVAE:
+///
+/// ```
+/// use dexgrasp::geometry::object::Object;
+/// use dexgrasp::geometry::rest_pose::{stable_rest_poses, RestPoseConfig};
+/// use dexgrasp::grasp::Scene;
+/// use dexgrasp::hand::HandModel;
+/// use dexgrasp::model::Proposer;
+/// use dexgrasp::pipeline::infer::default_model_dir;
+/// use dexgrasp::pipeline::plan_grasps::{observed_cloud, plan, CvaeProposer, PlanConfig};
+///
+/// let hand = HandModel::allegro_right();
+/// let can = Object::from_catalogue("005_tomato_soup_can", None)?;
+/// let rest = &stable_rest_poses(&can.mesh, &can.com, &RestPoseConfig::default())?[0];
+/// let scene = Scene::new(&hand, &can, rest.body_to_world);
+/// let model = Proposer::load(&default_model_dir())?;
+/// let (points, normals) = observed_cloud(&scene, model.config().observed_points, 0)?;
+/// let mut proposer = CvaeProposer { model: &model, points, normals };
+/// let config = PlanConfig { grasps: 2, ..PlanConfig::default() };
+/// let report = plan(&scene, &mut proposer, &config, |_, _| {})?;
+/// assert_eq!(report.grasps.len(), 2);
+/// assert!(report.grasps.iter().all(|g| g.record.certified && !g.spare));
+/// assert!(report.z_samples >= 2 && !report.budget_exhausted);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn plan(
     scene: &Scene,
     proposer: &mut dyn PlacementProposer,
