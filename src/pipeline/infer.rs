@@ -177,56 +177,63 @@ pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
     let object = &config.object;
     println!("{}", describe_object(object));
     println!("{}", describe_hand(&config.hand));
-    let poses = || {
-        stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default()).map_err(|source| {
-            InferError::RestPoses {
-                object: object.name.clone(),
-                source,
-            }
-        })
-    };
-    if let InferTask::ListRestPoses = config.task {
-        if let BodyPose::World = config.pose {
-            return Err(InferError::CloudHasNoRestPoses);
-        }
-        let poses = poses()?;
-        print!("{}", rest_pose_table(&poses));
-        return Ok(InferReport::RestPoses(poses));
-    }
-    let body_to_world = match config.pose {
-        BodyPose::World => Iso3::identity(),
-        BodyPose::Given(pose) => pose,
-        BodyPose::RestPose(index) => {
-            let poses = poses()?;
-            let pose = poses.get(index).ok_or_else(|| InferError::NoSuchRestPose {
-                index,
-                object: object.name.clone(),
-                count: poses.len(),
-            })?;
-            pose.body_to_world
-        }
-    };
-    let scene = Scene::new(&config.hand, object, body_to_world);
     match &config.task {
-        InferTask::ListRestPoses => unreachable!("handled above"),
+        InferTask::ListRestPoses => {
+            if let BodyPose::World = config.pose {
+                return Err(InferError::CloudHasNoRestPoses);
+            }
+            let poses = rest_poses(object)?;
+            print!("{}", rest_pose_table(&poses));
+            Ok(InferReport::RestPoses(poses))
+        }
         InferTask::Refine {
             placements,
             bilevel,
             refine,
         } => {
+            let body_to_world = body_to_world(config)?;
             let contacts = RefineContactsConfig {
                 placements: placements.clone(),
                 body_to_world,
                 bilevel: *bilevel,
-                refine: refine.clone(),
+                refine: *refine,
                 out: config.outputs.json.clone(),
             };
+            let scene = Scene::new(&config.hand, object, body_to_world);
             run_refine(&scene, &contacts, &config.outputs).map(InferReport::Refined)
         }
         InferTask::Plan { model, plan } => {
+            let scene = Scene::new(&config.hand, object, body_to_world(config)?);
             run_plan(&scene, model, plan, &config.outputs).map(InferReport::Planned)
         }
     }
+}
+
+/// Where [`InferConfig::pose`] puts the object's body frame in the world.
+fn body_to_world(config: &InferConfig) -> Result<Iso3, InferError> {
+    Ok(match config.pose {
+        BodyPose::World => Iso3::identity(),
+        BodyPose::Given(pose) => pose,
+        BodyPose::RestPose(index) => {
+            let poses = rest_poses(&config.object)?;
+            let pose = poses.get(index).ok_or_else(|| InferError::NoSuchRestPose {
+                index,
+                object: config.object.name.clone(),
+                count: poses.len(),
+            })?;
+            pose.body_to_world
+        }
+    })
+}
+
+/// The object's stable rest poses on the table, most probable first.
+fn rest_poses(object: &Object) -> Result<Vec<RestPose>, InferError> {
+    stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default()).map_err(|source| {
+        InferError::RestPoses {
+            object: object.name.clone(),
+            source,
+        }
+    })
 }
 
 /// The contacts pipeline: refines the given placements, prints each outcome.
