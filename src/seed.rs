@@ -47,3 +47,25 @@ pub fn named_seed(seed: u64, tag: &str, name: &str, index: usize) -> u64 {
     }
     z
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Datasets written by earlier versions stay reproducible only while these values hold; the
+    /// expected value was computed by an independent Python transcription of the definition.
+    #[test]
+    fn named_seed_is_pinned_and_separates_streams() {
+        assert_eq!(
+            named_seed(7, "cloud", "005_tomato_soup_can", 1),
+            0x971e_79b2_216b_858c
+        );
+        let base = named_seed(7, "cloud", "005_tomato_soup_can", 1);
+        assert_ne!(base, named_seed(7, "order", "005_tomato_soup_can", 1));
+        assert_ne!(base, named_seed(7, "cloud", "004_sugar_box", 1));
+        assert_ne!(base, named_seed(7, "cloud", "005_tomato_soup_can", 2));
+        assert_ne!(base, named_seed(8, "cloud", "005_tomato_soup_can", 1));
+        // The separator keeps ("ab", "c") and ("a", "bc") apart.
+        assert_ne!(named_seed(0, "ab", "c", 0), named_seed(0, "a", "bc", 0));
+    }
+}

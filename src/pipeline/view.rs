@@ -70,12 +70,12 @@ pub enum ViewError {
     #[error("loading the object")]
     Object(#[source] VizError),
     /// The file's object pose is not a rigid transform.
-    #[error("{}: object.pose: {message}", path.display())]
+    #[error("{}: object.pose: {error}", path.display())]
     Pose {
         /// The grasps file.
         path: PathBuf,
         /// What is wrong.
-        message: String,
+        error: crate::grasp::json::PoseError,
     },
     /// A grasp could not be posed.
     #[error("{}", path.display())]
@@ -125,14 +125,10 @@ pub fn run(config: &ViewConfig) -> Result<ViewReport, ViewError> {
             &from_record
         }
     };
-    let body_to_world = file
-        .object
-        .pose
-        .to_iso()
-        .map_err(|message| ViewError::Pose {
-            path: path.clone(),
-            message,
-        })?;
+    let body_to_world = file.object.pose.to_iso().map_err(|error| ViewError::Pose {
+        path: path.clone(),
+        error,
+    })?;
     let shown: Vec<usize> = file
         .grasps
         .iter()
