@@ -13,6 +13,12 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(Command::Merge { out, shards }) = cli.command {
+        // A shard that cannot be opened is the input's fault, not a failure to write `out`.
+        for shard in &shards {
+            std::fs::metadata(shard)
+                .with_context(|| format!("{}: cannot read this shard file", shard.display()))
+                .map_err(dexgrasp::cli::bad_input)?;
+        }
         let report = gen_dataset::merge(&shards, &out)?;
         print!("{}", gen_dataset::summary_table(&report));
         println!(

@@ -9,7 +9,8 @@ use std::process::ExitCode;
 
 fn run(args: TrainArgs) -> Result<()> {
     let job = TrainJob::try_from(args)?;
-    let data = load_datasets(&job.datasets)?;
+    // Every failure to read the datasets named on the command line is the input's.
+    let data = load_datasets(&job.datasets).map_err(dexgrasp::cli::bad_input)?;
     let config = &job.config;
     eprintln!(
         "train: {} clouds, {} grasps from {} file(s); variant {:?}, batch {}",

@@ -22,7 +22,13 @@ use std::path::PathBuf;
 /// and `gen_dataset merge --out FILE SHARD...` combines them into the same file a single
 /// process writes.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about, args_conflicts_with_subcommands = true)]
+#[command(
+    version,
+    about,
+    long_about,
+    args_conflicts_with_subcommands = true,
+    after_help = super::EXIT_CODES_HELP
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -75,32 +81,32 @@ pub struct RunArgs {
     pub seed: u64,
     /// Candidate surface points per (object, rest pose), before those within 1.5 cm of the
     /// table are left out [preset: 256].
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive_int::<usize>)]
     pub points: Option<usize>,
     /// Points of each network-input cloud [preset: 2048].
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive_int::<usize>)]
     pub cloud_points: Option<usize>,
     /// Use the K most probable rest poses of each object [default preset: 2; paper: all].
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", value_parser = super::positive_int::<usize>)]
     pub rest_poses: Option<usize>,
     /// Use every rest pose (overrides the preset's --rest-poses).
     #[arg(long, conflicts_with = "rest_poses")]
     pub all_rest_poses: bool,
     /// Keep at most M certified grasps per (object, rest pose) [default preset: 8; paper:
     /// all].
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", value_parser = super::positive_int::<usize>)]
     pub max_grasps_per_pose: Option<usize>,
     /// Give IK at most A attempts (assigned triples) per (object, rest pose), taken from a
     /// seeded shuffle of the triples that pass the cheap stages [default preset: 16; paper:
     /// all].
-    #[arg(long, value_name = "A")]
+    #[arg(long, value_name = "A", value_parser = super::positive_int::<usize>)]
     pub max_ik_per_pose: Option<usize>,
     /// IK attempts per work unit: the grain of resume and sharding [default preset: 4;
     /// paper: 16].
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive_int::<usize>)]
     pub unit_attempts: Option<usize>,
     /// Worker threads (default: all cores). Does not change the output.
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive_int::<usize>)]
     pub threads: Option<usize>,
     /// Run only shard K of N (0 ≤ K < N) and write a shard file; see `gen_dataset merge`.
     #[arg(long, value_name = "K/N")]

@@ -1,6 +1,9 @@
 //! The `infer` command line and its conversion into a [`InferConfig`].
 
-use super::{parse_placement, parse_pose, read_placements, ArgsError, HandArgs, ObjectArgs};
+use super::{
+    parse_placement, parse_pose, positive_int, positive_real, read_placements, ArgsError,
+    HandArgs, ObjectArgs,
+};
 use crate::optimisation::RefineConfig;
 use crate::pipeline::infer::{default_model_dir, BodyPose, InferConfig, InferTask};
 use crate::pipeline::plan_grasps::{PlanConfig, PlanOutputs};
@@ -17,7 +20,7 @@ use std::path::PathBuf;
 /// the given placements are refined instead. The result is a `dexgrasp.grasps/1` JSON file,
 /// optionally a Foxglove scene (`--mcap`) and pictures (`--png`).
 #[derive(Parser, Debug)]
-#[command(version, about, long_about)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
 pub struct InferArgs {
     #[command(flatten)]
     pub object: ObjectArgs,
@@ -27,7 +30,8 @@ pub struct InferArgs {
     #[arg(long)]
     pub list_rest_poses: bool,
     /// One placement "x,y,z;x,y,z;x,y,z" (metres, body frame): thumb; index; middle.
-    #[arg(long, conflicts_with = "contacts_file")]
+    // A leading minus is a coordinate, not a flag.
+    #[arg(long, conflicts_with = "contacts_file", allow_hyphen_values = true)]
     pub contacts: Option<String>,
     /// A file of placements, one "x,y,z;x,y,z;x,y,z" per line (# comments allowed).
     #[arg(long, value_name = "FILE")]
@@ -37,7 +41,7 @@ pub struct InferArgs {
     pub rest_pose: usize,
     /// Place the body frame in the world directly: "x y z qw qx qy qz" (metres), e.g. from a
     /// perception system. Replaces --rest-pose.
-    #[arg(long, value_name = "POSE")]
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
     pub object_pose: Option<String>,
     /// Output grasps file (dexgrasp.grasps/1).
     #[arg(long, default_value = "grasps.json")]
@@ -46,16 +50,16 @@ pub struct InferArgs {
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
     /// N: certified grasps wanted from the model.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]
     pub grasps: usize,
     /// Seed of the latent samples and the observed cloud's sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Stop proposing after this many seconds, with fewer than N grasps if need be.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = positive_real)]
     pub budget_seconds: f64,
     /// Stop proposing after this many latent samples.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = positive_int::<usize>)]
     pub max_samples: usize,
     /// Write a Foxglove scene (MCAP, one frame per grasp) here.
     #[arg(long, value_name = "FILE")]

@@ -39,10 +39,10 @@ pub struct ObjectArgs {
     )]
     pub cloud: Option<PathBuf>,
     /// Factor applied to --mesh or --cloud coordinates to get metres (0.001 for millimetres).
-    #[arg(long, default_value_t = 1.0, requires = "object_file")]
+    #[arg(long, default_value_t = 1.0, requires = "object_file", value_parser = positive_real)]
     pub scale: Real,
     /// Mass of a --mesh or --cloud object in kg (a cloud's default: 500 kg/m³ × its volume).
-    #[arg(long, requires = "object_file")]
+    #[arg(long, requires = "object_file", value_parser = positive_real)]
     pub mass: Option<Real>,
 }
 
@@ -102,11 +102,137 @@ pub fn init_logging() {
         .try_init();
 }
 
+/// The exit codes of every binary, shown at the end of each `--help`.
+pub const EXIT_CODES_HELP: &str = "Exit codes: 0 done; 2 bad input or usage (the message \
+names the file or flag and the fix); 3 ran but found no grasp within the budget; 1 anything \
+else (e.g. an output that could not be written, a failed gen_dataset unit).";
+
+/// Exit code of a finished run that did what was asked.
+pub const EXIT_DONE: u8 = 0;
+/// Exit code of anything that is neither done, bad input nor no grasp: an output that could not
+/// be written, an internal failure, a failed gen_dataset unit.
+pub const EXIT_OTHER: u8 = 1;
+/// Exit code of bad input or usage: an unreadable or malformed file, an unknown name, an
+/// invalid flag value.
+pub const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code of a run that finished but found no grasp within its budget.
+pub const EXIT_NO_GRASP: u8 = 3;
+
+/// Marks an error as caused by the input (exit 2) where its type alone cannot say, e.g. an
+/// I/O error while reading a file the user named. Display and source are the inner error's.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct BadInput(#[from] pub anyhow::Error);
+
+/// Wraps `e` as [`BadInput`]: for `map_err` on the steps that only read what the user gave.
+pub fn bad_input(e: impl Into<anyhow::Error>) -> anyhow::Error {
+    BadInput(e.into()).into()
+}
+
+/// The exit code of a run that failed with `e`: [`EXIT_BAD_INPUT`] when a cause in its chain
+/// is the input's fault, else [`EXIT_OTHER`].
+///
+/// The first cause of a known type decides, so that e.g. a write error inside a pipeline error
+/// stays 1. Each type is matched by variant because `#[error(transparent)]` variants hide
+/// their inner error from the `source()` chain.
+pub fn exit_code_of(e: &anyhow::Error) -> u8 {
+    e.chain()
+        .find_map(classify)
+        .map_or(EXIT_OTHER, |input| if input { EXIT_BAD_INPUT } else { EXIT_OTHER })
+}
+
+/// `Some(true)`: the input's fault; `Some(false)`: not; `None`: a type this does not know.
+fn classify(e: &(dyn std::error::Error + 'static)) -> Option<bool> {
+    use crate::dataset::{ConfigError, DatasetError};
+    use crate::geometry::{catalogue::CatalogueError, cloud::CloudError, mesh_io::MeshError};
+    use crate::grasp::json::GraspsFileError;
+    use crate::model::{config::ModelConfigError, ModelError, TrainError};
+    use crate::pipeline::infer::InferError;
+    use crate::pipeline::view::ViewError;
+    fn grasps_file(e: &GraspsFileError) -> bool {
+        // Io and Serialize come from writing; reading is wrapped by ViewError::File.
+        matches!(
+            e,
+            GraspsFileError::Parse { .. } | GraspsFileError::Invalid { .. }
+        )
+    }
+    fn dataset(e: &DatasetError) -> bool {
+        !matches!(e, DatasetError::Io { .. })
+    }
+    fn model(e: &ModelError) -> bool {
+        !matches!(e, ModelError::Io { .. })
+    }
+    fn train(e: &TrainError) -> bool {
+        match e {
+            TrainError::Model(m) => model(m),
+            TrainError::Dataset(d) => dataset(d),
+            _ => true,
+        }
+    }
+    fn library(e: &crate::Error) -> bool {
+        use crate::Error as E;
+        match e {
+            E::Mesh(_) | E::Cloud(_) | E::Catalogue(_) | E::Object(_) | E::Hand(_) => true,
+            E::GraspsFile(g) => grasps_file(g),
+            E::Dataset(d) => dataset(d),
+            E::Model(m) => model(m),
+            E::Train(t) => train(t),
+            _ => false,
+        }
+    }
+    macro_rules! always {
+        ($($t:ty),*) => {
+            $(if e.downcast_ref::<$t>().is_some() {
+                return Some(true);
+            })*
+        };
+    }
+    always!(
+        BadInput,
+        ArgsError,
+        ParseError,
+        ConfigError,
+        ObjectError,
+        HandError,
+        MeshError,
+        CloudError,
+        CatalogueError,
+        ModelConfigError,
+        clap::Error
+    );
+    if let Some(e) = e.downcast_ref::<InferError>() {
+        return Some(match e {
+            InferError::Pipeline(p) => library(p),
+            _ => true,
+        });
+    }
+    if let Some(e) = e.downcast_ref::<ViewError>() {
+        return Some(!matches!(e, ViewError::Frame { .. } | ViewError::Viz(_)));
+    }
+    if let Some(e) = e.downcast_ref::<crate::Error>() {
+        return Some(library(e));
+    }
+    if let Some(e) = e.downcast_ref::<GraspsFileError>() {
+        return Some(grasps_file(e));
+    }
+    if let Some(e) = e.downcast_ref::<DatasetError>() {
+        return Some(dataset(e));
+    }
+    if let Some(e) = e.downcast_ref::<TrainError>() {
+        return Some(train(e));
+    }
+    if let Some(e) = e.downcast_ref::<ModelError>() {
+        return Some(model(e));
+    }
+    None
+}
+
 /// The one `main` of every binary: sets up logging, parses `A`, runs `run` and prints any
 /// error once, prefixed by the binary's name, as `NAME: error: CAUSE: CAUSE…`.
 ///
 /// `run` returns the exit code of a finished run (a run can finish and still report failure,
-/// e.g. no grasp within the budget); an error exits with 1.
+/// e.g. [`EXIT_NO_GRASP`]); an error exits with [`exit_code_of`] it. Usage errors exit with 2
+/// from clap. See [`EXIT_CODES_HELP`].
 pub fn main_with<A, F>(name: &str, run: F) -> std::process::ExitCode
 where
     A: clap::Parser + std::fmt::Debug,
@@ -119,8 +245,48 @@ where
         Ok(code) => code,
         Err(e) => {
             eprintln!("{name}: error: {e:#}");
-            std::process::ExitCode::FAILURE
+            std::process::ExitCode::from(exit_code_of(&e))
         }
+    }
+}
+
+/// A `value_parser` for a finite number greater than zero.
+pub fn positive_real(s: &str) -> Result<Real, String> {
+    match s.trim().parse::<Real>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not allowed; give a finite number greater than 0")),
+        Err(e) => Err(format!("{e}; give a finite number greater than 0")),
+    }
+}
+
+/// A `value_parser` for a finite number at least zero.
+pub fn non_negative_real(s: &str) -> Result<Real, String> {
+    match s.trim().parse::<Real>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not allowed; give a finite number ≥ 0")),
+        Err(e) => Err(format!("{e}; give a finite number ≥ 0")),
+    }
+}
+
+/// A `value_parser` for a fraction in [0, 1).
+pub fn fraction(s: &str) -> Result<Real, String> {
+    match s.trim().parse::<Real>() {
+        Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not allowed; give a number with 0 ≤ x < 1")),
+        Err(e) => Err(format!("{e}; give a number with 0 ≤ x < 1")),
+    }
+}
+
+/// A `value_parser` for a whole number at least 1.
+pub fn positive_int<T>(s: &str) -> Result<T, String>
+where
+    T: std::str::FromStr + PartialOrd + From<u8>,
+    T::Err: std::fmt::Display,
+{
+    match s.trim().parse::<T>() {
+        Ok(v) if v >= T::from(1) => Ok(v),
+        Ok(_) => Err("0 is not allowed; give a whole number ≥ 1".into()),
+        Err(e) => Err(format!("{e}; give a whole number ≥ 1")),
     }
 }
 

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 /// `infer --model DIR`), loss.csv and loss.png, and checkpoint/ for --resume. The last line
 /// printed is `val_recon_cm: X`, the held-out mean fingertip distance in cm (z = μ).
 #[derive(Parser, Debug)]
-#[command(version, about, long_about)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
 pub struct TrainArgs {
     /// Dataset MCAP file(s) from gen_dataset (repeat the flag for several).
     #[arg(long, required = true)]
@@ -23,13 +23,13 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Number of epochs (passes over the training grasps) [default: 10].
-    #[arg(long, conflicts_with = "steps")]
+    #[arg(long, conflicts_with = "steps", value_parser = super::positive_int::<u64>)]
     pub epochs: Option<u64>,
     /// Number of optimiser steps.
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive_int::<u64>)]
     pub steps: Option<u64>,
     /// Batch size (grasps per step).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = super::positive_int::<usize>)]
     pub batch: usize,
     /// Random seed (split, weights, batches, augmentation).
     #[arg(long, default_value_t = 0)]
@@ -42,7 +42,7 @@ pub struct TrainArgs {
     #[arg(long, value_name = "NAME")]
     pub holdout_object: Option<String>,
     /// Fraction of grasps held out for validation.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::fraction)]
     pub val_fraction: f64,
     /// Evaluate at most this many held-out grasps (a fixed random subset).
     #[arg(long, default_value_t = 512)]
@@ -52,26 +52,35 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value_t = Variant::PerGrasp)]
     pub variant: Variant,
     /// shared-cloud only: grasps per cloud instance within a batch (must divide --batch).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::positive_int::<usize>)]
     pub grasps_per_cloud: usize,
     /// Adam learning rate.
-    #[arg(long, default_value_t = 2e-4)]
+    #[arg(long, default_value_t = 2e-4, value_parser = super::positive_real)]
     pub lr: f64,
     /// Points fed to the network per cloud.
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, default_value_t = 1024, value_parser = super::positive_int::<usize>)]
     pub points: usize,
     /// Largest random horizontal shift of the augmentation, metres.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = non_negative_f32)]
     pub max_shift: f32,
     /// Validate, log (loss.csv) and plot (loss.png) every N steps.
-    #[arg(long, default_value_t = 100, value_name = "N")]
+    #[arg(long, default_value_t = 100, value_name = "N", value_parser = super::positive_int::<u64>)]
     pub val_every: u64,
     /// Write a checkpoint every N steps.
-    #[arg(long, default_value_t = 500, value_name = "N")]
+    #[arg(long, default_value_t = 500, value_name = "N", value_parser = super::positive_int::<u64>)]
     pub checkpoint_every: u64,
     /// Backend: cpu (burn's flex) or gpu (needs a build with `--features gpu`).
     #[arg(long, value_enum, default_value_t = Backend::Cpu)]
     pub device: Backend,
+}
+
+/// A `value_parser` for a finite `f32` at least zero (parsed as `f32`, as before the check).
+fn non_negative_f32(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not allowed; give a finite number ≥ 0")),
+        Err(e) => Err(format!("{e}; give a finite number ≥ 0")),
+    }
 }
 
 /// The backend the network runs on: `cpu` (burn's flex) or `gpu` (wgpu, a build with the

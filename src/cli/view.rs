@@ -1,6 +1,6 @@
 //! The `view` command line and its conversion into a [`ViewConfig`].
 
-use super::{ArgsError, HandArgs};
+use super::{positive_int, positive_real, ArgsError, HandArgs};
 use crate::geometry::object::Object;
 use crate::math::Real;
 use crate::pipeline::view::ViewConfig;
@@ -19,7 +19,7 @@ use std::path::PathBuf;
 /// viewpoints side by side. The object is found from the file's `object.mesh` unless
 /// --object or --mesh is given.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
 pub struct ViewArgs {
     /// The grasps file (dexgrasp.grasps/1).
     #[arg(value_name = "GRASPS_JSON")]
@@ -35,7 +35,7 @@ pub struct ViewArgs {
     #[arg(long, value_name = "FILE")]
     pub mesh: Option<PathBuf>,
     /// Factor applied to --mesh coordinates to get metres.
-    #[arg(long, default_value_t = 1.0, requires = "mesh")]
+    #[arg(long, default_value_t = 1.0, requires = "mesh", value_parser = positive_real)]
     pub scale: Real,
     #[command(flatten)]
     pub hand: HandArgs,
@@ -46,10 +46,10 @@ pub struct ViewArgs {
     #[arg(long, value_name = "DIR")]
     pub png: Option<PathBuf>,
     /// Width of one view in the PNGs, pixels.
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, default_value_t = 640, value_parser = positive_int::<u32>)]
     pub width: u32,
     /// Height of the PNGs, pixels.
-    #[arg(long, default_value_t = 480)]
+    #[arg(long, default_value_t = 480, value_parser = positive_int::<u32>)]
     pub height: u32,
     /// Show only the certified grasps.
     #[arg(long)]

@@ -283,7 +283,15 @@ pub fn plan(
             } else {
                 ik.config
             };
-            let cert = certify(scene, &q, &cert_cfg)?;
+            // One configuration that cannot be certified rejects that sample, not the run.
+            let cert = match certify(scene, &q, &cert_cfg) {
+                Ok(cert) => cert,
+                Err(_) => {
+                    rejections.errors += 1;
+                    progress(grasps.len(), z_samples);
+                    continue;
+                }
+            };
             if !cert.certified {
                 rejections.certify += 1;
                 progress(grasps.len(), z_samples);

@@ -109,7 +109,18 @@ pub fn run(
                 }
                 let q = outcome.config().clone();
                 let t = Instant::now();
-                let cert = certify(scene, &q, &cert_cfg)?;
+                // A placement that cannot be certified fails alone; the others go on.
+                let cert = match certify(scene, &q, &cert_cfg) {
+                    Ok(cert) => cert,
+                    Err(e) => {
+                        attempt.certify_seconds = t.elapsed().as_secs_f64();
+                        attempt.failures.push(format!("certification failed: {e}"));
+                        attempt.seconds = start.elapsed().as_secs_f64();
+                        attempts.push(attempt);
+                        progress(index + 1, config.placements.len());
+                        continue;
+                    }
+                };
                 attempt.certify_seconds = t.elapsed().as_secs_f64();
                 attempt.certified = cert.certified;
                 attempt.failures = cert.failures.clone();
