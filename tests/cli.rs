@@ -2,15 +2,17 @@
 
 use std::process::Command;
 
-fn run(bin: &str, args: &[&str]) -> (bool, String, String) {
+/// Runs `bin` with `args`: exit code (-1 when killed by a signal), stdout, stderr.
+fn run(bin: &str, args: &[&str]) -> (i32, String, String) {
     let exe = match bin {
         "infer" => env!("CARGO_BIN_EXE_infer"),
         "train" => env!("CARGO_BIN_EXE_train"),
+        "view" => env!("CARGO_BIN_EXE_view"),
         _ => env!("CARGO_BIN_EXE_gen_dataset"),
     };
     let out = Command::new(exe).args(args).output().expect("binary runs");
     (
-        out.status.success(),
+        out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
@@ -22,10 +24,14 @@ fn every_binary_explains_itself() {
         ("infer", "--list-rest-poses"),
         ("train", "--dataset"),
         ("gen_dataset", "--shard"),
+        ("view", "--certified-only"),
     ] {
-        let (ok, out, _) = run(bin, &["--help"]);
+        let (code, out, _) = run(bin, &["--help"]);
         assert!(
-            ok && out.contains(word) && out.contains("Usage"),
+            code == 0
+                && out.contains(word)
+                && out.contains("Usage")
+                && out.contains("Exit codes: 0 done; 2 bad input"),
             "{bin}: {out}"
         );
     }
@@ -33,8 +39,8 @@ fn every_binary_explains_itself() {
 
 #[test]
 fn infer_lists_rest_poses_of_the_builtin_default() {
-    let (ok, out, err) = run("infer", &["--list-rest-poses"]);
-    assert!(ok, "{err}");
+    let (code, out, err) = run("infer", &["--list-rest-poses"]);
+    assert_eq!(code, 0, "{err}");
     assert!(
         out.contains("006_mustard_bottle") && out.contains("q ∈ R^22"),
         "{out}"
@@ -59,17 +65,17 @@ fn infer_lists_rest_poses_of_the_builtin_default() {
 
 #[test]
 fn bad_input_gets_an_error_that_names_it() {
-    let (ok, _, err) = run("infer", &["--object", "007_banana", "--list-rest-poses"]);
+    let (code, _, err) = run("infer", &["--object", "007_banana", "--list-rest-poses"]);
     assert!(
-        !ok && err.contains("007_banana") && err.contains("006_mustard_bottle"),
+        code == 2 && err.contains("007_banana") && err.contains("006_mustard_bottle"),
         "{err}"
     );
 
-    let (ok, _, err) = run(
+    let (code, _, err) = run(
         "infer",
         &["--mesh", "/nonexistent/cup.obj", "--list-rest-poses"],
     );
-    assert!(!ok && err.contains("/nonexistent/cup.obj"), "{err}");
+    assert!(code == 2 && err.contains("/nonexistent/cup.obj"), "{err}");
 
     let dir = tempfile::tempdir().unwrap();
     let big = dir.path().join("mm.obj");
@@ -78,12 +84,12 @@ fn bad_input_gets_an_error_that_names_it() {
         "v 0 0 0\nv 100 0 0\nv 0 100 0\nv 0 0 100\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
     )
     .unwrap();
-    let (ok, _, err) = run(
+    let (code, _, err) = run(
         "infer",
         &["--mesh", big.to_str().unwrap(), "--list-rest-poses"],
     );
-    assert!(!ok && err.contains("--scale 0.001"), "{err}");
-    let (ok, out, err) = run(
+    assert!(code == 2 && err.contains("--scale 0.001"), "{err}");
+    let (code, out, err) = run(
         "infer",
         &[
             "--mesh",
@@ -93,13 +99,13 @@ fn bad_input_gets_an_error_that_names_it() {
             "--list-rest-poses",
         ],
     );
-    assert!(ok && out.contains("stable rest poses"), "{err}");
+    assert!(code == 0 && out.contains("stable rest poses"), "{err}");
 
-    let (ok, _, err) = run(
+    let (code, _, err) = run(
         "infer",
         &["--hand", "/nonexistent/hand.toml", "--list-rest-poses"],
     );
-    assert!(!ok && err.contains("/nonexistent/hand.toml"), "{err}");
+    assert!(code == 2 && err.contains("/nonexistent/hand.toml"), "{err}");
 }
 
 /// Soup-can ring placements in the body frame (axis = body y), radius 4 cm, mid-height.
@@ -121,7 +127,7 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
     std::fs::write(&list, format!("# two rings and a one-sided placement\n{}\n\n{}\n0.04,0,0;0.0346,0,0.02;0.0346,0,-0.02\n", ring(40.0), ring(200.0))).unwrap();
     let out = dir.path().join("grasps.json");
     // Rest pose 1 of the built-in can is upright.
-    let (ok, stdout, err) = run(
+    let (code, stdout, err) = run(
         "infer",
         &[
             "--object",
@@ -134,7 +140,7 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
             out.to_str().unwrap(),
         ],
     );
-    assert!(ok, "{stdout}{err}");
+    assert_eq!(code, 0, "{stdout}{err}");
     assert!(
         stdout.contains("placement 0: certified") && stdout.contains("placement 1: certified"),
         "{stdout}"
@@ -149,27 +155,27 @@ fn infer_contacts_writes_certified_grasps_and_says_why_others_fail() {
     assert_eq!(file.grasps.iter().filter(|g| g.certified).count(), 2);
     assert_eq!(file.object.name, "005_tomato_soup_can");
 
-    let (ok, _, err) = run(
+    let (code, _, err) = run(
         "infer",
         &["--contacts", "0,0,0;1,2", "--out", out.to_str().unwrap()],
     );
     assert!(
-        !ok && err.contains("--contacts") && err.contains("x,y,z"),
+        code == 2 && err.contains("--contacts") && err.contains("x,y,z"),
         "{err}"
     );
-    let (ok, _, err) = run("infer", &["--rest-pose", "9", "--contacts", &ring(0.0)]);
+    let (code, _, err) = run("infer", &["--rest-pose", "9", "--contacts", &ring(0.0)]);
     assert!(
-        !ok && err.contains("--rest-pose 9") && err.contains("--list-rest-poses"),
+        code == 2 && err.contains("--rest-pose 9") && err.contains("--list-rest-poses"),
         "{err}"
     );
-    let (ok, _, err) = run(
+    let (code, _, err) = run(
         "infer",
         &["--object-pose", "0 0 0 0 0 0 0", "--contacts", &ring(0.0)],
     );
-    assert!(!ok && err.contains("--object-pose"), "{err}");
-    let (ok, _, err) = run("infer", &["--model", "/nonexistent/model"]);
+    assert!(code == 2 && err.contains("--object-pose"), "{err}");
+    let (code, _, err) = run("infer", &["--model", "/nonexistent/model"]);
     assert!(
-        !ok && err.contains("/nonexistent/model") && err.contains("--model"),
+        code == 2 && err.contains("/nonexistent/model") && err.contains("--model"),
         "{err}"
     );
 }
@@ -208,9 +214,9 @@ fn infer_ablations_skip_the_bilevel_step_and_report_solves() {
 
 #[test]
 fn gen_dataset_help_explains_sharding_and_merge() {
-    let (ok, out, _) = run("gen_dataset", &["--help"]);
+    let (code, out, _) = run("gen_dataset", &["--help"]);
     assert!(
-        ok && out.contains("--shard") && out.contains("merge") && out.contains("--preset"),
+        code == 0 && out.contains("--shard") && out.contains("merge") && out.contains("--preset"),
         "{out}"
     );
 }
@@ -248,10 +254,181 @@ fn readme_main_command_works() {
         .expect("--out in the main command");
     args[pos + 1] = out.to_str().unwrap().to_string();
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let (ok, stdout, err) = run("infer", &refs);
-    assert!(ok, "{stdout}{err}");
+    let (code, stdout, err) = run("infer", &refs);
+    assert_eq!(code, 0, "{stdout}{err}");
     assert!(stdout.contains("certified grasps from"), "{stdout}");
     let grasps = dexgrasp::grasp::json::read(&out).unwrap().grasps;
     assert_eq!(grasps.len(), 5, "{stdout}");
     assert!(grasps.iter().all(|g| g.certified));
+}
+
+/// Flag values that parse as numbers but mean nothing exit with 2 and name the flag.
+#[test]
+fn meaningless_flag_values_exit_2_naming_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("t.obj");
+    std::fs::write(
+        &mesh,
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .unwrap();
+    let mesh = mesh.to_str().unwrap();
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("infer", &["--budget-seconds", "nan"], "--budget-seconds"),
+        ("infer", &["--budget-seconds", "-1"], "--budget-seconds"),
+        ("infer", &["--budget-seconds", "inf"], "--budget-seconds"),
+        ("infer", &["--grasps", "0"], "--grasps"),
+        ("infer", &["--max-samples", "0"], "--max-samples"),
+        ("infer", &["--mesh", mesh, "--scale", "nan"], "--scale"),
+        ("infer", &["--mesh", mesh, "--mass", "-1"], "--mass"),
+        (
+            "train",
+            &["--dataset", "d.mcap", "--out", "o", "--lr", "nan"],
+            "--lr",
+        ),
+        (
+            "train",
+            &["--dataset", "d.mcap", "--out", "o", "--batch", "0"],
+            "--batch",
+        ),
+        (
+            "train",
+            &["--dataset", "d.mcap", "--out", "o", "--val-fraction", "1"],
+            "--val-fraction",
+        ),
+        (
+            "train",
+            &["--dataset", "d.mcap", "--out", "o", "--max-shift", "-0.1"],
+            "--max-shift",
+        ),
+        (
+            "train",
+            &[
+                "--dataset",
+                "d.mcap",
+                "--out",
+                "o",
+                "--checkpoint-every",
+                "0",
+            ],
+            "--checkpoint-every",
+        ),
+        ("gen_dataset", &["--threads", "0"], "--threads"),
+        ("gen_dataset", &["--unit-attempts", "0"], "--unit-attempts"),
+        ("view", &["g.json", "--png", "p", "--width", "0"], "--width"),
+    ];
+    for (bin, args, flag) in cases {
+        let (code, _, err) = run(bin, args);
+        assert!(
+            code == 2 && err.contains(flag),
+            "{bin} {args:?}: {code} {err}"
+        );
+    }
+}
+
+/// A missing or malformed file exits with 2 from every binary, naming the file.
+#[test]
+fn bad_files_exit_2_from_every_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.json");
+    std::fs::write(&junk, "{ not json").unwrap();
+    let junk = junk.to_str().unwrap();
+    let png = dir.path().join("p");
+    let png = png.to_str().unwrap();
+    let cases: &[(&str, &[&str], &str)] = &[
+        (
+            "view",
+            &["/nonexistent/g.json", "--png", png],
+            "/nonexistent/g.json",
+        ),
+        ("view", &[junk, "--png", png], junk),
+        (
+            "train",
+            &["--dataset", "/nonexistent/d.mcap", "--out", png],
+            "/nonexistent/d.mcap",
+        ),
+        ("train", &["--dataset", junk, "--out", png], junk),
+        (
+            "gen_dataset",
+            &["merge", "--out", png, "/nonexistent/s.mcap"],
+            "/nonexistent/s.mcap",
+        ),
+        (
+            "infer",
+            &["--cloud", "/nonexistent/c.ply"],
+            "/nonexistent/c.ply",
+        ),
+        (
+            "infer",
+            &["--contacts-file", "/nonexistent/p.txt"],
+            "/nonexistent/p.txt",
+        ),
+    ];
+    for (bin, args, file) in cases {
+        let (code, _, err) = run(bin, args);
+        assert!(
+            code == 2 && err.contains(file),
+            "{bin} {args:?}: {code} {err}"
+        );
+    }
+}
+
+/// A placement whose first coordinate is negative is a value, not a flag: it runs (0 when it
+/// certifies), a placement that does not certify exits with 3, and an output that cannot be
+/// written exits with 1.
+#[test]
+fn negative_contacts_parse_and_exit_codes_say_what_happened() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    let out = out.to_str().unwrap();
+    let ring = ring(200.0);
+    assert!(ring.starts_with('-'), "{ring}");
+    let can = ["--object", "005_tomato_soup_can", "--rest-pose", "1"];
+    let with = |extra: &[&str]| -> Vec<String> {
+        can.iter().chain(extra).map(|s| s.to_string()).collect()
+    };
+    let go = |args: Vec<String>| {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        run("infer", &refs)
+    };
+    let (code, stdout, err) = go(with(&["--contacts", &ring, "--out", out]));
+    assert!(
+        code == 0 && stdout.contains("placement 0: certified"),
+        "{code} {stdout}{err}"
+    );
+    // Three fingers on one side of the can: no force closure.
+    let (code, stdout, err) = go(with(&[
+        "--contacts",
+        "-0.04,0,0;-0.0346,0,0.02;-0.0346,0,-0.02",
+        "--out",
+        out,
+    ]));
+    assert!(
+        code == 3 && stdout.contains("placement 0: NOT certified"),
+        "{code} {stdout}{err}"
+    );
+    let (code, _, err) = go(with(&[
+        "--contacts",
+        &ring,
+        "--out",
+        "/nonexistent/dir/grasps.json",
+    ]));
+    assert!(
+        code == 1 && err.contains("/nonexistent/dir"),
+        "{code} {err}"
+    );
+    let (code, _, err) = run(
+        "infer",
+        &[
+            "--object",
+            "005_tomato_soup_can",
+            "--object-pose",
+            "-0.1 0 0.0335 1 0 0 0",
+            "--contacts",
+            &ring,
+            "--out",
+            out,
+        ],
+    );
+    assert!(code == 0 || code == 3, "{code} {err}");
 }

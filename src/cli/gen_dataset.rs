@@ -27,7 +27,7 @@ use std::path::PathBuf;
     about,
     long_about,
     args_conflicts_with_subcommands = true,
-    after_help = super::EXIT_CODES_HELP
+    after_help = super::EXIT_CODES_HELP, allow_negative_numbers = true
 )]
 pub struct Cli {
     #[command(subcommand)]

@@ -1,8 +1,8 @@
 //! The `infer` command line and its conversion into a [`InferConfig`].
 
 use super::{
-    parse_placement, parse_pose, positive_int, positive_real, read_placements, ArgsError,
-    HandArgs, ObjectArgs,
+    parse_placement, parse_pose, positive_int, positive_real, read_placements, ArgsError, HandArgs,
+    ObjectArgs,
 };
 use crate::optimisation::RefineConfig;
 use crate::pipeline::infer::{default_model_dir, BodyPose, InferConfig, InferTask};
@@ -20,7 +20,7 @@ use std::path::PathBuf;
 /// the given placements are refined instead. The result is a `dexgrasp.grasps/1` JSON file,
 /// optionally a Foxglove scene (`--mcap`) and pictures (`--png`).
 #[derive(Parser, Debug)]
-#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP, allow_negative_numbers = true)]
 pub struct InferArgs {
     #[command(flatten)]
     pub object: ObjectArgs,

@@ -136,9 +136,10 @@ pub fn bad_input(e: impl Into<anyhow::Error>) -> anyhow::Error {
 /// stays 1. Each type is matched by variant because `#[error(transparent)]` variants hide
 /// their inner error from the `source()` chain.
 pub fn exit_code_of(e: &anyhow::Error) -> u8 {
-    e.chain()
-        .find_map(classify)
-        .map_or(EXIT_OTHER, |input| if input { EXIT_BAD_INPUT } else { EXIT_OTHER })
+    e.chain().find_map(classify).map_or(
+        EXIT_OTHER,
+        |input| if input { EXIT_BAD_INPUT } else { EXIT_OTHER },
+    )
 }
 
 /// `Some(true)`: the input's fault; `Some(false)`: not; `None`: a type this does not know.
@@ -254,7 +255,9 @@ where
 pub fn positive_real(s: &str) -> Result<Real, String> {
     match s.trim().parse::<Real>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not allowed; give a finite number greater than 0")),
+        Ok(v) => Err(format!(
+            "{v} is not allowed; give a finite number greater than 0"
+        )),
         Err(e) => Err(format!("{e}; give a finite number greater than 0")),
     }
 }

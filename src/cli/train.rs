@@ -14,7 +14,7 @@ use std::path::PathBuf;
 /// `infer --model DIR`), loss.csv and loss.png, and checkpoint/ for --resume. The last line
 /// printed is `val_recon_cm: X`, the held-out mean fingertip distance in cm (z = μ).
 #[derive(Parser, Debug)]
-#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP, allow_negative_numbers = true)]
 pub struct TrainArgs {
     /// Dataset MCAP file(s) from gen_dataset (repeat the flag for several).
     #[arg(long, required = true)]

@@ -19,7 +19,7 @@ use std::path::PathBuf;
 /// viewpoints side by side. The object is found from the file's `object.mesh` unless
 /// --object or --mesh is given.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP)]
+#[command(version, about, long_about, after_help = super::EXIT_CODES_HELP, allow_negative_numbers = true)]
 pub struct ViewArgs {
     /// The grasps file (dexgrasp.grasps/1).
     #[arg(value_name = "GRASPS_JSON")]
