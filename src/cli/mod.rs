@@ -468,3 +468,36 @@ pub fn parse_pose(text: &str) -> Result<crate::math::Iso3, ParseError> {
         crate::math::UnitQuat::from_quaternion(q),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp::json::GraspsFileError;
+    use crate::pipeline::infer::InferError;
+
+    fn write_error() -> GraspsFileError {
+        GraspsFileError::Io {
+            path: "/nonexistent/grasps.json".into(),
+            source: std::io::Error::from(std::io::ErrorKind::NotFound),
+        }
+    }
+
+    #[test]
+    fn exit_codes_follow_the_cause_not_the_wrapper() {
+        let bad_flag = ArgsError::Invalid("nothing to write".into());
+        assert_eq!(exit_code_of(&anyhow::Error::from(bad_flag)), EXIT_BAD_INPUT);
+        // A write failure deep inside a pipeline error, with context on top, is not input.
+        let write = InferError::Pipeline(crate::Error::GraspsFile(write_error()));
+        let e = anyhow::Error::from(write).context("running infer");
+        assert_eq!(exit_code_of(&e), EXIT_OTHER);
+        // The same I/O error marked as a read of a file the user named is input.
+        assert_eq!(exit_code_of(&bad_input(write_error())), EXIT_BAD_INPUT);
+        assert_eq!(exit_code_of(&anyhow::anyhow!("internal")), EXIT_OTHER);
+        let no_pose = InferError::NoSuchRestPose {
+            index: 9,
+            object: "can".into(),
+            count: 2,
+        };
+        assert_eq!(exit_code_of(&no_pose.into()), EXIT_BAD_INPUT);
+    }
+}
