@@ -315,12 +315,19 @@ fn bad_paths_formats_and_scales_are_errors() {
     let missing = dir.path().join("missing.obj");
     let err = load_mesh(&missing, 1.0).unwrap_err();
     match &err {
-        MeshError::Io { path, source } => {
+        MeshError::Io { path, error } => {
             assert_eq!(path, &missing);
-            assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            assert_eq!(error.kind(), std::io::ErrorKind::NotFound);
         }
         other => panic!("expected Io, got {other}"),
     }
+    // The binaries print the whole chain (`{:#}`): the OS message must appear once.
+    let MeshError::Io { error, .. } = &err else {
+        unreachable!()
+    };
+    let chain = format!("{:#}", anyhow::Error::new(load_mesh(&missing, 1.0).unwrap_err()));
+    assert_eq!(chain.matches(&error.to_string()).count(), 1, "{chain}");
+    assert!(chain.contains("missing.obj"), "{chain}");
 
     let err = load_mesh(&write(dir.path(), "m.fbx", b"x"), 1.0).unwrap_err();
     assert!(

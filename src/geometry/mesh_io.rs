@@ -26,12 +26,13 @@ const TYPICAL_EXTENT: Real = 0.2;
 #[non_exhaustive]
 pub enum MeshError {
     /// The file could not be opened, read or written.
-    #[error("{path}: cannot access mesh file: {source}; check the path and its permissions")]
+    #[error("{path}: cannot access mesh file: {error}; check the path and its permissions")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error; not a `source`, as the message already shows it and a chain would
+        /// print it twice.
+        error: std::io::Error,
     },
     /// The file is not valid in the format its extension names.
     #[error("{path}: not a valid {format} file: {message}; re-export it as a triangle mesh")]
@@ -128,9 +129,9 @@ pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
             })
         }
     };
-    let io = |source| MeshError::Io {
+    let io = |error| MeshError::Io {
         path: path.to_owned(),
-        source,
+        error,
     };
     let file = File::open(path).map_err(io)?;
     if file.metadata().map_err(io)?.len() == 0 {
@@ -186,9 +187,9 @@ pub fn validate(mesh: &Mesh) -> Result<TopologyReport, MeshError> {
 /// Writes `mesh` as OBJ (positions and triangles, full `f64` precision), atomically: into a
 /// temporary file in the same folder, then renamed over `path`, so a reader never sees half a file.
 pub fn save_obj(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
-    let io = |source| MeshError::Io {
+    let io = |error| MeshError::Io {
         path: path.to_owned(),
-        source,
+        error,
     };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
@@ -294,12 +295,133 @@ fn load_stl(path: &Path, file: File) -> Result<Mesh, MeshError> {
     Ok(Mesh::new(path.display().to_string(), vertices, faces))
 }
 
+/// Checks what ply-rs-bw would otherwise trip on, on a PLY file's bytes: every element's
+/// declared row count against the bytes (binary) or lines (ASCII) after the header, so a
+/// hostile count allocates nothing, and, in ASCII, that every value is a finite number, so a
+/// `nan` is reported by element, row and value instead of as a grammar error at 1:1.
+/// A header it cannot follow is left to the parser to report. `Err` is the message.
+pub(crate) fn ply_precheck(bytes: &[u8]) -> Result<(), String> {
+    let Some(end) = find(bytes, b"end_header") else {
+        return Ok(());
+    };
+    let mut body_start = end + b"end_header".len();
+    if bytes.get(body_start) == Some(&b'\r') {
+        body_start += 1;
+    }
+    if bytes.get(body_start) == Some(&b'\n') {
+        body_start += 1;
+    }
+    let header = String::from_utf8_lossy(&bytes[..end]);
+    let body = &bytes[body_start..];
+    let mut ascii = false;
+    // (name, rows, least bytes per binary row)
+    let mut elements: Vec<(String, u64, u64)> = Vec::new();
+    for line in header.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", f, ..] => ascii = *f == "ascii",
+            ["element", name, count] => {
+                let Ok(count) = count.parse::<u64>() else {
+                    return Ok(());
+                };
+                elements.push((name.to_string(), count, 0));
+            }
+            ["property", "list", count_type, ..] | ["property", count_type, _] => {
+                let Some(e) = elements.last_mut() else {
+                    return Ok(());
+                };
+                // An empty list is its count alone, so this is a lower bound.
+                e.2 += ply_type_size(count_type).unwrap_or(1);
+            }
+            _ => {}
+        }
+    }
+    if !ascii {
+        let need = elements
+            .iter()
+            .fold(0u128, |a, e| a + u128::from(e.1) * u128::from(e.2));
+        if need > body.len() as u128 {
+            let (name, rows, _) = elements
+                .iter()
+                .max_by_key(|e| u128::from(e.1) * u128::from(e.2))
+                .cloned()
+                .unwrap_or_default();
+            return Err(format!(
+                "the header declares {rows} `{name}` rows, but the {} bytes after it cannot hold them; the file is truncated or the count is wrong",
+                body.len()
+            ));
+        }
+        return Ok(());
+    }
+    let text = String::from_utf8_lossy(body);
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let available = lines.clone().count() as u128;
+    let total = elements.iter().fold(0u128, |a, e| a + u128::from(e.1));
+    if total > available {
+        let (name, rows, _) = elements
+            .iter()
+            .max_by_key(|e| e.1)
+            .cloned()
+            .unwrap_or_default();
+        return Err(format!(
+            "the header declares {rows} `{name}` rows ({total} in all), but the file has {available} data lines; the file is truncated or the count is wrong"
+        ));
+    }
+    for (name, rows, _) in &elements {
+        for row in 0..*rows {
+            let Some(line) = lines.next() else {
+                return Ok(());
+            };
+            for value in line.split_whitespace() {
+                match value.parse::<f64>() {
+                    Ok(v) if v.is_finite() => {}
+                    Ok(_) => {
+                        return Err(format!(
+                            "element `{name}` row {row}: value `{value}` is not finite; remove that {name} or fix the exporter"
+                        ))
+                    }
+                    Err(_) => {
+                        return Err(format!(
+                            "element `{name}` row {row}: `{value}` is not a number"
+                        ))
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Bytes of a PLY scalar type, `None` for an unknown name.
+fn ply_type_size(name: &str) -> Option<u64> {
+    Some(match name {
+        "char" | "uchar" | "int8" | "uint8" => 1,
+        "short" | "ushort" | "int16" | "uint16" => 2,
+        "int" | "uint" | "float" | "int32" | "uint32" | "float32" => 4,
+        "double" | "float64" => 8,
+        _ => return None,
+    })
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
 fn load_ply(path: &Path, file: File) -> Result<Mesh, MeshError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
+    use std::io::Read;
 
+    let mut bytes = Vec::new();
+    BufReader::new(file)
+        .read_to_end(&mut bytes)
+        .map_err(|error| MeshError::Io {
+            path: path.to_owned(),
+            error,
+        })?;
+    ply_precheck(&bytes).map_err(|m| parse_error(path, "PLY", m))?;
     let ply = Parser::<DefaultElement>::new()
-        .read_ply(&mut BufReader::new(file))
+        .read_ply(&mut std::io::Cursor::new(&bytes))
         .map_err(|e| parse_error(path, "PLY", e))?;
     let source = path.display().to_string();
     let scalar = |p: Option<&Property>| -> Option<Real> {

@@ -31,9 +31,9 @@ pub fn load_cloud(path: &Path, scale: Real) -> Result<PointCloud, CloudError> {
             })
         }
     };
-    let io = |source| CloudError::Io {
+    let io = |error| CloudError::Io {
         path: path.to_owned(),
-        source,
+        error,
     };
     let size = std::fs::metadata(path).map_err(io)?.len();
     let source_name = path.display().to_string();
@@ -210,6 +210,7 @@ fn parse_xyz(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
 fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
+    crate::geometry::mesh_io::ply_precheck(bytes).map_err(|m| parse_error(path, "PLY", m))?;
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut std::io::Cursor::new(bytes))
         .map_err(|e| parse_error(path, "PLY", e.to_string()))?;

@@ -46,12 +46,13 @@ pub const TABLE_CLEARANCE: Real = 0.002;
 #[non_exhaustive]
 pub enum CloudError {
     /// The file could not be opened or read.
-    #[error("{path}: cannot read point cloud: {source}; check the path and its permissions")]
+    #[error("{path}: cannot read point cloud: {error}; check the path and its permissions")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error; not a `source`, as the message already shows it and a chain would
+        /// print it twice.
+        error: std::io::Error,
     },
     /// The extension is none of `ply`, `pcd`, `xyz`, `txt`.
     #[error("{path}: unsupported point-cloud format `{ext}`; use .ply, .pcd or .xyz (x y z [nx ny nz] per line)")]

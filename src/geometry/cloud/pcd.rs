@@ -16,7 +16,7 @@
 //! cloud's own frame, which here must be the world frame.
 
 use super::io::Raw;
-use super::CloudError;
+use super::{CloudError, MAX_CLOUD_POINTS};
 use crate::math::Real;
 use std::path::Path;
 
@@ -163,9 +163,27 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
             ));
         }
     }
-    let n = match (points, width_height) {
+    // WIDTH × HEIGHT is checked: a hostile header must not wrap it round to a small count.
+    let organised = match width_height {
+        (Some(w), Some(h)) => Some(w.checked_mul(h).ok_or_else(|| {
+            err(
+                path,
+                format!("header WIDTH {w} × HEIGHT {h} overflows; give the real dimensions"),
+            )
+        })?),
+        _ => None,
+    };
+    let n = match (points, organised) {
+        (Some(p), Some(wh)) if p != wh => {
+            return Err(err(
+                path,
+                format!(
+                    "header POINTS {p} ≠ WIDTH × HEIGHT = {wh}; make POINTS the product of the two"
+                ),
+            ))
+        }
         (Some(p), _) => p,
-        (None, (Some(w), Some(h))) => w * h,
+        (None, Some(wh)) => wh,
         _ => {
             return Err(err(
                 path,
@@ -191,8 +209,46 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
         .into_iter()
         .chain(normal_idx.into_iter().flatten())
         .collect();
+    for &f in &wanted {
+        if fields[f].count == 0 {
+            return Err(err(
+                path,
+                format!(
+                    "header COUNT of field `{}` is 0; give it COUNT 1",
+                    fields[f].name
+                ),
+            ));
+        }
+    }
+    let record = fields
+        .iter()
+        .try_fold(0usize, |acc, f| acc.checked_add(f.size.checked_mul(f.count)?))
+        .ok_or_else(|| err(path, "header SIZE × COUNT overflows; give the real field sizes"))?;
     let body = &bytes[pos..];
-    let record: usize = fields.iter().map(|f| f.size * f.count).sum();
+    // Sizes the header declares are checked against the bytes present before any allocation.
+    let rows_possible = match data.as_str() {
+        "ascii" => body.iter().filter(|&&b| b == b'\n').count() + 1,
+        "binary" => body.len() / record.max(1),
+        // LZF expands at most 88-fold (a 3-byte back-reference yields 264 bytes).
+        _ => body.len().saturating_mul(88) / record.max(1),
+    };
+    if n > rows_possible {
+        return Err(err(
+            path,
+            format!(
+                "header POINTS {n}, but the {} bytes of {data} DATA hold at most {rows_possible} points; the file is truncated or POINTS is wrong",
+                body.len()
+            ),
+        ));
+    }
+    if n > MAX_CLOUD_POINTS {
+        return Err(CloudError::TooLarge {
+            source_name: path.display().to_string(),
+            what: "points",
+            value: n as u64,
+            limit: MAX_CLOUD_POINTS as u64,
+        });
+    }
     let values: Vec<Vec<Real>> = match data.as_str() {
         "ascii" => ascii_values(path, body, &fields, n, &wanted)?,
         "binary" => {
@@ -225,8 +281,20 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
                     format!("binary_compressed raw size {rsize} ≠ POINTS {n} × {record}"),
                 ));
             }
-            if body.len() < 8 + csize {
-                return Err(err(path, "binary_compressed block is truncated"));
+            if csize > body.len() - 8 {
+                return Err(err(
+                    path,
+                    format!(
+                        "binary_compressed size word says {csize} bytes, the file holds {}; the file is truncated",
+                        body.len() - 8
+                    ),
+                ));
+            }
+            if rsize > csize.saturating_mul(88) {
+                return Err(err(
+                    path,
+                    format!("binary_compressed raw size {rsize} cannot come from {csize} LZF bytes; the size words are corrupt"),
+                ));
             }
             let raw = lzf_decompress(&body[8..8 + csize], rsize)
                 .ok_or_else(|| err(path, "binary_compressed block is corrupt (LZF)"))?;
@@ -266,11 +334,11 @@ fn ascii_values(
         .iter()
         .scan(0, |acc, f| {
             let s = *acc;
-            *acc += f.count;
+            *acc = usize::wrapping_add(*acc, f.count);
             Some(s)
         })
         .collect();
-    let width: usize = fields.iter().map(|f| f.count).sum();
+    let width = fields.iter().fold(0usize, |a, f| a.wrapping_add(f.count));
     let mut out = vec![Vec::with_capacity(n); wanted.len()];
     let mut rows = 0usize;
     for line in text.lines() {
@@ -292,7 +360,10 @@ fn ascii_values(
             ));
         }
         for (slot, &f) in wanted.iter().enumerate() {
-            let s = vals[starts[f]];
+            // Only a COUNT sum that wrapped round can miss; it is a bad header, not a panic.
+            let Some(s) = vals.get(starts[f]) else {
+                return Err(err(path, "header COUNT values are too large"));
+            };
             // PCL writes "nan", which Rust parses like "NaN"; only junk fails here.
             let v = s.parse::<Real>().map_err(|_| {
                 err(
