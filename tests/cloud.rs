@@ -506,4 +506,87 @@ mod files {
         );
         assert_eq!(load_cloud(&p, 1.0).unwrap().points.len(), 3);
     }
+
+    /// The named bugs of issue 15: each was an abort, an index out of bounds or a grammar error
+    /// at 1:1, and is now a parse error that names the file, the field and the fix.
+    #[test]
+    fn hostile_headers_and_values_are_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let parse = |name: &str, body: &[u8]| {
+            let p = write(&dir, name, body);
+            let e = load_cloud(&p, 1.0).unwrap_err();
+            let s = e.to_string();
+            assert!(
+                matches!(e, CloudError::Parse { .. }) && s.contains(name),
+                "{s}"
+            );
+            s
+        };
+        let head = |fields: &str, counts: &str, wh: &str, points: &str, data: &str| {
+            format!("VERSION 0.7\nFIELDS {fields}\nSIZE 4 4 4\nTYPE F F F\nCOUNT {counts}\n{wh}POINTS {points}\nDATA {data}\n")
+        };
+        // A header claiming 4e9 points over one data line: checked before any allocation.
+        for data in ["ascii", "binary", "binary_compressed"] {
+            let mut f = head("x y z", "1 1 1", "", "4000000000", data).into_bytes();
+            f.extend_from_slice(b"0.01 0.02 0.03\n");
+            let s = parse(&format!("huge_{data}.pcd"), &f);
+            assert!(
+                s.contains("POINTS 4000000000") && s.contains("truncated"),
+                "{s}"
+            );
+        }
+        let f = head("x y z", "1 0 1", "", "1", "ascii") + "0.01 0.05\n";
+        let s = parse("count0.pcd", f.as_bytes());
+        assert!(s.contains("COUNT of field `y` is 0"), "{s}");
+        let f = head(
+            "x y z",
+            "1 1 1",
+            "WIDTH 4294967296\nHEIGHT 4294967296\n",
+            "1",
+            "ascii",
+        ) + "0.01 0.02 0.03\n";
+        let s = parse("overflow.pcd", f.as_bytes());
+        assert!(s.contains("overflows"), "{s}");
+        let f = head("x y z", "1 1 1", "WIDTH 2\nHEIGHT 2\n", "3", "ascii")
+            + "0.01 0.02 0.03\n0.02 0.02 0.03\n0.03 0.02 0.03\n";
+        let s = parse("wh.pcd", f.as_bytes());
+        assert!(s.contains("POINTS 3 ≠ WIDTH × HEIGHT = 4"), "{s}");
+        // binary_compressed size words larger than the file or than LZF can expand to.
+        let mut f = head("x y z", "1 1 1", "", "1", "binary_compressed").into_bytes();
+        f.extend_from_slice(&4_000_000_000u32.to_le_bytes());
+        f.extend_from_slice(&12u32.to_le_bytes());
+        f.extend_from_slice(&[11; 13]);
+        let s = parse("csize.pcd", &f);
+        assert!(s.contains("size word says 4000000000"), "{s}");
+        let mut f = head("x y z", "1 1 1", "", "1", "binary_compressed").into_bytes();
+        f.extend_from_slice(&[0u8; 8]);
+        let s = parse("rsize.pcd", &f);
+        assert!(s.contains("raw size 0"), "{s}");
+
+        let ply = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0.05\nnan 0.05 0.05\n0 0.05 0.1\n";
+        let s = parse("nan.ply", ply.as_bytes());
+        assert!(
+            s.contains("element `vertex` row 1: value `nan` is not finite"),
+            "{s}"
+        );
+        let ply = "ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n\x01\x02";
+        let s = parse("huge.ply", ply.as_bytes());
+        assert!(s.contains("4000000000 `vertex` rows"), "{s}");
+    }
+
+    #[test]
+    fn a_missing_file_names_the_os_error_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("missing.pcd");
+        let e = load_cloud(&missing, 1.0).unwrap_err();
+        let CloudError::Io { path, error } = &e else {
+            panic!("expected Io, got {e}")
+        };
+        assert_eq!(path, &missing);
+        let os = error.to_string();
+        // The binaries print the whole chain (`{:#}`).
+        let chain = format!("{:#}", anyhow::Error::new(e));
+        assert_eq!(chain.matches(&os).count(), 1, "{chain}");
+        assert!(chain.contains("missing.pcd"), "{chain}");
+    }
 }

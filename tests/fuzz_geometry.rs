@@ -206,11 +206,19 @@ fn xyz() -> Vec<u8> {
     s.into_bytes()
 }
 
-/// Fuzzes one format through the path-taking loader, one reused temp file per format, and
+/// Fuzzes one format through the path-taking loader, one reused file per format, and
 /// checks that the valid file loads and that some variants still do (the mutator is not only
 /// producing garbage) while others do not.
 fn run(name: &str, ext: &str, valid: Vec<u8>, seed: u64, load: fn(&Path) -> bool) {
-    let dir = tempfile::tempdir().unwrap();
+    // tmpfs where there is one: ext4 flushes a file truncated and rewritten at every close,
+    // which makes 10,000 rewrites take a minute instead of a second.
+    let shm = Path::new("/dev/shm");
+    let dir = if shm.is_dir() {
+        tempfile::tempdir_in(shm)
+    } else {
+        tempfile::tempdir()
+    }
+    .unwrap();
     let path = dir.path().join(format!("f.{ext}"));
     std::fs::write(&path, &valid).unwrap();
     assert!(load(&path), "{name}: the valid seed file does not load");
@@ -279,7 +287,13 @@ fn fuzz_pcd_binary() {
 
 #[test]
 fn fuzz_pcd_binary_compressed() {
-    run("pcd_compressed", "pcd", pcd("binary_compressed"), 110, cloud);
+    run(
+        "pcd_compressed",
+        "pcd",
+        pcd("binary_compressed"),
+        110,
+        cloud,
+    );
 }
 
 #[test]

@@ -325,7 +325,10 @@ fn bad_paths_formats_and_scales_are_errors() {
     let MeshError::Io { error, .. } = &err else {
         unreachable!()
     };
-    let chain = format!("{:#}", anyhow::Error::new(load_mesh(&missing, 1.0).unwrap_err()));
+    let chain = format!(
+        "{:#}",
+        anyhow::Error::new(load_mesh(&missing, 1.0).unwrap_err())
+    );
     assert_eq!(chain.matches(&error.to_string()).count(), 1, "{chain}");
     assert!(chain.contains("missing.obj"), "{chain}");
 
@@ -360,5 +363,31 @@ fn bad_paths_formats_and_scales_are_errors() {
     assert!(
         matches!(err, MeshError::Parse { format: "OBJ", .. }),
         "{err}"
+    );
+}
+
+/// A `nan` vertex in an ASCII PLY is named by element, row and value (it was a grammar error
+/// at 1:1), and a binary PLY declaring more rows than its bytes hold is refused unread.
+#[test]
+fn ply_nan_and_huge_counts_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = |format: &str, n: &str| {
+        format!("ply\nformat {format} 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n")
+    };
+    let ply = head("ascii", "3") + "0 0 0\n0.1 0 0\n0 0.1 inf\n3 0 1 2\n";
+    let e = load_mesh(&write(dir.path(), "nan.ply", ply.as_bytes()), 1.0).unwrap_err();
+    let s = e.to_string();
+    assert!(
+        matches!(e, MeshError::Parse { .. })
+            && s.contains("nan.ply")
+            && s.contains("element `vertex` row 2: value `inf` is not finite"),
+        "{s}"
+    );
+    let ply = head("binary_little_endian", "4000000000") + "\x01";
+    let e = load_mesh(&write(dir.path(), "huge.ply", ply.as_bytes()), 1.0).unwrap_err();
+    let s = e.to_string();
+    assert!(
+        matches!(e, MeshError::Parse { .. }) && s.contains("4000000000 `vertex` rows"),
+        "{s}"
     );
 }

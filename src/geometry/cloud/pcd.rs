@@ -222,8 +222,15 @@ pub(crate) fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Raw, CloudError> {
     }
     let record = fields
         .iter()
-        .try_fold(0usize, |acc, f| acc.checked_add(f.size.checked_mul(f.count)?))
-        .ok_or_else(|| err(path, "header SIZE × COUNT overflows; give the real field sizes"))?;
+        .try_fold(0usize, |acc, f| {
+            acc.checked_add(f.size.checked_mul(f.count)?)
+        })
+        .ok_or_else(|| {
+            err(
+                path,
+                "header SIZE × COUNT overflows; give the real field sizes",
+            )
+        })?;
     let body = &bytes[pos..];
     // Sizes the header declares are checked against the bytes present before any allocation.
     let rows_possible = match data.as_str() {
