@@ -277,3 +277,38 @@ fn an_unwritable_output_fails_before_any_work() {
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(!st.status.success() && err.contains("0 ≤ K < N"), "{err}");
 }
+
+#[test]
+fn a_failing_unit_leaves_the_others_journaled_and_a_rerun_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = tiny();
+    let full = dir.path().join("full.mcap");
+    run(&config, &full, 2, None);
+
+    let out = dir.path().join("faulty.mcap");
+    let opts = RunOptions {
+        out: out.clone(),
+        threads: Some(2),
+        shard: None,
+    };
+    let hand = HandModel::allegro_right();
+    let report = gen_dataset::run_with_failing_unit(&config, &hand, &opts, &|_| {}, 0).unwrap();
+    assert_eq!(report.units_failed.len(), 1, "{:?}", report.units_failed);
+    let f = &report.units_failed[0];
+    assert_eq!(
+        (f.object.as_str(), f.cloud_id, f.unit),
+        ("005_tomato_soup_can", 0, 0)
+    );
+    assert!(f.message.contains("injected fault"), "{f}");
+    assert!(report.run_line(false).contains("1 FAILED"));
+    assert!(!out.exists(), "no output while a unit is missing");
+    // Unit 0 is missing, so no later unit can be skipped as redundant: all others ran.
+    assert_eq!(report.units_run, report.units_planned - 1);
+    assert_eq!(units_done(&out), report.units_planned - 1);
+
+    let report = run(&config, &out, 2, None);
+    assert!(report.units_failed.is_empty());
+    assert_eq!(report.units_resumed, report.units_planned - 1);
+    assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
+    assert!(!journal_dir(&out).exists());
+}

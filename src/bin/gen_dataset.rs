@@ -8,10 +8,10 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 fn main() -> ExitCode {
-    dexgrasp::cli::main_with("gen_dataset", |a: Cli| run(a).map(|()| ExitCode::SUCCESS))
+    dexgrasp::cli::main_with("gen_dataset", run)
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     if let Some(Command::Merge { out, shards }) = cli.command {
         let report = gen_dataset::merge(&shards, &out)?;
         print!("{}", gen_dataset::summary_table(&report));
@@ -21,7 +21,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             report.units_resumed,
             out.display()
         );
-        return Ok(());
+        return Ok(ExitCode::SUCCESS);
     }
     let config = GenConfig::from(&cli.run);
     let opts = RunOptions::try_from(&cli.run)?;
@@ -62,5 +62,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     bar.finish_and_clear();
     print!("{}", gen_dataset::summary_table(&report));
     println!("{}", report.run_line(opts.shard.is_some()));
-    Ok(())
+    // A failed unit: the others are journaled, a rerun resumes; exit 1, "anything else".
+    for f in &report.units_failed {
+        eprintln!("gen_dataset: error: {f}");
+    }
+    Ok(if report.units_failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

@@ -45,7 +45,7 @@ pub mod report;
 mod schedule;
 
 pub use config::{GenConfig, Preset, RunOptions};
-pub use report::{summary_table, GenReport, ObjectSummary};
+pub use report::{summary_table, GenReport, ObjectSummary, UnitFailure};
 pub use schedule::Progress;
 
 use crate::dataset::units::Journal;
@@ -57,11 +57,38 @@ use std::time::Instant;
 
 /// Generates the dataset (or one shard of it) to `opts.out`; see the module docs. Finished
 /// units are journaled in `OUT.partial/`, so a rerun of a killed run resumes.
+///
+/// A unit that panics does not stop the others: it is logged and listed in
+/// [`GenReport::units_failed`], the other units finish and are journaled, and no output is
+/// written (the journal stays, so rerunning the same call runs only the missing units).
 pub fn run(
     config: &GenConfig,
     hand: &HandModel,
     opts: &RunOptions,
     progress: &(dyn Fn(Progress) + Sync),
+) -> crate::Result<GenReport> {
+    run_inner(config, hand, opts, progress, None)
+}
+
+/// [`run`] with the unit of global index `fail_unit` (in plan order) made to panic: the test
+/// hook for a failing unit.
+#[doc(hidden)]
+pub fn run_with_failing_unit(
+    config: &GenConfig,
+    hand: &HandModel,
+    opts: &RunOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+    fail_unit: usize,
+) -> crate::Result<GenReport> {
+    run_inner(config, hand, opts, progress, Some(fail_unit))
+}
+
+fn run_inner(
+    config: &GenConfig,
+    hand: &HandModel,
+    opts: &RunOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+    fail_unit: Option<usize>,
 ) -> crate::Result<GenReport> {
     let t0 = Instant::now();
     config.validate().map_err(|error| DatasetError::Config {
@@ -79,8 +106,36 @@ pub fn run(
     let plan_seconds = t0.elapsed().as_secs_f64();
 
     let units = schedule::run_units(
-        config, &work, &plan, &journal, journaled, opts.shard, &pool, progress,
+        config, &work, &plan, &journal, journaled, opts.shard, &pool, progress, fail_unit,
     )?;
+    if !units.failed.is_empty() {
+        let units_failed = units
+            .failed
+            .iter()
+            .map(|(key, message)| {
+                let p = &work[key.0 as usize].plan;
+                UnitFailure {
+                    object: p.object.clone(),
+                    rest_pose: p.rest_pose,
+                    cloud_id: p.cloud_id,
+                    unit: key.1,
+                    message: message.clone(),
+                }
+            })
+            .collect();
+        return Ok(GenReport {
+            out: opts.out.clone(),
+            units_planned: plan.unit_keys().len(),
+            units_run: units.run,
+            units_resumed: units.resumed,
+            units_skipped: units.skipped,
+            units_failed,
+            plan_seconds,
+            unit_seconds: units.seconds,
+            seconds: t0.elapsed().as_secs_f64(),
+            ..Default::default()
+        });
+    }
     let outcomes = schedule::write_output(&opts.out, opts.shard, &plan, &work, &units)?;
     journal.remove()?;
 
@@ -103,6 +158,7 @@ pub fn run(
         units_run: units.run,
         units_resumed: units.resumed,
         units_skipped: units.skipped,
+        units_failed: Vec::new(),
         plan_seconds,
         unit_seconds: units.seconds,
         seconds: t0.elapsed().as_secs_f64(),

@@ -38,12 +38,40 @@ pub struct GenReport {
     pub units_resumed: usize,
     /// Units skipped because their pose already held its cap of grasps.
     pub units_skipped: usize,
+    /// Units that failed (a panic in the unit): nothing was written, the journal keeps the
+    /// other units, and rerunning the same command runs only the missing ones.
+    pub units_failed: Vec<UnitFailure>,
     /// Wall time of planning, seconds.
     pub plan_seconds: Real,
     /// Wall time of the units, seconds.
     pub unit_seconds: Real,
     /// Wall time in all, seconds.
     pub seconds: Real,
+}
+
+/// A unit that failed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UnitFailure {
+    /// Catalogue name of the object.
+    pub object: String,
+    /// Rest pose index of the object.
+    pub rest_pose: usize,
+    /// The pose's cloud id in the dataset.
+    pub cloud_id: u32,
+    /// The unit's index within its pose.
+    pub unit: u32,
+    /// What went wrong.
+    pub message: String,
+}
+
+impl std::fmt::Display for UnitFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "unit {} of {} rest pose {} (cloud {}) failed: {}",
+            self.unit, self.object, self.rest_pose, self.cloud_id, self.message
+        )
+    }
 }
 
 /// Per-object sums over the poses of `plan`, their outcomes and wall times.
@@ -120,6 +148,17 @@ impl GenReport {
     /// timings, and where the output (a dataset, or a shard file with `shard`) went.
     pub fn run_line(&self, shard: bool) -> String {
         let what = if shard { "shard file" } else { "dataset" };
+        if !self.units_failed.is_empty() {
+            return format!(
+                "{} units planned; {} run here, {} resumed from the journal, {} FAILED; \
+                 nothing written to {}: the journal keeps the finished units, rerun the same command to run the rest",
+                self.units_planned,
+                self.units_run,
+                self.units_resumed,
+                self.units_failed.len(),
+                self.out.display()
+            );
+        }
         format!(
             "{} units planned; {} run here, {} resumed from the journal, {} skipped (pose cap reached); \
              planning {:.1} s, IK {:.1} s, total {:.1} s; {what} written to {}",

@@ -20,9 +20,10 @@ use crate::grasp::Scene;
 use crate::hand::HandConfig;
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use std::collections::BTreeMap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::Instant;
 
 /// Progress reports of [`super::run`].
@@ -90,8 +91,26 @@ struct WorkerState {
     run: usize,
     /// Units skipped because their pose already held its cap of grasps.
     skipped: usize,
-    /// The first error; the workers stop once it is set.
+    /// The first error that concerns every unit (the journal cannot be written); the
+    /// workers stop once it is set.
     error: Option<crate::Error>,
+    /// Units that panicked: reported, not journaled, the other units go on.
+    failed: Vec<(UnitKey, String)>,
+}
+
+/// The shared state, also after a worker panicked while holding it: every update under the
+/// lock is a single insert or increment, so the state is consistent either way.
+fn lock(state: &Mutex<WorkerState>) -> MutexGuard<'_, WorkerState> {
+    state.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The text of a panic payload.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 /// The units of this process after [`run_units`].
@@ -106,6 +125,8 @@ pub(super) struct UnitsDone {
     pub resumed: usize,
     /// Units skipped (pose cap reached).
     pub skipped: usize,
+    /// Units that failed, with why, in key order.
+    pub failed: Vec<(UnitKey, String)>,
     /// Wall time of the units, seconds.
     pub seconds: f64,
 }
@@ -121,6 +142,7 @@ pub(super) fn run_units(
     shard: Option<Shard>,
     pool: &rayon::ThreadPool,
     progress: &(dyn Fn(Progress) + Sync),
+    fail_unit: Option<usize>,
 ) -> crate::Result<UnitsDone> {
     let owned: Vec<UnitKey> = plan
         .unit_keys()
@@ -168,7 +190,9 @@ pub(super) fn run_units(
         run: 0,
         skipped: 0,
         error: None,
+        failed: Vec::new(),
     });
+    let fail_key = fail_unit.and_then(|g| plan.unit_keys().get(g).copied());
     let skip_allowed = shard.is_none();
     let threads = pool.current_num_threads();
     pool.scope(|s| {
@@ -177,7 +201,7 @@ pub(super) fn run_units(
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&key) = todo.get(i) else { break };
                 {
-                    let mut st = state.lock().expect("no worker panics holding the lock");
+                    let mut st = lock(&state);
                     if st.error.is_some() {
                         break;
                     }
@@ -191,9 +215,34 @@ pub(super) fn run_units(
                         continue;
                     }
                 }
-                let r = run_unit(&work[key.0 as usize], key.1, config);
+                let ran = catch_unwind(AssertUnwindSafe(|| {
+                    if fail_key == Some(key) {
+                        panic!("injected fault (test hook)");
+                    }
+                    run_unit(&work[key.0 as usize], key.1, config)
+                }));
+                let r = match ran {
+                    Ok(r) => r,
+                    Err(payload) => {
+                        let why = panic_message(payload.as_ref());
+                        let w = &work[key.0 as usize];
+                        tracing::error!(
+                            "unit {} of {} rest pose {} (cloud {}) failed: {why}; the other units go on",
+                            key.1,
+                            w.plan.object,
+                            w.plan.rest_pose,
+                            key.0
+                        );
+                        lock(&state).failed.push((key, why));
+                        progress(Progress::Unit {
+                            attempts: unit_len(&key),
+                            certified: 0,
+                        });
+                        continue;
+                    }
+                };
                 let recorded = journal.record(&r);
-                let mut st = state.lock().expect("no worker panics holding the lock");
+                let mut st = lock(&state);
                 if let Err(e) = recorded {
                     st.error.get_or_insert(e.into());
                     break;
@@ -207,18 +256,18 @@ pub(super) fn run_units(
             });
         }
     });
-    let state = state
-        .into_inner()
-        .expect("no worker panics holding the lock");
+    let mut state = state.into_inner().unwrap_or_else(PoisonError::into_inner);
     if let Some(e) = state.error {
         return Err(e);
     }
+    state.failed.sort_by_key(|f| f.0);
     Ok(UnitsDone {
         owned,
         done: state.done,
         run: state.run,
         resumed: resumed.len(),
         skipped: state.skipped,
+        failed: state.failed,
         seconds: start.elapsed().as_secs_f64(),
     })
 }
