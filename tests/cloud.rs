@@ -507,3 +507,57 @@ mod files {
         assert_eq!(load_cloud(&p, 1.0).unwrap().points.len(), 3);
     }
 }
+
+/// `n` points evenly over a sphere of radius `r` resting on the table.
+fn ball_points(n: usize, r: f64) -> Vec<Point3> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let s = (1.0 - z * z).sqrt();
+            let t = golden * i as f64;
+            Point3::new(r * s * t.cos(), r * s * t.sin(), r * (1.0 + z))
+        })
+        .collect()
+}
+
+#[test]
+fn a_cloud_over_the_limit_is_thinned_deterministically_below_it() {
+    use dexgrasp::geometry::cloud::{downsample_to, DEFAULT_MAX_SURFACE_POINTS};
+    assert_eq!(DEFAULT_MAX_SURFACE_POINTS, 200_000);
+    let cloud = PointCloud::new("ball", ball_points(20_000, 0.04), None);
+    let (same, cell) = downsample_to(cloud.clone(), 20_000).unwrap();
+    assert!(cell.is_none());
+    assert_eq!(same.points, cloud.points);
+    let (thin, cell) = downsample_to(cloud.clone(), 3_000).unwrap();
+    let cell = cell.unwrap();
+    assert!(thin.points.len() <= 3_000, "{}", thin.points.len());
+    // Not thinned far past the limit: the side grows by small steps.
+    assert!(thin.points.len() >= 1_000, "{}", thin.points.len());
+    assert_eq!(thin.points, cloud.voxel_downsample(cell).unwrap().points);
+    let (again, _) = downsample_to(cloud, 3_000).unwrap();
+    assert_eq!(again.points, thin.points);
+
+    // Object::from_cloud applies the limit of its config.
+    let config = CloudSurfaceConfig {
+        max_points: 3_000,
+        ..Default::default()
+    };
+    let o = Object::from_cloud(
+        "ball",
+        PointCloud::new("ball", ball_points(20_000, 0.04), None),
+        None,
+        config,
+    )
+    .unwrap();
+    assert_eq!(o.mesh.vertices, thin.points);
+    let volume = 4.0 / 3.0 * std::f64::consts::PI * 0.04f64.powi(3);
+    // The shadow hull of a ball: the ball plus the cylinder below its equator, half a ball
+    // more in volume... bounded by the cylinder r²·2r.
+    assert!(o.mass > 500.0 * volume * 0.9, "{}", o.mass);
+    assert!(
+        o.mass < 500.0 * 2.0 * std::f64::consts::PI * 0.04f64.powi(3),
+        "{}",
+        o.mass
+    );
+}

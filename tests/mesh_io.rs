@@ -355,3 +355,44 @@ fn bad_paths_formats_and_scales_are_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn a_mesh_over_the_triangle_limit_is_a_clear_error() {
+    use dexgrasp::geometry::mesh_io::{check_triangle_count, MAX_MESH_TRIANGLES};
+    let path = Path::new("huge.stl");
+    assert!(check_triangle_count(path, MAX_MESH_TRIANGLES, MAX_MESH_TRIANGLES).is_ok());
+    let e = check_triangle_count(path, 13, 12).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            MeshError::TooManyTriangles {
+                triangles: 13,
+                limit: 12,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let msg = e.to_string();
+    assert!(msg.starts_with("huge.stl: 13 triangles"), "{msg}");
+    assert!(msg.contains("decimate"), "{msg}");
+}
+
+#[test]
+#[ignore = "writes and loads a 10⁶-triangle mesh (seconds)"]
+fn a_million_triangles_load() {
+    use dexgrasp::geometry::primitives::sphere_mesh;
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = sphere_mesh("ball", 0.05, 708);
+    assert!(mesh.faces.len() >= 1_000_000, "{}", mesh.faces.len());
+    let path = dir.path().join("ball.obj");
+    save_obj(&mesh, &path).unwrap();
+    let t0 = std::time::Instant::now();
+    let loaded = load_mesh(&path, 1.0).unwrap();
+    assert_eq!(loaded.faces.len(), mesh.faces.len());
+    eprintln!(
+        "{} triangles loaded in {:.2} s",
+        loaded.faces.len(),
+        t0.elapsed().as_secs_f64()
+    );
+}

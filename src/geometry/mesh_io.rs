@@ -20,6 +20,22 @@ pub const MIN_EXTENT: Real = 0.005;
 /// Extent a suggested `--scale` aims for: a typical graspable object.
 const TYPICAL_EXTENT: Real = 0.2;
 
+/// Most triangles [`load_mesh`] accepts: beyond it the signed-distance structures outgrow a
+/// planner's memory and time; decimate the mesh first.
+pub const MAX_MESH_TRIANGLES: usize = 5_000_000;
+
+/// The [`MeshError::TooManyTriangles`] check of [`load_mesh`], with the limit as a parameter.
+pub fn check_triangle_count(path: &Path, triangles: usize, limit: usize) -> Result<(), MeshError> {
+    if triangles > limit {
+        return Err(MeshError::TooManyTriangles {
+            path: path.to_owned(),
+            triangles,
+            limit,
+        });
+    }
+    Ok(())
+}
+
 /// Why a mesh could not be loaded or was rejected. Every message names the file or mesh, what
 /// was wrong, and how to fix it.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +58,16 @@ pub enum MeshError {
         format: &'static str,
         /// What the parser reported.
         message: String,
+    },
+    /// More triangles than [`MAX_MESH_TRIANGLES`].
+    #[error("{path}: {triangles} triangles, over the limit of {limit}; decimate the mesh (e.g. quadric decimation in MeshLab or Blender) to at most {limit} triangles")]
+    TooManyTriangles {
+        /// The file.
+        path: PathBuf,
+        /// Triangles in the file.
+        triangles: usize,
+        /// The limit.
+        limit: usize,
     },
     /// The extension is none of `obj`, `stl`, `ply`.
     #[error("{path}: unsupported mesh format `{ext}`; convert it to .obj, .stl or .ply")]
@@ -142,6 +168,7 @@ pub fn load_mesh(path: &Path, scale: Real) -> Result<Mesh, MeshError> {
         .into());
     }
     let mut mesh = loader(path, file)?;
+    check_triangle_count(path, mesh.faces.len(), MAX_MESH_TRIANGLES)?;
     for p in &mut mesh.vertices {
         p.coords *= scale;
     }

@@ -11,7 +11,8 @@
 
 use super::catalogue::{find, CatalogueError};
 use super::cloud::{
-    CloudError, CloudSurface, CloudSurfaceConfig, PointCloud, DEFAULT_NORMAL_NEIGHBOURS,
+    downsample_to, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud,
+    DEFAULT_NORMAL_NEIGHBOURS,
 };
 use super::mesh::Mesh;
 use super::mesh_io::{load_mesh, MeshError};
@@ -25,6 +26,9 @@ pub const DEFAULT_MASS: Real = 0.3;
 /// Density given to a cloud object without a stated mass, kg/m³, applied to the volume of the
 /// convex hull of its points and their shadows on the table.
 pub const DEFAULT_CLOUD_DENSITY: Real = 500.0;
+
+/// Most points of a downsampled cloud used for its mass estimate (the shadow hull).
+const HULL_POINTS: usize = 20_000;
 
 /// Why an object could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -148,9 +152,25 @@ impl Object {
         config: CloudSurfaceConfig,
     ) -> Result<Object, ObjectError> {
         let name = name.into();
+        let before = cloud.points.len();
+        let (cloud, cell) = downsample_to(cloud, config.max_points)?;
+        if let Some(cell) = cell {
+            tracing::warn!(
+                "{}: {before} points are over the limit of {}; voxel-downsampled ({:.2} mm voxels) to {} points",
+                cloud.source,
+                config.max_points,
+                1e3 * cell,
+                cloud.points.len()
+            );
+        }
         let cloud = cloud.with_normals(DEFAULT_NORMAL_NEIGHBOURS)?;
         let surface = CloudSurface::new(&cloud, config)?;
-        let hull = shadow_hull(&cloud)?;
+        // A thinned cloud's hull (for the mass only) comes from a coarser copy: parry's hull of
+        // 2 × 200,000 points takes seconds, and the volume changes by about a voxel's depth.
+        let hull = match cell {
+            Some(_) => shadow_hull(&downsample_to(cloud.clone(), HULL_POINTS)?.0)?,
+            None => shadow_hull(&cloud)?,
+        };
         let volume = hull.volume();
         let mass = mass.unwrap_or(DEFAULT_CLOUD_DENSITY * volume);
         if !(mass.is_finite() && mass > 0.0) {

@@ -23,11 +23,13 @@ pub mod io;
 pub mod normals;
 pub(crate) mod pcd;
 pub mod surface;
+pub mod voxel;
 
 pub use index::{median_spacing, PointIndex};
 pub use io::load_cloud;
 pub use normals::{estimate_normals, DEFAULT_NORMAL_NEIGHBOURS};
 pub use surface::{CloudQuery, CloudSurface, CloudSurfaceConfig, ImplicitValue};
+pub use voxel::{downsample_to, DEFAULT_MAX_SURFACE_POINTS};
 
 use super::mesh_io::{scale_suggestion, MAX_EXTENT, MIN_EXTENT};
 use crate::math::{Point3, Real, Vec3};
@@ -258,30 +260,30 @@ impl PointCloud {
                 "voxel size must be a positive length in metres, got {cell}"
             )));
         }
-        let mut cells: std::collections::BTreeMap<[i64; 3], Vec<usize>> = Default::default();
-        for (i, p) in self.points.iter().enumerate() {
-            let key = [0, 1, 2].map(|k| (p[k] / cell).floor() as i64);
-            cells.entry(key).or_default().push(i);
-        }
-        let mut points = Vec::with_capacity(cells.len());
-        let mut normals = self
-            .normals
-            .as_ref()
-            .map(|_| Vec::with_capacity(cells.len()));
-        for members in cells.values() {
-            let mean = members
-                .iter()
-                .fold(Vec3::zeros(), |acc, &i| acc + self.points[i].coords)
-                / members.len() as Real;
+        let keys: Vec<[i64; 3]> = self
+            .points
+            .iter()
+            .map(|p| [0, 1, 2].map(|k| (p[k] / cell).floor() as i64))
+            .collect();
+        // Sorted by (cell, index): cells in key order, members in input order, without a
+        // map of vectors (a 10⁶-point cloud would allocate one per cell).
+        let mut order: Vec<u32> = (0..self.points.len() as u32).collect();
+        order.sort_unstable_by_key(|&i| (keys[i as usize], i));
+        let mut points = Vec::new();
+        let mut normals = self.normals.as_ref().map(|_| Vec::new());
+        for members in order.chunk_by(|&a, &b| keys[a as usize] == keys[b as usize]) {
+            let mean = members.iter().fold(Vec3::zeros(), |acc, &i| {
+                acc + self.points[i as usize].coords
+            }) / members.len() as Real;
             let best = members
                 .iter()
-                .copied()
+                .map(|&i| i as usize)
                 .min_by(|&a, &b| {
                     let da = (self.points[a].coords - mean).norm_squared();
                     let db = (self.points[b].coords - mean).norm_squared();
                     da.total_cmp(&db).then(a.cmp(&b))
                 })
-                .unwrap_or(members[0]);
+                .unwrap_or(members[0] as usize);
             points.push(self.points[best]);
             if let (Some(out), Some(src)) = (&mut normals, &self.normals) {
                 out.push(src[best]);

@@ -90,6 +90,9 @@ pub struct CloudSurfaceConfig {
     pub max_iterations: usize,
     /// The iteration stops once the step is below this, metres.
     pub tolerance: Real,
+    /// A cloud with more points is voxel-downsampled to at most this many before an object
+    /// is built from it ([`crate::geometry::object::Object::from_cloud`]; a note on stderr).
+    pub max_points: usize,
 }
 
 impl Default for CloudSurfaceConfig {
@@ -98,6 +101,7 @@ impl Default for CloudSurfaceConfig {
             support_radius: None,
             max_iterations: 12,
             tolerance: 1e-9,
+            max_points: super::voxel::DEFAULT_MAX_SURFACE_POINTS,
         }
     }
 }
