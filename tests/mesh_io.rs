@@ -383,7 +383,7 @@ fn a_mesh_over_the_triangle_limit_is_a_clear_error() {
 fn a_million_triangles_load() {
     use dexgrasp::geometry::primitives::sphere_mesh;
     let dir = tempfile::tempdir().unwrap();
-    let mesh = sphere_mesh("ball", 0.05, 708);
+    let mesh = sphere_mesh("ball", 0.05, 1002);
     assert!(mesh.faces.len() >= 1_000_000, "{}", mesh.faces.len());
     let path = dir.path().join("ball.obj");
     save_obj(&mesh, &path).unwrap();
