@@ -95,6 +95,9 @@ fn box_and_sphere_clearances_agree_with_parry_exact_distances() {
                         .unwrap()
                         .dist
                 }
+                CollisionGeometry::Convex { .. } => {
+                    unreachable!("the Allegro hand has no mesh hulls")
+                }
                 CollisionGeometry::Sphere { radius } => {
                     query::contact(&pose, &Ball::new(radius), &ball_pose, &parry_ball, 1.0)
                         .unwrap()
@@ -171,6 +174,7 @@ fn table_clearance_matches_parry_half_space() {
                     .unwrap()
                     .dist
             }
+            CollisionGeometry::Convex { .. } => unreachable!("the Allegro hand has no mesh hulls"),
             CollisionGeometry::Sphere { radius } => {
                 query::contact(
                     &iso_to_parry(&Iso3::identity()),

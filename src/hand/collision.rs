@@ -2,7 +2,7 @@
 //! witness points and gradients with respect to q.
 //!
 //! # What is computed
-//! For each hand shape `S` (URDF boxes and spheres) and obstacle `O` the clearance
+//! For each hand shape `S` (URDF boxes, spheres and mesh hulls) and obstacle `O` the clearance
 //! φ(q) = signed distance between `S(q)` and `O`: positive when apart, negative when they
 //! overlap. Its gradient is with respect to the increment δ of [`super::config`].
 //!
@@ -17,6 +17,11 @@
 //!      (a convex box first enters a smooth surface with a corner or an edge). A box wholly
 //!      inside the object shows here too, since its corners are inside.
 //!
+//! - **Convex mesh hull vs object**: the box's two tests with the hull in the box's place:
+//!   the field at probes along the hull's edges, and the exact signed distance to the hull
+//!   (parry's point projection) at the object's surface samples. Against the table a hull's
+//!   clearance is its lowest vertex's height (exact).
+//!
 //!   The sampled minimum can miss an overlap thinner than about half the sample spacing;
 //!   `ClearanceConfig` sets both spacings. Beyond `margin` from the object a box is not
 //!   refined: the answer D(centre) − (bounding radius) is then a lower bound that is itself
@@ -29,11 +34,12 @@
 //! This is exact wherever the witness pair is unique (the envelope theorem).
 
 use super::kinematics::Kinematics;
-use super::model::{CollisionGeometry, CollisionShape, HandModel, JointKind};
+use super::model::{CollisionGeometry, CollisionShape, ConvexHull, HandModel, JointKind};
 use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
-use crate::math::{Iso3, Point3, Real, Vec3};
+use crate::math::{point_from_glam, to_glam, Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
+use parry3d_f64::query::PointQuery;
 use std::sync::Arc;
 
 /// Sampling and refinement settings of the box-vs-object test.
@@ -80,8 +86,11 @@ pub struct HandShape {
     /// `HandModel::fingertips`): such a tip is meant to touch the object, so only its table
     /// clearance counts.
     pub planner_tip: Option<usize>,
-    /// The box's 12 edges in the shape frame, walked by the probes (empty for spheres).
+    /// The box's 12 edges or the hull's edges in the shape frame, walked by the probes
+    /// (empty for spheres).
     probe_edges: Vec<[Point3; 2]>,
+    /// The hull of a [`CollisionGeometry::Convex`] shape.
+    pub hull: Option<ConvexHull>,
 }
 
 /// The obstacle a clearance was measured against.
@@ -236,11 +245,22 @@ impl HandCollider {
                         .iter()
                         .copied()
                         .find(|&t| model.fingertips[t].link == l),
-                    CollisionGeometry::Box { .. } => None,
+                    CollisionGeometry::Box { .. } | CollisionGeometry::Convex { .. } => None,
                 };
-                let probe_edges = match c.geometry {
-                    CollisionGeometry::Box { half_extents } => box_edges(&half_extents),
-                    CollisionGeometry::Sphere { .. } => Vec::new(),
+                let hull = match c.geometry {
+                    CollisionGeometry::Convex { hull, .. } => {
+                        Some(model.convex_hulls[hull].clone())
+                    }
+                    _ => None,
+                };
+                let probe_edges = match (c.geometry, &hull) {
+                    (CollisionGeometry::Box { half_extents }, _) => box_edges(&half_extents),
+                    (CollisionGeometry::Convex { .. }, Some(h)) => h
+                        .edges
+                        .iter()
+                        .map(|e| e.map(|v| h.vertices[v as usize]))
+                        .collect(),
+                    _ => Vec::new(),
                 };
                 shapes.push(HandShape {
                     link: l,
@@ -248,6 +268,7 @@ impl HandCollider {
                     geometry: c.geometry,
                     planner_tip,
                     probe_edges,
+                    hull,
                 });
             }
         }
@@ -295,6 +316,19 @@ impl HandCollider {
                     .into_iter()
                     .min_by(|a, b| a.z.total_cmp(&b.z))
                     .expect("a box has corners");
+                (lowest, 0.0)
+            }
+            CollisionGeometry::Convex { .. } => {
+                let hull = self.shapes[s]
+                    .hull
+                    .as_ref()
+                    .expect("a convex shape has its hull");
+                let lowest = hull
+                    .vertices
+                    .iter()
+                    .map(|v| pose * v)
+                    .min_by(|a, b| a.z.total_cmp(&b.z))
+                    .expect("a hull has vertices");
                 (lowest, 0.0)
             }
         };
@@ -346,8 +380,15 @@ impl HandCollider {
                 ));
             }
             CollisionGeometry::Box { half_extents } => half_extents,
+            CollisionGeometry::Convex { bound, .. } => Vec3::repeat(bound),
         };
-        let bound = half_extents.norm();
+        // A hull's `half_extents` is the cube about its bounding sphere, so `bound` is the
+        // sphere's radius itself, not the cube's diagonal.
+        let hull = shape.hull.as_ref();
+        let bound = match shape.geometry {
+            CollisionGeometry::Convex { bound, .. } => bound,
+            _ => half_extents.norm(),
+        };
         let margin = self.config.margin;
         if d_center - bound >= margin {
             let on_hand = center - n_center * bound;
@@ -399,18 +440,30 @@ impl HandCollider {
         // 2. Object surface samples against the analytic box: only those within the best
         //    distance so far of the box can improve it.
         let inflate = best.distance.clamp(0.0, margin);
-        let world_half = pose.rotation.to_rotation_matrix().matrix().abs() * half_extents
-            + Vec3::repeat(inflate);
+        let world_half = match hull {
+            // The bounding sphere's cube is the same in every orientation.
+            Some(_) => half_extents + Vec3::repeat(inflate),
+            None => {
+                pose.rotation.to_rotation_matrix().matrix().abs() * half_extents
+                    + Vec3::repeat(inflate)
+            }
+        };
         object
             .samples
             .for_each_near(&(center - world_half), &(center + world_half), |_, x| {
                 let local = pose.inverse_transform_point(x);
                 // d ≥ the largest per-axis excess: such a sample cannot improve the best.
-                let excess = (local.coords.abs() - half_extents).max();
+                let excess = match hull {
+                    Some(_) => local.coords.norm() - bound,
+                    None => (local.coords.abs() - half_extents).max(),
+                };
                 if excess >= best.distance {
                     return;
                 }
-                let (d, on_box, n_local) = box_signed_distance(&half_extents, &local);
+                let (d, on_box, n_local) = match hull {
+                    Some(h) => hull_signed_distance(h, &local),
+                    None => box_signed_distance(&half_extents, &local),
+                };
                 if d < best.distance {
                     best = Witness {
                         distance: d,
@@ -534,4 +587,32 @@ pub fn box_signed_distance(h: &Vec3, p: &Point3) -> (Real, Point3, Vec3) {
         n[axis] = sign;
         (q[axis], on, n)
     }
+}
+
+/// Signed distance from `p` (shape frame) to a convex hull: the distance (negative inside),
+/// the closest point on the hull's surface, and the unit outward normal there.
+pub fn hull_signed_distance(hull: &ConvexHull, p: &Point3) -> (Real, Point3, Vec3) {
+    let proj = hull.shape.project_local_point(to_glam(p), false);
+    let on = point_from_glam(proj.point);
+    let v = p - on;
+    let d = v.norm();
+    let sign = if proj.is_inside { -1.0 } else { 1.0 };
+    let n = if d > 0.0 {
+        v * (sign / d)
+    } else {
+        // On the surface: the outward normal of the face whose plane is nearest.
+        let mut best = (Real::INFINITY, Vec3::z());
+        for f in &hull.faces {
+            let [a, b, c] = f.map(|i| hull.vertices[i as usize]);
+            let n = (b - a).cross(&(c - a));
+            if let Some(n) = n.try_normalize(0.0) {
+                let gap = n.dot(&(p - a)).abs();
+                if gap < best.0 {
+                    best = (gap, n);
+                }
+            }
+        }
+        best.1
+    };
+    (sign * d, on, n)
 }

@@ -48,6 +48,28 @@ pub enum CollisionGeometry {
         /// Radius, metres.
         radius: Real,
     },
+    /// The convex hull of a URDF collision mesh, in its own frame.
+    Convex {
+        /// Index into [`HandModel::convex_hulls`].
+        hull: usize,
+        /// The largest distance of a hull vertex from the frame origin, metres.
+        bound: Real,
+    },
+}
+
+/// The convex hull of a collision mesh, with what the clearance tests walk.
+#[derive(Clone, Debug)]
+pub struct ConvexHull {
+    /// The mesh file it was built from.
+    pub source: String,
+    /// Hull vertices in the shape frame (scaled).
+    pub vertices: Vec<Point3>,
+    /// Hull triangles, counter-clockwise seen from outside.
+    pub faces: Vec<[u32; 3]>,
+    /// The hull's edges as vertex index pairs.
+    pub edges: Vec<[u32; 2]>,
+    /// parry's polyhedron of the same hull, for exact point projection.
+    pub shape: std::sync::Arc<parry3d_f64::shape::ConvexPolyhedron>,
 }
 
 /// A collision primitive fixed to a link.
@@ -119,6 +141,8 @@ pub struct HandModel {
     pub planner_fingers: Vec<usize>,
     /// Joints the planner holds fixed: (joint index, value).
     pub held_joints: Vec<(usize, Real)>,
+    /// Hulls of the URDF's mesh collision elements (see [`CollisionGeometry::Convex`]).
+    pub convex_hulls: Vec<ConvexHull>,
 }
 
 impl HandModel {
@@ -296,6 +320,7 @@ impl HandModel {
             fingertips,
             planner_fingers,
             held_joints,
+            convex_hulls: parsed.hulls,
         })
     }
 

@@ -90,6 +90,7 @@ pub(crate) fn push_constraints(
         let bound = match shape.geometry {
             CollisionGeometry::Sphere { radius } => radius,
             CollisionGeometry::Box { half_extents } => half_extents.norm(),
+            CollisionGeometry::Convex { bound, .. } => bound,
         };
         let table_bound = center.z - bound - collider.config.table_height;
         let object_bound =

@@ -544,7 +544,9 @@ pub fn frame_messages(
                 "size": vec3_json(&(2.0 * half_extents)),
                 "color": color_json(&color),
             })),
-            CollisionGeometry::Sphere { radius } => spheres.push(json!({
+            CollisionGeometry::Sphere { radius }
+            // A mesh hull is drawn as its bounding sphere: the scene carries no hull vertices.
+            | CollisionGeometry::Convex { bound: radius, .. } => spheres.push(json!({
                 "pose": pose_json(&part.pose),
                 "size": vec3_json(&Vec3::repeat(2.0 * radius)),
                 "color": color_json(&color),

@@ -274,7 +274,8 @@ impl<'a> GraspFrame<'a> {
         for part in &self.hand {
             let c = Point3::from(part.pose.translation.vector);
             match part.geometry {
-                CollisionGeometry::Sphere { radius } => {
+                CollisionGeometry::Sphere { radius }
+                | CollisionGeometry::Convex { bound: radius, .. } => {
                     add(c - Vec3::repeat(radius));
                     add(c + Vec3::repeat(radius));
                 }

@@ -239,12 +239,16 @@ impl FrameParts {
                         .hand
                         .extend(box_triangles(&part.pose, &half_extents, color))
                 }
-                CollisionGeometry::Sphere { radius } => parts.hand.extend(sphere_triangles(
-                    &Point3::from(part.pose.translation.vector),
-                    radius,
-                    segments,
-                    color,
-                )),
+                // A mesh hull is drawn as its bounding sphere: the scene carries no hull vertices.
+                CollisionGeometry::Sphere { radius }
+                | CollisionGeometry::Convex { bound: radius, .. } => {
+                    parts.hand.extend(sphere_triangles(
+                        &Point3::from(part.pose.translation.vector),
+                        radius,
+                        segments,
+                        color,
+                    ))
+                }
             }
         }
         let scale = style.metres_per_newton(frame);
