@@ -23,6 +23,9 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
+/// The largest record (or chunk, compressed or not) a reader accepts, bytes: 30 times the
+/// chunk size, and room for a cloud of a million points.
+const MAX_RECORD_BYTES: usize = 32 << 20;
 /// Target size of an uncompressed chunk, bytes.
 const CHUNK_SIZE: u64 = 1 << 20;
 /// Nanoseconds between the log times of consecutive clouds.
@@ -267,6 +270,11 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
         path: path.to_path_buf(),
         source,
     })?;
+    read_dataset_from(BufReader::new(file), path)
+}
+
+/// [`read_dataset`] from any reader, e.g. bytes in memory; `path` only labels errors.
+pub fn read_dataset_from(reader: impl std::io::Read, path: &Path) -> Result<Dataset, DatasetError> {
     let invalid = |message: String| DatasetError::Invalid {
         path: path.to_path_buf(),
         message,
@@ -281,7 +289,13 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
     let mut meta = None;
     let mut clouds: Vec<CloudRecord> = Vec::new();
     let mut grasps = Vec::new();
-    for message in mcap::io::MessageReader::new(BufReader::new(file)) {
+    for message in mcap::io::MessageReader::new_with_options(
+        reader,
+        // A corrupt length field would otherwise size a buffer before any byte is checked.
+        mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(MAX_RECORD_BYTES)
+            .with_prevalidate_chunk_crcs(true),
+    ) {
         let message = message.map_err(|source| DatasetError::Mcap {
             path: path.to_path_buf(),
             source,

@@ -485,11 +485,15 @@ pub fn read(path: &Path) -> Result<GraspsFile, GraspsFileError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let file: GraspsFile =
-        serde_json::from_str(&text).map_err(|source| GraspsFileError::Parse {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    parse(&text, path)
+}
+
+/// Parses and validates `dexgrasp.grasps/1` text; `path` only labels errors.
+pub fn parse(text: &str, path: &Path) -> Result<GraspsFile, GraspsFileError> {
+    let file: GraspsFile = serde_json::from_str(text).map_err(|source| GraspsFileError::Parse {
+        path: path.to_path_buf(),
+        source,
+    })?;
     file.validate().map_err(|source| GraspsFileError::Invalid {
         path: path.to_path_buf(),
         source,

@@ -37,6 +37,20 @@ pub(super) fn parse(text: &str, path: &str, root: &str) -> Result<ParsedUrdf, Ha
             ),
         ));
     }
+    // Names are the keys of everything below (q order, fingertips, held joints).
+    if urdf_links.len() != robot.links.len() {
+        return Err(invalid(
+            "links".into(),
+            "two links share a name; give every link a unique name".into(),
+        ));
+    }
+    let mut joint_names = std::collections::HashSet::new();
+    if let Some(j) = robot.joints.iter().find(|j| !joint_names.insert(&j.name)) {
+        return Err(invalid(
+            format!("joint {}", j.name),
+            "the name is used twice; give every joint a unique name".into(),
+        ));
+    }
     let mut child_joints: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut has_parent: HashMap<&str, &str> = HashMap::new();
     for j in &robot.joints {

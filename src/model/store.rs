@@ -93,11 +93,16 @@ pub fn read_model_file(dir: &Path) -> Result<ModelFile, ModelError> {
         path: path.clone(),
         source,
     })?;
+    parse_model_file(&text, &path)
+}
+
+/// Parses and checks `config.json` text; `path` only labels errors.
+pub fn parse_model_file(text: &str, path: &Path) -> Result<ModelFile, ModelError> {
     let config = |message: String| ModelError::Config {
-        path: path.clone(),
+        path: path.to_path_buf(),
         message,
     };
-    let file: ModelFile = serde_json::from_str(&text).map_err(|e| {
+    let file: ModelFile = serde_json::from_str(text).map_err(|e| {
         config(format!(
             "{e}; expected the config.json that `train --out DIR` writes"
         ))
