@@ -25,6 +25,14 @@ const URDF: &str = include_str!("../data/hands/allegro_right/allegro_right.urdf"
 const SPEC: &str = include_str!("../data/hands/allegro_right/hand.toml");
 const MODEL_CONFIG: &str = include_str!("../data/model/config.json");
 
+/// Held for a whole test: the allocation peak is process-wide, so another test's setup (a
+/// catalogue object's field) must not run while a variant is measured.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Variants per format.
 const COUNT: usize = 10_000;
 /// Allocation bound per variant: the valid files are a few kB.
@@ -43,6 +51,7 @@ fn hand(urdf: &str, spec: &str) -> bool {
 
 #[test]
 fn urdf_variants_load_or_fail_with_a_hand_error() {
+    let _serial = serial();
     let parsed = fuzz("urdf", &[URDF.as_bytes()], 15, COUNT, MAX_BYTES, |v| {
         hand(&text(v), SPEC)
     });
@@ -56,6 +65,7 @@ fn urdf_variants_load_or_fail_with_a_hand_error() {
 
 #[test]
 fn fingertip_spec_variants_load_or_fail_with_a_hand_error() {
+    let _serial = serial();
     let parsed = fuzz("spec", &[SPEC.as_bytes()], 16, COUNT, MAX_BYTES, |v| {
         hand(URDF, &text(v))
     });
@@ -94,6 +104,7 @@ fn grasps_json() -> String {
 
 #[test]
 fn grasps_json_variants_parse_or_fail_with_a_grasps_file_error() {
+    let _serial = serial();
     let valid = grasps_json();
     let path = Path::new("fuzz/grasps.json");
     assert!(json::parse(&valid, path).is_ok());
@@ -165,6 +176,7 @@ fn dataset_mcap() -> Vec<u8> {
 
 #[test]
 fn dataset_mcap_file_reads_from_memory() {
+    let _serial = serial();
     let valid = dataset_mcap();
     let d = read_dataset_from(valid.as_slice(), Path::new("fuzz/d.mcap")).unwrap();
     assert_eq!((d.clouds.len(), d.grasps.len()), (2, 2));
@@ -179,6 +191,7 @@ fn dataset_mcap_file_reads_from_memory() {
 /// 0.26 sizes a string buffer from its 32-bit length prefix before reading it.
 #[test]
 fn dataset_message_variants_decode_or_fail_with_a_record_error() {
+    let _serial = serial();
     let valid = dataset_mcap();
     let d = read_dataset_from(valid.as_slice(), Path::new("fuzz/d.mcap")).unwrap();
     let object = records::default_object_block("005_tomato_soup_can");
@@ -208,6 +221,7 @@ fn dataset_message_variants_decode_or_fail_with_a_record_error() {
 
 #[test]
 fn model_config_variants_parse_or_fail_with_a_model_error() {
+    let _serial = serial();
     let path = Path::new("fuzz/config.json");
     assert!(parse_model_file(MODEL_CONFIG, path).is_ok());
     let parsed = fuzz(
