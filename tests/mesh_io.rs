@@ -389,6 +389,8 @@ fn ply_nan_and_huge_counts_are_clear_errors() {
     assert!(
         matches!(e, MeshError::Parse { .. }) && s.contains("4000000000 `vertex` rows"),
         "{s}"
+    );
+}
 
 #[test]
 fn a_mesh_over_the_triangle_limit_is_a_clear_error() {
