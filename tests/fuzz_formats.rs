@@ -174,6 +174,37 @@ fn dataset_mcap() -> Vec<u8> {
     bytes
 }
 
+/// Byte-level variants of a whole dataset file. Without `dataset::mcap_check`'s walk, a corrupt
+/// string length makes the `mcap` crate size a buffer of up to 4 GiB from it, and this test
+/// fails within its first thousand variants.
+#[test]
+fn dataset_mcap_file_variants_read_or_fail_with_a_dataset_error() {
+    let _serial = serial();
+    let valid = dataset_mcap();
+    let parsed = fuzz("dataset_mcap", &[&valid], 17, COUNT, MAX_BYTES, |v| {
+        let r: Result<_, DatasetError> = read_dataset_from(v, Path::new("fuzz/d.mcap"));
+        r.is_ok()
+    });
+    assert!(parsed > 0 && parsed < COUNT, "{parsed} of {COUNT} parsed");
+}
+
+/// A string whose length prefix claims far more than its record holds is refused by name.
+#[test]
+fn a_huge_string_length_in_a_record_is_named() {
+    let _serial = serial();
+    let mut valid = dataset_mcap();
+    // The header record follows the 8 magic bytes: opcode, u64 length, then `profile`.
+    assert_eq!(valid[8], 0x01);
+    valid[17..21].copy_from_slice(&0xc000_0000u32.to_le_bytes());
+    let e = read_dataset_from(&valid, Path::new("fuzz/d.mcap")).unwrap_err();
+    let s = e.to_string();
+    assert!(matches!(e, DatasetError::Invalid { .. }), "{s}");
+    assert!(
+        s.contains("field `profile`") && s.contains("3221225472 bytes"),
+        "{s}"
+    );
+}
+
 #[test]
 fn dataset_mcap_file_reads_from_memory() {
     let _serial = serial();
@@ -187,8 +218,7 @@ fn dataset_mcap_file_reads_from_memory() {
 }
 
 /// The dataset's message payloads (what the MCAP chunks carry), decoded by the same functions
-/// `read_dataset` calls. Byte-level variants of the whole MCAP file are not fuzzed here: mcap
-/// 0.26 sizes a string buffer from its 32-bit length prefix before reading it.
+/// `read_dataset` calls.
 #[test]
 fn dataset_message_variants_decode_or_fail_with_a_record_error() {
     let _serial = serial();

@@ -23,9 +23,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
-/// The largest record (or chunk, compressed or not) a reader accepts, bytes: 30 times the
-/// chunk size, and room for a cloud of a million points.
-const MAX_RECORD_BYTES: usize = 32 << 20;
+use super::mcap_check::{check_records, MAX_RECORD_BYTES};
 /// Target size of an uncompressed chunk, bytes.
 const CHUNK_SIZE: u64 = 1 << 20;
 /// Nanoseconds between the log times of consecutive clouds.
@@ -266,15 +264,34 @@ impl Drop for DatasetWriter {
 /// validated; every error names the file and, for a bad message, its channel and index.
 /// Channels other than the three of the dataset are skipped.
 pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
-    let file = File::open(path).map_err(|source| DatasetError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    read_dataset_from(BufReader::new(file), path)
+    let open = || {
+        File::open(path)
+            .map(BufReader::new)
+            .map_err(|source| DatasetError::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+    };
+    check_records(open()?, path)?;
+    read_checked(open()?, path)
 }
 
-/// [`read_dataset`] from any reader, e.g. bytes in memory; `path` only labels errors.
-pub fn read_dataset_from(reader: impl std::io::Read, path: &Path) -> Result<Dataset, DatasetError> {
+/// [`read_dataset`] from bytes in memory; `path` only labels errors.
+pub fn read_dataset_from(bytes: &[u8], path: &Path) -> Result<Dataset, DatasetError> {
+    check_records(bytes, path)?;
+    read_checked(bytes, path)
+}
+
+/// The options every reader of our MCAP files uses: a record's length is bounded before a
+/// buffer is sized from it, and a chunk's CRC is verified before its records are parsed.
+pub(crate) fn reader_options() -> mcap::sans_io::LinearReaderOptions {
+    mcap::sans_io::LinearReaderOptions::default()
+        .with_record_length_limit(MAX_RECORD_BYTES)
+        .with_prevalidate_chunk_crcs(true)
+}
+
+/// Reads a stream that [`check_records`] accepted.
+fn read_checked(reader: impl std::io::Read, path: &Path) -> Result<Dataset, DatasetError> {
     let invalid = |message: String| DatasetError::Invalid {
         path: path.to_path_buf(),
         message,
@@ -289,13 +306,7 @@ pub fn read_dataset_from(reader: impl std::io::Read, path: &Path) -> Result<Data
     let mut meta = None;
     let mut clouds: Vec<CloudRecord> = Vec::new();
     let mut grasps = Vec::new();
-    for message in mcap::io::MessageReader::new_with_options(
-        reader,
-        // A corrupt length field would otherwise size a buffer before any byte is checked.
-        mcap::sans_io::LinearReaderOptions::default()
-            .with_record_length_limit(MAX_RECORD_BYTES)
-            .with_prevalidate_chunk_crcs(true),
-    ) {
+    for message in mcap::io::MessageReader::new_with_options(reader, reader_options()) {
         let message = message.map_err(|source| DatasetError::Mcap {
             path: path.to_path_buf(),
             source,

@@ -11,6 +11,7 @@
 //! The generator itself is [`crate::pipeline::gen_dataset`].
 
 pub mod candidates;
+pub mod mcap_check;
 pub mod mcap_io;
 pub mod records;
 pub mod triples;

@@ -503,11 +503,16 @@ pub fn read_shard(path: &Path) -> Result<ShardFile, DatasetError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let open = || {
+        std::fs::File::open(path)
+            .map(std::io::BufReader::new)
+            .map_err(io_err(path))
+    };
+    super::mcap_check::check_records(open()?, path)?;
     let mut meta: Option<serde_json::Value> = None;
     let mut clouds = Vec::new();
     let mut units = Vec::new();
-    for m in mcap::io::MessageReader::new(std::io::BufReader::new(file)) {
+    for m in mcap::io::MessageReader::new_with_options(open()?, super::mcap_io::reader_options()) {
         let m = m.map_err(|source| DatasetError::Mcap {
             path: path.to_path_buf(),
             source,
