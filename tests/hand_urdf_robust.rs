@@ -70,6 +70,18 @@ fn non_finite_numbers_are_rejected_naming_the_element() {
             r#"<box size="0.0408 nan 0.095"/>"#,
             "link palm_link <collision>",
             "finite",
+        ), // A size in millimetres: the clearance probes would never finish.
+        (
+            r#"<box size="0.0408 0.1130 0.095"/>"#,
+            r#"<box size="40.8 113.0 95.0"/>"#,
+            "link palm_link <collision>",
+            "millimetres",
+        ),
+        (
+            r#"<box size="0.0408 0.1130 0.095"/>"#,
+            r#"<box size="0.0408 1e308 0.095"/>"#,
+            "link palm_link <collision>",
+            "metres",
         ),
     ];
     for (from, to, field, word) in cases {

@@ -267,6 +267,23 @@ fn collision_shapes(
                 message: "collision geometry must have positive, finite size".into(),
             });
         }
+        // Clearance probes scale with a shape's size, so an absurd one would never finish.
+        let half_size = match &geometry {
+            CollisionGeometry::Box { half_extents } => half_extents.max(),
+            CollisionGeometry::Sphere { radius } => *radius,
+            CollisionGeometry::Convex { bound, .. } => *bound,
+        };
+        if 2.0 * half_size > MAX_SHAPE_SIZE {
+            return Err(HandError::Invalid {
+                path: path.to_string(),
+                field: format!("link {} <collision>", link.name),
+                message: format!(
+                    "a {:.3} m shape, over the {MAX_SHAPE_SIZE} m a hand's link can be; URDF \
+                     sizes are metres (a size in millimetres gives this)",
+                    2.0 * half_size
+                ),
+            });
+        }
         shapes.push(CollisionShape { origin, geometry });
     }
     Ok(shapes)
@@ -350,6 +367,9 @@ fn convex_hull(
         shape: Arc::new(shape),
     })
 }
+
+/// The largest collision shape a hand link may have (box edge, sphere or hull diameter), metres.
+pub const MAX_SHAPE_SIZE: Real = 1.0;
 
 /// The pose of a URDF `<origin>`, or an error naming `field` when any of its numbers is not
 /// finite.
