@@ -251,45 +251,57 @@ where
     }
 }
 
+/// A flag value out of its range: what was given and what to give instead (clap prints it
+/// after the flag's name).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct FlagValueError(String);
+
+impl From<String> for FlagValueError {
+    fn from(message: String) -> Self {
+        Self(message)
+    }
+}
+
 /// A `value_parser` for a finite number greater than zero.
-pub fn positive_real(s: &str) -> Result<Real, String> {
+pub fn positive_real(s: &str) -> Result<Real, FlagValueError> {
     match s.trim().parse::<Real>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!(
-            "{v} is not allowed; give a finite number greater than 0"
-        )),
-        Err(e) => Err(format!("{e}; give a finite number greater than 0")),
+        Ok(v) => Err(format!("{v} is not allowed; give a finite number greater than 0").into()),
+        Err(e) => Err(format!("{e}; give a finite number greater than 0").into()),
     }
 }
 
 /// A `value_parser` for a finite number at least zero.
-pub fn non_negative_real(s: &str) -> Result<Real, String> {
+pub fn non_negative_real(s: &str) -> Result<Real, FlagValueError> {
     match s.trim().parse::<Real>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not allowed; give a finite number ≥ 0")),
-        Err(e) => Err(format!("{e}; give a finite number ≥ 0")),
+        Ok(v) => Err(format!("{v} is not allowed; give a finite number ≥ 0").into()),
+        Err(e) => Err(format!("{e}; give a finite number ≥ 0").into()),
     }
 }
 
 /// A `value_parser` for a fraction in [0, 1).
-pub fn fraction(s: &str) -> Result<Real, String> {
+pub fn fraction(s: &str) -> Result<Real, FlagValueError> {
     match s.trim().parse::<Real>() {
         Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{v} is not allowed; give a number with 0 ≤ x < 1")),
-        Err(e) => Err(format!("{e}; give a number with 0 ≤ x < 1")),
+        Ok(v) => Err(format!("{v} is not allowed; give a number with 0 ≤ x < 1").into()),
+        Err(e) => Err(format!("{e}; give a number with 0 ≤ x < 1").into()),
     }
 }
 
 /// A `value_parser` for a whole number at least 1.
-pub fn positive_int<T>(s: &str) -> Result<T, String>
+pub fn positive_int<T>(s: &str) -> Result<T, FlagValueError>
 where
     T: std::str::FromStr + PartialOrd + From<u8>,
     T::Err: std::fmt::Display,
 {
     match s.trim().parse::<T>() {
         Ok(v) if v >= T::from(1) => Ok(v),
-        Ok(_) => Err("0 is not allowed; give a whole number ≥ 1".into()),
-        Err(e) => Err(format!("{e}; give a whole number ≥ 1")),
+        Ok(_) => Err("0 is not allowed; give a whole number ≥ 1"
+            .to_string()
+            .into()),
+        Err(e) => Err(format!("{e}; give a whole number ≥ 1").into()),
     }
 }
 
