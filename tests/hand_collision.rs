@@ -1,6 +1,9 @@
 //! Hand clearance against independent references: parry's exact convex queries for boxes and
 //! balls, the closed-form table distance, and central differences for the gradients.
 
+mod common;
+
+use common::sphere_points;
 use dexgrasp::geometry::field::SphereField;
 use dexgrasp::hand::collision::{
     box_signed_distance, ClearanceConfig, HandCollider, ObjectCollider, Obstacle,
@@ -10,20 +13,6 @@ use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{iso_to_parry, to_glam, Iso3, Point3, Real, Vec3};
 use parry3d_f64::query::{self, PointQuery};
 use parry3d_f64::shape::{Ball, Cuboid, HalfSpace};
-
-/// Points on a sphere, ~`spacing` apart (Fibonacci lattice).
-fn sphere_points(c: &Point3, r: Real, spacing: Real) -> Vec<Point3> {
-    let n = (4.0 * std::f64::consts::PI * r * r / (spacing * spacing)).ceil() as usize;
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as Real + 0.5) / n as Real;
-            let rho = (1.0 - z * z).sqrt();
-            let t = golden * i as Real;
-            c + Vec3::new(rho * t.cos(), rho * t.sin(), z) * r
-        })
-        .collect()
-}
 
 #[test]
 fn box_signed_distance_matches_parry_cuboid_projection() {

@@ -1,6 +1,9 @@
 //! URDF robustness: non-finite numbers are errors that name the joint or link and the field,
 //! and mesh collision elements are loaded as convex hulls and checked like any other shape.
 
+mod common;
+
+use common::sphere_points;
 use dexgrasp::geometry::field::SphereField;
 use dexgrasp::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider, Obstacle};
 use dexgrasp::hand::model::CollisionGeometry;
@@ -113,19 +116,6 @@ fn mesh_hand(dir: &Path, mesh: &str, scale: &str) -> PathBuf {
     std::fs::write(&path, urdf).unwrap();
     std::fs::write(dir.join("hand.toml"), SPEC).unwrap();
     path
-}
-
-fn sphere_points(c: &Point3, r: Real, spacing: Real) -> Vec<Point3> {
-    let n = (4.0 * std::f64::consts::PI * r * r / (spacing * spacing)).ceil() as usize;
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as Real + 0.5) / n as Real;
-            let rho = (1.0 - z * z).sqrt();
-            let t = golden * i as Real;
-            c + Vec3::new(rho * t.cos(), rho * t.sin(), z) * r
-        })
-        .collect()
 }
 
 #[test]

@@ -179,3 +179,17 @@ pub fn upright_soup_can() -> (dexgrasp::geometry::object::Object, dexgrasp::math
         .body_to_world;
     (object, pose)
 }
+
+/// Points on a sphere, ~`spacing` apart (Fibonacci lattice).
+pub fn sphere_points(c: &Point3, r: Real, spacing: Real) -> Vec<Point3> {
+    let n = (4.0 * std::f64::consts::PI * r * r / (spacing * spacing)).ceil() as usize;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as Real + 0.5) / n as Real;
+            let rho = (1.0 - z * z).sqrt();
+            let t = golden * i as Real;
+            c + Vec3::new(rho * t.cos(), rho * t.sin(), z) * r
+        })
+        .collect()
+}

@@ -164,6 +164,12 @@ pub struct PointCloud {
     pub normals: Option<Vec<Vec3>>,
 }
 
+/// The integer coordinates of the cube of edge `cell` (metres) that holds `p`: one voxel grid
+/// for [`PointCloud::voxel_downsample`] and for sizing it in [`voxel::downsample_to`].
+pub(crate) fn voxel_key(p: &Point3, cell: Real) -> [i64; 3] {
+    [0, 1, 2].map(|k| (p[k] / cell).floor() as i64)
+}
+
 impl PointCloud {
     /// A cloud from its parts, not validated.
     pub fn new(source: impl Into<String>, points: Vec<Point3>, normals: Option<Vec<Vec3>>) -> Self {
@@ -261,11 +267,7 @@ impl PointCloud {
                 "voxel size must be a positive length in metres, got {cell}"
             )));
         }
-        let keys: Vec<[i64; 3]> = self
-            .points
-            .iter()
-            .map(|p| [0, 1, 2].map(|k| (p[k] / cell).floor() as i64))
-            .collect();
+        let keys: Vec<[i64; 3]> = self.points.iter().map(|p| voxel_key(p, cell)).collect();
         // Sorted by (cell, index): cells in key order, members in input order, without a
         // map of vectors (a 10⁶-point cloud would allocate one per cell).
         let mut order: Vec<u32> = (0..self.points.len() as u32).collect();

@@ -25,7 +25,7 @@ fn occupied(cloud: &PointCloud, cell: Real) -> usize {
     let keys: HashSet<[i64; 3]> = cloud
         .points
         .iter()
-        .map(|p| [0, 1, 2].map(|k| (p[k] / cell).floor() as i64))
+        .map(|p| super::voxel_key(p, cell))
         .collect();
     keys.len()
 }
