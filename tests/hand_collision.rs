@@ -76,24 +76,10 @@ fn box_and_sphere_clearances_agree_with_parry_exact_distances() {
                 continue;
             };
             let pose = iso_to_parry(&collider.shape_pose(&kin, s));
-            let want = match shape.geometry {
-                CollisionGeometry::Box { half_extents } => {
-                    let cub = Cuboid::new(dexgrasp::math::vec_to_glam(&half_extents));
-                    query::contact(&pose, &cub, &ball_pose, &parry_ball, 1.0)
-                        .unwrap()
-                        .unwrap()
-                        .dist
-                }
-                CollisionGeometry::Convex { .. } => {
-                    unreachable!("the Allegro hand has no mesh hulls")
-                }
-                CollisionGeometry::Sphere { radius } => {
-                    query::contact(&pose, &Ball::new(radius), &ball_pose, &parry_ball, 1.0)
-                        .unwrap()
-                        .unwrap()
-                        .dist
-                }
-            };
+            let want = query::contact(&pose, shape.parry_shape().as_ref(), &ball_pose, &parry_ball, 1.0)
+                .unwrap()
+                .unwrap()
+                .dist;
             if want > ClearanceConfig::default().margin {
                 // Far from the object the answer is coarse, but never near contact.
                 assert!(
@@ -155,28 +141,16 @@ fn table_clearance_matches_parry_half_space() {
         let c = collider.table_clearance(&model, &kin, s);
         assert_eq!(c.obstacle, Obstacle::Table);
         let pose = iso_to_parry(&collider.shape_pose(&kin, s));
-        let want = match shape.geometry {
-            CollisionGeometry::Box { half_extents } => {
-                let cub = Cuboid::new(dexgrasp::math::vec_to_glam(&half_extents));
-                query::contact(&iso_to_parry(&Iso3::identity()), &plane, &pose, &cub, 10.0)
-                    .unwrap()
-                    .unwrap()
-                    .dist
-            }
-            CollisionGeometry::Convex { .. } => unreachable!("the Allegro hand has no mesh hulls"),
-            CollisionGeometry::Sphere { radius } => {
-                query::contact(
-                    &iso_to_parry(&Iso3::identity()),
-                    &plane,
-                    &pose,
-                    &Ball::new(radius),
-                    10.0,
-                )
-                .unwrap()
-                .unwrap()
-                .dist
-            }
-        };
+        let want = query::contact(
+            &iso_to_parry(&Iso3::identity()),
+            &plane,
+            &pose,
+            shape.parry_shape().as_ref(),
+            10.0,
+        )
+        .unwrap()
+        .unwrap()
+        .dist;
         assert!(
             (c.distance - want).abs() < 1e-9,
             "shape {s}: {} vs {want}",
@@ -318,42 +292,42 @@ fn box_clearance_on_the_real_mustard_scan_matches_parry_mesh_distance() {
     );
 }
 
-/// The distal boxes that carry a planner tip end one tip radius before the tip centre along the
-/// finger, with their cross-section and knuckle end unchanged; every other shape is the URDF's.
+/// The hand's collision geometry is DexGraspBench's Allegro (MuJoCo Menagerie): every distal
+/// box ends 16 mm past its distal joint (thumb 31.4 mm) with its cross-section and knuckle end
+/// unchanged, and every fingertip carries an r = 12 mm pad capsule whose axis runs from 9 to
+/// 29 mm past the distal joint (thumb 27 to 43 mm). Every other shape is the URDF's.
 #[test]
-fn distal_boxes_are_cut_one_tip_radius_short_of_the_planner_tip_centres() {
+fn distal_boxes_and_pads_match_the_menagerie_allegro() {
     use dexgrasp::hand::collision::fingertip_pad_cut;
     use dexgrasp::hand::model::CollisionShape;
     let model = HandModel::allegro_right();
     let collider = HandCollider::new(&model, ClearanceConfig::default());
-    let mut cut = 0;
-    let mut urdf_shapes = 0;
+    // Distal link: (box end, pad axis from, pad axis to), metres past the distal joint.
+    let expected = |name: &str| match name {
+        "link_3" | "link_7" | "link_11" => Some((0.016, 0.009, 0.029)),
+        "link_15" => Some((0.0314, 0.027, 0.043)),
+        _ => None,
+    };
+    let (mut cut, mut pads, mut urdf_shapes) = (0, 0, 0);
     for (l, link) in model.links.iter().enumerate() {
-        let ours: Vec<_> = collider.shapes.iter().filter(|s| s.link == l).collect();
-        assert_eq!(ours.len(), link.collision.len(), "link {}", link.name);
-        let tip = model
-            .planner_fingers
+        let ours: Vec<_> = collider
+            .shapes
             .iter()
-            .map(|&t| &model.fingertips[t])
-            .find(|t| model.links[t.link].parent == Some(l));
+            .filter(|s| s.link == l && !matches!(s.geometry, CollisionGeometry::Capsule { .. }))
+            .collect();
+        assert_eq!(ours.len(), link.collision.len(), "link {}", link.name);
         for (shape, urdf) in ours.iter().zip(&link.collision) {
             urdf_shapes += 1;
-            match (tip, urdf.geometry, shape.geometry) {
+            match (expected(&link.name), urdf.geometry, shape.geometry) {
                 (
-                    Some(tip),
+                    Some((end, _, _)),
                     CollisionGeometry::Box { half_extents: h0 },
                     CollisionGeometry::Box { half_extents: h1 },
                 ) => {
-                    // Allegro distal box: z from 0 to 26.7 mm, tip centre at z = 26.7 mm.
-                    let centre = model.links[tip.link].origin * tip.offset;
                     let far = shape.origin * Point3::new(0.0, 0.0, h1.z);
                     let near = shape.origin * Point3::new(0.0, 0.0, -h1.z);
                     let near0 = urdf.origin * Point3::new(0.0, 0.0, -h0.z);
-                    assert!(
-                        (far.z - (centre.z - tip.radius)).abs() < 1e-12,
-                        "{}",
-                        link.name
-                    );
+                    assert!((far.z - end).abs() < 1e-12, "{}: {}", link.name, far.z);
                     assert!((near - near0).norm() < 1e-12);
                     assert_eq!((h1.x, h1.y), (h0.x, h0.y));
                     cut += 1;
@@ -362,8 +336,31 @@ fn distal_boxes_are_cut_one_tip_radius_short_of_the_planner_tip_centres() {
             }
         }
     }
-    assert_eq!(cut, 3, "thumb, index and middle distal boxes");
-    assert_eq!(urdf_shapes, collider.shapes.len());
+    for shape in &collider.shapes {
+        let CollisionGeometry::Capsule {
+            half_length,
+            radius,
+        } = shape.geometry
+        else {
+            continue;
+        };
+        // The pad sits on the tip link; express its axis in the distal link's frame.
+        let tip_link = &model.links[shape.link];
+        let distal = &model.links[tip_link.parent.unwrap()];
+        let (_, from, to) = expected(&distal.name).expect("a pad on a distal link's tip");
+        let ends = [-half_length, half_length]
+            .map(|z| tip_link.origin * (shape.origin * Point3::new(0.0, 0.0, z)));
+        assert!((ends[0] - Point3::new(0.0, 0.0, from)).norm() < 1e-12, "{ends:?}");
+        assert!((ends[1] - Point3::new(0.0, 0.0, to)).norm() < 1e-12, "{ends:?}");
+        assert_eq!(radius, 0.012);
+        assert_eq!(shape.fingertip.map(|t| model.fingertips[t].link), Some(shape.link));
+        let planner = model.planner_fingers.contains(&shape.fingertip.unwrap());
+        assert_eq!(shape.pad_of.is_some(), planner);
+        pads += 1;
+    }
+    assert_eq!(cut, 4, "the four distal boxes");
+    assert_eq!(pads, 4, "a pad on every fingertip");
+    assert_eq!(urdf_shapes + pads, collider.shapes.len());
 
     // A box far from the tip is unchanged; one wholly inside the pad region is dropped.
     let shape = |z: Real, hz: Real| CollisionShape {

@@ -5,6 +5,7 @@ use crate::geometry::object::Object;
 use crate::geometry::sample::sample_poisson_disk;
 use crate::geometry::sdf_grid::SdfGrid;
 use crate::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider};
+use crate::hand::self_collision::SelfCollision;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3, Real};
 use std::sync::{Arc, OnceLock};
@@ -36,6 +37,8 @@ pub struct Scene<'a> {
     pub collider: HandCollider,
     /// The object for the clearance tests.
     pub object_collider: ObjectCollider<'a>,
+    /// The hand's self-collision pairs.
+    pub self_collision: SelfCollision,
     /// A characteristic length of the object (its bounding radius about the centre of mass),
     /// metres: the torque scale L of the wrench QP.
     pub object_radius: Real,
@@ -58,13 +61,17 @@ impl<'a> Scene<'a> {
             .iter()
             .map(|v| (v - object.com).norm())
             .fold(0.0, Real::max);
+        let collider = HandCollider::new(model, ClearanceConfig::default());
+        let trimesh = object.sdf.mesh().and_then(|m| m.trimesh());
         Self {
             model,
             object,
             body_to_world,
             com_world: body_to_world * object.com,
-            collider: HandCollider::new(model, ClearanceConfig::default()),
-            object_collider: ObjectCollider::new(&object.sdf, body_to_world, &samples),
+            self_collision: SelfCollision::new(model, &collider),
+            collider,
+            object_collider: ObjectCollider::new(&object.sdf, body_to_world, &samples)
+                .with_mesh(trimesh),
             object_radius,
             solver_object: OnceLock::new(),
         }

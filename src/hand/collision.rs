@@ -17,6 +17,13 @@
 //!      (a convex box first enters a smooth surface with a corner or an edge). A box wholly
 //!      inside the object shows here too, since its corners are inside.
 //!
+//! - **Capsule (fingertip pad) vs object**: D at points 1 mm apart along the axis, minus the
+//!   radius (D is 1-Lipschitz, so the answer is within 0.5 mm of the exact one, and exact where
+//!   the deepest point is a sample). Against the table: the lower end's height minus the radius.
+//! - **Exact box and hull distances**: where the object is a mesh ([`ObjectCollider::new`]
+//!   with a mesh field), the sampled answer of a box or hull within `margin` is replaced by
+//!   parry's exact shape–mesh contact whenever that is lower, so a clearance is never
+//!   over-stated by the sampling. The solvers' grid collider keeps the sampled test.
 //! - **Convex mesh hull vs object**: the box's two tests with the hull in the box's place:
 //!   the field at probes along the hull's edges, and the exact signed distance to the hull
 //!   (parry's point projection) at the object's surface samples. Against the table a hull's
@@ -86,11 +93,52 @@ pub struct HandShape {
     /// `HandModel::fingertips`): such a tip is meant to touch the object, so only its table
     /// clearance counts.
     pub planner_tip: Option<usize>,
+    /// `Some(i)` for every shape of fingertip `i`'s tip link (its sphere and its pad), planner
+    /// finger or not: these are the "tip" shapes, outside `min_link_clearance`.
+    pub fingertip: Option<usize>,
+    /// `Some(i)` when this capsule is planner fingertip `i`'s pad: it may press into the
+    /// object as deep as the tip sphere's band allows.
+    pub pad_of: Option<usize>,
     /// The box's 12 edges or the hull's edges in the shape frame, walked by the probes
     /// (empty for spheres).
     probe_edges: Vec<[Point3; 2]>,
     /// The hull of a [`CollisionGeometry::Convex`] shape.
     pub hull: Option<ConvexHull>,
+}
+
+impl HandShape {
+    /// The radius of a ball about the shape frame's origin that holds the shape.
+    pub fn bounding_radius(&self) -> Real {
+        match self.geometry {
+            CollisionGeometry::Sphere { radius } => radius,
+            CollisionGeometry::Box { half_extents } => half_extents.norm(),
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => half_length + radius,
+            CollisionGeometry::Convex { bound, .. } => bound,
+        }
+    }
+
+    /// The shape as parry sees it, in its own frame.
+    pub fn parry_shape(&self) -> parry3d_f64::shape::SharedShape {
+        use parry3d_f64::shape::SharedShape;
+        match (self.geometry, &self.hull) {
+            (CollisionGeometry::Sphere { radius }, _) => SharedShape::ball(radius),
+            (CollisionGeometry::Box { half_extents }, _) => {
+                SharedShape::cuboid(half_extents.x, half_extents.y, half_extents.z)
+            }
+            (
+                CollisionGeometry::Capsule {
+                    half_length,
+                    radius,
+                },
+                _,
+            ) => SharedShape::capsule_z(half_length, radius),
+            (CollisionGeometry::Convex { .. }, Some(h)) => SharedShape(h.shape.clone()),
+            (CollisionGeometry::Convex { bound, .. }, None) => SharedShape::ball(bound),
+        }
+    }
 }
 
 /// The obstacle a clearance was measured against.
@@ -135,6 +183,8 @@ pub struct ObjectCollider<'a> {
     field: FieldRef<'a>,
     body_to_world: Iso3,
     samples: Arc<PointGrid>,
+    /// The object's triangle mesh (body frame) for exact box and hull distances.
+    mesh: Option<&'a parry3d_f64::shape::TriMesh>,
 }
 
 impl<'a> ObjectCollider<'a> {
@@ -150,7 +200,15 @@ impl<'a> ObjectCollider<'a> {
             field: FieldRef::Borrowed(field),
             body_to_world,
             samples: Arc::new(PointGrid::new(world, 0.01)),
+            mesh: None,
         }
+    }
+
+    /// The same collider with the object's triangle mesh (body frame), so that box and hull
+    /// clearances near the object are exact (module docs).
+    pub fn with_mesh(mut self, mesh: Option<&'a parry3d_f64::shape::TriMesh>) -> Self {
+        self.mesh = mesh;
+        self
     }
 
     /// The same object, pose and surface samples answered through another field (body frame),
@@ -160,6 +218,7 @@ impl<'a> ObjectCollider<'a> {
             field: FieldRef::Shared(field),
             body_to_world: self.body_to_world,
             samples: Arc::clone(&self.samples),
+            mesh: None,
         }
     }
 
@@ -180,6 +239,7 @@ impl<'a> ObjectCollider<'a> {
             field: self.field.clone(),
             body_to_world: self.body_to_world,
             samples: Arc::new(PointGrid::new(kept, 0.01)),
+            mesh: self.mesh,
         }
     }
 
@@ -214,38 +274,36 @@ pub struct HandCollider {
 
 impl HandCollider {
     /// Collects every link's collision shapes. A sphere on a planner fingertip's link is
-    /// marked as that tip, and the boxes of the distal link carrying it are cut one tip radius
-    /// short of the tip centre ([`fingertip_pad_cut`]).
+    /// marked as that tip; the boxes of a link carrying a fingertip are cut to end the spec's
+    /// `distal_box_end` before the tip centre ([`fingertip_pad_cut`]), and each fingertip's
+    /// pad capsule, when the spec gives one, is added on its tip link.
     pub fn new(model: &HandModel, config: ClearanceConfig) -> Self {
         let mut shapes = Vec::new();
+        let is_planner = |t: usize| model.planner_fingers.contains(&t);
         for (l, link) in model.links.iter().enumerate() {
-            // The planner tip centres carried rigidly by this link, in its frame.
-            let pads: Vec<(Point3, Real)> = model
-                .planner_fingers
+            // The tip centres carried rigidly by this link, in its frame, with where its
+            // boxes end before them.
+            let cuts: Vec<(Point3, Real)> = model
+                .fingertips
                 .iter()
-                .filter_map(|&t| {
-                    let tip = &model.fingertips[t];
+                .filter_map(|tip| {
                     let tip_link = &model.links[tip.link];
                     (tip_link.parent == Some(l) && tip_link.joint == JointKind::Fixed)
-                        .then(|| (tip_link.origin * tip.offset, tip.radius))
+                        .then(|| (tip_link.origin * tip.offset, tip.distal_box_end))
                 })
                 .collect();
+            let on_tip = model.fingertips.iter().position(|t| t.link == l);
             'shapes: for c in &link.collision {
                 let mut c = *c;
-                for &(center, radius) in &pads {
-                    match fingertip_pad_cut(&c, &center, radius) {
+                for &(center, end) in &cuts {
+                    match fingertip_pad_cut(&c, &center, end) {
                         Some(cut) => c = cut,
                         None => continue 'shapes,
                     }
                 }
-                let c = &c;
                 let planner_tip = match c.geometry {
-                    CollisionGeometry::Sphere { .. } => model
-                        .planner_fingers
-                        .iter()
-                        .copied()
-                        .find(|&t| model.fingertips[t].link == l),
-                    CollisionGeometry::Box { .. } | CollisionGeometry::Convex { .. } => None,
+                    CollisionGeometry::Sphere { .. } => on_tip.filter(|&t| is_planner(t)),
+                    _ => None,
                 };
                 let hull = match c.geometry {
                     CollisionGeometry::Convex { hull, .. } => {
@@ -267,9 +325,25 @@ impl HandCollider {
                     origin: c.origin,
                     geometry: c.geometry,
                     planner_tip,
+                    fingertip: on_tip,
+                    pad_of: None,
                     probe_edges,
                     hull,
                 });
+            }
+            for (t, tip) in model.fingertips.iter().enumerate() {
+                if let (true, Some(pad)) = (tip.link == l, tip.pad) {
+                    shapes.push(HandShape {
+                        link: l,
+                        origin: pad.origin,
+                        geometry: pad.geometry,
+                        planner_tip: None,
+                        fingertip: Some(t),
+                        pad_of: is_planner(t).then_some(t),
+                        probe_edges: Vec::new(),
+                        hull: None,
+                    });
+                }
             }
         }
         Self { shapes, config }
@@ -310,6 +384,13 @@ impl HandCollider {
         let h = self.config.table_height;
         let (low, reach) = match self.shapes[s].geometry {
             CollisionGeometry::Sphere { radius } => (Point3::from(pose.translation.vector), radius),
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => {
+                let ends = [-half_length, half_length].map(|z| pose * Point3::new(0.0, 0.0, z));
+                (if ends[0].z <= ends[1].z { ends[0] } else { ends[1] }, radius)
+            }
             CollisionGeometry::Box { half_extents } => {
                 let lowest = box_corners(&half_extents)
                     .map(|c| pose * c)
@@ -377,6 +458,18 @@ impl HandCollider {
                         on_obstacle: closest,
                         normal: n_center,
                     },
+                ));
+            }
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => {
+                return Some(self.clearance(
+                    model,
+                    kin,
+                    s,
+                    Obstacle::Object,
+                    capsule_witness(object, &pose, half_length, radius, self.config.margin),
                 ));
             }
             CollisionGeometry::Box { half_extents } => half_extents,
@@ -473,6 +566,11 @@ impl HandCollider {
                     };
                 }
             });
+        if let Some(exact) = object.exact_contact(&pose, &shape.parry_shape(), margin) {
+            if exact.distance < best.distance {
+                best = exact;
+            }
+        }
         Some(self.clearance(model, kin, s, Obstacle::Object, best))
     }
 
@@ -498,8 +596,9 @@ impl HandCollider {
 }
 
 /// The fingertip pad: a box of the distal link that reaches the tip centre `center` (link
-/// frame) of a planner tip of radius `r` is cut back along its long axis (the axis on which the
-/// tip centre lies farthest out) to end `r` before the tip centre.
+/// frame) is cut back along its long axis (the axis on which the tip centre lies farthest
+/// out) to end `r` before the tip centre (the spec's `distal_box_end`; by default the tip
+/// radius).
 ///
 /// The tip sphere is the contact model: it is pressed 0.1 r–0.4 r into the surface (the
 /// band), which stands for the soft pad deforming. The URDF's distal box is a coarse hull of
@@ -535,6 +634,78 @@ pub fn fingertip_pad_cut(
         origin: shape.origin * Iso3::translation(shift.x, shift.y, shift.z),
         geometry: CollisionGeometry::Box { half_extents: half },
     })
+}
+
+/// The deepest point of a capsule of half length `h` and radius `r` (axis on its frame's z)
+/// against the object: D at points at most 1 mm apart along the axis, minus `r`. Beyond
+/// `margin` (judged from the centre) the centre's bound is returned.
+fn capsule_witness(
+    object: &ObjectCollider,
+    pose: &Iso3,
+    h: Real,
+    r: Real,
+    margin: Real,
+) -> Witness {
+    let center = Point3::from(pose.translation.vector);
+    let (d_center, closest, n_center) = object.query_world(&center);
+    if d_center - h - r >= margin {
+        return Witness {
+            distance: d_center - h - r,
+            on_hand: center - n_center * (h + r),
+            on_obstacle: closest,
+            normal: n_center,
+        };
+    }
+    let n = ((2.0 * h) / 1e-3).ceil().max(1.0) as usize;
+    let mut best = Witness {
+        distance: Real::INFINITY,
+        on_hand: center,
+        on_obstacle: closest,
+        normal: n_center,
+    };
+    for k in 0..=n {
+        let z = -h + 2.0 * h * (k as Real / n as Real);
+        let x = pose * Point3::new(0.0, 0.0, z);
+        let (d, on_obj, normal) = object.query_world(&x);
+        if d - r < best.distance {
+            best = Witness {
+                distance: d - r,
+                on_hand: x - normal * r,
+                on_obstacle: on_obj,
+                normal,
+            };
+        }
+    }
+    best
+}
+
+impl ObjectCollider<'_> {
+    /// parry's exact contact between a convex hand shape at `pose` (world) and the object's
+    /// mesh, when the collider has one and they are within `margin`: the distance (negative:
+    /// the depth past the deepest triangle), witness points and the normal from the object
+    /// towards the hand.
+    fn exact_contact(
+        &self,
+        pose: &Iso3,
+        shape: &parry3d_f64::shape::SharedShape,
+        margin: Real,
+    ) -> Option<Witness> {
+        let mesh = self.mesh?;
+        let c = parry3d_f64::query::contact(
+            &crate::math::iso_to_parry(pose),
+            shape.as_ref(),
+            &crate::math::iso_to_parry(&self.body_to_world),
+            mesh,
+            margin,
+        )
+        .ok()??;
+        Some(Witness {
+            distance: c.dist,
+            on_hand: point_from_glam(c.point1),
+            on_obstacle: point_from_glam(c.point2),
+            normal: -crate::math::vec_from_glam(c.normal1),
+        })
+    }
 }
 
 /// The smallest clearance of a set, if any.

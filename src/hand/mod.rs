@@ -6,11 +6,13 @@
 //! - [`kinematics`]: forward kinematics of every link and analytic Jacobians.
 //! - [`collision`]: signed distances of the hand's collision shapes to an object and the table,
 //!   with witness points and gradients with respect to q.
+//! - [`self_collision`]: signed distances between the hand's own shapes that no joint connects.
 
 pub mod collision;
 pub mod config;
 pub mod kinematics;
 pub mod model;
+pub mod self_collision;
 pub mod spec;
 mod urdf;
 

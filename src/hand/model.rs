@@ -48,6 +48,14 @@ pub enum CollisionGeometry {
         /// Radius, metres.
         radius: Real,
     },
+    /// A capsule: the points within `radius` of the segment from −`half_length` to
+    /// +`half_length` on its frame's z axis (a fingertip pad).
+    Capsule {
+        /// Half the axis length, metres.
+        half_length: Real,
+        /// Radius, metres.
+        radius: Real,
+    },
     /// The convex hull of a URDF collision mesh, in its own frame.
     Convex {
         /// Index into [`HandModel::convex_hulls`].
@@ -122,6 +130,10 @@ pub struct Fingertip {
     pub radius: Real,
     /// Sphere centre in the link frame.
     pub offset: Point3,
+    /// The soft pad around the sphere, a capsule on the tip link, if the spec gives one.
+    pub pad: Option<CollisionShape>,
+    /// The carrying link's boxes end this far before the tip centre along the finger, metres.
+    pub distal_box_end: Real,
 }
 
 /// A validated hand model.
@@ -143,6 +155,41 @@ pub struct HandModel {
     pub held_joints: Vec<(usize, Real)>,
     /// Hulls of the URDF's mesh collision elements (see [`CollisionGeometry::Convex`]).
     pub convex_hulls: Vec<ConvexHull>,
+}
+
+/// The capsule of a pad entry: its frame at the axis midpoint with z along the axis.
+fn pad_shape(p: &super::spec::PadEntry) -> Result<CollisionShape, String> {
+    let finite = p.from.iter().chain(&p.to).all(|x| x.is_finite());
+    if !finite {
+        return Err("`from` and `to` must be finite (metres, tip link frame)".into());
+    }
+    if !(p.radius.is_finite() && p.radius > 0.0 && p.radius < 0.1) {
+        return Err(format!(
+            "radius {} m: give the pad radius in metres (0 < r < 0.1)",
+            p.radius
+        ));
+    }
+    let (a, b) = (Point3::from(p.from), Point3::from(p.to));
+    let axis = b - a;
+    let length = axis.norm();
+    if length > 0.2 {
+        return Err(format!(
+            "axis {length} m long: give `from` and `to` in metres (under 0.2 m apart)"
+        ));
+    }
+    let rotation = match axis.try_normalize(1e-12) {
+        Some(z) => crate::math::UnitQuat::rotation_between(&Vec3::z(), &z)
+            .unwrap_or_else(|| crate::math::UnitQuat::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI)),
+        None => crate::math::UnitQuat::identity(),
+    };
+    let mid = nalgebra::center(&a, &b);
+    Ok(CollisionShape {
+        origin: Iso3::from_parts(mid.coords.into(), rotation),
+        geometry: CollisionGeometry::Capsule {
+            half_length: 0.5 * length,
+            radius: p.radius,
+        },
+    })
 }
 
 impl HandModel {
@@ -252,11 +299,24 @@ impl HandModel {
                     format!("`{}` listed twice", f.finger),
                 ));
             }
+            let pad = match &f.pad {
+                None => None,
+                Some(p) => Some(pad_shape(p).map_err(|m| invalid(format!("fingertips[{k}].pad"), m))?),
+            };
+            let distal_box_end = f.distal_box_end.unwrap_or(f.radius);
+            if !(distal_box_end.is_finite() && (0.0..0.1).contains(&distal_box_end)) {
+                return Err(invalid(
+                    format!("fingertips[{k}].distal_box_end"),
+                    format!("{distal_box_end} m: give the distance before the tip centre in metres (0 ≤ d < 0.1)"),
+                ));
+            }
             fingertips.push(Fingertip {
                 finger: f.finger.clone(),
                 link,
                 radius: f.radius,
                 offset: Point3::from(f.offset),
+                pad,
+                distal_box_end,
             });
         }
         let mut planner_fingers = Vec::new();

@@ -41,6 +41,27 @@ pub struct FingertipEntry {
     /// Sphere centre in the link frame, metres (default: the link origin).
     #[serde(default)]
     pub offset: [Real; 3],
+    /// The soft pad around the tip sphere, a capsule in the tip link's frame (default: none,
+    /// the sphere alone is the fingertip).
+    #[serde(default)]
+    pub pad: Option<PadEntry>,
+    /// Where the boxes of the link carrying the tip end, as a distance before the tip centre
+    /// along the finger, metres (default: the tip radius).
+    #[serde(default)]
+    pub distal_box_end: Option<Real>,
+}
+
+/// A fingertip pad: the capsule swept by a ball of `radius` along the segment `from`–`to`
+/// (tip link frame, metres).
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PadEntry {
+    /// Capsule radius, metres.
+    pub radius: Real,
+    /// One end of the capsule's axis.
+    pub from: [Real; 3],
+    /// The other end.
+    pub to: [Real; 3],
 }
 
 impl FingertipSpec {

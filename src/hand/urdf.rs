@@ -258,7 +258,7 @@ fn collision_shapes(
                 half_extents.iter().all(|h| h.is_finite() && *h > 0.0)
             }
             CollisionGeometry::Sphere { radius } => radius.is_finite() && *radius > 0.0,
-            CollisionGeometry::Convex { .. } => true,
+            CollisionGeometry::Capsule { .. } | CollisionGeometry::Convex { .. } => true,
         };
         if !ok {
             return Err(HandError::Invalid {
@@ -271,6 +271,10 @@ fn collision_shapes(
         let half_size = match &geometry {
             CollisionGeometry::Box { half_extents } => half_extents.max(),
             CollisionGeometry::Sphere { radius } => *radius,
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => half_length + radius,
             CollisionGeometry::Convex { bound, .. } => *bound,
         };
         if 2.0 * half_size > MAX_SHAPE_SIZE {

@@ -5,14 +5,16 @@
 //! ∂sᵢ/∂δ = n̂ᵢᵀ J_Kᵢ. The distance band of §3.4 (Kᵢ(q) ∈ ∂O as D ∈ [d_min, d_max]) is kept
 //! inside the inset band [d_min + ι, d_max − ι] through w_b·max(0, d_min + ι − sᵢ) and
 //! w_b·max(0, sᵢ − d_max + ι). Each clearance φₖ of §3.2 (non-tip links to the object, every
-//! shape to the table) enters as w_c·max(0, m − φₖ) with gradient −w_c ∇φₖ. Only violated
+//! shape to the table) enters as w_c·max(0, m − φₖ) with gradient −w_c ∇φₖ; a planner tip's
+//! pad capsule against the object uses the floor d_min + ι − r instead of m (it may press in
+//! as deep as the sphere's band allows), and each self-collision pair φₐᵦ the same hinge as a
+//! clearance ([`crate::hand::self_collision`]). Only violated
 //! hinges add rows. The constraints hold when every hinge is at most `tolerance` (before
 //! weighting).
 
 use super::RefineConfig;
 use crate::grasp::Scene;
-use crate::hand::collision::HandCollider;
-use crate::hand::model::CollisionGeometry;
+use crate::hand::collision::{HandCollider, Obstacle};
 use crate::hand::Kinematics;
 use crate::math::{Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
@@ -87,11 +89,7 @@ pub(crate) fn push_constraints(
         // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
         // its exact clearance (and Jacobian) is never computed.
         let center = collider.shape_pose(kin, k).translation.vector;
-        let bound = match shape.geometry {
-            CollisionGeometry::Sphere { radius } => radius,
-            CollisionGeometry::Box { half_extents } => half_extents.norm(),
-            CollisionGeometry::Convex { bound, .. } => bound,
-        };
+        let bound = shape.bounding_radius();
         let table_bound = center.z - bound - collider.config.table_height;
         let object_bound =
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
@@ -107,12 +105,30 @@ pub(crate) fn push_constraints(
         if table_bound < reach {
             entries.push(collider.table_clearance(scene.model, kin, k));
         }
+        // A planner tip's pad may press into the object as deep as its sphere may.
+        let pad_floor = shape
+            .pad_of
+            .map(|t| lo - scene.model.fingertips[t].radius);
         for c in entries {
-            let gap = config.clearance_margin - c.distance;
+            let floor = match (c.obstacle, pad_floor) {
+                (Obstacle::Object, Some(f)) => f,
+                _ => config.clearance_margin,
+            };
+            let gap = floor - c.distance;
             if gap > 0.0 {
                 ok &= gap <= config.tolerance;
                 rows.push(wc * gap, -wc * c.gradient);
             }
+        }
+    }
+    for c in scene
+        .self_collision
+        .evaluate(scene.model, collider, kin, reach)
+    {
+        let gap = config.clearance_margin - c.distance;
+        if gap > 0.0 {
+            ok &= gap <= config.tolerance;
+            rows.push(wc * gap, -wc * c.gradient);
         }
     }
     ok

@@ -17,6 +17,7 @@
 use super::scene::{ContactPart, GraspFrame};
 use super::{write_atomic, VizError};
 use crate::hand::model::CollisionGeometry;
+use crate::viz::scene::capsule_ball_centres;
 use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
@@ -551,6 +552,19 @@ pub fn frame_messages(
                 "size": vec3_json(&Vec3::repeat(2.0 * radius)),
                 "color": color_json(&color),
             })),
+            // A pad capsule is drawn as balls along its axis.
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => {
+                for c in capsule_ball_centres(&part.pose, half_length, radius) {
+                    spheres.push(json!({
+                        "pose": pose_json(&crate::math::Iso3::from_parts(c.coords.into(), part.pose.rotation)),
+                        "size": vec3_json(&Vec3::repeat(2.0 * radius)),
+                        "color": color_json(&color),
+                    }));
+                }
+            }
         }
     }
     hand["cubes"] = Value::Array(cubes);

@@ -279,6 +279,15 @@ impl<'a> GraspFrame<'a> {
                     add(c - Vec3::repeat(radius));
                     add(c + Vec3::repeat(radius));
                 }
+                CollisionGeometry::Capsule {
+                    half_length,
+                    radius,
+                } => {
+                    for c in capsule_ball_centres(&part.pose, half_length, radius) {
+                        add(c - Vec3::repeat(radius));
+                        add(c + Vec3::repeat(radius));
+                    }
+                }
                 CollisionGeometry::Box { half_extents: h } => {
                     for i in 0..8 {
                         let corner = Point3::new(
@@ -412,4 +421,13 @@ mod tests {
             .to_string();
         assert!(e.contains("grasps[4]") && e.contains("joint_1"), "{e}");
     }
+}
+
+/// Centres of balls of the capsule's radius, spaced at most one radius apart along its axis
+/// (frame z, half length `h`): drawn together they show the capsule.
+pub fn capsule_ball_centres(pose: &Iso3, h: Real, radius: Real) -> Vec<Point3> {
+    let n = ((2.0 * h) / radius).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|k| pose * Point3::new(0.0, 0.0, -h + 2.0 * h * k as Real / n as Real))
+        .collect()
 }

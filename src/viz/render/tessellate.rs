@@ -249,6 +249,17 @@ impl FrameParts {
                         color,
                     ))
                 }
+                CollisionGeometry::Capsule {
+                    half_length,
+                    radius,
+                } => {
+                    for c in crate::viz::scene::capsule_ball_centres(&part.pose, half_length, radius)
+                    {
+                        parts
+                            .hand
+                            .extend(sphere_triangles(&c, radius, segments, color));
+                    }
+                }
             }
         }
         let scale = style.metres_per_newton(frame);

@@ -1,0 +1,172 @@
+//! Self-collision: signed distances between the hand's own collision shapes.
+//!
+//! # Which pairs
+//! Links joined by a fixed joint form one rigid body. Two shapes are a *pair* when they sit
+//! on different bodies that no joint connects (neither body is the other's parent): finger
+//! against finger, a finger's outer links against the palm, the thumb against the index.
+//! Shapes on a body and on its parent body overlap at the joint by design, and so do pairs
+//! that already overlap at the zero configuration (joints at 0, clamped to their limits):
+//! both are left out. The Allegro hand has no pair of the second kind (tested).
+//!
+//! # Distance and gradient
+//! For shapes A and B, φ = parry's signed distance (`query::contact`, negative: penetration
+//! depth) with witness points a ∈ A, b ∈ B and unit normal n̂ from A towards B. To first order
+//! φ changes by n̂ᵀ (J_b − J_a) δ, with J_a, J_b the point Jacobians of the material points at
+//! a and b ([`Kinematics::point_jacobian`]); exact where the witness pair is unique.
+//! Pairs whose bounding balls are farther apart than `reach` are not computed: their
+//! clearance is at least that.
+
+use super::collision::HandCollider;
+use super::kinematics::Kinematics;
+use super::model::{HandModel, JointKind};
+use super::HandConfig;
+use crate::math::{iso_to_parry, point_from_glam, vec_from_glam, Iso3, Point3, Real, Vec3};
+use nalgebra::DVector;
+use parry3d_f64::shape::SharedShape;
+
+/// The clearance between the two shapes of one self-collision pair.
+#[derive(Clone, Debug)]
+pub struct PairClearance {
+    /// Index of the first shape in [`HandCollider::shapes`].
+    pub a: usize,
+    /// Index of the second shape.
+    pub b: usize,
+    /// Signed distance, metres (negative: penetration depth).
+    pub distance: Real,
+    /// Witness point on `a` (world).
+    pub on_a: Point3,
+    /// Witness point on `b` (world).
+    pub on_b: Point3,
+    /// Unit normal from `a` towards `b`.
+    pub normal: Vec3,
+    /// ∂φ/∂δ, length 6 + n.
+    pub gradient: DVector<Real>,
+}
+
+/// The pairs of shapes that must not overlap, with their parry shapes.
+#[derive(Clone, Debug)]
+pub struct SelfCollision {
+    /// Shape index pairs (`a < b`).
+    pub pairs: Vec<(usize, usize)>,
+    shapes: Vec<SharedShape>,
+}
+
+impl SelfCollision {
+    /// The pairs of `collider`'s shapes on bodies that no joint connects and that do not
+    /// already overlap at the zero configuration (module docs).
+    pub fn new(model: &HandModel, collider: &HandCollider) -> Self {
+        let body = rigid_bodies(model);
+        let parent_body = |b: usize| model.links[b].parent.map(|p| body[p]);
+        let shapes: Vec<SharedShape> = collider.shapes.iter().map(|s| s.parry_shape()).collect();
+        let mut candidates = Vec::new();
+        for a in 0..collider.shapes.len() {
+            for b in a + 1..collider.shapes.len() {
+                let (ba, bb) = (
+                    body[collider.shapes[a].link],
+                    body[collider.shapes[b].link],
+                );
+                if ba != bb && parent_body(ba) != Some(bb) && parent_body(bb) != Some(ba) {
+                    candidates.push((a, b));
+                }
+            }
+        }
+        let mut this = Self {
+            pairs: candidates,
+            shapes,
+        };
+        let zero = Kinematics::new(model, &HandConfig::neutral(model, Iso3::identity()));
+        let overlapping: Vec<bool> = this
+            .pairs
+            .iter()
+            .map(|&(a, b)| this.distance(collider, &zero, a, b).0 < 0.0)
+            .collect();
+        let mut keep = overlapping.iter().map(|o| !o);
+        this.pairs.retain(|_| keep.next().unwrap_or(true));
+        this
+    }
+
+    /// φ, the witness points and the normal of shapes `a` and `b` at `kin`.
+    fn distance(
+        &self,
+        collider: &HandCollider,
+        kin: &Kinematics,
+        a: usize,
+        b: usize,
+    ) -> (Real, Point3, Point3, Vec3) {
+        let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
+        let far = 1.0;
+        match parry3d_f64::query::contact(
+            &iso_to_parry(&pa),
+            self.shapes[a].as_ref(),
+            &iso_to_parry(&pb),
+            self.shapes[b].as_ref(),
+            far,
+        ) {
+            Ok(Some(c)) => (
+                c.dist,
+                point_from_glam(c.point1),
+                point_from_glam(c.point2),
+                vec_from_glam(c.normal1),
+            ),
+            // Every hand shape is convex, so parry answers; a failure is no clearance.
+            _ => {
+                let (ca, cb) = (
+                    Point3::from(pa.translation.vector),
+                    Point3::from(pb.translation.vector),
+                );
+                (Real::NAN, ca, cb, (cb - ca).try_normalize(0.0).unwrap_or(Vec3::z()))
+            }
+        }
+    }
+
+    /// The clearance of every pair whose bounding balls are within `reach` of each other
+    /// (all pairs for `reach = ∞`), with gradients.
+    pub fn evaluate(
+        &self,
+        model: &HandModel,
+        collider: &HandCollider,
+        kin: &Kinematics,
+        reach: Real,
+    ) -> Vec<PairClearance> {
+        let mut out = Vec::new();
+        for &(a, b) in &self.pairs {
+            let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
+            let gap = (pa.translation.vector - pb.translation.vector).norm()
+                - collider.shapes[a].bounding_radius()
+                - collider.shapes[b].bounding_radius();
+            if gap >= reach {
+                continue;
+            }
+            let (distance, on_a, on_b, normal) = self.distance(collider, kin, a, b);
+            let ja = kin.point_jacobian(model, collider.shapes[a].link, &on_a);
+            let jb = kin.point_jacobian(model, collider.shapes[b].link, &on_b);
+            let gradient = DVector::from_iterator(
+                ja.ncols(),
+                (0..ja.ncols()).map(|k| normal.dot(&(jb.column(k) - ja.column(k)))),
+            );
+            out.push(PairClearance {
+                a,
+                b,
+                distance,
+                on_a,
+                on_b,
+                normal,
+                gradient,
+            });
+        }
+        out
+    }
+}
+
+/// For each link, the index of the link that roots its rigid body (the nearest ancestor, or
+/// itself, not attached by a fixed joint).
+fn rigid_bodies(model: &HandModel) -> Vec<usize> {
+    let mut body = Vec::with_capacity(model.links.len());
+    for (l, link) in model.links.iter().enumerate() {
+        body.push(match (link.joint, link.parent) {
+            (JointKind::Fixed, Some(p)) => body[p],
+            _ => l,
+        });
+    }
+    body
+}
