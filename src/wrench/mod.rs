@@ -13,12 +13,15 @@
 //!   with the tip centre.
 //! - [`metrics`]: force and torque ratios, Ferrari–Canny ε (Q1).
 //! - [`certificate`]: the recomputed wrench certificate (J, ratios, true cone, Q1).
+//! - [`margin`]: the disturbance margin (weakest of ±x, ±y, ±z, per newton of normal force)
+//!   and the balanced squeeze forces deepest inside the friction cones.
 
 pub mod certificate;
 pub mod cone;
 pub mod contact;
 pub mod dense;
 pub mod gradient;
+pub mod margin;
 pub mod metrics;
 pub mod qp;
 pub mod solver;
