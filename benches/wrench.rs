@@ -5,12 +5,16 @@
 //! and `wrench_clarabel_solve_us: MODEL X` (clarabel's own `solve_time`, its floor); the dense
 //! interior-point solver of [`dexgrasp::wrench::dense`] prints `wrench_j_grad_us: dense_MODEL X`
 //! and its cold one-shot `wrench_cold_us: dense_MODEL X`. `wrench_j_grad_median_us: [dense_]MODEL X`
-//! is the median over single calls (each timed alone) for both solvers.
+//! is the median over single calls (each timed alone) for both solvers. `wrench_margin_us:
+//! circular X` is one [`dexgrasp::wrench::margin::disturbance_margin`] call (six directions,
+//! μ = 0.3) and `wrench_squeeze_us: circular X` one
+//! [`dexgrasp::wrench::margin::squeeze_forces`] call.
 //! Contacts: 3 random points on an ellipsoid with semi-axes 5, 4 and 8 cm, L = 5 cm.
 
 use criterion::{criterion_group, Criterion};
 use dexgrasp::math::{Point3, Real, Vec3};
 use dexgrasp::wrench::dense::{solve_wrench_dense, DenseWrenchQp};
+use dexgrasp::wrench::margin::{disturbance_margin, squeeze_forces};
 use dexgrasp::wrench::qp::{solve_wrench, WrenchQp};
 use dexgrasp::wrench::{Contact, FrictionModel, WrenchConfig, WrenchSolver};
 use rand::{Rng, SeedableRng};
@@ -163,6 +167,28 @@ fn bench(c: &mut Criterion) {
             sets.len()
         ));
     }
+    let mut i = 0;
+    c.bench_function("wrench_disturbance_margin", |b| {
+        b.iter(|| {
+            i = (i + 1) % sets.len();
+            black_box(disturbance_margin(black_box(&sets[i]), &com, 0.3).expect("valid"))
+        })
+    });
+    c.bench_function("wrench_squeeze_forces", |b| {
+        b.iter(|| {
+            i = (i + 1) % sets.len();
+            black_box(squeeze_forces(black_box(&sets[i]), &com, 0.3, 10.0))
+        })
+    });
+    let margin = mean_us(sets.len(), 1.0, |i| {
+        black_box(disturbance_margin(&sets[i], &com, 0.3).expect("valid"));
+    });
+    let squeeze = mean_us(sets.len(), 1.0, |i| {
+        // Some random sets have no balanced forces (an error): timed all the same.
+        black_box(squeeze_forces(&sets[i], &com, 0.3, 10.0).ok());
+    });
+    lines.push(format!("wrench_margin_us: circular {margin:.1}"));
+    lines.push(format!("wrench_squeeze_us: circular {squeeze:.1}"));
     for l in lines {
         println!("{l}");
     }
