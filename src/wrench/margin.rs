@@ -170,7 +170,7 @@ pub fn disturbance_margin(
     let mut q = vec![0.0; 6 * nb];
     for (blk, d) in DIRECTIONS.iter().enumerate() {
         let (r0, o) = (blk * rows_per, blk * nb);
-        balance_rows(&mut a, r0, o, contacts, &arms);
+        balance_rows(&mut a, r0, o, &arms);
         for (ax, &da) in d.iter().enumerate() {
             if da != 0.0 {
                 a.push(r0 + ax, o + 3 * k, da);
@@ -259,7 +259,7 @@ pub fn squeeze_forces(
     let arms = arms(contacts, com);
     let n = 3 * k + 1;
     let mut a = Triplets::default();
-    balance_rows(&mut a, 0, 0, contacts, &arms);
+    balance_rows(&mut a, 0, 0, &arms);
     for (i, c) in contacts.iter().enumerate() {
         for ax in 0..3 {
             // Row 6: Σ f_n = 1 (zero cone, b = 1). Row 7 + i: s = f_n,i ≥ 0.
@@ -353,8 +353,8 @@ fn arms(contacts: &[Contact], com: &Point3) -> Vec<Vec3> {
 }
 
 /// Rows r0..r0+6: Σ fᵢ (three rows) and Σ [rᵢ/L]× fᵢ (three rows), forces at column o + 3i.
-fn balance_rows(a: &mut Triplets, r0: usize, o: usize, contacts: &[Contact], arms: &[Vec3]) {
-    for (i, arm) in arms.iter().enumerate().take(contacts.len()) {
+fn balance_rows(a: &mut Triplets, r0: usize, o: usize, arms: &[Vec3]) {
+    for (i, arm) in arms.iter().enumerate() {
         let s = skew(arm);
         for ax in 0..3 {
             a.push(r0 + ax, o + 3 * i + ax, 1.0);
