@@ -1,27 +1,120 @@
-//! Certification of a grasp from its configuration q alone (issue 4, step 4).
+//! Certification of a grasp from its configuration q alone (issue 4, step 4; issue 11).
 //!
 //! [`certify`] never reads an optimiser's state: it runs forward kinematics, queries the
-//! object's signed distance at each planner tip centre, evaluates every collision clearance,
-//! checks the joint limits and held joints, and solves a fresh wrench QP
-//! ([`certify_wrench`]) on the tips' contacts. Every check that fails is reported in words,
-//! naming the constraint, the finger, link or joint, and the value against its bound.
+//! object's signed distance at each planner tip centre, evaluates every collision clearance
+//! (the hand's shapes against the object, the table and each other), checks the joint limits
+//! and held joints, takes each contact's normal over the pad's patch, solves a fresh wrench QP
+//! ([`certify_wrench`]) and the disturbance margin on those contacts, and writes the balanced
+//! squeeze forces at the grip force. Every check that fails is reported as a [`Failure`]:
+//! its [`Check`] and, in words, the finger, link or joint and the value against its bound.
 //!
 //! | check | passes when |
 //! |---|---|
-//! | tip band | `d_min − band_tol ≤ d(Kᵢ) ≤ d_max + band_tol` for each planner tip |
-//! | object clearance | every non-tip shape's clearance ≥ `−clearance_tol` |
-//! | table clearance | every shape's clearance (tips included) ≥ `−clearance_tol` |
-//! | joint limits | `lower − joint_tol ≤ θⱼ ≤ upper + joint_tol` |
-//! | held joints | `|θⱼ − held| ≤ joint_tol` |
+//! | tip band | `d_min − band_tol ≤ d(Kᵢ) ≤ d_max + band_tol` for each planner tip sphere |
+//! | object clearance | every non-tip shape's clearance ≥ `−clearance_tol`; each planner tip's pad capsule ≥ `d_min − r − band_tol` (it presses in no deeper than its sphere may) |
+//! | table clearance | every shape's clearance (tips and pads included) ≥ `−clearance_tol` |
+//! | self-collision | every pair of shapes that no joint connects ≥ `−clearance_tol` |
+//! | joint limits | `lower − joint_tol ≤ θⱼ ≤ upper + joint_tol`, held joints within `joint_tol` |
+//! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
+//! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
+//!
+//! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
+//! inside the friction cones as possible, with total normal force `grip_force`. The margin
+//! m says what that grip resists: a force m·`grip_force` on the object in any of ±x, ±y, ±z
+//! (for example its weight, when m·`grip_force` ≥ m_obj·g).
 
 use super::scene::Scene;
+use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Point3, Real, Vec3};
 use crate::wrench::certificate::{certify_wrench, WrenchTolerances};
 use crate::wrench::contact::tip_contact;
+use crate::wrench::margin::{disturbance_margin, squeeze_forces, DIRECTION_LABELS};
+use crate::wrench::metrics::{force_ratio, torque_ratio};
 use crate::wrench::{Contact, WrenchConfig};
+
+/// The friction coefficient every tool certifies with unless the user sets `--friction`.
+pub const DEFAULT_FRICTION: Real = 0.3;
+
+/// The total normal force of the written contact forces unless the user sets `--grip-force`,
+/// newtons.
+pub const DEFAULT_GRIP_FORCE: Real = 10.0;
+
+/// The smallest disturbance margin certified by default (per newton of total normal force).
+/// Chosen against the MuJoCo judge (see the README, "Certification").
+pub const DEFAULT_MIN_MARGIN: Real = 0.1;
+
+/// The constraints a grasp must meet, one per kind of [`Failure`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Check {
+    /// A planner tip sphere's signed distance outside the band.
+    Band,
+    /// A hand shape into the object (a pad deeper than the band).
+    ObjectClearance,
+    /// A hand shape into the table.
+    TableClearance,
+    /// Two hand shapes that no joint connects overlap.
+    SelfCollision,
+    /// A joint outside its limits or a held joint moved.
+    JointLimits,
+    /// A contact where the surface normal varies too much over the pad's patch.
+    NormalStability,
+    /// The wrench QP: no balance inside the friction cones.
+    Wrench,
+    /// The disturbance margin below its threshold.
+    Margin,
+}
+
+impl Check {
+    /// Every check, in report order.
+    pub const ALL: [Check; 8] = [
+        Check::Band,
+        Check::ObjectClearance,
+        Check::TableClearance,
+        Check::SelfCollision,
+        Check::JointLimits,
+        Check::NormalStability,
+        Check::Wrench,
+        Check::Margin,
+    ];
+
+    /// Its name in reports and JSON, e.g. `object clearance`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Check::Band => "band",
+            Check::ObjectClearance => "object clearance",
+            Check::TableClearance => "table clearance",
+            Check::SelfCollision => "self-collision",
+            Check::JointLimits => "joint limits",
+            Check::NormalStability => "normal stability",
+            Check::Wrench => "wrench",
+            Check::Margin => "margin",
+        }
+    }
+}
+
+impl std::fmt::Display for Check {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One failed check: which constraint and, in words, by how much.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Failure {
+    /// The constraint.
+    pub check: Check,
+    /// What failed, naming the finger, link or joint and the value against its bound.
+    pub message: String,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.check, self.message)
+    }
+}
 
 /// Thresholds of [`certify`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,10 +129,16 @@ pub struct CertifyConfig {
     pub clearance_tol: Real,
     /// Slack of the joint-limit and held-joint checks, radians (metres for prismatic joints).
     pub joint_tol: Real,
-    /// The wrench QP's parameters.
+    /// The wrench QP's parameters (μ is the certification friction).
     pub wrench: WrenchConfig,
     /// The wrench certificate's thresholds.
     pub wrench_tol: WrenchTolerances,
+    /// The pad's contact patch and the largest normal variation over it.
+    pub patch: PatchConfig,
+    /// The smallest disturbance margin accepted (per newton of total normal force).
+    pub min_margin: Real,
+    /// Total normal force of the written contact forces, newtons.
+    pub grip_force: Real,
 }
 
 /// Fractions of the tip radius bounding the default band: the sphere pressed 1.2–4.8 mm into
@@ -49,8 +148,9 @@ pub const BAND_FRACTIONS: (Real, Real) = (0.6, 0.9);
 impl CertifyConfig {
     /// The defaults for `scene`: band [0.6 r, 0.9 r] with r the smallest planner tip radius,
     /// 0.1 mm band tolerance, 0.5 mm clearance tolerance, 1e-9 rad joint tolerance,
-    /// [`WrenchConfig::refinement`] with L = the object's radius, and
-    /// [`WrenchTolerances::default`] (ε = 1e-7, ratios ≤ 1 %).
+    /// [`WrenchConfig::refinement`] with L = the object's radius and μ = [`DEFAULT_FRICTION`],
+    /// [`WrenchTolerances::default`] (ε = 1e-7, ratios ≤ 1 %), a 4 mm patch with at most 20°
+    /// of normal variation, margin ≥ [`DEFAULT_MIN_MARGIN`] and a [`DEFAULT_GRIP_FORCE`] grip.
     pub fn for_scene(scene: &Scene) -> Self {
         let r = scene
             .model
@@ -58,33 +158,53 @@ impl CertifyConfig {
             .map(|t| t.radius)
             .fold(Real::INFINITY, Real::min);
         let r = if r.is_finite() { r } else { 0.0 };
+        let mut wrench = WrenchConfig::refinement(scene.object_radius);
+        wrench.mu = DEFAULT_FRICTION;
         Self {
             d_min: BAND_FRACTIONS.0 * r,
             d_max: BAND_FRACTIONS.1 * r,
             band_tol: 1e-4,
             clearance_tol: 5e-4,
             joint_tol: 1e-9,
-            wrench: WrenchConfig::refinement(scene.object_radius),
+            wrench,
             wrench_tol: WrenchTolerances::default(),
+            patch: PatchConfig::default(),
+            min_margin: DEFAULT_MIN_MARGIN,
+            grip_force: DEFAULT_GRIP_FORCE,
         }
+    }
+
+    /// The same thresholds certifying at friction `mu`.
+    pub fn with_friction(mut self, mu: Real) -> Self {
+        self.wrench.mu = mu;
+        self
     }
 }
 
-/// The metrics of `dexgrasp.grasps/1`, recomputed from q, plus Ferrari–Canny Q1.
+/// The metrics of `dexgrasp.grasps/1`, recomputed from q, plus Ferrari–Canny Q1 and the
+/// disturbance margin.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GraspMetrics {
     /// J of the fresh wrench QP, N² (NaN when it could not be computed).
     pub wrench_residual: Real,
-    /// ‖Σf‖ / mean‖f‖, a fraction.
+    /// ‖Σf‖ / mean‖f‖ of the written (squeeze) forces, a fraction.
     pub force_ratio: Real,
-    /// ‖Σ(p−c)×f‖ / mean‖(p−c)×f‖, a fraction.
+    /// ‖Σ(p−c)×f‖ / mean‖(p−c)×f‖ of the written forces, a fraction.
     pub torque_ratio: Real,
     /// Signed distance of each planner tip centre to the object, metres, in contact order.
     pub tip_signed_distances: Vec<Real>,
-    /// Smallest clearance of any non-tip shape to the object or the table, metres.
+    /// Smallest clearance of any shape not on a fingertip link to the object or the table,
+    /// metres.
     pub min_link_clearance: Real,
+    /// Smallest clearance between two hand shapes that no joint connects, metres.
+    pub min_self_clearance: Real,
     /// Ferrari–Canny ε (see [`crate::wrench::certificate::WrenchCertificate::q1`]).
     pub q1: Real,
+    /// The largest force on the object resisted in the weakest of ±x, ±y, ±z, per newton of
+    /// total normal force (NaN when it could not be computed).
+    pub disturbance_margin: Real,
+    /// The normal's variation over each contact's patch, radians, in contact order.
+    pub normal_variation: Vec<Real>,
 }
 
 /// The outcome of [`certify`]: everything a grasp record needs, recomputed from q.
@@ -92,17 +212,32 @@ pub struct GraspMetrics {
 pub struct Certificate {
     /// True only when no check failed.
     pub certified: bool,
-    /// Every failed check in words; empty when certified.
-    pub failures: Vec<String>,
+    /// Every failed check; empty when certified.
+    pub failures: Vec<Failure>,
     /// Planner tip centres (world), in contact order.
     pub tip_centers: Vec<Point3>,
-    /// Each tip's closest surface point and outward normal (world), in contact order.
+    /// Each tip's closest surface point and the patch's outward normal (world), in contact
+    /// order.
     pub contacts: Vec<Contact>,
-    /// Forces the fingers apply to the object from the fresh QP, newtons (world); they point
-    /// into the object (f · n < 0). NaN when the QP could not be set up.
+    /// The balanced squeeze forces the fingers apply to the object, total normal force
+    /// `grip_force`, newtons (world); they point into the object (f · n < 0). NaN when they
+    /// could not be computed.
     pub forces: Vec<Vec3>,
     /// The recomputed metrics.
     pub metrics: GraspMetrics,
+}
+
+impl Certificate {
+    /// Whether some failure is of kind `check`.
+    pub fn fails(&self, check: Check) -> bool {
+        self.failures.iter().any(|f| f.check == check)
+    }
+
+    /// Every failure in words, joined by "; ".
+    pub fn failure_summary(&self) -> String {
+        let words: Vec<String> = self.failures.iter().map(|f| f.to_string()).collect();
+        words.join("; ")
+    }
 }
 
 /// Certifies the grasp `q` in `scene` from q alone (module docs).
@@ -116,7 +251,7 @@ pub struct Certificate {
 /// tip is far outside the contact band and nothing balances.
 /// ```
 /// use dexgrasp::geometry::object::Object;
-/// use dexgrasp::grasp::certify::{certify, CertifyConfig};
+/// use dexgrasp::grasp::certify::{certify, Check, CertifyConfig};
 /// use dexgrasp::grasp::Scene;
 /// use dexgrasp::hand::{HandConfig, HandModel};
 /// use dexgrasp::math::Iso3;
@@ -130,7 +265,7 @@ pub struct Certificate {
 /// let q = HandConfig::neutral(&model, Iso3::translation(0.0, 0.0, 0.4));
 /// let cert = certify(&scene, &q, &cfg)?;
 /// assert!(!cert.certified);
-/// let band = cert.failures.iter().filter(|f| f.contains("tip signed distance"));
+/// let band = cert.failures.iter().filter(|f| f.check == Check::Band);
 /// assert_eq!(band.count(), 3);
 /// assert!(cert.metrics.tip_signed_distances.iter().all(|&d| d > 0.3));
 /// assert!(cert.metrics.wrench_residual > cfg.wrench_tol.max_j);
@@ -141,25 +276,60 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
     q.check(model)?;
     let kin = Kinematics::new(model, q);
     let mut failures = Vec::new();
+    let mut fail = |check: Check, message: String| failures.push(Failure { check, message });
 
     let mut tip_centers = Vec::new();
     let mut contacts = Vec::new();
     let mut distances = Vec::new();
+    let mut variation = Vec::new();
     for &t in &model.planner_fingers {
+        let finger = &model.fingertips[t].finger;
         let center = kin.fingertip_center(model, t);
         let tc = tip_contact(&scene.object.sdf, &scene.body_to_world, &center);
         let d = tc.signed_distance;
         if !(d >= cfg.d_min - cfg.band_tol && d <= cfg.d_max + cfg.band_tol) {
-            failures.push(format!(
-                "{} tip signed distance {:.2} mm outside [{:.2}, {:.2}] mm",
-                model.fingertips[t].finger,
-                1e3 * d,
-                1e3 * cfg.d_min,
-                1e3 * cfg.d_max
-            ));
+            fail(
+                Check::Band,
+                format!(
+                    "{finger} tip signed distance {:.2} mm outside [{:.2}, {:.2}] mm",
+                    1e3 * d,
+                    1e3 * cfg.d_min,
+                    1e3 * cfg.d_max
+                ),
+            );
+        }
+        let mut contact = tc.contact;
+        match patch_normal_world(
+            &scene.object.sdf,
+            &scene.body_to_world,
+            &contact.point,
+            cfg.patch.radius,
+        ) {
+            Ok(patch) => {
+                if !patch.is_stable(&cfg.patch) {
+                    fail(
+                        Check::NormalStability,
+                        format!(
+                            "{finger} contact: the normal varies by {:.1}° > {:.1}° over the {:.1} mm patch (an edge or a rim)",
+                            patch.variation.to_degrees(),
+                            cfg.patch.max_variation.to_degrees(),
+                            1e3 * cfg.patch.radius
+                        ),
+                    );
+                }
+                contact.normal = patch.normal;
+                variation.push(patch.variation);
+            }
+            Err(e) => {
+                fail(
+                    Check::NormalStability,
+                    format!("{finger} contact: no patch normal: {e}"),
+                );
+                variation.push(Real::NAN);
+            }
         }
         tip_centers.push(center);
-        contacts.push(tc.contact);
+        contacts.push(contact);
         distances.push(d);
     }
 
@@ -169,65 +339,156 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
     let mut min_link_clearance = Real::INFINITY;
     for c in &clearances {
         let shape = &scene.collider.shapes[c.shape];
-        if shape.planner_tip.is_none() {
+        if shape.fingertip.is_none() {
             min_link_clearance = min_link_clearance.min(c.distance);
         }
+        let pad_floor = match (c.obstacle, shape.pad_of) {
+            (Obstacle::Object, Some(t)) => Some(cfg.d_min - model.fingertips[t].radius),
+            _ => None,
+        };
+        match pad_floor {
+            Some(floor) if !passes(c.distance, floor - cfg.band_tol) => fail(
+                Check::ObjectClearance,
+                format!(
+                    "{} pad pressed {:.2} mm into the object > {:.2} mm (its sphere's band)",
+                    model.fingertips[shape.pad_of.unwrap_or_default()].finger,
+                    -1e3 * c.distance,
+                    -1e3 * floor
+                ),
+            ),
+            None if !passes(c.distance, -cfg.clearance_tol) => {
+                let check = match c.obstacle {
+                    Obstacle::Object => Check::ObjectClearance,
+                    Obstacle::Table => Check::TableClearance,
+                };
+                fail(check, clearance_failure(scene, c, cfg.clearance_tol));
+            }
+            _ => {}
+        }
+    }
+
+    let mut min_self_clearance = Real::INFINITY;
+    let reach = scene.collider.config.margin;
+    for c in scene
+        .self_collision
+        .evaluate(model, &scene.collider, &kin, reach)
+    {
+        min_self_clearance = min_self_clearance.min(c.distance);
         if !passes(c.distance, -cfg.clearance_tol) {
-            failures.push(clearance_failure(scene, c, cfg.clearance_tol));
+            let name = |s: usize| &model.links[scene.collider.shapes[s].link].name;
+            fail(
+                Check::SelfCollision,
+                format!(
+                    "{} (shape {}) and {} (shape {}) overlap by {:.2} mm > {:.2} mm",
+                    name(c.a),
+                    c.a,
+                    name(c.b),
+                    c.b,
+                    -1e3 * c.distance,
+                    1e3 * cfg.clearance_tol
+                ),
+            );
         }
     }
 
     for (jt, v) in model.joints.iter().zip(&q.joints) {
         if *v < jt.lower - cfg.joint_tol || *v > jt.upper + cfg.joint_tol {
-            failures.push(format!(
-                "joint {} = {v:.6} rad outside its limits [{:.6}, {:.6}] rad",
-                jt.name, jt.lower, jt.upper
-            ));
+            fail(
+                Check::JointLimits,
+                format!(
+                    "joint {} = {v:.6} rad outside its limits [{:.6}, {:.6}] rad",
+                    jt.name, jt.lower, jt.upper
+                ),
+            );
         }
     }
     for &(j, held) in &model.held_joints {
         let v = q.joints[j];
         if (v - held).abs() > cfg.joint_tol {
-            failures.push(format!(
-                "held joint {} = {v:.6} rad, must stay at {held:.6} rad",
-                model.joints[j].name
-            ));
+            fail(
+                Check::JointLimits,
+                format!(
+                    "held joint {} = {v:.6} rad, must stay at {held:.6} rad",
+                    model.joints[j].name
+                ),
+            );
         }
     }
 
     let nan = Real::NAN;
-    let (forces, wrench_residual, force_ratio, torque_ratio, q1) =
+    let (wrench_residual, q1) =
         match certify_wrench(&contacts, &scene.com_world, &cfg.wrench, &cfg.wrench_tol) {
             Ok(w) => {
-                failures.extend(w.failures.iter().map(|f| format!("wrench: {f}")));
-                (
-                    w.solution.forces,
-                    w.solution.j,
-                    w.force_ratio,
-                    w.torque_ratio,
-                    w.q1,
-                )
+                for f in &w.failures {
+                    fail(Check::Wrench, f.clone());
+                }
+                (w.solution.j, w.q1)
             }
             Err(e) => {
-                failures.push(format!("wrench: the QP could not be set up: {e}"));
-                (vec![Vec3::repeat(nan); contacts.len()], nan, nan, nan, nan)
+                fail(Check::Wrench, format!("the QP could not be set up: {e}"));
+                (nan, nan)
             }
         };
+
+    let mu = cfg.wrench.mu;
+    let disturbance = match disturbance_margin(&contacts, &scene.com_world, mu) {
+        Ok(m) => {
+            if !passes(m.margin, cfg.min_margin) {
+                fail(
+                    Check::Margin,
+                    format!(
+                        "disturbance margin {:.3} N/N along {} < {:.3} N/N (μ = {mu}): the grasp resists only {:.2} N there at a {} N grip",
+                        m.margin,
+                        DIRECTION_LABELS[m.weakest],
+                        cfg.min_margin,
+                        m.margin * cfg.grip_force,
+                        cfg.grip_force
+                    ),
+                );
+            }
+            m.margin
+        }
+        Err(e) => {
+            fail(Check::Margin, format!("no disturbance margin: {e}"));
+            nan
+        }
+    };
+    let forces = match squeeze_forces(&contacts, &scene.com_world, mu, cfg.grip_force) {
+        Ok(sq) => {
+            if !sq.feasible {
+                fail(
+                    Check::Margin,
+                    format!(
+                        "the balanced squeeze needs |f_t| = {:.2} μ f_n: outside the friction cone μ = {mu}",
+                        sq.worst_ratio
+                    ),
+                );
+            }
+            sq.forces
+        }
+        Err(e) => {
+            fail(Check::Margin, format!("no balanced squeeze forces: {e}"));
+            vec![Vec3::repeat(nan); contacts.len()]
+        }
+    };
 
     Ok(Certificate {
         certified: failures.is_empty(),
         failures,
+        metrics: GraspMetrics {
+            wrench_residual,
+            force_ratio: force_ratio(&forces),
+            torque_ratio: torque_ratio(&contacts, &forces, &scene.com_world),
+            tip_signed_distances: distances,
+            min_link_clearance,
+            min_self_clearance,
+            q1,
+            disturbance_margin: disturbance,
+            normal_variation: variation,
+        },
         tip_centers,
         contacts,
         forces,
-        metrics: GraspMetrics {
-            wrench_residual,
-            force_ratio,
-            torque_ratio,
-            tip_signed_distances: distances,
-            min_link_clearance,
-            q1,
-        },
     })
 }
 
@@ -236,13 +497,14 @@ fn passes(x: Real, min: Real) -> bool {
     x >= min
 }
 
-/// "link link_2 (box 1) clearance to the object −1.23 mm < −0.50 mm".
+/// "link link_2 (shape 1) clearance to the object −1.23 mm < −0.50 mm".
 fn clearance_failure(scene: &Scene, c: &ShapeClearance, tol: Real) -> String {
     let shape = &scene.collider.shapes[c.shape];
     let link = &scene.model.links[shape.link].name;
-    let what = match shape.planner_tip {
-        Some(t) => format!("{} tip", scene.model.fingertips[t].finger),
-        None => "link".to_string(),
+    let what = match (shape.planner_tip, shape.fingertip) {
+        (Some(t), _) => format!("{} tip", scene.model.fingertips[t].finger),
+        (None, Some(t)) => format!("{} fingertip", scene.model.fingertips[t].finger),
+        (None, None) => "link".to_string(),
     };
     let obstacle = match c.obstacle {
         Obstacle::Object => "object",

@@ -266,6 +266,19 @@ pub struct MetricsRecord {
     pub tip_signed_distances: Vec<Real>,
     /// Smallest clearance of a non-tip shape to the object or the table, metres.
     pub min_link_clearance: Real,
+    /// Smallest clearance between two hand shapes that no joint connects, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_self_clearance: Option<Real>,
+    /// Ferrari–Canny ε (Q1): unit normal forces, torques divided by the object's radius.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q1: Option<Real>,
+    /// The largest force on the object the contacts resist in the weakest of ±x, ±y, ±z, per
+    /// newton of total normal force, inside the certification friction cone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance_margin: Option<Real>,
+    /// How much the surface normal varies over each contact's patch, radians.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_variation: Option<Vec<Real>>,
 }
 
 /// One grasp.
@@ -284,6 +297,12 @@ pub struct GraspRecord {
     pub certified: bool,
     /// Wall time spent on this grasp, seconds.
     pub seconds: Real,
+}
+
+/// A metric that could not be computed (or is unbounded, e.g. no self-collision pair in
+/// reach) is left out of the file, which has no NaN.
+fn finite_or_none(x: Real) -> Option<Real> {
+    x.is_finite().then_some(x)
 }
 
 fn arr(p: &Point3) -> [Real; 3] {
@@ -341,6 +360,14 @@ impl GraspRecord {
                 torque_ratio: m.torque_ratio,
                 tip_signed_distances: m.tip_signed_distances.clone(),
                 min_link_clearance: m.min_link_clearance,
+                min_self_clearance: finite_or_none(m.min_self_clearance),
+                q1: finite_or_none(m.q1),
+                disturbance_margin: finite_or_none(m.disturbance_margin),
+                normal_variation: m
+                    .normal_variation
+                    .iter()
+                    .all(|v| v.is_finite())
+                    .then(|| m.normal_variation.clone()),
             },
             certified: cert.certified,
             seconds,
@@ -376,6 +403,9 @@ pub struct GraspsFile {
     pub object: ObjectRecord,
     /// Friction coefficient μ the grasps were certified with.
     pub friction: Real,
+    /// Total normal force of every grasp's contact forces, newtons.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grip_force: Option<Real>,
     /// The grasps.
     pub grasps: Vec<GraspRecord>,
 }
@@ -399,6 +429,7 @@ impl GraspsFile {
                 pose: PoseRecord::from_iso(&scene.body_to_world),
             },
             friction,
+            grip_force: None,
             grasps,
         }
     }
@@ -420,6 +451,7 @@ impl GraspsFile {
         pose("object.mesh_to_object", &self.object.mesh_to_object)?;
         pose("object.pose", &self.object.pose)?;
         finite("friction", &[self.friction])?;
+        finite("grip_force", self.grip_force.as_slice())?;
         for (i, g) in self.grasps.iter().enumerate() {
             pose(&format!("grasps[{i}].wrist"), &g.wrist)?;
             for (n, v) in &g.joints.0 {
@@ -442,6 +474,17 @@ impl GraspsFile {
                 &m.tip_signed_distances,
             )?;
             finite(&format!("{at}.min_link_clearance"), &[m.min_link_clearance])?;
+            let optional = [
+                ("min_self_clearance", m.min_self_clearance),
+                ("q1", m.q1),
+                ("disturbance_margin", m.disturbance_margin),
+            ];
+            for (name, v) in optional {
+                finite(&format!("{at}.{name}"), v.as_slice())?;
+            }
+            if let Some(v) = &m.normal_variation {
+                finite(&format!("{at}.normal_variation"), v)?;
+            }
             finite(&format!("grasps[{i}].seconds"), &[g.seconds])?;
         }
         Ok(())
