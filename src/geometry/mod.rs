@@ -1,5 +1,5 @@
 //! Object geometry: meshes, point clouds, the YCB catalogue, signed distance, surface
-//! sampling, rest poses.
+//! sampling, rest poses, and the stable contact normal over a pad's patch ([`patch`]).
 
 pub mod catalogue;
 pub mod cloud;
@@ -7,6 +7,7 @@ pub mod field;
 pub mod mesh;
 pub mod mesh_io;
 pub mod object;
+pub mod patch;
 pub mod point_grid;
 pub mod primitives;
 pub mod rest_pose;

@@ -215,6 +215,18 @@ impl CloudSurface {
         &self.normals
     }
 
+    /// Calls `f(i)` for every cloud point `i` strictly within `radius` of `centre`.
+    pub(crate) fn for_each_within(&self, centre: &Point3, radius: Real, mut f: impl FnMut(usize)) {
+        let pad = Vec3::repeat(radius);
+        let r2 = radius * radius;
+        self.grid
+            .for_each_near(&(centre - pad), &(centre + pad), |i, p| {
+                if (p - centre).norm_squared() < r2 {
+                    f(i);
+                }
+            });
+    }
+
     /// Where the cloud came from.
     pub fn source(&self) -> &str {
         &self.source

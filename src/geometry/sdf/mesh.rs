@@ -95,6 +95,12 @@ impl MeshSdf {
         }
     }
 
+    /// parry's mesh of the kept faces (`None` without faces), for neighbourhood queries on
+    /// its BVH ([`crate::geometry::patch`]).
+    pub(crate) fn trimesh(&self) -> Option<&TriMesh> {
+        self.trimesh.as_ref()
+    }
+
     /// How many faces, welded edges and welded vertices take their sign from the winding
     /// number.
     pub fn defects(&self) -> DefectCounts {
