@@ -2,7 +2,7 @@
 //! built-in soup can standing on the table.
 
 use dexgrasp::geometry::object::Object;
-use dexgrasp::grasp::certify::{certify, CertifyConfig};
+use dexgrasp::grasp::certify::{certify, Check, CertifyConfig, Failure};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, UnitQuat, Vec3};
@@ -124,8 +124,11 @@ fn solve(model: &HandModel, targets: &[Point3]) -> (HandConfig, Real) {
     best.unwrap()
 }
 
-fn has(failures: &[String], words: &[&str]) -> bool {
-    failures.iter().any(|f| words.iter().all(|w| f.contains(w)))
+fn has(failures: &[Failure], words: &[&str]) -> bool {
+    failures
+        .iter()
+        .map(|f| f.to_string())
+        .any(|f| words.iter().all(|w| f.contains(w)))
 }
 
 #[test]
@@ -171,7 +174,20 @@ fn tips_placed_in_the_band_pass_it_and_report_the_recomputed_distances() {
     for (f, c) in cert.forces.iter().zip(&cert.contacts) {
         assert!(f.dot(&c.normal) < 0.0);
     }
-    assert_eq!(cert.certified, cert.failures.is_empty());
+    // The same three contacts are an analytic case of the margin: three equal horizontal
+    // pushes 120° apart through the centre of mass resist at most μ per newton of grip
+    // vertically (friction alone), more in the plane, so the margin is μ = 0.3; and the
+    // squeeze is three pure pushes of grip/3.
+    assert!(
+        (cert.metrics.disturbance_margin - cfg.wrench.mu).abs() < 0.01,
+        "{}",
+        cert.metrics.disturbance_margin
+    );
+    for (f, c) in cert.forces.iter().zip(&cert.contacts) {
+        assert!((-f.dot(&c.normal) - cfg.grip_force / 3.0).abs() < 0.05, "{f}");
+        assert!((f + c.normal * c.normal.dot(f)).norm() < 0.05, "{f}");
+    }
+    assert!(cert.certified, "{:?}", cert.failures);
 }
 
 #[test]

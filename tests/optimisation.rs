@@ -244,7 +244,7 @@ fn soup_can_ring_certifies_and_one_sided_placement_does_not() {
     let cert = certify(&scene, out.config(), &cfg).unwrap();
     assert!(!cert.certified);
     assert!(
-        cert.failures.iter().any(|f| f.starts_with("wrench: J")),
+        cert.failures.iter().any(|f| f.to_string().starts_with("wrench: J")),
         "{:?}",
         cert.failures
     );
@@ -314,7 +314,7 @@ fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
     let cert = certify(&scene, out.config(), &cfg).unwrap();
     assert!(!cert.certified);
     assert!(
-        cert.failures.iter().any(|f| f.starts_with("wrench: J")),
+        cert.failures.iter().any(|f| f.to_string().starts_with("wrench: J")),
         "{:?}",
         cert.failures
     );

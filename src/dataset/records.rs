@@ -369,6 +369,7 @@ pub fn validate_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<(), Rec
         },
         object: object.clone(),
         friction: g.friction,
+        grip_force: None,
         grasps: vec![g.grasp.clone()],
     };
     doc.validate()

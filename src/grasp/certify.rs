@@ -101,6 +101,61 @@ impl std::fmt::Display for Check {
     }
 }
 
+/// How many rejected samples failed each [`Check`] (a sample failing several counts in each).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CheckCounts {
+    /// Samples counted.
+    pub samples: usize,
+    counts: [usize; Check::ALL.len()],
+}
+
+impl CheckCounts {
+    /// Counts the checks `cert` failed (once each), as one sample.
+    pub fn add(&mut self, cert: &Certificate) {
+        self.samples += 1;
+        for (k, c) in Check::ALL.iter().enumerate() {
+            self.counts[k] += usize::from(cert.fails(*c));
+        }
+    }
+
+    /// Adds another set of counts.
+    pub fn merge(&mut self, other: &CheckCounts) {
+        self.samples += other.samples;
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
+    }
+
+    /// Samples that failed `check`.
+    pub fn get(&self, check: Check) -> usize {
+        self.counts[Check::ALL.iter().position(|c| *c == check).unwrap_or(0)]
+    }
+
+    /// The checks every counted sample failed: the constraints no sample met.
+    pub fn never_met(&self) -> Vec<Check> {
+        Check::ALL
+            .into_iter()
+            .filter(|c| self.samples > 0 && self.get(*c) == self.samples)
+            .collect()
+    }
+}
+
+impl std::fmt::Display for CheckCounts {
+    /// "band 3, wrench 12, margin 40 (of 52)": only the checks some sample failed.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parts: Vec<String> = Check::ALL
+            .into_iter()
+            .filter(|c| self.get(*c) > 0)
+            .map(|c| format!("{c} {}", self.get(c)))
+            .collect();
+        if parts.is_empty() {
+            write!(f, "none (of {})", self.samples)
+        } else {
+            write!(f, "{} (of {})", parts.join(", "), self.samples)
+        }
+    }
+}
+
 /// One failed check: which constraint and, in words, by how much.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Failure {

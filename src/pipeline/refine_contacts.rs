@@ -5,7 +5,7 @@
 //! alone. Certified or not, every attempt is reported with its timing and, when it failed, the
 //! constraints that failed; only finite results are written to the grasps file.
 
-use crate::grasp::certify::{certify, CertifyConfig};
+use crate::grasp::certify::{certify, Check, CheckCounts, CertifyConfig};
 use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::math::{Iso3, Point3, Real};
@@ -37,6 +37,8 @@ pub struct Attempt {
     pub certified: bool,
     /// Why it did not certify (or why refinement failed).
     pub failures: Vec<String>,
+    /// The constraints its final configuration failed, each once, in [`Check::ALL`] order.
+    pub failed_checks: Vec<Check>,
     /// IK time, seconds.
     pub ik_seconds: Real,
     /// IK solver runs over all wrist seeds.
@@ -62,6 +64,8 @@ pub struct RefineContactsReport {
     pub attempts: Vec<Attempt>,
     /// The grasps written to the file (finite results, certified or not), in input order.
     pub records: Vec<GraspRecord>,
+    /// How many certified final configurations failed each check.
+    pub rejections: CheckCounts,
 }
 
 impl RefineContactsReport {
@@ -81,6 +85,7 @@ pub fn run(
     let cert_cfg = CertifyConfig::for_scene(scene);
     let mut attempts = Vec::with_capacity(config.placements.len());
     let mut records = Vec::new();
+    let mut counts = CheckCounts::default();
     for (index, placement) in config.placements.iter().enumerate() {
         let start = Instant::now();
         let world: Vec<Point3> = placement.iter().map(|p| config.body_to_world * p).collect();
@@ -88,6 +93,7 @@ pub fn run(
             index,
             certified: false,
             failures: Vec::new(),
+            failed_checks: Vec::new(),
             ik_seconds: 0.0,
             ik_solves: 0,
             ik_evaluations: 0,
@@ -123,7 +129,9 @@ pub fn run(
                 };
                 attempt.certify_seconds = t.elapsed().as_secs_f64();
                 attempt.certified = cert.certified;
-                attempt.failures = cert.failures.clone();
+                attempt.failures = cert.failures.iter().map(|f| f.to_string()).collect();
+                attempt.failed_checks = Check::ALL.into_iter().filter(|c| cert.fails(*c)).collect();
+                counts.add(&cert);
                 attempt.seconds = start.elapsed().as_secs_f64();
                 let record = GraspRecord::from_certificate(scene, &q, &cert, attempt.seconds);
                 // JSON has no NaN: a grasp whose QP could not even be set up is reported only.
@@ -144,5 +152,6 @@ pub fn run(
     Ok(RefineContactsReport {
         attempts,
         records: file.grasps,
+        rejections: counts,
     })
 }

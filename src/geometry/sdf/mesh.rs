@@ -115,12 +115,6 @@ impl MeshSdf {
         self.query_traced(p).0
     }
 
-    /// parry's triangle mesh with its BVH (`None` for a mesh without faces), for exact
-    /// shape–mesh distances.
-    pub fn trimesh(&self) -> Option<&parry3d_f64::shape::TriMesh> {
-        self.trimesh.as_ref()
-    }
-
     /// Signed distance only.
     #[inline]
     pub fn signed_distance(&self, p: &Point3) -> Real {

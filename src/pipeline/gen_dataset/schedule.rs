@@ -338,7 +338,7 @@ fn run_attempt(
             stats.certified += 1;
             return Ok(Some((cert, q)));
         }
-        why.push(cert.failures.join("; "));
+        why.push(cert.failure_summary());
     }
     tracing::debug!(
         "attempt {a:?} not certified: q*: {}; q': {}",
