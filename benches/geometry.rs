@@ -6,11 +6,13 @@
 //! loop over the same points, and the same for the cloud surface of a 1.5 mm Poisson-disk
 //! cloud of the scan with estimated normals (`cloud_queries_per_second`, and the Jacobian
 //! query `cloud_jacobian_queries_per_second` against `sdf_jacobian_queries_per_second`).
+//! `patch_soup_can` times the 4 mm stable-normal patch query on the real soup-can scan.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dexgrasp::geometry::cloud::{CloudSurface, CloudSurfaceConfig};
 use dexgrasp::geometry::cloud::{PointCloud, DEFAULT_NORMAL_NEIGHBOURS};
 use dexgrasp::geometry::mesh_io::load_mesh;
+use dexgrasp::geometry::patch::{patch_normal, PatchConfig};
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_count, sample_poisson_disk};
 use dexgrasp::geometry::sdf::{ObjectSdf, SignSource};
 use dexgrasp::geometry::Mesh;
@@ -24,10 +26,15 @@ use std::time::{Duration, Instant};
 /// The real mustard-bottle scan in its own (scan) frame, from `$DEXGRASP_ASSETS` or
 /// `../shared/assets`.
 fn mustard() -> Mesh {
+    ycb("006_mustard_bottle")
+}
+
+/// The real scan `NAME_textured.obj` in its own (scan) frame.
+fn ycb(name: &str) -> Mesh {
     let assets = std::env::var_os("DEXGRASP_ASSETS")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets"));
-    let path = assets.join("ycb/meshes/006_mustard_bottle_textured.obj");
+    let path = assets.join(format!("ycb/meshes/{name}_textured.obj"));
     load_mesh(&path, 1.0).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -180,6 +187,30 @@ fn bench_cloud(c: &mut Criterion) {
     group.finish();
 }
 
+/// One stable-normal patch query (4 mm) at surface points of the real soup-can scan.
+fn bench_patch(c: &mut Criterion) {
+    let mesh = ycb("005_tomato_soup_can");
+    let sdf = ObjectSdf::new(&mesh);
+    let points: Vec<Point3> = sample_area_weighted(&mesh, 1024, 3)
+        .expect("scan has area")
+        .iter()
+        .map(|s| s.point)
+        .collect();
+    let radius = PatchConfig::default().radius;
+    let mut group = c.benchmark_group("patch_soup_can");
+    group.throughput(Throughput::Elements(points.len() as u64));
+    group.bench_function("patch_normal_4mm", |b| {
+        b.iter(|| {
+            points
+                .iter()
+                .filter_map(|p| patch_normal(&sdf, black_box(p), radius).ok())
+                .map(|n| n.variation)
+                .sum::<Real>()
+        })
+    });
+    group.finish();
+}
+
 fn bench_sampling(c: &mut Criterion) {
     let mesh = mustard();
     let mut group = c.benchmark_group("sample_mustard");
@@ -193,5 +224,5 @@ fn bench_sampling(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_sdf, bench_cloud, bench_sampling);
+criterion_group!(benches, bench_sdf, bench_cloud, bench_patch, bench_sampling);
 criterion_main!(benches);

@@ -56,6 +56,10 @@
 //! 90th-percentile angle (a trimmed maximum) was worse: 25.5° at the 95th percentile of the
 //! cracker box's faces.
 //!
+//! # Cost
+//! One query (closest point, a BVH box query, the clipped areas of the ~30 triangles met) takes
+//! about 12 µs on the real soup-can scan (bench `geometry`, group `patch_soup_can`).
+//!
 //! # Example
 //! The centre of a 10 × 8 × 6 cm box's top face is stable, the middle of a top edge is not:
 //!
@@ -255,7 +259,7 @@ fn clipped_area(t: [Point3; 3], o: &Point3, r: Real) -> Option<Sample> {
     let twice = cross.norm();
     let longest = e1.norm().max(e2.norm()).max((t[2] - t[1]).norm());
     // The pseudo-normal build's degeneracy test: no direction to contribute.
-    if !(twice > 1e-10 * longest * longest) {
+    if twice.is_nan() || twice <= 1e-10 * longest * longest {
         return None;
     }
     let n = cross / twice;
