@@ -170,7 +170,13 @@ fn tips_placed_in_the_band_pass_it_and_report_the_recomputed_distances() {
     // wrench space: the QP's J and ratios are far inside their bounds.
     assert!(!has(&cert.failures, &["wrench"]), "{:?}", cert.failures);
     assert!(cert.metrics.wrench_residual <= 1e-7);
-    assert!(cert.metrics.force_ratio <= 0.01 && cert.metrics.torque_ratio <= 0.01);
+    assert!(
+        cert.metrics.force_ratio <= 0.01 && cert.metrics.torque_ratio <= 0.01,
+        "{:?} {:?} {:#?}",
+        cert.metrics,
+        cert.forces,
+        cert.failures
+    );
     for (f, c) in cert.forces.iter().zip(&cert.contacts) {
         assert!(f.dot(&c.normal) < 0.0);
     }
@@ -185,9 +191,13 @@ fn tips_placed_in_the_band_pass_it_and_report_the_recomputed_distances() {
     );
     for (f, c) in cert.forces.iter().zip(&cert.contacts) {
         assert!((-f.dot(&c.normal) - cfg.grip_force / 3.0).abs() < 0.05, "{f}");
-        assert!((f + c.normal * c.normal.dot(f)).norm() < 0.05, "{f}");
+        assert!((f - c.normal * c.normal.dot(f)).norm() < 0.05, "{f}");
     }
-    assert!(cert.certified, "{:?}", cert.failures);
+    // The configuration comes from tip targets alone: the links may enter the can, but
+    // nothing about the contacts fails.
+    for check in [Check::Band, Check::NormalStability, Check::Wrench, Check::Margin] {
+        assert!(!cert.fails(check), "{check}: {:?}", cert.failures);
+    }
 }
 
 #[test]

@@ -17,7 +17,7 @@
 //! # clarabel
 //! Both problems are SOCPs in clarabel's form min qᵀx s.t. Ax + s = b, s ∈ K (P = 0), built once
 //! per call (no reuse), default settings except `verbose = false` and gap and feasibility
-//! tolerances 1e-10.
+//! tolerances 1e-9; a reduced-accuracy stop (`AlmostSolved`) is accepted.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -424,16 +424,19 @@ fn solve(
     let p = CscMatrix::zeros((n, n));
     let settings = DefaultSettings {
         verbose: false,
-        tol_gap_abs: 1e-10,
-        tol_gap_rel: 1e-10,
-        tol_feas: 1e-10,
+        tol_gap_abs: 1e-9,
+        tol_gap_rel: 1e-9,
+        tol_feas: 1e-9,
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&p, q, &a, b, cones, settings)
         .map_err(|e| MarginError::Setup(e.to_string()))?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved => Ok(solver.solution.x.clone()),
+        // A degenerate but solvable set (e.g. pushes exactly through the centre of mass) can
+        // stall short of 1e-9; clarabel's reduced tolerances (about 1e-5 relative) are far
+        // finer than any threshold applied to these figures.
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
         s => Err(on_status(s)),
     }
 }
