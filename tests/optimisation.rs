@@ -19,9 +19,6 @@ use dexgrasp::wrench::WrenchConfig;
 
 const EPSILON: Real = 1e-7;
 
-/// The tangential IK position error reached on the 120° rings of the upright can, metres.
-const IK_REACHED: Real = 0.03;
-
 fn upright_can() -> (Object, Iso3) {
     common::upright_soup_can()
 }
@@ -60,7 +57,23 @@ fn recompute(scene: &Scene, q: &HandConfig, config: &RefineConfig) -> Check {
     let entries = scene
         .collider
         .evaluate(model, &kin, Some(&scene.object_collider), true);
-    let clearance = min_clearance(&entries).unwrap().distance;
+    // A planner tip's pad may press into the object as deep as its sphere's band allows;
+    // every other clearance, and every pad's against the table, must be ≥ 0.
+    let is_pad = |c: &&dexgrasp::hand::collision::ShapeClearance| {
+        c.obstacle == dexgrasp::hand::collision::Obstacle::Object
+            && scene.collider.shapes[c.shape].pad_of.is_some()
+    };
+    let pads_ok = entries
+        .iter()
+        .filter(is_pad)
+        .all(|c| c.distance >= lo - model.fingertips[0].radius - 1e-4);
+    let others: Vec<_> = entries.iter().filter(|c| !is_pad(c)).cloned().collect();
+    let selfs = scene
+        .self_collision
+        .evaluate(model, &scene.collider, &kin, Real::INFINITY);
+    let self_clear = selfs.iter().map(|c| c.distance).fold(Real::INFINITY, Real::min);
+    let clearance = min_clearance(&others).unwrap().distance.min(self_clear);
+    let band_ok = band_ok && pads_ok;
     let contacts: Vec<_> = tips.iter().map(|t| t.contact).collect();
     let j = solve_wrench(
         &contacts,
@@ -195,11 +208,12 @@ fn ik_reaches_the_targets_and_the_bilevel_step_certifies() {
             out.ik.seed, out.ik.constraints_hold, out.ik.position_error, 1e3 * out.ik.seconds(),
             out.ik.evaluations(), c.j, c.band_ok, c.clearance
         );
-        // The 2 mm rule is not reachable here (the distal boxes force the index and middle
-        // fingers off their targets at 120° spacing); IK still lands within a few cm and the
-        // constraints hold.
+        // IK's own rule: every tip within 2 mm of its target in the tangent plane (the band
+        // bounds the normal part, so in 3-D within 2 mm plus the band's half-width).
         assert!(out.ik.constraints_hold);
-        assert!(out.ik.position_error <= IK_REACHED);
+        assert!(out.ik.position_error <= config.ik_position_tolerance);
+        let (lo, hi) = config.band(&scene);
+        assert!(full <= config.ik_position_tolerance + 0.5 * (hi - lo), "{full}");
         reached += usize::from(out.ik.position_error <= config.ik_position_tolerance);
         passes += usize::from(pass);
     }
@@ -280,7 +294,7 @@ fn ik_without_the_band_is_collision_free_and_near_the_targets() {
         .map(|(k, t)| (k - t).norm())
         .fold(0.0, Real::max);
     assert!((full - out.ik.position_error).abs() < 1e-12);
-    assert!(full <= IK_REACHED, "{full}");
+    assert!(full <= config.ik_position_tolerance, "{full}");
     assert!(out.ik.solves() > 0 && out.ik.evaluations() >= out.ik.solves());
 }
 

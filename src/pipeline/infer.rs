@@ -10,6 +10,7 @@
 use crate::cli::{describe_hand, describe_object, rest_pose_table};
 use crate::geometry::object::Object;
 use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig, RestPoseError};
+use crate::grasp::certify::CheckCounts;
 use crate::grasp::Scene;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
@@ -277,6 +278,7 @@ fn run_refine(
         report.records.len(),
         config.out.display()
     );
+    print_checks(&report.rejections);
     if outputs.mcap.is_some() || outputs.png.is_some() {
         let pictures = write_views(scene, &report.records, outputs)?;
         print_views(outputs, report.records.len(), pictures.len());
@@ -344,6 +346,7 @@ fn run_plan(
         r.errors,
         r.duplicate
     );
+    print_checks(&r.by_check);
     if !report.grasps.is_empty() {
         let mut t: Vec<f64> = report.grasps.iter().map(|g| g.seconds).collect();
         t.sort_by(f64::total_cmp);
@@ -366,6 +369,22 @@ fn run_plan(
     println!("wrote {}", outputs.json.display());
     print_views(outputs, report.grasps.len(), pictures.len());
     Ok(report)
+}
+
+/// Prints how many rejected samples failed each constraint, and the constraints none met.
+fn print_checks(counts: &CheckCounts) {
+    if counts.samples == 0 {
+        return;
+    }
+    println!("rejected samples by failed constraint: {counts}");
+    let never = counts.never_met();
+    if !never.is_empty() {
+        let names: Vec<&str> = never.iter().map(|c| c.name()).collect();
+        println!(
+            "no rejected sample met: {} (e.g. raise --friction, or try another rest pose)",
+            names.join(", ")
+        );
+    }
 }
 
 /// Says where the scene and pictures went.

@@ -13,7 +13,7 @@
 
 use crate::geometry::mesh::Mesh;
 use crate::geometry::sample::sample_poisson_count;
-use crate::grasp::certify::{certify, CertifyConfig};
+use crate::grasp::certify::{certify, CertifyConfig, CheckCounts};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
 };
@@ -164,6 +164,9 @@ pub struct Rejections {
     pub certify: usize,
     /// Certified, but too close to an accepted grasp.
     pub duplicate: usize,
+    /// The constraints the rejected samples failed, by [`Check`]: certification failures,
+    /// and IK failures certified at the IK configuration to say why.
+    pub by_check: CheckCounts,
 }
 
 /// The outcome of a run.
@@ -267,6 +270,9 @@ pub fn plan(
             };
             if !ik.constraints_hold {
                 rejections.ik += 1;
+                if let Ok(cert) = certify(scene, &ik.config, &cert_cfg) {
+                    rejections.by_check.add(&cert);
+                }
                 progress(grasps.len(), z_samples);
                 continue;
             }
@@ -294,6 +300,8 @@ pub fn plan(
             };
             if !cert.certified {
                 rejections.certify += 1;
+                rejections.by_check.add(&cert);
+                tracing::debug!("sample {z_samples} rejected: {}", cert.failure_summary());
                 progress(grasps.len(), z_samples);
                 continue;
             }

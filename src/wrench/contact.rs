@@ -8,6 +8,9 @@
 //! touches when `d(K) = r`, and `K = p + d n̂`. This differs from the paper, which takes the
 //! contact at the tip centre (see the QP's docs).
 //!
+//! On an object's surface ([`ObjectSdf`]) the normal is the mean over the pad's contact
+//! patch ([`ContactField::contact_normal`]), the one the certificate checks.
+//!
 //! The derivatives are analytic, from the **local geometry** of the closest feature (not finite
 //! differences): [`ObjectSdf::query_with_jacobian`] for meshes (face `I − n̂n̂ᵀ`, 0; edge
 //! `êêᵀ`, `(I − êêᵀ − n̂n̂ᵀ)/d`; vertex 0, `(I − n̂n̂ᵀ)/d`), closed forms for the analytic
@@ -23,20 +26,38 @@
 use super::Contact;
 use crate::geometry::field::SdfQuery;
 use crate::geometry::field::{HalfSpaceField, SignedDistanceField, SphereField};
+use crate::geometry::patch::{patch_normal, PatchConfig};
 use crate::geometry::sdf::ObjectSdf;
-use crate::math::{Iso3, Mat3, Point3, Real};
+use crate::math::{Iso3, Mat3, Point3, Real, Vec3};
 use nalgebra::Matrix3xX;
 
 /// A signed distance field that also gives ∂closest/∂p and ∂normal/∂p.
 pub trait ContactField: SignedDistanceField {
     /// The query at `p` with ∂closest/∂p and ∂normal/∂p (body frame).
     fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3);
+
+    /// The normal a pad touching the surface at `closest` (body frame) sees; by default the
+    /// field's `normal` there.
+    fn contact_normal(&self, _closest: &Point3, normal: &Vec3) -> Vec3 {
+        *normal
+    }
 }
 
 impl ContactField for ObjectSdf {
     fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3) {
         let j = self.query_with_jacobian(p);
         (j.query, j.dclosest, j.dnormal)
+    }
+
+    /// The mean normal over the pad's patch ([`patch_normal`], radius
+    /// [`PatchConfig::default`]): on a scan the closest face's normal is noise, and the QP,
+    /// the optimiser and the certificate must all balance forces on the same normal. The
+    /// field's normal where no patch is found. ∂n̂/∂p stays the closest feature's (zero on a
+    /// face), which is what the patch normal's derivative tends to as the patch flattens.
+    fn contact_normal(&self, closest: &Point3, normal: &Vec3) -> Vec3 {
+        patch_normal(self, closest, PatchConfig::default().radius)
+            .map(|p| p.normal)
+            .unwrap_or(*normal)
     }
 }
 
@@ -99,12 +120,13 @@ pub fn tip_contact<F: ContactField + ?Sized>(
 ) -> TipContact {
     let local = body_to_world.inverse_transform_point(tip_center_world);
     let (q, dc, dn) = field.query_with_jacobians(&local);
+    let normal = field.contact_normal(&q.closest, &q.normal);
     let r = body_to_world.rotation.to_rotation_matrix();
     let (r, rt) = (*r.matrix(), r.matrix().transpose());
     TipContact {
         contact: Contact {
             point: body_to_world * q.closest,
-            normal: body_to_world.rotation * q.normal,
+            normal: body_to_world.rotation * normal,
         },
         tip_center: *tip_center_world,
         signed_distance: q.distance,
@@ -116,7 +138,7 @@ pub fn tip_contact<F: ContactField + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{UnitQuat, Vec3};
+    use crate::math::UnitQuat;
 
     #[test]
     fn sphere_field_contact_in_world_frame() {
