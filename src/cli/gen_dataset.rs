@@ -10,7 +10,7 @@ use std::path::PathBuf;
 ///
 /// For each YCB object and each stable rest pose on the table: sample candidate surface
 /// points, enumerate all triples, prune them cheapest first (pairwise distance ≥ 3 cm, a
-/// friction-cone balance condition, the hand's span, the wrench QP J ≤ 1e-4 at μ = 0.4), then
+/// friction-cone balance condition, the hand's span, the wrench QP J ≤ 1e-4 at the certificate's μ, --friction), then
 /// run IK over the assignments of each surviving triple to (thumb, index, middle), the bilevel
 /// step, and `certify` from the final configuration alone. Certified grasps, the
 /// network-input clouds and a description of the run go to one MCAP file (channels /grasps,
@@ -113,6 +113,8 @@ pub struct RunArgs {
     pub shard: Option<String>,
     #[command(flatten)]
     pub hand: super::HandArgs,
+    #[command(flatten)]
+    pub certify: super::CertifyArgs,
 }
 
 impl From<PresetArg> for Preset {
@@ -147,6 +149,8 @@ impl From<&RunArgs> for GenConfig {
             c.max_ik_per_pose = a.max_ik_per_pose;
         }
         c.unit_attempts = a.unit_attempts.unwrap_or(c.unit_attempts);
+        c.refine.certificate = a.certify.options();
+        c.prune.mu = a.certify.friction;
         c
     }
 }

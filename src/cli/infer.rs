@@ -26,6 +26,8 @@ pub struct InferArgs {
     pub object: ObjectArgs,
     #[command(flatten)]
     pub hand: HandArgs,
+    #[command(flatten)]
+    pub certify: super::CertifyArgs,
     /// Print the object's stable rest poses on a table (top at z = 0), most probable first.
     #[arg(long)]
     pub list_rest_poses: bool,
@@ -88,6 +90,7 @@ impl TryFrom<InferArgs> for InferConfig {
         // `--no-ik`: no tip band in IK.
         let refine = RefineConfig {
             ik_band: !args.no_ik,
+            certificate: args.certify.options(),
             ..RefineConfig::default()
         };
         let task = if args.list_rest_poses {

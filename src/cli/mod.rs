@@ -6,6 +6,9 @@ pub mod infer;
 pub mod train;
 pub mod view;
 
+use crate::grasp::certify::{
+    CertifyOptions, DEFAULT_FRICTION, DEFAULT_GRIP_FORCE, DEFAULT_MIN_MARGIN,
+};
 use crate::geometry::object::{Object, ObjectError};
 use crate::hand::{HandError, HandModel};
 use crate::math::Real;
@@ -65,6 +68,34 @@ impl ObjectArgs {
     /// True when the object is a point cloud in the world frame (no rest pose to choose).
     pub fn is_cloud(&self) -> bool {
         self.mesh.is_none() && self.cloud.is_some()
+    }
+}
+
+/// The certificate's physical settings, shared by `infer` and `gen_dataset`.
+#[derive(Args, Debug, Clone)]
+pub struct CertifyArgs {
+    /// Friction coefficient μ grasps are certified with: the friction cone of the wrench QP,
+    /// of the disturbance margin and of the written forces (and gen_dataset's QP pruning).
+    /// Written into every output.
+    #[arg(long, value_name = "MU", default_value_t = DEFAULT_FRICTION, value_parser = positive_real)]
+    pub friction: f64,
+    /// Total normal force of the contact forces written for each grasp, newtons.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_GRIP_FORCE, value_parser = positive_real)]
+    pub grip_force: f64,
+    /// Smallest disturbance margin certified: the force a grasp resists in the weakest of
+    /// ±x, ±y, ±z, per newton of total normal force (0 turns the check off).
+    #[arg(long, value_name = "M", default_value_t = DEFAULT_MIN_MARGIN, value_parser = non_negative_real)]
+    pub min_margin: f64,
+}
+
+impl CertifyArgs {
+    /// The options these flags give.
+    pub fn options(&self) -> CertifyOptions {
+        CertifyOptions {
+            friction: self.friction,
+            grip_force: self.grip_force,
+            min_margin: self.min_margin,
+        }
     }
 }
 

@@ -50,7 +50,8 @@ pub const PERMUTATIONS: [[usize; 3]; 6] = [
 pub struct PruneConfig {
     /// Stage 1: smallest distance between two contacts, metres.
     pub min_pair_distance: Real,
-    /// Stages 2 and 4: friction coefficient μ.
+    /// Stages 2 and 4: friction coefficient μ (by default the certificate's, so pruning
+    /// removes nothing the certificate would keep).
     pub mu: Real,
     /// Stage 4: largest J, N² (f_min = 1 N).
     pub j_max: Real,
@@ -62,7 +63,7 @@ impl Default for PruneConfig {
     fn default() -> Self {
         Self {
             min_pair_distance: 0.03,
-            mu: 0.4,
+            mu: crate::grasp::certify::DEFAULT_FRICTION,
             j_max: 1e-4,
             tip_depth: 0.9 * 0.012,
         }

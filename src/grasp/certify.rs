@@ -46,6 +46,46 @@ pub const DEFAULT_GRIP_FORCE: Real = 10.0;
 /// Chosen against the MuJoCo judge (see the README, "Certification").
 pub const DEFAULT_MIN_MARGIN: Real = 0.1;
 
+/// The certificate's physical settings a user chooses (`--friction`, `--grip-force`,
+/// `--min-margin`); every other threshold is [`CertifyConfig::for_scene`]'s.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct CertifyOptions {
+    /// Friction coefficient μ of the certification cone (and of the optimiser's QP).
+    pub friction: Real,
+    /// Total normal force of the written contact forces, newtons.
+    pub grip_force: Real,
+    /// The smallest disturbance margin accepted (per newton of total normal force).
+    pub min_margin: Real,
+}
+
+impl Default for CertifyOptions {
+    /// μ = [`DEFAULT_FRICTION`], [`DEFAULT_GRIP_FORCE`], [`DEFAULT_MIN_MARGIN`].
+    fn default() -> Self {
+        Self {
+            friction: DEFAULT_FRICTION,
+            grip_force: DEFAULT_GRIP_FORCE,
+            min_margin: DEFAULT_MIN_MARGIN,
+        }
+    }
+}
+
+impl CertifyOptions {
+    /// An error naming the setting when one is not finite and positive (the margin may be 0).
+    pub fn validate(&self) -> Result<(), String> {
+        let checks = [
+            ("friction", self.friction, self.friction > 0.0),
+            ("grip_force", self.grip_force, self.grip_force > 0.0),
+            ("min_margin", self.min_margin, self.min_margin >= 0.0),
+        ];
+        for (name, v, ok) in checks {
+            if !(v.is_finite() && ok) {
+                return Err(format!("{name} = {v}: must be finite and positive"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The constraints a grasp must meet, one per kind of [`Failure`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Check {
@@ -229,9 +269,11 @@ impl CertifyConfig {
         }
     }
 
-    /// The same thresholds certifying at friction `mu`.
-    pub fn with_friction(mut self, mu: Real) -> Self {
-        self.wrench.mu = mu;
+    /// The same thresholds with the user's friction, grip force and margin.
+    pub fn with_options(mut self, options: &CertifyOptions) -> Self {
+        self.wrench.mu = options.friction;
+        self.grip_force = options.grip_force;
+        self.min_margin = options.min_margin;
         self
     }
 }

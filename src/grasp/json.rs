@@ -501,6 +501,32 @@ fn finite(what: &str, xs: &[Real]) -> Result<(), RecordError> {
     }
 }
 
+/// Writes the grasps of `scene` to `path` atomically ([`write_atomic`]). A built-in shape
+/// (`builtin:<name>`, which other tools read as the real scan of that name) is first written
+/// beside it as `<stem>.object.obj` in the body frame, and `object.mesh` names that file
+/// (relative to `path`) with an identity `mesh_to_object`, so any tool judges the grasps on
+/// the surface they were planned on.
+pub fn write_grasps_file(
+    scene: &Scene,
+    path: &Path,
+    mut file: GraspsFile,
+) -> Result<(), crate::Error> {
+    let mesh = &scene.object.mesh;
+    if mesh.source.starts_with("builtin:") && !mesh.faces.is_empty() {
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "grasps".into());
+        let name = format!("{stem}.object.obj");
+        let mesh_path = path.with_file_name(&name);
+        crate::geometry::mesh_io::save_obj(mesh, &mesh_path)?;
+        file.object.mesh = name;
+        file.object.mesh_to_object = PoseRecord::from_iso(&Iso3::identity());
+    }
+    write_atomic(path, &file)?;
+    Ok(())
+}
+
 /// Writes `file` to `path` atomically: validated, serialised, written to a temporary file in
 /// the same folder, synced, then renamed over `path`. On failure the temporary file is removed
 /// and `path` is untouched.

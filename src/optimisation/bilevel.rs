@@ -116,7 +116,13 @@ pub fn solve_bilevel(
     {
         return Err(OptimisationError::NonFinitePlacement { index });
     }
-    let qp = DenseWrenchQp::new(k, WrenchConfig::refinement(scene.object_radius))?;
+    let qp = DenseWrenchQp::new(
+        k,
+        WrenchConfig {
+            mu: config.certificate.friction,
+            ..WrenchConfig::refinement(scene.object_radius)
+        },
+    )?;
     let mut problem = BilevelProblem {
         scene,
         config,

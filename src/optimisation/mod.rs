@@ -30,6 +30,7 @@ pub use ik::{solve_ik, wrist_seeds, IkOutcome};
 pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
 
+use crate::grasp::certify::CertifyOptions;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
 use crate::math::{Point3, Real};
@@ -99,6 +100,8 @@ pub struct RefineConfig {
     pub ik_band: bool,
     /// The nonlinear least-squares solver.
     pub solver: LevenbergMarquardt,
+    /// The certificate the refined grasps must pass; its μ is also the bilevel QP's.
+    pub certificate: CertifyOptions,
 }
 
 impl Default for RefineConfig {
@@ -120,6 +123,7 @@ impl Default for RefineConfig {
             ik_first_success: true,
             ik_band: true,
             solver: LevenbergMarquardt::default(),
+            certificate: CertifyOptions::default(),
         }
     }
 }
@@ -169,6 +173,9 @@ impl RefineConfig {
                 return Err(OptimisationError::BadInput(format!("{name} = {v}")));
             }
         }
+        self.certificate
+            .validate()
+            .map_err(OptimisationError::BadInput)?;
         let gap = self.band_max_ratio - self.band_min_ratio;
         if !(gap.is_finite() && gap > 0.0) {
             return Err(OptimisationError::BadInput(

@@ -13,11 +13,11 @@
 
 use crate::geometry::mesh::Mesh;
 use crate::geometry::sample::sample_poisson_count;
-use crate::grasp::certify::{certify, CertifyConfig, CheckCounts};
+use crate::grasp::certify::{certify, CertifyConfig, CertifyOptions, CheckCounts};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
 };
-use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
+use crate::grasp::json::{write_grasps_file, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
 use crate::math::{least_aligned_axis, Point3, Real, Vec3};
@@ -180,6 +180,8 @@ pub struct PlanReport {
     pub certified: usize,
     /// Rejection counts.
     pub rejections: Rejections,
+    /// The certificate's friction, grip force and margin.
+    pub certificate: CertifyOptions,
     /// Wall time of the run, seconds.
     pub seconds: Real,
     /// True when the time or sample budget ended the run before N grasps.
@@ -233,7 +235,7 @@ pub fn plan(
     mut progress: impl FnMut(usize, usize),
 ) -> crate::Result<PlanReport> {
     config.refine.validate()?;
-    let cert_cfg = CertifyConfig::for_scene(scene);
+    let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let start = Instant::now();
     let mut grasps: Vec<PlannedGrasp> = Vec::new();
     let mut spares: Vec<PlannedGrasp> = Vec::new();
@@ -344,6 +346,7 @@ pub fn plan(
         z_samples,
         certified,
         rejections,
+        certificate: config.refine.certificate,
         seconds: start.elapsed().as_secs_f64(),
         budget_exhausted,
     })
@@ -386,9 +389,11 @@ pub fn write_outputs(
     report: &PlanReport,
     outputs: &PlanOutputs,
 ) -> crate::Result<Vec<PathBuf>> {
-    let mu = CertifyConfig::for_scene(scene).wrench.mu;
+    let options = &report.certificate;
     let records: Vec<GraspRecord> = report.grasps.iter().map(|g| g.record.clone()).collect();
-    write_atomic(&outputs.json, &GraspsFile::new(scene, mu, records.clone()))?;
+    let mut file = GraspsFile::new(scene, options.friction, records.clone());
+    file.grip_force = Some(options.grip_force);
+    write_grasps_file(scene, &outputs.json, file)?;
     write_views(scene, &records, outputs)
 }
 

@@ -6,7 +6,7 @@
 //! constraints that failed; only finite results are written to the grasps file.
 
 use crate::grasp::certify::{certify, Check, CheckCounts, CertifyConfig};
-use crate::grasp::json::{write_atomic, GraspRecord, GraspsFile};
+use crate::grasp::json::{write_grasps_file, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::math::{Iso3, Point3, Real};
 use crate::optimisation::{refine, RefineConfig};
@@ -82,7 +82,7 @@ pub fn run(
     config: &RefineContactsConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> crate::Result<RefineContactsReport> {
-    let cert_cfg = CertifyConfig::for_scene(scene);
+    let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut attempts = Vec::with_capacity(config.placements.len());
     let mut records = Vec::new();
     let mut counts = CheckCounts::default();
@@ -147,8 +147,9 @@ pub fn run(
         attempts.push(attempt);
         progress(index + 1, config.placements.len());
     }
-    let file = GraspsFile::new(scene, cert_cfg.wrench.mu, records);
-    write_atomic(&config.out, &file)?;
+    let mut file = GraspsFile::new(scene, cert_cfg.wrench.mu, records);
+    file.grip_force = Some(cert_cfg.grip_force);
+    write_grasps_file(scene, &config.out, file.clone())?;
     Ok(RefineContactsReport {
         attempts,
         records: file.grasps,

@@ -147,7 +147,7 @@ fn plan_pose<'a>(
     let (mut survivors, mut prune) = enumerate_triples(&candidates, span, &config.prune);
     let mut rng = ChaCha8Rng::seed_from_u64(named_seed(config.seed, "order", name, pose_index));
     survivors.shuffle(&mut rng);
-    let cert = CertifyConfig::for_scene(&scene);
+    let cert = CertifyConfig::for_scene(&scene).with_options(&config.refine.certificate);
     let qps = QpStage {
         prune: WrenchConfig {
             mu: config.prune.mu,

@@ -355,7 +355,7 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let lo = unit as usize * n;
     let hi = (lo + n).min(work.attempts.len());
     let scene = &work.scene;
-    let cert_cfg = CertifyConfig::for_scene(scene);
+    let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut stats = UnitStats::default();
     let mut grasps = Vec::new();
     for &a in &work.attempts[lo..hi] {
