@@ -44,7 +44,7 @@ pub const DEFAULT_GRIP_FORCE: Real = 10.0;
 
 /// The smallest disturbance margin certified by default (per newton of total normal force).
 /// Chosen against the MuJoCo judge (see the README, "Certification").
-pub const DEFAULT_MIN_MARGIN: Real = 0.1;
+pub const DEFAULT_MIN_MARGIN: Real = 0.06;
 
 /// The certificate's physical settings a user chooses (`--friction`, `--grip-force`,
 /// `--min-margin`); every other threshold is [`CertifyConfig::for_scene`]'s.

@@ -66,6 +66,9 @@ pub enum OptimisationError {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct RefineConfig {
     /// Lower end of the tip-centre signed-distance band, as a fraction of the tip radius.
+    /// The solvers aim at [0.8 r, 0.9 r] (pressed 1.2–2.4 mm for r = 12 mm), inside the
+    /// certificate's [0.6 r, 0.9 r]: in MuJoCo (DexGraspBench protocol) deeper presses eject
+    /// round objects as the fingers close (README, "Certification").
     pub band_min_ratio: Real,
     /// Upper end of the band, as a fraction of the tip radius.
     pub band_max_ratio: Real,
@@ -73,6 +76,10 @@ pub struct RefineConfig {
     pub band_inset: Real,
     /// Every clearance must reach this margin, metres.
     pub clearance_margin: Real,
+    /// A planner tip's pad may press into the object at most this much deeper than its tip
+    /// sphere, metres: the object then feels the sphere's contact, at the planned point with
+    /// the planned normal, not the pad's side.
+    pub pad_press_slack: Real,
     /// A hinge counts as satisfied when its violation is at most this, metres.
     pub tolerance: Real,
     /// The bilevel step stops once J ≤ this (N²); certification uses its own ε.
@@ -107,10 +114,11 @@ pub struct RefineConfig {
 impl Default for RefineConfig {
     fn default() -> Self {
         Self {
-            band_min_ratio: 0.6,
+            band_min_ratio: 0.8,
             band_max_ratio: 0.9,
             band_inset: 2.5e-4,
             clearance_margin: 1e-3,
+            pad_press_slack: 5e-4,
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,
@@ -150,6 +158,7 @@ impl RefineConfig {
         let nonneg = [
             ("band_inset", self.band_inset),
             ("clearance_margin", self.clearance_margin),
+            ("pad_press_slack", self.pad_press_slack),
             ("tolerance", self.tolerance),
             ("j_target", self.j_target),
             ("ik_position_tolerance", self.ik_position_tolerance),
