@@ -220,6 +220,8 @@ fn tips_on_one_side_fail_the_wrench_check() {
         "{:?}",
         cert.failures
     );
+    assert!(cert.fails(Check::Margin), "{:?}", cert.failures);
+    assert!(!(cert.metrics.disturbance_margin >= cfg.min_margin));
 }
 
 #[test]
@@ -320,4 +322,71 @@ fn a_non_finite_configuration_is_an_error() {
     let mut q = HandConfig::neutral(&model, Iso3::identity());
     q.joints.pop();
     assert!(certify(&scene, &q, &cfg).is_err());
+}
+
+/// Self-collision: the hand at rest has no overlapping pair; the index and middle fingers
+/// spread towards each other (abduction at the limits, tips closest) overlap, and the
+/// certificate names two of their links.
+#[test]
+fn fingers_spread_into_each_other_fail_self_collision() {
+    let model = HandModel::allegro_right();
+    let object = can();
+    let scene = Scene::new(&model, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let far = Iso3::translation(0.0, 0.0, 1.0);
+    let rest = certify(&scene, &HandConfig::neutral(&model, far), &cfg).unwrap();
+    assert!(!rest.fails(Check::SelfCollision), "{:?}", rest.failures);
+    assert!(rest.metrics.min_self_clearance > 0.005);
+    let (j0, j4) = (
+        model.joint_index("joint_0").unwrap(),
+        model.joint_index("joint_4").unwrap(),
+    );
+    let tip_gap = |q: &HandConfig| {
+        let k = Kinematics::new(&model, q).planner_tip_centers(&model);
+        (k[1] - k[2]).norm()
+    };
+    let mut spread = Vec::new();
+    for (a, b) in [(0, 1), (1, 0)] {
+        let mut q = HandConfig::neutral(&model, far);
+        let lim = |j: usize, upper: usize| {
+            let jt = &model.joints[j];
+            if upper == 1 { jt.upper } else { jt.lower }
+        };
+        q.joints[j0] = lim(j0, a);
+        q.joints[j4] = lim(j4, b);
+        for n in ["joint_1", "joint_5"] {
+            q.joints[model.joint_index(n).unwrap()] = 0.6;
+        }
+        spread.push(q);
+    }
+    spread.sort_by(|a, b| tip_gap(a).total_cmp(&tip_gap(b)));
+    let cert = certify(&scene, &spread[0], &cfg).unwrap();
+    assert!(cert.fails(Check::SelfCollision), "{:?}", cert.failures);
+    assert!(cert.metrics.min_self_clearance < -0.001);
+    assert!(has(&cert.failures, &["self-collision", "link_", "overlap by"]));
+}
+
+/// Normal stability: a thumb placed on the can's top rim (faces at 90° within its 4 mm
+/// patch) fails it, naming the thumb; the same thumb on the can's side passes.
+#[test]
+fn a_contact_on_the_rim_fails_normal_stability() {
+    let model = HandModel::allegro_right();
+    let object = can();
+    let scene = Scene::new(&model, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let deg = std::f64::consts::PI / 180.0;
+    let mut t = targets([180.0 * deg, 60.0 * deg, -60.0 * deg]);
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let top = 2.0 * CAN_HALF_LENGTH - 0.001;
+    t[0] = Point3::new(-(CAN_RADIUS + TARGET_D * s), 0.0, top + TARGET_D * s);
+    let (q, e) = solve(&model, &t);
+    assert!(e < 2e-3, "the rim target is not reached: {e}");
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(
+        has(&cert.failures, &["normal stability", "thumb", "varies by"]),
+        "{:?}",
+        cert.failures
+    );
+    assert!(cert.metrics.normal_variation[0] > cfg.patch.max_variation);
+    assert!(cert.metrics.normal_variation[1] < cfg.patch.max_variation);
 }

@@ -409,3 +409,94 @@ fn bad_input_is_a_typed_error() {
         ));
     }
 }
+
+/// The forces and margin a `grasps.json` states, checked from the file alone: the stated
+/// forces are a balanced squeeze (Σf = 0, Στ = 0 about the centre of mass) at the grip force,
+/// inside the file's friction cone; and for each of ±x, ±y, ±z (−z being gravity's direction)
+/// an independent inscribed-pyramid LP finds contact forces at the stated contacts that resist
+/// a load of `disturbance_margin × grip_force` with no more normal force than the grip.
+#[test]
+fn grasps_json_forces_balance_and_resist_the_stated_margin_in_every_direction() {
+    use dexgrasp::geometry::object::Object;
+    use dexgrasp::grasp::Scene;
+    use dexgrasp::hand::HandModel;
+    use dexgrasp::optimisation::RefineConfig;
+    use dexgrasp::pipeline::refine_contacts::{run, RefineContactsConfig};
+    let model = HandModel::allegro_right();
+    let can = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let half = 0.5 * (0.0999 + 0.002);
+    let pose = dexgrasp::math::Iso3::from_parts(
+        Vec3::new(0.0, 0.0, half).into(),
+        dexgrasp::math::UnitQuat::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2),
+    );
+    let scene = Scene::new(&model, &can, pose);
+    let ring = |offset: Real| -> Vec<Point3> {
+        [0.0, 120.0, 240.0]
+            .iter()
+            .map(|d: &Real| {
+                let t = (d + offset).to_radians();
+                can.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin())
+            })
+            .collect()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    let config = RefineContactsConfig {
+        placements: vec![ring(0.0), ring(40.0), ring(200.0)],
+        body_to_world: pose,
+        bilevel: true,
+        refine: RefineConfig::default(),
+        out: out.clone(),
+    };
+    let report = run(&scene, &config, |_, _| {}).unwrap();
+    assert!(report.certified() >= 2, "{:?}", report.attempts);
+    let file = dexgrasp::grasp::json::read(&out).unwrap();
+    let grip = file.grip_force.expect("the file states its grip force");
+    let mu = file.friction;
+    let com = scene.com_world;
+    let mut checked = 0;
+    for g in file.grasps.iter().filter(|g| g.certified) {
+        let contacts: Vec<Contact> = g
+            .contacts
+            .iter()
+            .map(|c| Contact {
+                point: Point3::from(c.point),
+                normal: Vec3::from(c.normal),
+            })
+            .collect();
+        let forces: Vec<Vec3> = g.contacts.iter().map(|c| Vec3::from(c.force)).collect();
+        let total: Vec3 = forces.iter().sum();
+        let torque: Vec3 = contacts
+            .iter()
+            .zip(&forces)
+            .map(|(c, f)| (c.point - com).cross(f))
+            .sum();
+        let normal: Real = contacts
+            .iter()
+            .zip(&forces)
+            .map(|(c, f)| -f.dot(&c.normal))
+            .sum();
+        assert!(total.norm() < 1e-6 * grip, "{total}");
+        assert!(torque.norm() < 1e-6 * grip * 0.05, "{torque}");
+        assert!((normal - grip).abs() < 1e-9 * grip, "{normal}");
+        for (c, f) in contacts.iter().zip(&forces) {
+            let f_n = -f.dot(&c.normal);
+            let f_t = (f + c.normal * f_n).norm();
+            assert!(f_t <= mu * f_n * (1.0 + 1e-6), "{f_t} > {mu}·{f_n}");
+        }
+        let margin = g.metrics.disturbance_margin.expect("the file states a margin");
+        assert!(margin > 0.0);
+        for d in DIRECTIONS.iter().map(|d| Vec3::new(d[0], d[1], d[2])) {
+            // The inscribed 32-face pyramid lies within cos(π/32) of the cone.
+            let resisted = pyramid_margin(&contacts, &com, mu, 32, &d);
+            assert!(
+                resisted * grip >= (PI / 32.0).cos() * margin * grip - 1e-6,
+                "along {d}: resists {} N < stated {} N",
+                resisted * grip,
+                margin * grip
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 2);
+}
