@@ -24,6 +24,7 @@ use crate::grasp::Scene;
 use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Point3, Real};
+use crate::wrench::contact::PatchField;
 use crate::wrench::dense::DenseWrenchQp;
 use crate::wrench::WrenchConfig;
 
@@ -57,7 +58,7 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
             &mut self.qp,
             model,
             &kin,
-            &scene.object.sdf,
+            &PatchField(&scene.object.sdf),
             &scene.body_to_world,
             &scene.com_world,
         )?;
@@ -137,7 +138,7 @@ pub fn solve_bilevel(
         &mut problem.qp,
         model,
         &kin,
-        &scene.object.sdf,
+        &PatchField(&scene.object.sdf),
         &scene.body_to_world,
         &scene.com_world,
     )?;

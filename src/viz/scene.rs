@@ -99,6 +99,7 @@ pub fn posed_hand(model: &HandModel, q: &HandConfig) -> Result<Vec<HandPart>, Vi
             geometry: shape.geometry,
             fingertip: shape
                 .planner_tip
+                .or(shape.pad_of)
                 .map(|t| model.fingertips[t].finger.clone()),
         })
         .collect())
@@ -378,15 +379,19 @@ mod tests {
         );
         let q = HandConfig::neutral(&model, wrist);
         let parts = posed_hand(&model, &q).unwrap();
+        // The URDF's shapes plus one pad capsule per fingertip.
         let n_shapes: usize = model.links.iter().map(|l| l.collision.len()).sum();
-        assert_eq!(parts.len(), n_shapes);
+        assert_eq!(parts.len(), n_shapes + model.fingertips.len());
         // Each planner tip sphere sits at the fingertip centre K_i(q).
         let kin = Kinematics::new(&model, &q);
         for (t, tip) in model.planner_tips().enumerate() {
             let k = kin.planner_tip_centers(&model)[t];
             let part = parts
                 .iter()
-                .find(|p| p.fingertip.as_deref() == Some(tip.finger.as_str()))
+                .find(|p| {
+                    p.fingertip.as_deref() == Some(tip.finger.as_str())
+                        && matches!(p.geometry, CollisionGeometry::Sphere { .. })
+                })
                 .expect("a tip sphere per planner finger");
             let c = Point3::from(part.pose.translation.vector);
             assert!((c - k).norm() < 1e-12, "{}: {c} vs {k}", tip.finger);

@@ -8,8 +8,8 @@
 //! touches when `d(K) = r`, and `K = p + d n̂`. This differs from the paper, which takes the
 //! contact at the tip centre (see the QP's docs).
 //!
-//! On an object's surface ([`ObjectSdf`]) the normal is the mean over the pad's contact
-//! patch ([`ContactField::contact_normal`]), the one the certificate checks.
+//! [`PatchField`] gives the same contact with the normal averaged over the pad's contact
+//! patch, the one the certificate checks, for the lower level's J.
 //!
 //! The derivatives are analytic, from the **local geometry** of the closest feature (not finite
 //! differences): [`ObjectSdf::query_with_jacobian`] for meshes (face `I − n̂n̂ᵀ`, 0; edge
@@ -28,19 +28,13 @@ use crate::geometry::field::SdfQuery;
 use crate::geometry::field::{HalfSpaceField, SignedDistanceField, SphereField};
 use crate::geometry::patch::{patch_normal, PatchConfig};
 use crate::geometry::sdf::ObjectSdf;
-use crate::math::{Iso3, Mat3, Point3, Real, Vec3};
+use crate::math::{Iso3, Mat3, Point3, Real};
 use nalgebra::Matrix3xX;
 
 /// A signed distance field that also gives ∂closest/∂p and ∂normal/∂p.
 pub trait ContactField: SignedDistanceField {
     /// The query at `p` with ∂closest/∂p and ∂normal/∂p (body frame).
     fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3);
-
-    /// The normal a pad touching the surface at `closest` (body frame) sees; by default the
-    /// field's `normal` there.
-    fn contact_normal(&self, _closest: &Point3, normal: &Vec3) -> Vec3 {
-        *normal
-    }
 }
 
 impl ContactField for ObjectSdf {
@@ -48,16 +42,50 @@ impl ContactField for ObjectSdf {
         let j = self.query_with_jacobian(p);
         (j.query, j.dclosest, j.dnormal)
     }
+}
 
-    /// The mean normal over the pad's patch ([`patch_normal`], radius
-    /// [`PatchConfig::default`]): on a scan the closest face's normal is noise, and the QP,
-    /// the optimiser and the certificate must all balance forces on the same normal. The
-    /// field's normal where no patch is found. ∂n̂/∂p stays the closest feature's (zero on a
-    /// face), which is what the patch normal's derivative tends to as the patch flattens.
-    fn contact_normal(&self, closest: &Point3, normal: &Vec3) -> Vec3 {
-        patch_normal(self, closest, PatchConfig::default().radius)
-            .map(|p| p.normal)
-            .unwrap_or(*normal)
+/// An object's surface seen through the pad: the contact normal is the mean over the pad's
+/// patch ([`patch_normal`], radius [`PatchConfig::default`]), the normal the certificate
+/// balances forces on; distance and closest point are the field's.
+///
+/// With c(p) the closest point and N(c) the patch normal, n̂(p) = N(c(p)) and
+/// ∂n̂/∂p = (∂N/∂c)(∂c/∂p). ∂N/∂c is taken by central differences of step
+/// [`PATCH_FD_STEP`] along the two tangent directions at c (c only moves in the tangent
+/// plane); where no patch is found the field's own normal and derivative are used.
+pub struct PatchField<'a>(pub &'a ObjectSdf);
+
+/// Step of the patch normal's central differences, metres.
+pub const PATCH_FD_STEP: Real = 5e-4;
+
+impl SignedDistanceField for PatchField<'_> {
+    fn query(&self, p: &Point3) -> SdfQuery {
+        let mut q = SignedDistanceField::query(self.0, p);
+        if let Ok(patch) = patch_normal(self.0, &q.closest, PatchConfig::default().radius) {
+            q.normal = patch.normal;
+        }
+        q
+    }
+}
+
+impl ContactField for PatchField<'_> {
+    fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3) {
+        let (mut q, dc, dn) = self.0.query_with_jacobians(p);
+        let radius = PatchConfig::default().radius;
+        let at = |c: &Point3| patch_normal(self.0, c, radius).ok().map(|n| n.normal);
+        let Some(n0) = at(&q.closest) else {
+            return (q, dc, dn);
+        };
+        let (t1, t2) = crate::wrench::metrics::tangent_basis(&q.normal);
+        let h = PATCH_FD_STEP;
+        let mut dn_dc = Mat3::zeros();
+        for t in [t1, t2] {
+            let (Some(a), Some(b)) = (at(&(q.closest + t * h)), at(&(q.closest - t * h))) else {
+                return (q, dc, dn);
+            };
+            dn_dc += (a - b) / (2.0 * h) * t.transpose();
+        }
+        q.normal = n0;
+        (q, dc, dn_dc * dc)
     }
 }
 
@@ -120,13 +148,12 @@ pub fn tip_contact<F: ContactField + ?Sized>(
 ) -> TipContact {
     let local = body_to_world.inverse_transform_point(tip_center_world);
     let (q, dc, dn) = field.query_with_jacobians(&local);
-    let normal = field.contact_normal(&q.closest, &q.normal);
     let r = body_to_world.rotation.to_rotation_matrix();
     let (r, rt) = (*r.matrix(), r.matrix().transpose());
     TipContact {
         contact: Contact {
             point: body_to_world * q.closest,
-            normal: body_to_world.rotation * normal,
+            normal: body_to_world.rotation * q.normal,
         },
         tip_center: *tip_center_world,
         signed_distance: q.distance,
@@ -138,7 +165,7 @@ pub fn tip_contact<F: ContactField + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::UnitQuat;
+    use crate::math::{UnitQuat, Vec3};
 
     #[test]
     fn sphere_field_contact_in_world_frame() {
