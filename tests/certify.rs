@@ -2,7 +2,7 @@
 //! built-in soup can standing on the table.
 
 use dexgrasp::geometry::object::Object;
-use dexgrasp::grasp::certify::{certify, Check, CertifyConfig, Failure};
+use dexgrasp::grasp::certify::{certify, CertifyConfig, Check, Failure};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, UnitQuat, Vec3};
@@ -190,12 +190,20 @@ fn tips_placed_in_the_band_pass_it_and_report_the_recomputed_distances() {
         cert.metrics.disturbance_margin
     );
     for (f, c) in cert.forces.iter().zip(&cert.contacts) {
-        assert!((-f.dot(&c.normal) - cfg.grip_force / 3.0).abs() < 0.05, "{f}");
+        assert!(
+            (-f.dot(&c.normal) - cfg.grip_force / 3.0).abs() < 0.05,
+            "{f}"
+        );
         assert!((f - c.normal * c.normal.dot(f)).norm() < 0.05, "{f}");
     }
     // The configuration comes from tip targets alone: the links may enter the can, but
     // nothing about the contacts fails.
-    for check in [Check::Band, Check::NormalStability, Check::Wrench, Check::Margin] {
+    for check in [
+        Check::Band,
+        Check::NormalStability,
+        Check::Wrench,
+        Check::Margin,
+    ] {
         assert!(!cert.fails(check), "{check}: {:?}", cert.failures);
     }
 }
@@ -221,7 +229,8 @@ fn tips_on_one_side_fail_the_wrench_check() {
         cert.failures
     );
     assert!(cert.fails(Check::Margin), "{:?}", cert.failures);
-    assert!(!(cert.metrics.disturbance_margin >= cfg.min_margin));
+    let margin = cert.metrics.disturbance_margin;
+    assert!(margin.is_nan() || margin < cfg.min_margin, "{margin}");
 }
 
 #[test]
@@ -350,7 +359,11 @@ fn fingers_spread_into_each_other_fail_self_collision() {
         let mut q = HandConfig::neutral(&model, far);
         let lim = |j: usize, upper: usize| {
             let jt = &model.joints[j];
-            if upper == 1 { jt.upper } else { jt.lower }
+            if upper == 1 {
+                jt.upper
+            } else {
+                jt.lower
+            }
         };
         q.joints[j0] = lim(j0, a);
         q.joints[j4] = lim(j4, b);
@@ -363,7 +376,10 @@ fn fingers_spread_into_each_other_fail_self_collision() {
     let cert = certify(&scene, &spread[0], &cfg).unwrap();
     assert!(cert.fails(Check::SelfCollision), "{:?}", cert.failures);
     assert!(cert.metrics.min_self_clearance < -0.001);
-    assert!(has(&cert.failures, &["self-collision", "link_", "overlap by"]));
+    assert!(has(
+        &cert.failures,
+        &["self-collision", "link_", "overlap by"]
+    ));
 }
 
 /// Normal stability: a thumb placed on the can's top rim (faces at 90° within its 4 mm

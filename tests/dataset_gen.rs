@@ -22,6 +22,15 @@ fn tiny() -> GenConfig {
         max_ik_per_pose: Some(4),
         max_grasps_per_pose: Some(2),
         unit_attempts: 1,
+        // Determinism and resume are under test here, not the margin: with four attempts a
+        // margin threshold would leave nothing to compare.
+        refine: dexgrasp::optimisation::RefineConfig {
+            certificate: dexgrasp::grasp::certify::CertifyOptions {
+                min_margin: 0.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
         ..GenConfig::preset(Preset::Default)
     }
 }
@@ -85,7 +94,8 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
         let pose: dexgrasp::grasp::json::PoseRecord = serde_json::from_value(pose).unwrap();
         let scene = Scene::new(&model, &object, pose.to_iso().unwrap());
         let q = g.grasp.to_config(&names).unwrap();
-        let cert = certify(&scene, &q, &CertifyConfig::for_scene(&scene)).unwrap();
+        let cfg = CertifyConfig::for_scene(&scene).with_options(&config.refine.certificate);
+        let cert = certify(&scene, &q, &cfg).unwrap();
         assert!(cert.certified, "{:?}", cert.failures);
         // Same J up to the pose's round trip through the file (unit quaternion, 1e-16 level).
         let (a, b) = (

@@ -76,10 +76,16 @@ fn box_and_sphere_clearances_agree_with_parry_exact_distances() {
                 continue;
             };
             let pose = iso_to_parry(&collider.shape_pose(&kin, s));
-            let want = query::contact(&pose, shape.parry_shape().as_ref(), &ball_pose, &parry_ball, 1.0)
-                .unwrap()
-                .unwrap()
-                .dist;
+            let want = query::contact(
+                &pose,
+                shape.parry_shape().as_ref(),
+                &ball_pose,
+                &parry_ball,
+                1.0,
+            )
+            .unwrap()
+            .unwrap()
+            .dist;
             if want > ClearanceConfig::default().margin {
                 // Far from the object the answer is coarse, but never near contact.
                 assert!(
@@ -350,10 +356,19 @@ fn distal_boxes_and_pads_match_the_menagerie_allegro() {
         let (_, from, to) = expected(&distal.name).expect("a pad on a distal link's tip");
         let ends = [-half_length, half_length]
             .map(|z| tip_link.origin * (shape.origin * Point3::new(0.0, 0.0, z)));
-        assert!((ends[0] - Point3::new(0.0, 0.0, from)).norm() < 1e-12, "{ends:?}");
-        assert!((ends[1] - Point3::new(0.0, 0.0, to)).norm() < 1e-12, "{ends:?}");
+        assert!(
+            (ends[0] - Point3::new(0.0, 0.0, from)).norm() < 1e-12,
+            "{ends:?}"
+        );
+        assert!(
+            (ends[1] - Point3::new(0.0, 0.0, to)).norm() < 1e-12,
+            "{ends:?}"
+        );
         assert_eq!(radius, 0.012);
-        assert_eq!(shape.fingertip.map(|t| model.fingertips[t].link), Some(shape.link));
+        assert_eq!(
+            shape.fingertip.map(|t| model.fingertips[t].link),
+            Some(shape.link)
+        );
         let planner = model.planner_fingers.contains(&shape.fingertip.unwrap());
         assert_eq!(shape.pad_of.is_some(), planner);
         pads += 1;

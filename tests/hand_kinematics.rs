@@ -222,10 +222,7 @@ fn bad_urdf_and_spec_get_errors_that_name_the_problem() {
     );
     let e = err(
         &urdf,
-        &spec.replace(
-            "radius = 0.012\n\n[[fingertips]]\nfinger = \"index\"",
-            "radius = 12.0\n\n[[fingertips]]\nfinger = \"index\"",
-        ),
+        &spec.replacen("radius = 0.012\n", "radius = 12.0\n", 1),
     );
     assert!(e.contains("radius") && e.contains("metres"), "{e}");
     let e = err(

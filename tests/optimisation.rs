@@ -71,7 +71,10 @@ fn recompute(scene: &Scene, q: &HandConfig, config: &RefineConfig) -> Check {
     let selfs = scene
         .self_collision
         .evaluate(model, &scene.collider, &kin, Real::INFINITY);
-    let self_clear = selfs.iter().map(|c| c.distance).fold(Real::INFINITY, Real::min);
+    let self_clear = selfs
+        .iter()
+        .map(|c| c.distance)
+        .fold(Real::INFINITY, Real::min);
     let clearance = min_clearance(&others).unwrap().distance.min(self_clear);
     let band_ok = band_ok && pads_ok;
     let contacts: Vec<_> = tips.iter().map(|t| t.contact).collect();
@@ -213,7 +216,10 @@ fn ik_reaches_the_targets_and_the_bilevel_step_certifies() {
         assert!(out.ik.constraints_hold);
         assert!(out.ik.position_error <= config.ik_position_tolerance);
         let (lo, hi) = config.band(&scene);
-        assert!(full <= config.ik_position_tolerance + 0.5 * (hi - lo), "{full}");
+        assert!(
+            full <= config.ik_position_tolerance + 0.5 * (hi - lo),
+            "{full}"
+        );
         reached += usize::from(out.ik.position_error <= config.ik_position_tolerance);
         passes += usize::from(pass);
     }
@@ -258,7 +264,9 @@ fn soup_can_ring_certifies_and_one_sided_placement_does_not() {
     let cert = certify(&scene, out.config(), &cfg).unwrap();
     assert!(!cert.certified);
     assert!(
-        cert.failures.iter().any(|f| f.to_string().starts_with("wrench: J")),
+        cert.failures
+            .iter()
+            .any(|f| f.to_string().starts_with("wrench: J")),
         "{:?}",
         cert.failures
     );
@@ -328,7 +336,9 @@ fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
     let cert = certify(&scene, out.config(), &cfg).unwrap();
     assert!(!cert.certified);
     assert!(
-        cert.failures.iter().any(|f| f.to_string().starts_with("wrench: J")),
+        cert.failures
+            .iter()
+            .any(|f| f.to_string().starts_with("wrench: J")),
         "{:?}",
         cert.failures
     );

@@ -139,7 +139,23 @@ fn the_mcap_scene_reads_back_with_every_message_matching_its_schema() {
         .flat_map(|l| &l.collision)
         .filter(|c| matches!(c.geometry, CollisionGeometry::Box { .. }))
         .count();
-    let n_spheres = hand.links.iter().map(|l| l.collision.len()).sum::<usize>() - n_boxes;
+    // URDF spheres, plus each fingertip pad drawn as balls along its axis.
+    let collider = dexgrasp::hand::collision::HandCollider::new(&hand, Default::default());
+    let pad_balls: usize = collider
+        .shapes
+        .iter()
+        .filter_map(|s| match s.geometry {
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            } => Some(
+                dexgrasp::viz::scene::capsule_ball_centres(&s.origin, half_length, radius).len(),
+            ),
+            _ => None,
+        })
+        .sum();
+    let n_spheres =
+        hand.links.iter().map(|l| l.collision.len()).sum::<usize>() - n_boxes + pad_balls;
     assert!(
         n_boxes > 10 && n_spheres >= 4,
         "{n_boxes} boxes, {n_spheres} spheres"
@@ -438,15 +454,9 @@ fn the_view_binary_writes_both_outputs_and_names_bad_input() {
     for i in 0..2 {
         assert!(png_dir.join(format!("grasp_{i:03}.png")).is_file());
     }
-    // An explicit catalogue object gives the same scene.
+    // Drawn again from the same file, the scene is the same bytes.
     let other = dir.path().join("other.mcap");
-    let (ok, _, err) = view(&[
-        g,
-        "--object",
-        "005_tomato_soup_can",
-        "--mcap",
-        other.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = view(&[g, "--mcap", other.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert_eq!(
         std::fs::read(&other).unwrap(),

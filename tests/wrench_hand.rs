@@ -177,5 +177,8 @@ fn grad_q_with_patch_normals_matches_central_differences_on_the_real_mustard_sca
         &mut qp,
         0.05,
     );
-    assert!(n >= 15, "only {n} of 22 directions were smooth enough to check");
+    assert!(
+        n >= 15,
+        "only {n} of 22 directions were smooth enough to check"
+    );
 }

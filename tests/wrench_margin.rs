@@ -484,7 +484,10 @@ fn grasps_json_forces_balance_and_resist_the_stated_margin_in_every_direction() 
             let f_t = (f + c.normal * f_n).norm();
             assert!(f_t <= mu * f_n * (1.0 + 1e-6), "{f_t} > {mu}·{f_n}");
         }
-        let margin = g.metrics.disturbance_margin.expect("the file states a margin");
+        let margin = g
+            .metrics
+            .disturbance_margin
+            .expect("the file states a margin");
         assert!(margin > 0.0);
         for d in DIRECTIONS.iter().map(|d| Vec3::new(d[0], d[1], d[2])) {
             // The inscribed 32-face pyramid lies within cos(π/32) of the cone.

@@ -6,10 +6,10 @@ pub mod infer;
 pub mod train;
 pub mod view;
 
+use crate::geometry::object::{Object, ObjectError};
 use crate::grasp::certify::{
     CertifyOptions, DEFAULT_FRICTION, DEFAULT_GRIP_FORCE, DEFAULT_MIN_MARGIN,
 };
-use crate::geometry::object::{Object, ObjectError};
 use crate::hand::{HandError, HandModel};
 use crate::math::Real;
 use clap::Args;

@@ -512,18 +512,22 @@ pub fn write_grasps_file(
     mut file: GraspsFile,
 ) -> Result<(), crate::Error> {
     let mesh = &scene.object.mesh;
-    if mesh.source.starts_with("builtin:") && !mesh.faces.is_empty() {
-        let stem = path
-            .file_stem()
+    let builtin = mesh.source.starts_with("builtin:") && !mesh.faces.is_empty();
+    let name = format!(
+        "{}.object.obj",
+        path.file_stem()
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "grasps".into());
-        let name = format!("{stem}.object.obj");
-        let mesh_path = path.with_file_name(&name);
-        crate::geometry::mesh_io::save_obj(mesh, &mesh_path)?;
-        file.object.mesh = name;
+            .unwrap_or_else(|| "grasps".into())
+    );
+    if builtin {
+        file.object.mesh = name.clone();
         file.object.mesh_to_object = PoseRecord::from_iso(&Iso3::identity());
     }
+    // The grasps first: an unwritable folder is reported against the file the user named.
     write_atomic(path, &file)?;
+    if builtin {
+        crate::geometry::mesh_io::save_obj(mesh, &path.with_file_name(&name))?;
+    }
     Ok(())
 }
 

@@ -389,7 +389,14 @@ impl HandCollider {
                 radius,
             } => {
                 let ends = [-half_length, half_length].map(|z| pose * Point3::new(0.0, 0.0, z));
-                (if ends[0].z <= ends[1].z { ends[0] } else { ends[1] }, radius)
+                (
+                    if ends[0].z <= ends[1].z {
+                        ends[0]
+                    } else {
+                        ends[1]
+                    },
+                    radius,
+                )
             }
             CollisionGeometry::Box { half_extents } => {
                 let lowest = box_corners(&half_extents)

@@ -178,8 +178,9 @@ fn pad_shape(p: &super::spec::PadEntry) -> Result<CollisionShape, String> {
         ));
     }
     let rotation = match axis.try_normalize(1e-12) {
-        Some(z) => crate::math::UnitQuat::rotation_between(&Vec3::z(), &z)
-            .unwrap_or_else(|| crate::math::UnitQuat::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI)),
+        Some(z) => crate::math::UnitQuat::rotation_between(&Vec3::z(), &z).unwrap_or_else(|| {
+            crate::math::UnitQuat::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI)
+        }),
         None => crate::math::UnitQuat::identity(),
     };
     let mid = nalgebra::center(&a, &b);
@@ -301,7 +302,9 @@ impl HandModel {
             }
             let pad = match &f.pad {
                 None => None,
-                Some(p) => Some(pad_shape(p).map_err(|m| invalid(format!("fingertips[{k}].pad"), m))?),
+                Some(p) => {
+                    Some(pad_shape(p).map_err(|m| invalid(format!("fingertips[{k}].pad"), m))?)
+                }
             };
             let distal_box_end = f.distal_box_end.unwrap_or(f.radius);
             if !(distal_box_end.is_finite() && (0.0..0.1).contains(&distal_box_end)) {

@@ -61,10 +61,7 @@ impl SelfCollision {
         let mut candidates = Vec::new();
         for a in 0..collider.shapes.len() {
             for b in a + 1..collider.shapes.len() {
-                let (ba, bb) = (
-                    body[collider.shapes[a].link],
-                    body[collider.shapes[b].link],
-                );
+                let (ba, bb) = (body[collider.shapes[a].link], body[collider.shapes[b].link]);
                 if ba != bb && parent_body(ba) != Some(bb) && parent_body(bb) != Some(ba) {
                     candidates.push((a, b));
                 }
@@ -114,7 +111,12 @@ impl SelfCollision {
                     Point3::from(pa.translation.vector),
                     Point3::from(pb.translation.vector),
                 );
-                (Real::NAN, ca, cb, (cb - ca).try_normalize(0.0).unwrap_or(Vec3::z()))
+                (
+                    Real::NAN,
+                    ca,
+                    cb,
+                    (cb - ca).try_normalize(0.0).unwrap_or(Vec3::z()),
+                )
             }
         }
     }

@@ -108,9 +108,7 @@ pub(crate) fn push_constraints(
             entries.push(collider.table_clearance(scene.model, kin, k));
         }
         // A planner tip's pad may press into the object as deep as its sphere may.
-        let pad_floor = shape
-            .pad_of
-            .map(|t| lo - scene.model.fingertips[t].radius);
+        let pad_floor = shape.pad_of.map(|t| lo - scene.model.fingertips[t].radius);
         for c in entries {
             let floor = match (c.obstacle, pad_floor) {
                 (Obstacle::Object, Some(f)) => f,
@@ -140,7 +138,6 @@ pub(crate) fn push_constraints(
     for c in scene
         .self_collision
         .evaluate(scene.model, collider, kin, reach)
-
     {
         let gap = config.clearance_margin - c.distance;
         if gap > 0.0 {

@@ -5,7 +5,7 @@
 //! alone. Certified or not, every attempt is reported with its timing and, when it failed, the
 //! constraints that failed; only finite results are written to the grasps file.
 
-use crate::grasp::certify::{certify, Check, CheckCounts, CertifyConfig};
+use crate::grasp::certify::{certify, CertifyConfig, Check, CheckCounts};
 use crate::grasp::json::{write_grasps_file, GraspRecord, GraspsFile};
 use crate::grasp::Scene;
 use crate::math::{Iso3, Point3, Real};

@@ -17,8 +17,8 @@
 use super::scene::{ContactPart, GraspFrame};
 use super::{write_atomic, VizError};
 use crate::hand::model::CollisionGeometry;
-use crate::viz::scene::capsule_ball_centres;
 use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
+use crate::viz::scene::capsule_ball_centres;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -365,6 +365,15 @@ pub fn mesh_from_record(object: &ObjectRecord, base: &Path) -> Result<Mesh, VizE
     Ok(mesh.transformed(&mesh_to_object))
 }
 
+/// Centres of balls of the capsule's radius, spaced at most one radius apart along its axis
+/// (frame z, half length `h`): drawn together they show the capsule.
+pub fn capsule_ball_centres(pose: &Iso3, h: Real, radius: Real) -> Vec<Point3> {
+    let n = ((2.0 * h) / radius).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|k| pose * Point3::new(0.0, 0.0, -h + 2.0 * h * k as Real / n as Real))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -430,13 +439,4 @@ mod tests {
             .to_string();
         assert!(e.contains("grasps[4]") && e.contains("joint_1"), "{e}");
     }
-}
-
-/// Centres of balls of the capsule's radius, spaced at most one radius apart along its axis
-/// (frame z, half length `h`): drawn together they show the capsule.
-pub fn capsule_ball_centres(pose: &Iso3, h: Real, radius: Real) -> Vec<Point3> {
-    let n = ((2.0 * h) / radius).ceil().max(1.0) as usize;
-    (0..=n)
-        .map(|k| pose * Point3::new(0.0, 0.0, -h + 2.0 * h * k as Real / n as Real))
-        .collect()
 }

@@ -253,7 +253,8 @@ impl FrameParts {
                     half_length,
                     radius,
                 } => {
-                    for c in crate::viz::scene::capsule_ball_centres(&part.pose, half_length, radius)
+                    for c in
+                        crate::viz::scene::capsule_ball_centres(&part.pose, half_length, radius)
                     {
                         parts
                             .hand
