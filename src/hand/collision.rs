@@ -21,7 +21,7 @@
 //!   radius (D is 1-Lipschitz, so the answer is within 0.5 mm of the exact one, and exact where
 //!   the deepest point is a sample). Against the table: the lower end's height minus the radius.
 //! - **Exact box and hull distances**: where the object is a mesh ([`ObjectCollider::new`]
-//!   with a mesh field), the sampled answer of a box or hull within `margin` is replaced by
+//!   with a mesh field), the sampled answer of a box or hull within [`EXACT_REACH`] is replaced by
 //!   parry's exact shape–mesh contact whenever that is lower, so a clearance is never
 //!   over-stated by the sampling. The solvers' grid collider keeps the sampled test.
 //! - **Convex mesh hull vs object**: the box's two tests with the hull in the box's place:
@@ -48,6 +48,10 @@ use crate::math::{point_from_glam, to_glam, Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
 use parry3d_f64::query::PointQuery;
 use std::sync::Arc;
+
+/// Sampled box and hull clearances below this are refined by parry's exact shape–mesh
+/// contact, metres.
+pub const EXACT_REACH: Real = 0.003;
 
 /// Sampling and refinement settings of the box-vs-object test.
 #[derive(Clone, Copy, Debug)]
@@ -573,9 +577,13 @@ impl HandCollider {
                     };
                 }
             });
-        if let Some(exact) = object.exact_contact(&pose, &shape.parry_shape(), margin) {
-            if exact.distance < best.distance {
-                best = exact;
+        // Only near contact is the sampling error (about a millimetre) worth parry's exact
+        // query, which visits every triangle within reach.
+        if best.distance < EXACT_REACH {
+            if let Some(exact) = object.exact_contact(&pose, &shape.parry_shape(), EXACT_REACH) {
+                if exact.distance < best.distance {
+                    best = exact;
+                }
             }
         }
         Some(self.clearance(model, kin, s, Obstacle::Object, best))
