@@ -6,6 +6,7 @@
 //! - [`kinematics`]: forward kinematics of every link and analytic Jacobians.
 //! - [`collision`]: signed distances of the hand's collision shapes to an object and the table,
 //!   with witness points and gradients with respect to q.
+//! - [`shape_distance`]: exact distances to boxes and hulls, the distal boxes' fingertip cut.
 //! - [`self_collision`]: signed distances between the hand's own shapes that no joint connects.
 
 pub mod collision;
@@ -13,6 +14,7 @@ pub mod config;
 pub mod kinematics;
 pub mod model;
 pub mod self_collision;
+pub mod shape_distance;
 pub mod spec;
 mod urdf;
 
