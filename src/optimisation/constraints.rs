@@ -7,8 +7,9 @@
 //! w_b·max(0, sᵢ − d_max + ι). Each clearance φₖ of §3.2 (non-tip links to the object, every
 //! shape to the table) enters as w_c·max(0, m − φₖ) with gradient −w_c ∇φₖ; a planner tip's
 //! pad capsule against the object uses the floor d_min + ι − r instead of m (it may press in
-//! as deep as the sphere's band allows) and, while the band is enforced, the coupled hinge
-//! φ_pad ≥ (sᵢ − r) − slack (no deeper than its sphere; gradient ∇sᵢ − ∇φ_pad); each
+//! as deep as the sphere's band allows) and, when `pad_press_slack` is set and the band is
+//! enforced, the coupled hinge φ_pad ≥ (sᵢ − r) − slack (no deeper than its sphere; gradient
+//! ∇sᵢ − ∇φ_pad); each
 //! self-collision pair φₐᵦ the same hinge as a
 //! clearance ([`crate::hand::self_collision`]). Only violated
 //! hinges add rows. The constraints hold when every hinge is at most `tolerance` (before
@@ -121,11 +122,13 @@ pub(crate) fn push_constraints(
             }
             // The pad presses in no deeper than its tip sphere (plus a slack): the contact
             // the object feels is the sphere's, with the planned point and normal.
-            if let (Obstacle::Object, Some(t)) = (c.obstacle, shape.pad_of) {
+            if let (Obstacle::Object, Some(t), Some(slack)) =
+                (c.obstacle, shape.pad_of, config.pad_press_slack)
+            {
                 if let Some(i) = scene.model.planner_fingers.iter().position(|&p| p == t) {
                     let r = scene.model.fingertips[t].radius;
                     let sphere_gap = tips[i].signed_distance - r;
-                    let gap = sphere_gap - config.pad_press_slack - c.distance;
+                    let gap = sphere_gap - slack - c.distance;
                     if gap > 0.0 && band {
                         ok &= gap <= config.tolerance;
                         let gs = jacobians[i].tr_mul(&tips[i].contact.normal);

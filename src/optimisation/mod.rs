@@ -76,10 +76,11 @@ pub struct RefineConfig {
     pub band_inset: Real,
     /// Every clearance must reach this margin, metres.
     pub clearance_margin: Real,
-    /// A planner tip's pad may press into the object at most this much deeper than its tip
-    /// sphere, metres: the object then feels the sphere's contact, at the planned point with
-    /// the planned normal, not the pad's side.
-    pub pad_press_slack: Real,
+    /// When set, a planner tip's pad may press into the object at most this much deeper than
+    /// its tip sphere, metres (the object then feels the sphere's contact, not the pad's
+    /// side). Off by default: in MuJoCo it held 28 of 36 grasps against 27 without it, while
+    /// costing IK a third of its successes on the mustard scan.
+    pub pad_press_slack: Option<Real>,
     /// A hinge counts as satisfied when its violation is at most this, metres.
     pub tolerance: Real,
     /// The bilevel step stops once J ≤ this (N²); certification uses its own ε.
@@ -118,7 +119,7 @@ impl Default for RefineConfig {
             band_max_ratio: 0.9,
             band_inset: 2.5e-4,
             clearance_margin: 1e-3,
-            pad_press_slack: 5e-4,
+            pad_press_slack: None,
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,
@@ -158,7 +159,7 @@ impl RefineConfig {
         let nonneg = [
             ("band_inset", self.band_inset),
             ("clearance_margin", self.clearance_margin),
-            ("pad_press_slack", self.pad_press_slack),
+            ("pad_press_slack", self.pad_press_slack.unwrap_or(0.0)),
             ("tolerance", self.tolerance),
             ("j_target", self.j_target),
             ("ik_position_tolerance", self.ik_position_tolerance),
