@@ -406,3 +406,46 @@ fn a_contact_on_the_rim_fails_normal_stability() {
     assert!(cert.metrics.normal_variation[0] > cfg.patch.max_variation);
     assert!(cert.metrics.normal_variation[1] < cfg.patch.max_variation);
 }
+
+/// The pad check: at a refined, certified configuration on the can the Allegro pads pass;
+/// with the index pad swollen to r = 16 mm (the spec's `pad` alone changed) the same
+/// configuration presses it deeper than the sphere's band allows, and the failure names the
+/// index finger.
+#[test]
+fn a_pad_pressed_deeper_than_the_band_fails_object_clearance() {
+    use dexgrasp::optimisation::{refine, RefineConfig};
+    let model = HandModel::allegro_right();
+    let object = can();
+    let scene = Scene::new(&model, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let ring: Vec<Point3> = [0.0, 120.0, 240.0]
+        .iter()
+        .map(|d: &Real| {
+            let t = d.to_radians();
+            scene.body_to_world * (object.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+        })
+        .collect();
+    let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
+    let q = out.config().clone();
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(cert.certified, "{:?}", cert.failures);
+
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/hands/allegro_right");
+    let spec = std::fs::read_to_string(dir.join("hand.toml")).unwrap();
+    let urdf = std::fs::read_to_string(dir.join("allegro_right.urdf")).unwrap();
+    let index_pad = "link = \"link_3_tip\"\nradius = 0.012\npad = { radius = 0.012,";
+    assert!(spec.contains(index_pad));
+    let swollen = spec.replace(
+        index_pad,
+        "link = \"link_3_tip\"\nradius = 0.012\npad = { radius = 0.016,",
+    );
+    let fat = HandModel::from_strings(&urdf, "u.urdf", &swollen, "h.toml").unwrap();
+    let scene = Scene::new(&fat, &object, upright());
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(
+        has(&cert.failures, &["object clearance", "index pad pressed"]),
+        "{:?}",
+        cert.failures
+    );
+    assert!(!has(&cert.failures, &["thumb pad"]) && !has(&cert.failures, &["middle pad"]));
+}
