@@ -78,8 +78,9 @@ pub struct RefineConfig {
     pub clearance_margin: Real,
     /// When set, a planner tip's pad may press into the object at most this much deeper than
     /// its tip sphere, metres (the object then feels the sphere's contact, not the pad's
-    /// side). Off by default: in MuJoCo it held 28 of 36 grasps against 27 without it, while
-    /// costing IK a third of its successes on the mustard scan.
+    /// side). Default 0.5 mm: without it the MuJoCo judge held 36 of 39 YCB grasps and 33 of
+    /// 45 on our own shapes, with it 36 of 37 and 37 of 46; it costs IK about a third of its
+    /// successes on the mustard scan (README, "Certification").
     pub pad_press_slack: Option<Real>,
     /// A hinge counts as satisfied when its violation is at most this, metres.
     pub tolerance: Real,
@@ -119,7 +120,7 @@ impl Default for RefineConfig {
             band_max_ratio: 0.9,
             band_inset: 2.5e-4,
             clearance_margin: 1e-3,
-            pad_press_slack: None,
+            pad_press_slack: Some(5e-4),
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,
