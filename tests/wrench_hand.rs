@@ -148,37 +148,3 @@ fn grad_q_matches_central_differences_on_the_real_mustard_scan() {
         "only {n} of 22 directions were smooth enough to check"
     );
 }
-
-/// The lower level as the bilevel step evaluates it: contacts with the pad's patch normal
-/// ([`PatchField`]), whose derivative is itself a central difference; ∇_q J still matches
-/// central differences of J through the whole chain.
-#[test]
-fn grad_q_with_patch_normals_matches_central_differences_on_the_real_mustard_scan() {
-    use dexgrasp::wrench::contact::PatchField;
-    let model = HandModel::allegro_right();
-    let q = grasp_config(&model);
-    let kin = Kinematics::new(&model, &q);
-    let tips = kin.planner_tip_centers(&model);
-    let center = Point3::from((tips[0].coords + tips[1].coords + tips[2].coords) / 3.0);
-    let mesh = catalogue::find("006_mustard_bottle")
-        .unwrap()
-        .load_scan(&common::ycb_dir())
-        .unwrap();
-    let sdf = ObjectSdf::new(&mesh);
-    let com = mesh.center_of_mass();
-    let body_to_world = Iso3::translation(center.x - com.x, center.y - com.y, center.z - com.z);
-    let mut qp = DenseWrenchQp::new(3, WrenchConfig::refinement(0.05)).unwrap();
-    let n = check_gradient(
-        &model,
-        &q,
-        &PatchField(&sdf),
-        &body_to_world,
-        &center,
-        &mut qp,
-        0.05,
-    );
-    assert!(
-        n >= 15,
-        "only {n} of 22 directions were smooth enough to check"
-    );
-}

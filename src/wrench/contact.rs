@@ -48,14 +48,11 @@ impl ContactField for ObjectSdf {
 /// patch ([`patch_normal`], radius [`PatchConfig::default`]), the normal the certificate
 /// balances forces on; distance and closest point are the field's.
 ///
-/// With c(p) the closest point and N(c) the patch normal, n̂(p) = N(c(p)) and
-/// ∂n̂/∂p = (∂N/∂c)(∂c/∂p). ∂N/∂c is taken by central differences of step
-/// [`PATCH_FD_STEP`] along the two tangent directions at c (c only moves in the tangent
-/// plane); where no patch is found the field's own normal and derivative are used.
+/// ∂n̂/∂p stays the closest feature's (zero on a face). The exact derivative of the patch
+/// normal, by central differences, was tried: J's gradient then matched finite differences,
+/// but the bilevel step found grasps that MuJoCo held less often (16 of 20 YCB grasps against
+/// 36 of 37), as it learnt to slide contacts along the patch normal's curvature.
 pub struct PatchField<'a>(pub &'a ObjectSdf);
-
-/// Step of the patch normal's central differences, metres.
-pub const PATCH_FD_STEP: Real = 5e-4;
 
 impl SignedDistanceField for PatchField<'_> {
     fn query(&self, p: &Point3) -> SdfQuery {
@@ -70,22 +67,10 @@ impl SignedDistanceField for PatchField<'_> {
 impl ContactField for PatchField<'_> {
     fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3) {
         let (mut q, dc, dn) = self.0.query_with_jacobians(p);
-        let radius = PatchConfig::default().radius;
-        let at = |c: &Point3| patch_normal(self.0, c, radius).ok().map(|n| n.normal);
-        let Some(n0) = at(&q.closest) else {
-            return (q, dc, dn);
-        };
-        let (t1, t2) = crate::wrench::metrics::tangent_basis(&q.normal);
-        let h = PATCH_FD_STEP;
-        let mut dn_dc = Mat3::zeros();
-        for t in [t1, t2] {
-            let (Some(a), Some(b)) = (at(&(q.closest + t * h)), at(&(q.closest - t * h))) else {
-                return (q, dc, dn);
-            };
-            dn_dc += (a - b) / (2.0 * h) * t.transpose();
+        if let Ok(patch) = patch_normal(self.0, &q.closest, PatchConfig::default().radius) {
+            q.normal = patch.normal;
         }
-        q.normal = n0;
-        (q, dc, dn_dc * dc)
+        (q, dc, dn)
     }
 }
 
