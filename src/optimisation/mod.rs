@@ -78,9 +78,10 @@ pub struct RefineConfig {
     pub clearance_margin: Real,
     /// When set, a planner tip's pad may press into the object at most this much deeper than
     /// its tip sphere, metres (the object then feels the sphere's contact, not the pad's
-    /// side). Default 0.5 mm: without it the MuJoCo judge held 36 of 39 YCB grasps and 33 of
-    /// 45 on our own shapes, with it 36 of 37 and 37 of 46; it costs IK about a third of its
-    /// successes on the mustard scan (README, "Certification").
+    /// side). Default 0.5 mm: in paired runs (seed 0, the same objects) the MuJoCo judge held
+    /// 36 of 37 YCB grasps and 37 of 46 on our own shapes with it, 36 of 39 and 33 of 45
+    /// without; runs vary a lot (a rerun with it: 22 of 26 and 35 of 45). It costs IK about a
+    /// third of its successes on the mustard scan.
     pub pad_press_slack: Option<Real>,
     /// A hinge counts as satisfied when its violation is at most this, metres.
     pub tolerance: Real,

@@ -50,8 +50,8 @@ impl ContactField for ObjectSdf {
 ///
 /// ∂n̂/∂p stays the closest feature's (zero on a face). The exact derivative of the patch
 /// normal, by central differences, was tried: J's gradient then matched finite differences,
-/// but the bilevel step found grasps that MuJoCo held less often (16 of 20 YCB grasps against
-/// 36 of 37), as it learnt to slide contacts along the patch normal's curvature.
+/// but MuJoCo held fewer of the grasps found (16 of 20 YCB grasps, against 22 of 26 and 36 of
+/// 37 in runs without it) at four more patch queries per contact and evaluation.
 pub struct PatchField<'a>(pub &'a ObjectSdf);
 
 impl SignedDistanceField for PatchField<'_> {
