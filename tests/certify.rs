@@ -449,3 +449,12 @@ fn a_pad_pressed_deeper_than_the_band_fails_object_clearance() {
     );
     assert!(!has(&cert.failures, &["thumb pad"]) && !has(&cert.failures, &["middle pad"]));
 }
+
+/// `CheckCounts` indexes its counts by discriminant: `Check::ALL` must list every check in
+/// declaration order.
+#[test]
+fn check_all_is_in_declaration_order() {
+    for (i, c) in Check::ALL.iter().enumerate() {
+        assert_eq!(*c as usize, i, "{c}");
+    }
+}

@@ -168,7 +168,8 @@ impl CheckCounts {
 
     /// Samples that failed `check`.
     pub fn get(&self, check: Check) -> usize {
-        self.counts[Check::ALL.iter().position(|c| *c == check).unwrap_or(0)]
+        // `ALL` lists the checks in declaration order, so the discriminant is the index.
+        self.counts[check as usize]
     }
 
     /// The checks every counted sample failed: the constraints no sample met.

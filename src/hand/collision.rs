@@ -109,6 +109,9 @@ pub struct HandShape {
     probe_edges: Vec<[Point3; 2]>,
     /// The hull of a [`CollisionGeometry::Convex`] shape.
     pub hull: Option<ConvexHull>,
+    /// The same primitive as parry's shape, built once for the exact and self-collision
+    /// queries.
+    parry: parry3d_f64::shape::SharedShape,
 }
 
 impl HandShape {
@@ -126,23 +129,31 @@ impl HandShape {
     }
 
     /// The shape as parry sees it, in its own frame.
-    pub fn parry_shape(&self) -> parry3d_f64::shape::SharedShape {
-        use parry3d_f64::shape::SharedShape;
-        match (self.geometry, &self.hull) {
-            (CollisionGeometry::Sphere { radius }, _) => SharedShape::ball(radius),
-            (CollisionGeometry::Box { half_extents }, _) => {
-                SharedShape::cuboid(half_extents.x, half_extents.y, half_extents.z)
-            }
-            (
-                CollisionGeometry::Capsule {
-                    half_length,
-                    radius,
-                },
-                _,
-            ) => SharedShape::capsule_z(half_length, radius),
-            (CollisionGeometry::Convex { .. }, Some(h)) => SharedShape(h.shape.clone()),
-            (CollisionGeometry::Convex { bound, .. }, None) => SharedShape::ball(bound),
+    pub fn parry_shape(&self) -> &parry3d_f64::shape::SharedShape {
+        &self.parry
+    }
+}
+
+/// parry's shape of `geometry` (with its hull, for a convex mesh shape).
+fn to_parry(
+    geometry: CollisionGeometry,
+    hull: Option<&ConvexHull>,
+) -> parry3d_f64::shape::SharedShape {
+    use parry3d_f64::shape::SharedShape;
+    match (geometry, hull) {
+        (CollisionGeometry::Sphere { radius }, _) => SharedShape::ball(radius),
+        (CollisionGeometry::Box { half_extents }, _) => {
+            SharedShape::cuboid(half_extents.x, half_extents.y, half_extents.z)
         }
+        (
+            CollisionGeometry::Capsule {
+                half_length,
+                radius,
+            },
+            _,
+        ) => SharedShape::capsule_z(half_length, radius),
+        (CollisionGeometry::Convex { .. }, Some(h)) => SharedShape(h.shape.clone()),
+        (CollisionGeometry::Convex { bound, .. }, None) => SharedShape::ball(bound),
     }
 }
 
@@ -333,6 +344,7 @@ impl HandCollider {
                     fingertip: on_tip,
                     pad_of: None,
                     probe_edges,
+                    parry: to_parry(c.geometry, hull.as_ref()),
                     hull,
                 });
             }
@@ -347,6 +359,7 @@ impl HandCollider {
                         pad_of: is_planner(t).then_some(t),
                         probe_edges: Vec::new(),
                         hull: None,
+                        parry: to_parry(pad.geometry, None),
                     });
                 }
             }
@@ -581,7 +594,7 @@ impl HandCollider {
         // Only near contact is the sampling error (about a millimetre) worth parry's exact
         // query, which visits every triangle within reach.
         if best.distance < EXACT_REACH {
-            if let Some(exact) = object.exact_contact(&pose, &shape.parry_shape(), EXACT_REACH) {
+            if let Some(exact) = object.exact_contact(&pose, shape.parry_shape(), EXACT_REACH) {
                 if exact.distance < best.distance {
                     best = exact;
                 }

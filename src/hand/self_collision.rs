@@ -22,7 +22,6 @@ use super::model::{HandModel, JointKind};
 use super::HandConfig;
 use crate::math::{iso_to_parry, point_from_glam, vec_from_glam, Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
-use parry3d_f64::shape::SharedShape;
 
 /// The clearance between the two shapes of one self-collision pair.
 #[derive(Clone, Debug)]
@@ -43,12 +42,11 @@ pub struct PairClearance {
     pub gradient: DVector<Real>,
 }
 
-/// The pairs of shapes that must not overlap, with their parry shapes.
+/// The pairs of shapes that must not overlap.
 #[derive(Clone, Debug)]
 pub struct SelfCollision {
     /// Shape index pairs (`a < b`).
     pub pairs: Vec<(usize, usize)>,
-    shapes: Vec<SharedShape>,
 }
 
 impl SelfCollision {
@@ -57,7 +55,6 @@ impl SelfCollision {
     pub fn new(model: &HandModel, collider: &HandCollider) -> Self {
         let body = rigid_bodies(model);
         let parent_body = |b: usize| model.links[b].parent.map(|p| body[p]);
-        let shapes: Vec<SharedShape> = collider.shapes.iter().map(|s| s.parry_shape()).collect();
         let mut candidates = Vec::new();
         for a in 0..collider.shapes.len() {
             for b in a + 1..collider.shapes.len() {
@@ -67,58 +64,14 @@ impl SelfCollision {
                 }
             }
         }
-        let mut this = Self {
-            pairs: candidates,
-            shapes,
-        };
         let zero = Kinematics::new(model, &HandConfig::neutral(model, Iso3::identity()));
-        let overlapping: Vec<bool> = this
-            .pairs
-            .iter()
-            .map(|&(a, b)| this.distance(collider, &zero, a, b).0 < 0.0)
-            .collect();
-        let mut keep = overlapping.iter().map(|o| !o);
-        this.pairs.retain(|_| keep.next().unwrap_or(true));
-        this
-    }
-
-    /// φ, the witness points and the normal of shapes `a` and `b` at `kin`.
-    fn distance(
-        &self,
-        collider: &HandCollider,
-        kin: &Kinematics,
-        a: usize,
-        b: usize,
-    ) -> (Real, Point3, Point3, Vec3) {
-        let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
-        let far = 1.0;
-        match parry3d_f64::query::contact(
-            &iso_to_parry(&pa),
-            self.shapes[a].as_ref(),
-            &iso_to_parry(&pb),
-            self.shapes[b].as_ref(),
-            far,
-        ) {
-            Ok(Some(c)) => (
-                c.dist,
-                point_from_glam(c.point1),
-                point_from_glam(c.point2),
-                vec_from_glam(c.normal1),
-            ),
-            // Every hand shape is convex, so parry answers; a failure is no clearance.
-            _ => {
-                let (ca, cb) = (
-                    Point3::from(pa.translation.vector),
-                    Point3::from(pb.translation.vector),
-                );
-                (
-                    Real::NAN,
-                    ca,
-                    cb,
-                    (cb - ca).try_normalize(0.0).unwrap_or(Vec3::z()),
-                )
-            }
-        }
+        let pose = |s: usize| collider.shape_pose(&zero, s);
+        // A pair whose distance cannot be computed is kept, so that it is checked.
+        candidates.retain(|&(a, b)| {
+            let d = distance(collider, a, b, &pose(a), &pose(b)).0;
+            d >= 0.0 || d.is_nan()
+        });
+        Self { pairs: candidates }
     }
 
     /// The clearance of every pair whose bounding balls are within `reach` of each other
@@ -139,7 +92,7 @@ impl SelfCollision {
             if gap >= reach {
                 continue;
             }
-            let (distance, on_a, on_b, normal) = self.distance(collider, kin, a, b);
+            let (distance, on_a, on_b, normal) = distance(collider, a, b, &pa, &pb);
             let ja = kin.point_jacobian(model, collider.shapes[a].link, &on_a);
             let jb = kin.point_jacobian(model, collider.shapes[b].link, &on_b);
             let gradient = DVector::from_iterator(
@@ -157,6 +110,45 @@ impl SelfCollision {
             });
         }
         out
+    }
+}
+
+/// φ, the witness points and the normal from `a` towards `b` of shapes `a` and `b` at
+/// world poses `pa` and `pb`.
+fn distance(
+    collider: &HandCollider,
+    a: usize,
+    b: usize,
+    pa: &Iso3,
+    pb: &Iso3,
+) -> (Real, Point3, Point3, Vec3) {
+    let far = 1.0;
+    match parry3d_f64::query::contact(
+        &iso_to_parry(pa),
+        collider.shapes[a].parry_shape().as_ref(),
+        &iso_to_parry(pb),
+        collider.shapes[b].parry_shape().as_ref(),
+        far,
+    ) {
+        Ok(Some(c)) => (
+            c.dist,
+            point_from_glam(c.point1),
+            point_from_glam(c.point2),
+            vec_from_glam(c.normal1),
+        ),
+        // Every hand shape is convex, so parry answers; a failure is no clearance.
+        _ => {
+            let (ca, cb) = (
+                Point3::from(pa.translation.vector),
+                Point3::from(pb.translation.vector),
+            );
+            (
+                Real::NAN,
+                ca,
+                cb,
+                (cb - ca).try_normalize(0.0).unwrap_or(Vec3::z()),
+            )
+        }
     }
 }
 

@@ -54,9 +54,9 @@ impl ContactField for ObjectSdf {
 /// 37 in runs without it) at four more patch queries per contact and evaluation.
 pub struct PatchField<'a>(pub &'a ObjectSdf);
 
-impl SignedDistanceField for PatchField<'_> {
-    fn query(&self, p: &Point3) -> SdfQuery {
-        let mut q = SignedDistanceField::query(self.0, p);
+impl PatchField<'_> {
+    /// `q` with its normal replaced by the patch normal at its closest point, if there is one.
+    fn with_patch_normal(&self, mut q: SdfQuery) -> SdfQuery {
         if let Ok(patch) = patch_normal(self.0, &q.closest, PatchConfig::default().radius) {
             q.normal = patch.normal;
         }
@@ -64,13 +64,16 @@ impl SignedDistanceField for PatchField<'_> {
     }
 }
 
+impl SignedDistanceField for PatchField<'_> {
+    fn query(&self, p: &Point3) -> SdfQuery {
+        self.with_patch_normal(SignedDistanceField::query(self.0, p))
+    }
+}
+
 impl ContactField for PatchField<'_> {
     fn query_with_jacobians(&self, p: &Point3) -> (SdfQuery, Mat3, Mat3) {
-        let (mut q, dc, dn) = self.0.query_with_jacobians(p);
-        if let Ok(patch) = patch_normal(self.0, &q.closest, PatchConfig::default().radius) {
-            q.normal = patch.normal;
-        }
-        (q, dc, dn)
+        let (q, dc, dn) = self.0.query_with_jacobians(p);
+        (self.with_patch_normal(q), dc, dn)
     }
 }
 
