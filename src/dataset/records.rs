@@ -180,6 +180,8 @@ struct GraspMessage {
     assignment: [usize; 3],
     wrist: PoseRecord,
     joints: Joints,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pregrasp_joints: Option<Joints>,
     contacts: Vec<ContactRecord>,
     metrics: MetricsRecord,
     certified: bool,
@@ -489,6 +491,7 @@ pub fn encode_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<Vec<u8>, 
         assignment: g.assignment,
         wrist: r.wrist.clone(),
         joints: r.joints.clone(),
+        pregrasp_joints: r.pregrasp_joints.clone(),
         contacts: r.contacts.clone(),
         metrics: r.metrics.clone(),
         certified: r.certified,
@@ -509,6 +512,7 @@ pub fn decode_grasp(bytes: &[u8]) -> Result<(DatasetGrasp, ObjectRecord), Record
         grasp: GraspRecord {
             wrist: m.wrist,
             joints: m.joints,
+            pregrasp_joints: m.pregrasp_joints,
             contacts: m.contacts,
             metrics: m.metrics,
             certified: m.certified,
@@ -627,6 +631,8 @@ pub fn grasp_schema() -> serde_json::Value {
             "wrist": pose("pose of the hand's root link in the world"),
             "joints": {"type": "object", "additionalProperties": {"type": "number"},
                 "description": "every revolute joint by URDF name, radians"},
+            "pregrasp_joints": {"type": "object", "additionalProperties": {"type": "number"},
+                "description": "the open hand the grasp closes from (same wrist), radians"},
             "contacts": {"type": "array", "minItems": 3, "maxItems": 3, "items": {
                 "type": "object",
                 "properties": {

@@ -18,12 +18,14 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
+//! | approach | the pregrasp ([`pregrasp`]: each planner finger opened along the reverse of its squeeze) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand ([`check_approach`]) |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
 //! inside the friction cones as possible, with total normal force `grip_force`. The margin
 //! m says what that grip resists: a force m·`grip_force` on the object in any of ±x, ±y, ±z
 //! (for example its weight, when m·`grip_force` ≥ m_obj·g).
 
+use super::approach::{check_approach, pregrasp, Approach, ApproachConfig};
 use super::scene::Scene;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
@@ -105,11 +107,14 @@ pub enum Check {
     Wrench,
     /// The disturbance margin below its threshold.
     Margin,
+    /// The pregrasp or the closing path overlaps the object, the table or the hand, or a
+    /// finger cannot open.
+    Approach,
 }
 
 impl Check {
     /// Every check, in report order.
-    pub const ALL: [Check; 8] = [
+    pub const ALL: [Check; 9] = [
         Check::Band,
         Check::ObjectClearance,
         Check::TableClearance,
@@ -118,6 +123,7 @@ impl Check {
         Check::NormalStability,
         Check::Wrench,
         Check::Margin,
+        Check::Approach,
     ];
 
     /// Its name in reports and JSON, e.g. `object clearance`.
@@ -131,6 +137,7 @@ impl Check {
             Check::NormalStability => "normal stability",
             Check::Wrench => "wrench",
             Check::Margin => "margin",
+            Check::Approach => "approach",
         }
     }
 }
@@ -235,6 +242,8 @@ pub struct CertifyConfig {
     pub min_margin: Real,
     /// Total normal force of the written contact forces, newtons.
     pub grip_force: Real,
+    /// The pregrasp's opening and the least a certified one reaches.
+    pub approach: ApproachConfig,
 }
 
 /// Fractions of the tip radius bounding the default band: the sphere pressed 1.2–4.8 mm into
@@ -267,6 +276,7 @@ impl CertifyConfig {
             patch: PatchConfig::default(),
             min_margin: DEFAULT_MIN_MARGIN,
             grip_force: DEFAULT_GRIP_FORCE,
+            approach: ApproachConfig::default(),
         }
     }
 
@@ -323,6 +333,9 @@ pub struct Certificate {
     pub forces: Vec<Vec3>,
     /// The recomputed metrics.
     pub metrics: GraspMetrics,
+    /// The pregrasp the hand closes from ([`pregrasp`]); `None` when the contact forces
+    /// could not be computed.
+    pub approach: Option<Approach>,
 }
 
 impl Certificate {
@@ -562,13 +575,26 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                     ),
                 );
             }
-            sq.forces
+            Some(sq.forces)
         }
         Err(e) => {
             fail(Check::Margin, format!("no balanced squeeze forces: {e}"));
-            vec![Vec3::repeat(nan); contacts.len()]
+            None
         }
     };
+    let approach = forces
+        .as_ref()
+        .map(|f| pregrasp(scene, q, &contacts, f, &cfg.approach));
+    if let Some(a) = &approach {
+        failures.extend(check_approach(
+            scene,
+            q,
+            a,
+            &cfg.approach,
+            cfg.clearance_tol,
+        ));
+    }
+    let forces = forces.unwrap_or_else(|| vec![Vec3::repeat(nan); contacts.len()]);
 
     Ok(Certificate {
         certified: failures.is_empty(),
@@ -587,6 +613,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
         tip_centers,
         contacts,
         forces,
+        approach,
     })
 }
 

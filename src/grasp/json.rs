@@ -289,6 +289,11 @@ pub struct GraspRecord {
     pub wrist: PoseRecord,
     /// Every actuated joint by URDF name, radians.
     pub joints: Joints,
+    /// The open hand the grasp closes from (same wrist pose), every joint by URDF name,
+    /// radians: closing from it to `joints` and squeezing along Jᵀf is one line in joint space
+    /// (see [`crate::grasp::approach`]). Absent when the contact forces could not be computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pregrasp_joints: Option<Joints>,
     /// The planner fingers' contacts, in contact order.
     pub contacts: Vec<ContactRecord>,
     /// Recomputed metrics.
@@ -323,14 +328,18 @@ impl GraspRecord {
         seconds: Real,
     ) -> Self {
         let model = scene.model;
-        let joints = Joints(
-            model
-                .joints
-                .iter()
-                .zip(&q.joints)
-                .map(|(j, v)| (j.name.clone(), *v))
-                .collect(),
-        );
+        let named = |values: &[Real]| {
+            Joints(
+                model
+                    .joints
+                    .iter()
+                    .zip(values)
+                    .map(|(j, v)| (j.name.clone(), *v))
+                    .collect(),
+            )
+        };
+        let joints = named(&q.joints);
+        let pregrasp_joints = cert.approach.as_ref().map(|a| named(&a.pregrasp.joints));
         let nan = Vec3::repeat(Real::NAN);
         let contacts = model
             .planner_fingers
@@ -353,6 +362,7 @@ impl GraspRecord {
         Self {
             wrist: PoseRecord::from_iso(&q.wrist),
             joints,
+            pregrasp_joints,
             contacts,
             metrics: MetricsRecord {
                 wrench_residual: m.wrench_residual,

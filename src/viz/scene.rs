@@ -419,6 +419,7 @@ mod tests {
                 quaternion: [1.0, 0.0, 0.0, 0.0],
             },
             joints: crate::grasp::json::Joints(vec![("joint_0".into(), 0.1)]),
+            pregrasp_joints: None,
             contacts: vec![],
             metrics: crate::grasp::json::MetricsRecord {
                 wrench_residual: 0.0,

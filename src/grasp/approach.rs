@@ -1,0 +1,245 @@
+//! The approach to a grasp: the open hand it closes from (the pregrasp), recomputed from q
+//! and the contact forces alone, and the checks that the hand gets there cleanly.
+//!
+//! A grasp is executed by moving the open hand to its wrist pose, then closing the fingers
+//! to θ and squeezing along the paper's rule θ_sq = θ + k Jᵀf. If the fingers close along a
+//! different path from the one they squeeze along, or the open hand already overlaps the
+//! object, the first finger to arrive pushes the (free) object before the others hold it.
+//! So the pregrasp opens each planner finger along the reverse of its squeeze direction:
+//! closing, grasping and squeezing are then one straight line in joint space.
+//!
+//! # Math
+//! For planner finger i with contact force fᵢ (on the object, pointing into it) and J_θ,ᵢ the
+//! joint columns of its tip centre's Jacobian ([`Kinematics::point_jacobian`]), the opening
+//! direction is
+//!
+//! ```text
+//!   uᵢ = −J_θ,ᵢᵀ fᵢ / ‖J_θ,ᵢᵀ fᵢ‖        (−J_θ,ᵢᵀ n̂ᵢ when fᵢ carries no force)
+//! ```
+//!
+//! with held joints' components set to zero, and θ_pre = clamp(θ + sᵢ uᵢ) to the joint
+//! limits, where sᵢ is the smallest step (found by doubling, then bisection) whose tip retreat
+//! along the outward normal, (Kᵢ(θ_pre) − Kᵢ(θ))·n̂ᵢ, reaches `opening`. To first order the
+//! retreat is −sᵢ n̂ᵢᵀ J_θ,ᵢ J_θ,ᵢᵀ fᵢ / ‖J_θ,ᵢᵀ fᵢ‖, positive for a force along −n̂ᵢ (J Jᵀ is
+//! positive semi-definite), so a finger stops short of `opening` only at its joint limits or
+//! where friction tilts its force far from the normal.
+//!
+//! [`check_approach`] then requires, at θ_pre and at the midpoint of the closing path:
+//! every shape clear of the object and the table, and no two shapes that no joint connects
+//! overlapping; at θ_pre the planner fingers' tips and pads too, and each planner tip
+//! retreated at least `min_opening`. The wrist does not move.
+
+use super::certify::{Check, Failure};
+use super::scene::Scene;
+use crate::hand::collision::Obstacle;
+use crate::hand::{HandConfig, Kinematics};
+use crate::math::{Real, Vec3};
+use crate::wrench::Contact;
+
+/// How far the pregrasp opens each finger and how far it must get.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ApproachConfig {
+    /// The tip retreat along the contact normal the pregrasp aims at, metres.
+    pub opening: Real,
+    /// The smallest retreat a certified pregrasp reaches, metres.
+    pub min_opening: Real,
+}
+
+impl Default for ApproachConfig {
+    /// 15 mm aimed at (DexGraspBench's pregrasp distance), 10 mm required.
+    fn default() -> Self {
+        Self {
+            opening: 0.015,
+            min_opening: 0.010,
+        }
+    }
+}
+
+/// The pregrasp of a grasp and how far each planner tip opened.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Approach {
+    /// The open hand: the grasp's wrist pose, planner fingers opened.
+    pub pregrasp: HandConfig,
+    /// Each planner tip's retreat along its contact's outward normal, metres, in contact
+    /// order.
+    pub opening: Vec<Real>,
+}
+
+/// The largest step along u tried, radians (a full joint range).
+const MAX_STEP: Real = 2.0;
+/// Bisection steps after the bracket is found (the step to about MAX_STEP / 2¹⁰).
+const BISECTIONS: usize = 10;
+
+/// The pregrasp of grasp `q` with `contacts` and `forces` (on the object, world frame, in
+/// planner-finger order), as in the module docs.
+pub fn pregrasp(
+    scene: &Scene,
+    q: &HandConfig,
+    contacts: &[Contact],
+    forces: &[Vec3],
+    cfg: &ApproachConfig,
+) -> Approach {
+    let model = scene.model;
+    let kin = Kinematics::new(model, q);
+    let mut pre = q.clone();
+    for (i, &t) in model.planner_fingers.iter().enumerate() {
+        let (Some(contact), Some(force)) = (contacts.get(i), forces.get(i)) else {
+            continue;
+        };
+        let link = model.fingertips[t].link;
+        let center = kin.fingertip_center(model, t);
+        let jac = kin.point_jacobian(model, link, &center);
+        let push = if force.iter().all(|v| v.is_finite()) && force.dot(&contact.normal) < 0.0 {
+            *force
+        } else {
+            -contact.normal
+        };
+        let mut u: Vec<Real> = (0..model.joints.len())
+            .map(|j| -jac.column(6 + j).dot(&push))
+            .collect();
+        for &(j, _) in &model.held_joints {
+            u[j] = 0.0;
+        }
+        let norm = u.iter().map(|v| v * v).sum::<Real>().sqrt();
+        if !(norm > 0.0) {
+            continue;
+        }
+        let base = pre.clone();
+        let step = |s: Real| {
+            let mut c = base.clone();
+            for (v, du) in c.joints.iter_mut().zip(&u) {
+                *v += s * du / norm;
+            }
+            c.clamp_to_limits(model);
+            c
+        };
+        let retreat = |c: &HandConfig| {
+            let k = Kinematics::new(model, c);
+            (k.fingertip_center(model, t) - center).dot(&contact.normal)
+        };
+        // Double until the retreat reaches the opening (or the step is a full range), then
+        // bisect between the last short step and the first long one.
+        let (mut lo, mut hi) = (0.0, 0.05);
+        while hi < MAX_STEP && retreat(&step(hi)) < cfg.opening {
+            lo = hi;
+            hi *= 2.0;
+        }
+        let hi = hi.min(MAX_STEP);
+        let mut hi_ok = hi;
+        if retreat(&step(hi)) >= cfg.opening {
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (lo + hi_ok);
+                if retreat(&step(mid)) >= cfg.opening {
+                    hi_ok = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+        }
+        pre = step(hi_ok);
+    }
+    let kin_pre = Kinematics::new(model, &pre);
+    let opening = model
+        .planner_fingers
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| match contacts.get(i) {
+            Some(c) => {
+                (kin_pre.fingertip_center(model, t) - kin.fingertip_center(model, t))
+                    .dot(&c.normal)
+            }
+            None => Real::NAN,
+        })
+        .collect();
+    Approach {
+        pregrasp: pre,
+        opening,
+    }
+}
+
+/// The failures of `approach` for grasp `q` (module docs), each of kind [`Check::Approach`];
+/// `clearance_tol` is the certificate's.
+pub fn check_approach(
+    scene: &Scene,
+    q: &HandConfig,
+    approach: &Approach,
+    cfg: &ApproachConfig,
+    clearance_tol: Real,
+) -> Vec<Failure> {
+    let model = scene.model;
+    let mut out = Vec::new();
+    for (i, &t) in model.planner_fingers.iter().enumerate() {
+        let o = approach.opening.get(i).copied().unwrap_or(Real::NAN);
+        if !(o >= cfg.min_opening) {
+            out.push(Failure {
+                check: Check::Approach,
+                message: format!(
+                    "pregrasp: the {} tip opens only {:.1} mm < {:.1} mm from its contact (joint limits)",
+                    model.fingertips[t].finger,
+                    1e3 * o,
+                    1e3 * cfg.min_opening
+                ),
+            });
+        }
+    }
+    let mid = HandConfig {
+        wrist: q.wrist,
+        joints: approach
+            .pregrasp
+            .joints
+            .iter()
+            .zip(&q.joints)
+            .map(|(a, b)| 0.5 * (a + b))
+            .collect(),
+    };
+    for (stage, config, tips_too) in [
+        ("pregrasp", &approach.pregrasp, true),
+        ("halfway closed", &mid, false),
+    ] {
+        let kin = Kinematics::new(model, config);
+        for c in scene
+            .collider
+            .evaluate(model, &kin, Some(&scene.object_collider), true)
+        {
+            let shape = &scene.collider.shapes[c.shape];
+            let touching_finger = shape.planner_tip.is_some()
+                || shape
+                    .pad_of
+                    .is_some_and(|t| model.planner_fingers.contains(&t));
+            if (tips_too || !touching_finger) && !(c.distance >= -clearance_tol) {
+                let obstacle = match c.obstacle {
+                    Obstacle::Object => "object",
+                    Obstacle::Table => "table",
+                };
+                out.push(Failure {
+                    check: Check::Approach,
+                    message: format!(
+                        "{stage}: {} (shape {}) {:.2} mm into the {obstacle}",
+                        model.links[shape.link].name,
+                        c.shape,
+                        -1e3 * c.distance
+                    ),
+                });
+            }
+        }
+        let reach = scene.collider.config.margin;
+        for c in scene
+            .self_collision
+            .evaluate(model, &scene.collider, &kin, reach)
+        {
+            if !(c.distance >= -clearance_tol) {
+                let name = |s: usize| &model.links[scene.collider.shapes[s].link].name;
+                out.push(Failure {
+                    check: Check::Approach,
+                    message: format!(
+                        "{stage}: {} and {} overlap by {:.2} mm",
+                        name(c.a),
+                        name(c.b),
+                        -1e3 * c.distance
+                    ),
+                });
+            }
+        }
+    }
+    out
+}
