@@ -41,7 +41,8 @@ use crate::wrench::Contact;
 pub struct ApproachConfig {
     /// The tip retreat along the contact normal the pregrasp aims at, metres.
     pub opening: Real,
-    /// The smallest retreat a certified pregrasp reaches, metres.
+    /// The smallest retreat a certified pregrasp reaches, metres; the pregrasp falls back to
+    /// it when the full opening overlaps something.
     pub min_opening: Real,
 }
 
@@ -70,14 +71,36 @@ const MAX_STEP: Real = 2.0;
 /// Bisection steps after the bracket is found (the step to about MAX_STEP / 2¹⁰).
 const BISECTIONS: usize = 10;
 
-/// The pregrasp of grasp `q` with `contacts` and `forces` (on the object, world frame, in
-/// planner-finger order), as in the module docs.
-pub fn pregrasp(
+/// The approach of grasp `q` with `contacts` and `forces` (on the object, world frame, in
+/// planner-finger order) and its failures: the pregrasp opened by `cfg.opening` when it
+/// passes [`check_approach`], else the one opened by `cfg.min_opening` (a finger close to
+/// the table or the palm often has room for the smaller opening only).
+pub fn approach(
     scene: &Scene,
     q: &HandConfig,
     contacts: &[Contact],
     forces: &[Vec3],
     cfg: &ApproachConfig,
+    clearance_tol: Real,
+) -> (Approach, Vec<Failure>) {
+    let wide = pregrasp(scene, q, contacts, forces, cfg.opening);
+    let failures = check_approach(scene, q, &wide, cfg, clearance_tol);
+    if failures.is_empty() || cfg.min_opening >= cfg.opening {
+        return (wide, failures);
+    }
+    let narrow = pregrasp(scene, q, contacts, forces, cfg.min_opening);
+    let failures = check_approach(scene, q, &narrow, cfg, clearance_tol);
+    (narrow, failures)
+}
+
+/// The pregrasp of grasp `q` with `contacts` and `forces` (on the object, world frame, in
+/// planner-finger order) that opens each planner tip by `opening` metres (module docs).
+pub fn pregrasp(
+    scene: &Scene,
+    q: &HandConfig,
+    contacts: &[Contact],
+    forces: &[Vec3],
+    opening: Real,
 ) -> Approach {
     let model = scene.model;
     let kin = Kinematics::new(model, q);
@@ -120,16 +143,16 @@ pub fn pregrasp(
         // Double until the retreat reaches the opening (or the step is a full range), then
         // bisect between the last short step and the first long one.
         let (mut lo, mut hi) = (0.0, 0.05);
-        while hi < MAX_STEP && retreat(&step(hi)) < cfg.opening {
+        while hi < MAX_STEP && retreat(&step(hi)) < opening {
             lo = hi;
             hi *= 2.0;
         }
         let hi = hi.min(MAX_STEP);
         let mut hi_ok = hi;
-        if retreat(&step(hi)) >= cfg.opening {
+        if retreat(&step(hi)) >= opening {
             for _ in 0..BISECTIONS {
                 let mid = 0.5 * (lo + hi_ok);
-                if retreat(&step(mid)) >= cfg.opening {
+                if retreat(&step(mid)) >= opening {
                     hi_ok = mid;
                 } else {
                     lo = mid;
@@ -158,7 +181,8 @@ pub fn pregrasp(
 }
 
 /// The failures of `approach` for grasp `q` (module docs), each of kind [`Check::Approach`];
-/// `clearance_tol` is the certificate's.
+/// `clearance_tol` is the certificate's. (The tolerance on the opening is 0.1 mm: the
+/// bisection stops within a few hundredths of a millimetre above the opening asked for.)
 pub fn check_approach(
     scene: &Scene,
     q: &HandConfig,
@@ -170,7 +194,7 @@ pub fn check_approach(
     let mut out = Vec::new();
     for (i, &t) in model.planner_fingers.iter().enumerate() {
         let o = approach.opening.get(i).copied().unwrap_or(Real::NAN);
-        if !(o >= cfg.min_opening) {
+        if !(o >= cfg.min_opening - 1e-4) {
             out.push(Failure {
                 check: Check::Approach,
                 message: format!(

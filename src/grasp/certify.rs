@@ -18,14 +18,14 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
-//! | approach | the pregrasp ([`pregrasp`]: each planner finger opened along the reverse of its squeeze) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand ([`check_approach`]) |
+//! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 10 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
 //! inside the friction cones as possible, with total normal force `grip_force`. The margin
 //! m says what that grip resists: a force m·`grip_force` on the object in any of ±x, ±y, ±z
 //! (for example its weight, when m·`grip_force` ≥ m_obj·g).
 
-use super::approach::{check_approach, pregrasp, Approach, ApproachConfig};
+use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
@@ -333,7 +333,7 @@ pub struct Certificate {
     pub forces: Vec<Vec3>,
     /// The recomputed metrics.
     pub metrics: GraspMetrics,
-    /// The pregrasp the hand closes from ([`pregrasp`]); `None` when the contact forces
+    /// The pregrasp the hand closes from ([`approach`]); `None` when the contact forces
     /// could not be computed.
     pub approach: Option<Approach>,
 }
@@ -582,18 +582,11 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
             None
         }
     };
-    let approach = forces
-        .as_ref()
-        .map(|f| pregrasp(scene, q, &contacts, f, &cfg.approach));
-    if let Some(a) = &approach {
-        failures.extend(check_approach(
-            scene,
-            q,
-            a,
-            &cfg.approach,
-            cfg.clearance_tol,
-        ));
-    }
+    let approach = forces.as_ref().map(|f| {
+        let (a, failed) = approach(scene, q, &contacts, f, &cfg.approach, cfg.clearance_tol);
+        failures.extend(failed);
+        a
+    });
     let forces = forces.unwrap_or_else(|| vec![Vec3::repeat(nan); contacts.len()]);
 
     Ok(Certificate {

@@ -467,6 +467,9 @@ impl GraspsFile {
             for (n, v) in &g.joints.0 {
                 finite(&format!("grasps[{i}].joints.{n}"), &[*v])?;
             }
+            for (n, v) in g.pregrasp_joints.iter().flat_map(|j| &j.0) {
+                finite(&format!("grasps[{i}].pregrasp_joints.{n}"), &[*v])?;
+            }
             for (k, c) in g.contacts.iter().enumerate() {
                 let at = format!("grasps[{i}].contacts[{k}] ({})", c.finger);
                 finite(&format!("{at}.tip_center"), &c.tip_center)?;

@@ -1,0 +1,156 @@
+//! The approach check of `certify`: the pregrasp opens each planner finger along the reverse
+//! of its squeeze, by the opening asked for, and a finger that cannot open fails.
+
+use dexgrasp::geometry::object::Object;
+use dexgrasp::grasp::certify::{certify, CertifyConfig, Check};
+use dexgrasp::grasp::json::GraspRecord;
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
+use dexgrasp::math::{Iso3, Point3, Real, UnitQuat, Vec3};
+use dexgrasp::optimisation::{refine, RefineConfig};
+use dexgrasp::wrench::contact::tip_contact;
+
+const CAN_HALF_LENGTH: Real = 0.5 * (0.0999 + 0.002);
+
+fn upright() -> Iso3 {
+    Iso3::from_parts(
+        Vec3::new(0.0, 0.0, CAN_HALF_LENGTH).into(),
+        UnitQuat::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2),
+    )
+}
+
+/// A certified grasp of the built-in soup can: three placements 120° apart around its
+/// centre of mass, refined.
+fn ring_grasp(model: &HandModel, object: &Object) -> HandConfig {
+    let scene = Scene::new(model, object, upright());
+    let ring: Vec<Point3> = [0.0, 120.0, 240.0]
+        .iter()
+        .map(|d: &Real| {
+            let t = d.to_radians();
+            scene.body_to_world * (object.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+        })
+        .collect();
+    let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
+    out.config().clone()
+}
+
+#[test]
+fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let q = ring_grasp(&model, &object);
+    let scene = Scene::new(&model, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(cert.certified, "{:?}", cert.failures);
+    let approach = cert.approach.as_ref().expect("a certified grasp has a pregrasp");
+    let pre = &approach.pregrasp;
+    assert_eq!(pre.wrist, q.wrist);
+
+    let kin = Kinematics::new(&model, &q);
+    let kin_pre = Kinematics::new(&model, pre);
+    let mut moved = vec![false; model.joints.len()];
+    for (i, &t) in model.planner_fingers.iter().enumerate() {
+        let c = &cert.contacts[i];
+        let (k, k_pre) = (
+            kin.fingertip_center(&model, t),
+            kin_pre.fingertip_center(&model, t),
+        );
+        // The retreat along the outward normal is the opening asked for, to the bisection's
+        // resolution, and the tip sphere is then well clear of the can.
+        let retreat = (k_pre - k).dot(&c.normal);
+        assert!(
+            (retreat - cfg.approach.opening).abs() < 5e-4,
+            "{}: {retreat}",
+            model.fingertips[t].finger
+        );
+        assert!((approach.opening[i] - retreat).abs() < 1e-12);
+        let d = tip_contact(&object.sdf, &scene.body_to_world, &k_pre).signed_distance;
+        assert!(d > model.fingertips[t].radius + 0.005, "{d}");
+
+        // The finger's joints moved along −J_θᵀ f (none reached a limit here).
+        let jac = kin.point_jacobian(&model, model.fingertips[t].link, &k);
+        let f = cert.forces[i];
+        let u: Vec<Real> = (0..model.joints.len())
+            .map(|j| -jac.column(6 + j).dot(&f))
+            .collect();
+        // θ_pre = clamp(θ + s u/‖u‖): recover s from the joint that moved most and check
+        // every joint of the finger against it.
+        let on: Vec<usize> = (0..u.len()).filter(|&j| u[j].abs() > 1e-12).collect();
+        let nu = on.iter().map(|&j| u[j] * u[j]).sum::<Real>().sqrt();
+        let free = *on
+            .iter()
+            .filter(|&&j| {
+                let jt = &model.joints[j];
+                pre.joints[j] > jt.lower + 1e-9 && pre.joints[j] < jt.upper - 1e-9
+            })
+            .max_by(|&&a, &&b| u[a].abs().total_cmp(&u[b].abs()))
+            .expect("some joint of the finger is free");
+        let s = (pre.joints[free] - q.joints[free]) * nu / u[free];
+        assert!(s > 0.0, "{s}");
+        for &j in &on {
+            let jt = &model.joints[j];
+            let expect = (q.joints[j] + s * u[j] / nu).clamp(jt.lower, jt.upper);
+            assert!((pre.joints[j] - expect).abs() < 1e-9, "{}", jt.name);
+        }
+        for j in on {
+            moved[j] = true;
+        }
+    }
+    // No other joint moved (the ring finger stays as it is).
+    for (j, m) in moved.iter().enumerate() {
+        if !m {
+            assert_eq!(pre.joints[j], q.joints[j], "{}", model.joints[j].name);
+        }
+    }
+    // The JSON record carries the pregrasp by joint name.
+    let record = GraspRecord::from_certificate(&scene, &q, &cert, 0.0);
+    let joints = record.pregrasp_joints.expect("pregrasp_joints");
+    for (jt, v) in model.joints.iter().zip(&pre.joints) {
+        assert_eq!(joints.get(&jt.name), Some(*v));
+    }
+}
+
+#[test]
+fn a_finger_that_cannot_open_fails_the_approach() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let q = ring_grasp(&model, &object);
+
+    // The same hand with the index finger unable to extend or spread away from the grasp.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/hands/allegro_right");
+    let spec = std::fs::read_to_string(dir.join("hand.toml")).unwrap();
+    let mut urdf = std::fs::read_to_string(dir.join("allegro_right.urdf")).unwrap();
+    for (name, lower) in [
+        ("joint_0", "-0.47"),
+        ("joint_1", "-0.196"),
+        ("joint_2", "-0.174"),
+        ("joint_3", "-0.227"),
+    ] {
+        let j = model.joints.iter().position(|j| j.name == name).unwrap();
+        let start = urdf.find(&format!("<joint name=\"{name}\"")).unwrap();
+        let at = start + urdf[start..].find(&format!("lower=\"{lower}\"")).unwrap();
+        let new = format!("lower=\"{}\"", q.joints[j] - 1e-12);
+        urdf.replace_range(at..at + format!("lower=\"{lower}\"").len(), &new);
+    }
+    let start = urdf.find("<joint name=\"joint_0\"").unwrap();
+    let at = start + urdf[start..].find("upper=\"0.47\"").unwrap();
+    let j0 = model.joints.iter().position(|j| j.name == "joint_0").unwrap();
+    urdf.replace_range(
+        at..at + "upper=\"0.47\"".len(),
+        &format!("upper=\"{}\"", q.joints[j0] + 1e-12),
+    );
+    let stiff = HandModel::from_strings(&urdf, "u.urdf", &spec, "h.toml").unwrap();
+    let scene = Scene::new(&stiff, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(cert.fails(Check::Approach), "{:?}", cert.failures);
+    let words = cert.failure_summary();
+    assert!(words.contains("index tip opens only"), "{words}");
+    assert!(!words.contains("thumb tip opens") && !words.contains("middle tip opens"));
+    // Only the approach fails: the grasp itself is the certified one.
+    assert!(
+        cert.failures.iter().all(|f| f.check == Check::Approach),
+        "{words}"
+    );
+}
