@@ -43,7 +43,10 @@ fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
     let cfg = CertifyConfig::for_scene(&scene);
     let cert = certify(&scene, &q, &cfg).unwrap();
     assert!(cert.certified, "{:?}", cert.failures);
-    let approach = cert.approach.as_ref().expect("a certified grasp has a pregrasp");
+    let approach = cert
+        .approach
+        .as_ref()
+        .expect("a certified grasp has a pregrasp");
     let pre = &approach.pregrasp;
     assert_eq!(pre.wrist, q.wrist);
 
@@ -135,7 +138,11 @@ fn a_finger_that_cannot_open_fails_the_approach() {
     }
     let start = urdf.find("<joint name=\"joint_0\"").unwrap();
     let at = start + urdf[start..].find("upper=\"0.47\"").unwrap();
-    let j0 = model.joints.iter().position(|j| j.name == "joint_0").unwrap();
+    let j0 = model
+        .joints
+        .iter()
+        .position(|j| j.name == "joint_0")
+        .unwrap();
     urdf.replace_range(
         at..at + "upper=\"0.47\"".len(),
         &format!("upper=\"{}\"", q.joints[j0] + 1e-12),

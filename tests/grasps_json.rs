@@ -77,17 +77,25 @@ fn the_json_has_exactly_the_spec_keys() {
             assert!((norm(&p["quaternion"]) - 1.0).abs() < 1e-12);
         }
         for g in v["grasps"].as_array().unwrap() {
+            // The spec's keys plus our one documented extension, `pregrasp_joints`, present
+            // whenever the contact forces could be computed.
             assert_eq!(
                 keys(g),
                 set(&[
                     "wrist",
                     "joints",
+                    "pregrasp_joints",
                     "contacts",
                     "metrics",
                     "certified",
                     "seconds"
                 ])
             );
+            let pre = g["pregrasp_joints"].as_object().unwrap();
+            assert_eq!(pre.len(), model.joints.len());
+            for j in &model.joints {
+                assert!(pre[&j.name].is_f64(), "{}", j.name);
+            }
             assert_eq!(keys(&g["wrist"]), pose_keys);
             let q = g["wrist"]["quaternion"].as_array().unwrap();
             assert_eq!(q.len(), 4);

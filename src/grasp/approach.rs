@@ -29,7 +29,7 @@
 //! overlapping; at θ_pre the planner fingers' tips and pads too, and each planner tip
 //! retreated at least `min_opening`. The wrist does not move.
 
-use super::certify::{Check, Failure};
+use super::certify::{passes, Check, Failure};
 use super::scene::Scene;
 use crate::hand::collision::Obstacle;
 use crate::hand::{HandConfig, Kinematics};
@@ -124,7 +124,7 @@ pub fn pregrasp(
             u[j] = 0.0;
         }
         let norm = u.iter().map(|v| v * v).sum::<Real>().sqrt();
-        if !(norm > 0.0) {
+        if norm.is_nan() || norm <= 0.0 {
             continue;
         }
         let base = pre.clone();
@@ -168,8 +168,7 @@ pub fn pregrasp(
         .enumerate()
         .map(|(i, &t)| match contacts.get(i) {
             Some(c) => {
-                (kin_pre.fingertip_center(model, t) - kin.fingertip_center(model, t))
-                    .dot(&c.normal)
+                (kin_pre.fingertip_center(model, t) - kin.fingertip_center(model, t)).dot(&c.normal)
             }
             None => Real::NAN,
         })
@@ -194,11 +193,11 @@ pub fn check_approach(
     let mut out = Vec::new();
     for (i, &t) in model.planner_fingers.iter().enumerate() {
         let o = approach.opening.get(i).copied().unwrap_or(Real::NAN);
-        if !(o >= cfg.min_opening - 1e-4) {
+        if !passes(o, cfg.min_opening - 1e-4) {
             out.push(Failure {
                 check: Check::Approach,
                 message: format!(
-                    "pregrasp: the {} tip opens only {:.1} mm < {:.1} mm from its contact (joint limits)",
+                    "pregrasp: the {} tip opens only {:.1} mm < {:.1} mm from its contact (a limit stops it)",
                     model.fingertips[t].finger,
                     1e3 * o,
                     1e3 * cfg.min_opening
@@ -230,7 +229,7 @@ pub fn check_approach(
                 || shape
                     .pad_of
                     .is_some_and(|t| model.planner_fingers.contains(&t));
-            if (tips_too || !touching_finger) && !(c.distance >= -clearance_tol) {
+            if (tips_too || !touching_finger) && !passes(c.distance, -clearance_tol) {
                 let obstacle = match c.obstacle {
                     Obstacle::Object => "object",
                     Obstacle::Table => "table",
@@ -251,7 +250,7 @@ pub fn check_approach(
             .self_collision
             .evaluate(model, &scene.collider, &kin, reach)
         {
-            if !(c.distance >= -clearance_tol) {
+            if !passes(c.distance, -clearance_tol) {
                 let name = |s: usize| &model.links[scene.collider.shapes[s].link].name;
                 out.push(Failure {
                     check: Check::Approach,

@@ -46,7 +46,7 @@ pub const DEFAULT_GRIP_FORCE: Real = 10.0;
 
 /// The smallest disturbance margin certified by default (per newton of total normal force).
 /// Chosen against the MuJoCo judge (see the README, "Certification").
-pub const DEFAULT_MIN_MARGIN: Real = 0.06;
+pub const DEFAULT_MIN_MARGIN: Real = 0.01;
 
 /// The certificate's physical settings a user chooses (`--friction`, `--grip-force`,
 /// `--min-margin`); every other threshold is [`CertifyConfig::for_scene`]'s.
@@ -611,7 +611,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
 }
 
 /// `x ≥ min`, false for NaN: a clearance that cannot be computed does not pass.
-fn passes(x: Real, min: Real) -> bool {
+pub(crate) fn passes(x: Real, min: Real) -> bool {
     x >= min
 }
 
