@@ -27,7 +27,9 @@
 //! [`check_approach`] then requires, at θ_pre and at the midpoint of the closing path:
 //! every shape clear of the object and the table, and no two shapes that no joint connects
 //! overlapping; at θ_pre the planner fingers' tips and pads too, and each planner tip
-//! retreated at least `min_opening`. The wrist does not move.
+//! retreated at least `min_opening`. The wrist does not move. Object clearances come from the
+//! solvers' sampled field ([`Scene::solver_object_collider`]) and, for any shape it puts
+//! within 5 mm of the surface, from the exact field and mesh, as in the grasp's own checks.
 
 use super::certify::{passes, Check, Failure};
 use super::scene::Scene;
@@ -65,6 +67,10 @@ pub struct Approach {
     /// order.
     pub opening: Vec<Real>,
 }
+
+/// Clearances the sampled solver field puts below this are measured again exactly, metres:
+/// several grid spacings, more than its error anywhere.
+const NEAR: Real = 0.005;
 
 /// The largest step along u tried, radians (a full joint range).
 const MAX_STEP: Real = 2.0;
@@ -220,10 +226,22 @@ pub fn check_approach(
         ("halfway closed", &mid, false),
     ] {
         let kin = Kinematics::new(model, config);
-        for c in scene
-            .collider
-            .evaluate(model, &kin, Some(&scene.object_collider), true)
+        for mut c in
+            scene
+                .collider
+                .evaluate(model, &kin, Some(scene.solver_object_collider()), true)
         {
+            // The solvers' sampled field is about 50× cheaper and accurate far from the
+            // surface; near it the clearance is measured again on the exact field and mesh.
+            if c.obstacle == Obstacle::Object && c.distance < NEAR {
+                if let Some(exact) =
+                    scene
+                        .collider
+                        .object_clearance(model, &kin, &scene.object_collider, c.shape)
+                {
+                    c = exact;
+                }
+            }
             let shape = &scene.collider.shapes[c.shape];
             let touching_finger = shape.planner_tip.is_some()
                 || shape

@@ -80,7 +80,8 @@ impl<'a> Scene<'a> {
     /// The object collider for the optimisers' inner loop: the object's surface samples with
     /// samples thinned to [`SOLVER_SAMPLE_SPACING`] and its field sampled once on an [`SdfGrid`] (body frame, [`SOLVER_GRID_SPACING`],
     /// [`SOLVER_GRID_PAD`]), about 100× cheaper per query than the exact field. Certification
-    /// never uses it. Falls back to the exact field when the grid cannot be built, and for an
+    /// uses it only for the approach's far field ([`crate::grasp::approach`]), and measures
+    /// every shape it puts near the surface again exactly. Falls back to the exact field when the grid cannot be built, and for an
     /// object known only as a point cloud.
     pub fn solver_object_collider(&self) -> &ObjectCollider<'a> {
         self.solver_object.get_or_init(|| {
