@@ -23,6 +23,7 @@
 //! distances uniform in `distance`, all drawn from the seed.
 
 use crate::geometry::object::Object;
+use crate::geometry::sample::{sample_poisson_count, SampleError};
 use crate::math::{to_glam, vec_from_glam, vec_to_glam, Iso3, Point3, Real, UnitQuat, Vec3};
 use parry3d_f64::query::{Ray, RayCast};
 use parry3d_f64::shape::TriMesh;
@@ -94,6 +95,32 @@ pub struct View {
     pub points: Vec<Point3>,
     /// Unit surface normals at the points, facing the camera.
     pub normals: Vec<Vec3>,
+}
+
+/// Points closer to the table than this are left out of a complete cloud, metres: no camera
+/// sees the face the object stands on.
+pub const TABLE_MARGIN: Real = 0.002;
+
+/// The complete cloud of `object` placed by `body_to_world`: what cameras all around it would
+/// see, `n` Poisson-disk samples of its surface (deterministic in `seed`) with the points
+/// within [`TABLE_MARGIN`] of the table left out, and their outward normals (world frame).
+/// The dataset's complete clouds and `infer`'s observed cloud of a mesh both come from here.
+pub fn complete_cloud(
+    object: &Object,
+    body_to_world: &Iso3,
+    n: usize,
+    seed: u64,
+) -> Result<(Vec<Point3>, Vec<Vec3>), SampleError> {
+    Ok(sample_poisson_count(&object.mesh, n, seed)?
+        .iter()
+        .map(|s| {
+            (
+                body_to_world * s.point,
+                (body_to_world.rotation * s.normal).normalize(),
+            )
+        })
+        .filter(|(p, _)| p.z >= TABLE_MARGIN)
+        .unzip())
 }
 
 /// The camera at `eye` looking at `target`, image +y pointing as close to world −z (down) as

@@ -12,7 +12,7 @@
 //! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
 
 use crate::geometry::mesh::Mesh;
-use crate::geometry::sample::sample_poisson_count;
+use crate::geometry::camera::complete_cloud;
 use crate::grasp::certify::{certify, CertifyConfig, CertifyOptions, CheckCounts};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
@@ -53,46 +53,32 @@ impl PlacementProposer for CvaeProposer<'_> {
     }
 }
 
-/// Points closer to the table than this are left out of an observed cloud, metres: a camera
-/// does not see the face the object stands on.
-pub const TABLE_MARGIN: Real = 0.002;
+pub use crate::geometry::camera::TABLE_MARGIN;
 
-/// The cloud the network observes, world frame: `n` Poisson-disk samples of the object's
-/// mesh placed by the scene, or, for an object given as a cloud, its own points; points within
-/// [`TABLE_MARGIN`] of the table left out. Normals are the surface's outward normals.
+/// The cloud the network observes, world frame: for a mesh its complete cloud of `n` points
+/// ([`complete_cloud`], the dataset's own), for an object given as a cloud its own points
+/// with those within [`TABLE_MARGIN`] of the table left out. Normals are the surface's
+/// outward normals.
 pub fn observed_cloud(
     scene: &Scene,
     n: usize,
     seed: u64,
 ) -> crate::Result<(Vec<Point3>, Vec<Vec3>)> {
     let object = scene.object;
-    let (points, normals): (Vec<Point3>, Vec<Vec3>) = if object.mesh.faces.is_empty() {
-        object
-            .mesh
-            .vertices
-            .iter()
-            .map(|p| {
-                let q = object.sdf.query(p);
-                (
-                    scene.body_to_world * p,
-                    scene.body_to_world.rotation * q.normal,
-                )
-            })
-            .unzip()
-    } else {
-        sample_poisson_count(&object.mesh, n, seed)?
-            .iter()
-            .map(|s| {
-                (
-                    scene.body_to_world * s.point,
-                    (scene.body_to_world.rotation * s.normal).normalize(),
-                )
-            })
-            .unzip()
-    };
-    Ok(points
-        .into_iter()
-        .zip(normals)
+    if !object.mesh.faces.is_empty() {
+        return Ok(complete_cloud(object, &scene.body_to_world, n, seed)?);
+    }
+    Ok(object
+        .mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let q = object.sdf.query(p);
+            (
+                scene.body_to_world * p,
+                scene.body_to_world.rotation * q.normal,
+            )
+        })
         .filter(|(p, _)| p.z >= TABLE_MARGIN)
         .unzip())
 }
