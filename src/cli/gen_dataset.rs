@@ -8,7 +8,8 @@ use std::path::PathBuf;
 
 /// Regenerate the paper's training set (§3.3.1) with certified grasps.
 ///
-/// For each YCB object and each stable rest pose on the table: sample candidate surface
+/// For each object (the YCB catalogue, seeded procedural shapes, or a folder of meshes) and
+/// each stable rest pose on the table: sample candidate surface
 /// points, enumerate all triples, prune them cheapest first (pairwise distance ≥ 3 cm, a
 /// friction-cone balance condition, the hand's span, the wrench QP J ≤ 1e-4 at the certificate's μ, --friction), then
 /// run IK over the assignments of each surviving triple to (thumb, index, middle), the bilevel
@@ -67,15 +68,25 @@ pub struct RunArgs {
     /// Starting configuration; the options below override it.
     #[arg(long, value_enum, default_value = "default")]
     pub preset: PresetArg,
-    /// `all`, or catalogue names separated by commas (003_cracker_box, 004_sugar_box,
-    /// 005_tomato_soup_can, 006_mustard_bottle, 009_gelatin_box, 010_potted_meat_can; short
-    /// names such as `mustard_bottle` work too).
+    /// `all`, `none`, or entries separated by commas: catalogue names (003_cracker_box,
+    /// 004_sugar_box, 005_tomato_soup_can, 006_mustard_bottle, 009_gelatin_box,
+    /// 010_potted_meat_can; short names such as `mustard_bottle` work too) and
+    /// `procedural:N`: N random shapes (box, cylinder, ellipsoid, superquadric, cone, torus
+    /// segment, capsule; 3–20 cm, one side ≤ 10 cm so the hand spans it, 200–1200 kg/m³)
+    /// named procedural_0000 …, drawn from --seed (`procedural:N@SEED`: from SEED), so
+    /// procedural:5 is a prefix of procedural:10. Their records name the mesh
+    /// `procedural:SEED:INDEX`, and each is written as OUT_STEM.meshes/NAME.obj beside OUT.
     #[arg(long, value_delimiter = ',', default_value = "all")]
     pub objects: Vec<String>,
     /// Folder of real YCB scans `NAME_textured.obj` (e.g. ../shared/assets/ycb/meshes);
     /// default: built-in shapes of the objects' true dimensions.
     #[arg(long, value_name = "DIR")]
     pub ycb_dir: Option<PathBuf>,
+    /// Add every .obj, .stl and .ply file in DIR (in metres, checked as `infer --mesh`
+    /// checks a mesh) as an object named by its file stem, mass 0.3 kg; their records name
+    /// the file's path. With `--objects none`, only these.
+    #[arg(long, value_name = "DIR")]
+    pub mesh_dir: Option<PathBuf>,
     /// Random seed; the output depends only on it and the options.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -130,10 +141,13 @@ impl From<&RunArgs> for GenConfig {
     /// The preset with the options given on top of it.
     fn from(a: &RunArgs) -> Self {
         let mut c = GenConfig::preset(a.preset.into());
-        if !(a.objects.len() == 1 && a.objects[0] == "all") {
-            c.objects = a.objects.clone();
+        match a.objects.as_slice() {
+            [one] if one == "all" => {}
+            [one] if one == "none" => c.objects.clear(),
+            given => c.objects = given.to_vec(),
         }
         c.ycb_dir = a.ycb_dir.clone();
+        c.mesh_dir = a.mesh_dir.clone();
         c.seed = a.seed;
         c.points = a.points.unwrap_or(c.points);
         c.cloud_points = a.cloud_points.unwrap_or(c.cloud_points);

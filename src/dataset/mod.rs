@@ -83,8 +83,35 @@ fn context_prefix(context: &Option<String>) -> String {
 #[non_exhaustive]
 pub enum ConfigError {
     /// The object list is empty.
-    #[error("--objects: no objects; give `all` or catalogue names")]
+    #[error("--objects: no objects; give `all`, catalogue names, procedural:N or --mesh-dir DIR")]
     NoObjects,
+    /// A `procedural:N` entry of `--objects` cannot be read.
+    #[error(transparent)]
+    Procedural(#[from] crate::geometry::procedural::ProceduralError),
+    /// The `--mesh-dir` folder cannot be listed.
+    #[error("--mesh-dir {}: cannot list the folder: {error}; check the path and its permissions", dir.display())]
+    MeshDir {
+        /// The folder.
+        dir: PathBuf,
+        /// The I/O error; not a `source`, as the message already shows it.
+        error: std::io::Error,
+    },
+    /// The `--mesh-dir` folder holds no mesh file.
+    #[error("--mesh-dir {}: no .obj, .stl or .ply file in the folder; put the meshes there (in metres) or leave out --mesh-dir", dir.display())]
+    NoMeshFiles {
+        /// The folder.
+        dir: PathBuf,
+    },
+    /// Two objects of the run have the same name (their sampling seeds and records would mix).
+    #[error("two objects are named `{name}` ({first} and {second}); rename one of the mesh files or drop one of them from --objects")]
+    DuplicateObject {
+        /// The shared name.
+        name: String,
+        /// Where the first comes from.
+        first: String,
+        /// Where the second comes from.
+        second: String,
+    },
     /// Fewer than 3 candidate points.
     #[error("--points {0}: need at least 3 candidates")]
     TooFewPoints(usize),

@@ -10,6 +10,7 @@ pub mod object;
 pub mod patch;
 pub mod point_grid;
 pub mod primitives;
+pub mod procedural;
 pub mod rest_pose;
 pub mod sample;
 pub mod sdf;

@@ -54,22 +54,44 @@ pub fn revolve_elliptic(source: &str, profile: &[(Real, Real, Real)], segments: 
         profile.len() >= 2 && segments >= 3,
         "revolve needs ≥2 profile points and ≥3 segments"
     );
-    let n = segments;
-    let mut vertices = Vec::with_capacity(profile.len() * n + 2);
-    for &(rx, ry, z) in profile {
-        for k in 0..n {
-            let a = TAU * k as Real / n as Real;
-            // `+ 0.0` turns −0.0 into +0.0, so zero-radius rings weld by exact bits.
-            vertices.push(Point3::new(rx * a.cos() + 0.0, ry * a.sin() + 0.0, z));
-        }
-    }
+    let rings: Vec<Vec<Point3>> = profile
+        .iter()
+        .map(|&(rx, ry, z)| {
+            (0..segments)
+                .map(|k| {
+                    let a = TAU * k as Real / segments as Real;
+                    // `+ 0.0` turns −0.0 into +0.0, so zero-radius rings weld by exact bits.
+                    Point3::new(rx * a.cos() + 0.0, ry * a.sin() + 0.0, z)
+                })
+                .collect()
+        })
+        .collect();
+    let bottom = Point3::new(0.0, 0.0, profile[0].2);
+    let top = Point3::new(0.0, 0.0, profile[profile.len() - 1].2);
+    loft(source, &rings, bottom, top)
+}
+
+/// A closed tube through `rings` of equal length, closed by the centre vertices `first` (before
+/// the first ring) and `last` (after the last). Each ring must run counter-clockwise seen from
+/// `last`'s side, i.e. around the direction of travel from ring to ring; then the normals point
+/// outward. Rings whose points coincide exactly (a pointed end) are welded away.
+///
+/// # Panics
+/// With fewer than 2 rings, fewer than 3 points per ring, or rings of different lengths.
+pub fn loft(source: &str, rings: &[Vec<Point3>], first: Point3, last: Point3) -> Mesh {
+    let n = rings.first().map_or(0, Vec::len);
+    assert!(
+        rings.len() >= 2 && n >= 3 && rings.iter().all(|r| r.len() == n),
+        "loft needs ≥2 rings of the same ≥3 points"
+    );
+    let mut vertices: Vec<Point3> = rings.iter().flatten().copied().collect();
     let bottom = vertices.len() as u32;
-    vertices.push(Point3::new(0.0, 0.0, profile[0].2));
+    vertices.push(first);
     let top = vertices.len() as u32;
-    vertices.push(Point3::new(0.0, 0.0, profile[profile.len() - 1].2));
+    vertices.push(last);
     let idx = |ring: usize, k: usize| (ring * n + k % n) as u32;
     let mut faces = Vec::new();
-    for ring in 0..profile.len() - 1 {
+    for ring in 0..rings.len() - 1 {
         for k in 0..n {
             let (a, b) = (idx(ring, k), idx(ring, k + 1));
             let (c, d) = (idx(ring + 1, k + 1), idx(ring + 1, k));
@@ -77,10 +99,10 @@ pub fn revolve_elliptic(source: &str, profile: &[(Real, Real, Real)], segments: 
             faces.push([a, c, d]);
         }
     }
-    let last = profile.len() - 1;
+    let end = rings.len() - 1;
     for k in 0..n {
         faces.push([bottom, idx(0, k + 1), idx(0, k)]);
-        faces.push([top, idx(last, k), idx(last, k + 1)]);
+        faces.push([top, idx(end, k), idx(end, k + 1)]);
     }
     let mut mesh = Mesh::new(source, vertices, faces);
     drop_degenerate_rings(&mut mesh);

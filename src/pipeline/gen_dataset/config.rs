@@ -4,21 +4,34 @@
 use crate::dataset::triples::PruneConfig;
 use crate::dataset::units::Shard;
 use crate::dataset::ConfigError;
+use crate::dataset::DatasetError;
 use crate::geometry::catalogue;
+use crate::geometry::procedural::{ProceduralShape, ProceduralSpec};
 use crate::hand::HandModel;
 use crate::math::Real;
 use crate::optimisation::RefineConfig;
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything the dataset depends on (besides the hand model).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GenConfig {
-    /// Catalogue names (any form [`catalogue::find`] accepts).
+    /// Catalogue names (any form [`catalogue::find`] accepts) and `procedural:N` or
+    /// `procedural:N@SEED` entries ([`ProceduralSpec`]; without `@SEED`, the run's seed).
     pub objects: Vec<String>,
     /// Folder of real YCB scans; `None`: the built-in shapes.
     #[serde(serialize_with = "display_path")]
     pub ycb_dir: Option<PathBuf>,
+    /// Folder whose every `.obj`, `.stl` and `.ply` file (in metres) joins the objects, in
+    /// file-name order, each named by its file stem with [`DEFAULT_MASS`]. Left out of the
+    /// configuration record when `None`, so catalogue runs keep their record.
+    ///
+    /// [`DEFAULT_MASS`]: crate::geometry::object::DEFAULT_MASS
+    #[serde(
+        serialize_with = "display_path",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub mesh_dir: Option<PathBuf>,
     /// The seed of every sampler.
     pub seed: u64,
     /// Candidate points sampled per (object, rest pose), before the table margin.
@@ -70,6 +83,7 @@ impl GenConfig {
                 .map(|e| e.name.to_string())
                 .collect(),
             ycb_dir: None,
+            mesh_dir: None,
             seed: 0,
             points: 256,
             cloud_points: 2048,
@@ -97,7 +111,7 @@ impl GenConfig {
 
     /// Checks every parameter; the error names the option and the fix.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.objects.is_empty() {
+        if self.objects.is_empty() && self.mesh_dir.is_none() {
             return Err(ConfigError::NoObjects);
         }
         if self.points < 3 {
@@ -137,24 +151,133 @@ impl GenConfig {
 
     /// The record of the configuration stored in `/meta` and the journal: every value the
     /// output depends on (the serialised configuration), with the canonical object names in
-    /// place of the given ones and the hand's source.
-    pub fn record(&self, objects: &[&str], hand: &HandModel) -> serde_json::Value {
+    /// place of the given ones and the hand's source. Runs with procedural or mesh-file
+    /// objects also list each object's name and mesh source under `object_sources`.
+    pub fn record(&self, objects: &[ObjectSource], hand: &HandModel) -> serde_json::Value {
         let mut record = serde_json::to_value(self).expect("the configuration serialises");
-        record["objects"] = serde_json::json!(objects);
+        let names: Vec<String> = objects.iter().map(ObjectSource::name).collect();
+        record["objects"] = serde_json::json!(names);
+        if objects
+            .iter()
+            .any(|o| !matches!(o, ObjectSource::Catalogue(_)))
+        {
+            record["object_sources"] = objects
+                .iter()
+                .map(|o| serde_json::json!({"name": o.name(), "mesh": o.mesh_source()}))
+                .collect();
+        }
         record["hand"] = serde_json::json!({"name": hand.name, "urdf": hand.urdf_source});
         record
     }
 
-    /// Canonical names of `objects`, each once, in the order of first mention.
-    pub(super) fn canonical_objects(&self) -> crate::Result<Vec<&'static str>> {
-        let mut names = Vec::new();
+    /// The run's objects: `objects` in order of first mention (catalogue names canonical,
+    /// each `procedural:N` expanded to shapes 0 … N − 1), then the files of `mesh_dir` by
+    /// name. A repeated entry counts once; two different objects of one name are an error
+    /// (names seed the samplers). Configuration errors name `out`, the run's output.
+    pub(super) fn object_sources(&self, out: &Path) -> crate::Result<Vec<ObjectSource>> {
+        let config_err = |error: ConfigError| -> crate::Error {
+            DatasetError::Config {
+                path: out.to_path_buf(),
+                error,
+            }
+            .into()
+        };
+        let mut sources = Vec::new();
         for n in &self.objects {
-            let e = catalogue::find(n)?;
-            if !names.contains(&e.name) {
-                names.push(e.name);
+            match ProceduralSpec::parse(n).map_err(|e| config_err(e.into()))? {
+                Some(spec) => {
+                    let seed = spec.seed.unwrap_or(self.seed);
+                    sources.extend(
+                        (0..spec.count).map(|index| ObjectSource::Procedural { seed, index }),
+                    );
+                }
+                None => sources.push(ObjectSource::Catalogue(catalogue::find(n)?.name)),
             }
         }
-        Ok(names)
+        if let Some(dir) = &self.mesh_dir {
+            sources.extend(mesh_files(dir).map_err(config_err)?);
+        }
+        let mut unique: Vec<ObjectSource> = Vec::with_capacity(sources.len());
+        for s in sources {
+            if unique.contains(&s) {
+                continue;
+            }
+            let name = s.name();
+            if let Some(first) = unique.iter().find(|u| u.name() == name) {
+                return Err(config_err(ConfigError::DuplicateObject {
+                    name,
+                    first: first.mesh_source(),
+                    second: s.mesh_source(),
+                }));
+            }
+            unique.push(s);
+        }
+        Ok(unique)
+    }
+}
+
+/// The `.obj`, `.stl` and `.ply` files (any case) directly in `dir`, sorted by path.
+fn mesh_files(dir: &Path) -> Result<Vec<ObjectSource>, ConfigError> {
+    let io = |error| ConfigError::MeshDir {
+        dir: dir.to_path_buf(),
+        error,
+    };
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        if path.is_file() && matches!(ext.as_deref(), Some("obj" | "stl" | "ply")) {
+            files.push(path);
+        }
+    }
+    if files.is_empty() {
+        return Err(ConfigError::NoMeshFiles {
+            dir: dir.to_path_buf(),
+        });
+    }
+    files.sort();
+    Ok(files.into_iter().map(ObjectSource::File).collect())
+}
+
+/// Where an object of a run comes from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ObjectSource {
+    /// A catalogue object, by canonical name.
+    Catalogue(&'static str),
+    /// Procedural shape `index` under `seed` ([`crate::geometry::procedural`]).
+    Procedural {
+        /// The shapes' seed.
+        seed: u64,
+        /// The shape's index.
+        index: usize,
+    },
+    /// A mesh file, loaded as `infer --mesh` loads one.
+    File(PathBuf),
+}
+
+impl ObjectSource {
+    /// The object's name: the catalogue name, `procedural_NNNN`, or the file stem.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Catalogue(n) => n.to_string(),
+            Self::Procedural { index, .. } => ProceduralShape::name_of(*index),
+            Self::File(p) => p.file_stem().map_or_else(
+                || p.display().to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            ),
+        }
+    }
+
+    /// Its mesh source: `builtin:NAME` for a catalogue object even with `ycb_dir` (each pose's
+    /// object block names the scan actually loaded), `procedural:SEED:INDEX`, or the path.
+    pub fn mesh_source(&self) -> String {
+        match self {
+            Self::Catalogue(n) => format!("builtin:{n}"),
+            Self::Procedural { seed, index } => ProceduralShape::source_of(*seed, *index),
+            Self::File(p) => p.display().to_string(),
+        }
     }
 }
 

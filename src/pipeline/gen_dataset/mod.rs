@@ -44,12 +44,13 @@ mod plan;
 pub mod report;
 mod schedule;
 
-pub use config::{GenConfig, Preset, RunOptions};
+pub use config::{GenConfig, ObjectSource, Preset, RunOptions};
 pub use report::{summary_table, GenReport, ObjectSummary, UnitFailure};
 pub use schedule::Progress;
 
 use crate::dataset::units::Journal;
 use crate::dataset::DatasetError;
+use crate::geometry::mesh_io::save_obj;
 use crate::hand::HandModel;
 use crate::math::Real;
 use std::path::{Path, PathBuf};
@@ -95,13 +96,13 @@ fn run_inner(
         path: opts.out.clone(),
         error,
     })?;
-    let names = config.canonical_objects()?;
-    let record = config.record(&names, hand);
+    let sources = config.object_sources(&opts.out)?;
+    let record = config.record(&sources, hand);
     schedule::probe_writable(&opts.out)?;
     let header = serde_json::json!({"config": record, "shard": opts.shard});
     let (journal, journaled) = Journal::open(&opts.out, &header)?;
     let pool = schedule::pool(opts)?;
-    let objects = plan::load_objects(config, &names, &pool)?;
+    let objects = plan::load_objects(config, &sources, &pool)?;
     let (work, plan) = plan::plan_poses(config, hand, &objects, record, &pool, progress)?;
     let plan_seconds = t0.elapsed().as_secs_f64();
 
@@ -136,6 +137,7 @@ fn run_inner(
             ..Default::default()
         });
     }
+    write_procedural_meshes(&opts.out, &sources, &objects)?;
     let outcomes = schedule::write_output(&opts.out, opts.shard, &plan, &work, &units)?;
     journal.remove()?;
 
@@ -163,6 +165,39 @@ fn run_inner(
         unit_seconds: units.seconds,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The folder beside `out` that holds the OBJ files of a run's procedural shapes:
+/// `dataset.mcap` → `dataset.meshes/`.
+pub fn meshes_dir(out: &Path) -> PathBuf {
+    out.with_extension("meshes")
+}
+
+/// Writes each procedural object's mesh as `NAME.obj` into [`meshes_dir`]`(out)`, atomically,
+/// so that tools without this crate can load the shapes the records name
+/// `procedural:SEED:INDEX`. Writes nothing (no folder) for a run without procedural shapes.
+fn write_procedural_meshes(
+    out: &Path,
+    sources: &[ObjectSource],
+    objects: &[crate::geometry::Object],
+) -> crate::Result<()> {
+    let procedural: Vec<_> = sources
+        .iter()
+        .zip(objects)
+        .filter(|(s, _)| matches!(s, ObjectSource::Procedural { .. }))
+        .collect();
+    if procedural.is_empty() {
+        return Ok(());
+    }
+    let dir = meshes_dir(out);
+    std::fs::create_dir_all(&dir).map_err(|source| DatasetError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    for (_, o) in procedural {
+        save_obj(&o.mesh, &dir.join(format!("{}.obj", o.name)))?;
+    }
+    Ok(())
 }
 
 /// Merges shard files into the dataset `out`, identical to a single-process run.

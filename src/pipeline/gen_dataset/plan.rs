@@ -2,14 +2,16 @@
 //! pruned and shuffled triples, and the list of IK attempts cut into work units. Every
 //! process computes it identically.
 
-use super::config::GenConfig;
+use super::config::{GenConfig, ObjectSource};
 use super::schedule::Progress;
 use crate::dataset::candidates::{sample_candidates, sample_surface, HandSpan, SurfacePoints};
 use crate::dataset::records::CloudRecord;
 use crate::dataset::triples::{enumerate_triples, select_attempts, QpStage};
 use crate::dataset::units::{Plan, PosePlan};
 use crate::dataset::DatasetError;
+use crate::geometry::mesh_io::validate;
 use crate::geometry::object::Object;
+use crate::geometry::procedural::procedural_shape;
 use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig};
 use crate::grasp::certify::CertifyConfig;
 use crate::grasp::json::{ObjectRecord, PoseRecord};
@@ -39,19 +41,32 @@ fn invalid(path: PathBuf, message: String) -> crate::Error {
     DatasetError::Invalid { path, message }.into()
 }
 
-/// Loads `names` (on `pool`) for [`plan_poses`].
+/// Loads `sources` (on `pool`) for [`plan_poses`]: procedural meshes and mesh files pass the
+/// validation of [`crate::geometry::mesh_io::load_mesh`], files load as `infer --mesh` does.
 pub(super) fn load_objects(
     config: &GenConfig,
-    names: &[&str],
+    sources: &[ObjectSource],
     pool: &rayon::ThreadPool,
 ) -> crate::Result<Vec<Object>> {
-    Ok(pool.install(|| {
+    pool.install(|| {
         use rayon::prelude::*;
-        names
+        sources
             .par_iter()
-            .map(|n| Object::from_catalogue(n, config.ycb_dir.as_deref()))
-            .collect::<Result<_, _>>()
-    })?)
+            .map(|s| -> crate::Result<Object> {
+                Ok(match s {
+                    ObjectSource::Catalogue(n) => {
+                        Object::from_catalogue(n, config.ycb_dir.as_deref())?
+                    }
+                    ObjectSource::Procedural { seed, index } => {
+                        let shape = procedural_shape(*seed, *index);
+                        validate(&shape.mesh)?;
+                        shape.to_object()
+                    }
+                    ObjectSource::File(path) => Object::from_file(path, 1.0, None)?,
+                })
+            })
+            .collect()
+    })
 }
 
 /// Plans every (object, rest pose) of `objects` in order (cloud ids 0, 1, …) and the whole
