@@ -229,8 +229,8 @@ pub fn procedural_shape(seed: u64, index: usize) -> ProceduralShape {
                 u(min_half, half_width),
                 u(min_half, 0.5 * MAX_SIDE),
             ];
-            // Below 0.3 the edges turn into creases finer than the mesh; above 1.5 the
-            // faces pinch into concave stars.
+            // From nearly a box (0.3; below it the edges turn into creases finer than the
+            // mesh) to a pinched diamond (1.5), convex throughout (e < 2).
             let (e1, e2) = (u(0.3, 1.5), u(0.3, 1.5));
             (superquadric_mesh(&source, h, e1, e2, RINGS, SEGMENTS), None)
         }
