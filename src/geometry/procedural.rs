@@ -326,14 +326,8 @@ pub fn superquadric_mesh(
 /// `(cos w, sin w)` for `w = 2π·k/n`, exactly 0 or ±1 on the axes, so the superquadric's
 /// extreme points lie exactly on its bounding box.
 fn exact_cos_sin(k: usize, n: usize, w: Real) -> (Real, Real) {
-    if n % 4 == 0 {
-        match (4 * k / n, (4 * k) % n) {
-            (0, 0) => return (1.0, 0.0),
-            (1, 0) => return (0.0, 1.0),
-            (2, 0) => return (-1.0, 0.0),
-            (3, 0) => return (0.0, -1.0),
-            _ => {}
-        }
+    if n.is_multiple_of(4) && (4 * k).is_multiple_of(n) {
+        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][4 * k / n];
     }
     (w.cos(), w.sin())
 }

@@ -27,6 +27,12 @@
 //! 3. **Assembly**: units in order, at most `max_grasps_per_pose` grasps per pose, into one
 //!    MCAP file ([`crate::dataset::units::assemble`]).
 //!
+//! # Objects
+//! [`ObjectSource`]s: catalogue objects, seeded procedural shapes
+//! ([`crate::geometry::procedural`], `procedural:N`, their meshes also written as OBJ files
+//! into [`meshes_dir`]) and the mesh files of `mesh_dir`, loaded and checked as
+//! `infer --mesh` loads a mesh. Names must be unique: they seed the samplers.
+//!
 //! # Determinism
 //! The output is a function of the configuration and the seed only. Sampling seeds are
 //! derived from (seed, object name, rest pose) by [`crate::seed::named_seed`], so an
