@@ -3,6 +3,7 @@
 //! a `--mesh-dir` folder, with the errors of bad object input.
 
 use dexgrasp::dataset::read_dataset;
+use dexgrasp::dataset::units::Shard;
 use dexgrasp::geometry::mesh_io::{save_obj, validate};
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::primitives::box_mesh;
@@ -12,7 +13,9 @@ use dexgrasp::geometry::procedural::{
 };
 use dexgrasp::geometry::topology::analyze;
 use dexgrasp::hand::HandModel;
-use dexgrasp::pipeline::gen_dataset::{self, meshes_dir, GenConfig, Preset, RunOptions};
+use dexgrasp::pipeline::gen_dataset::{
+    self, meshes_dir, GenConfig, ObjectSource, Preset, RunOptions,
+};
 use std::collections::HashSet;
 use std::path::Path;
 
@@ -180,6 +183,41 @@ fn gen_dataset_writes_procedural_shapes_and_their_obj_files() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(leftovers.len(), 2, "no temporary files: {leftovers:?}");
+
+    // Shards merged: the dataset's bytes and its OBJ files.
+    let mut parts = Vec::new();
+    for index in 0..2 {
+        let part = dir.path().join(format!("part{index}.mcap"));
+        let opts = RunOptions {
+            out: part.clone(),
+            threads: Some(1),
+            shard: Some(Shard { index, count: 2 }),
+        };
+        gen_dataset::run(&config, &HandModel::allegro_right(), &opts, &|_| {}).unwrap();
+        parts.push(part);
+    }
+    let merged = dir.path().join("merged.mcap");
+    gen_dataset::merge(&parts, &merged).unwrap();
+    assert_eq!(bytes, std::fs::read(&merged).unwrap());
+    for k in 0..2 {
+        let name = format!("procedural_{k:04}.obj");
+        assert_eq!(
+            std::fs::read(meshes_dir(&out).join(&name)).unwrap(),
+            std::fs::read(meshes_dir(&merged).join(&name)).unwrap()
+        );
+    }
+}
+
+#[test]
+fn catalogue_runs_keep_their_configuration_record() {
+    let hand = HandModel::allegro_right();
+    let config = GenConfig::preset(Preset::Default);
+    let record = config.record(&[ObjectSource::Catalogue("005_tomato_soup_can")], &hand);
+    assert_eq!(
+        record["objects"],
+        serde_json::json!(["005_tomato_soup_can"])
+    );
+    assert!(record.get("mesh_dir").is_none() && record.get("object_sources").is_none());
 }
 
 #[test]

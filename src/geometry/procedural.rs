@@ -171,6 +171,12 @@ impl ProceduralShape {
         format!("procedural:{seed}:{index}")
     }
 
+    /// The `(seed, index)` of a mesh source `procedural:SEED:INDEX`; `None` for any other.
+    pub fn parse_source(source: &str) -> Option<(u64, usize)> {
+        let (seed, index) = source.strip_prefix(SPEC_PREFIX)?.split_once(':')?;
+        Some((seed.parse().ok()?, index.parse().ok()?))
+    }
+
     /// Mass in kg: density × the mesh's enclosed volume.
     pub fn mass(&self) -> Real {
         self.density * self.mesh.volume()

@@ -30,7 +30,7 @@
 //! # Objects
 //! [`ObjectSource`]s: catalogue objects, seeded procedural shapes
 //! ([`crate::geometry::procedural`], `procedural:N`, their meshes also written as OBJ files
-//! into [`meshes_dir`]) and the mesh files of `mesh_dir`, loaded and checked as
+//! into [`meshes_dir`], by a run and by [`merge`]) and the mesh files of `mesh_dir`, loaded and checked as
 //! `infer --mesh` loads a mesh. Names must be unique: they seed the samplers.
 //!
 //! # Determinism
@@ -57,6 +57,7 @@ pub use schedule::Progress;
 use crate::dataset::units::Journal;
 use crate::dataset::DatasetError;
 use crate::geometry::mesh_io::save_obj;
+use crate::geometry::procedural::{procedural_shape, ProceduralShape};
 use crate::hand::HandModel;
 use crate::math::Real;
 use std::path::{Path, PathBuf};
@@ -143,7 +144,14 @@ fn run_inner(
             ..Default::default()
         });
     }
-    write_procedural_meshes(&opts.out, &sources, &objects)?;
+    let procedural: Vec<(u64, usize)> = sources
+        .iter()
+        .filter_map(|s| match s {
+            ObjectSource::Procedural { seed, index } => Some((*seed, *index)),
+            _ => None,
+        })
+        .collect();
+    write_procedural_meshes(&opts.out, &procedural)?;
     let outcomes = schedule::write_output(&opts.out, opts.shard, &plan, &work, &units)?;
     journal.remove()?;
 
@@ -179,20 +187,11 @@ pub fn meshes_dir(out: &Path) -> PathBuf {
     out.with_extension("meshes")
 }
 
-/// Writes each procedural object's mesh as `NAME.obj` into [`meshes_dir`]`(out)`, atomically,
-/// so that tools without this crate can load the shapes the records name
+/// Writes each procedural shape of `sources` as `NAME.obj` into [`meshes_dir`]`(out)`,
+/// atomically, so that tools without this crate can load the shapes the records name
 /// `procedural:SEED:INDEX`. Writes nothing (no folder) for a run without procedural shapes.
-fn write_procedural_meshes(
-    out: &Path,
-    sources: &[ObjectSource],
-    objects: &[crate::geometry::Object],
-) -> crate::Result<()> {
-    let procedural: Vec<_> = sources
-        .iter()
-        .zip(objects)
-        .filter(|(s, _)| matches!(s, ObjectSource::Procedural { .. }))
-        .collect();
-    if procedural.is_empty() {
+fn write_procedural_meshes(out: &Path, sources: &[(u64, usize)]) -> crate::Result<()> {
+    if sources.is_empty() {
         return Ok(());
     }
     let dir = meshes_dir(out);
@@ -200,8 +199,9 @@ fn write_procedural_meshes(
         path: dir.clone(),
         source,
     })?;
-    for (_, o) in procedural {
-        save_obj(&o.mesh, &dir.join(format!("{}.obj", o.name)))?;
+    for &(seed, index) in sources {
+        let shape = procedural_shape(seed, index);
+        save_obj(&shape.mesh, &dir.join(format!("{}.obj", shape.name)))?;
     }
     Ok(())
 }
@@ -211,6 +211,14 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> crate::Result<GenReport> {
     let t0 = Instant::now();
     schedule::probe_writable(out)?;
     let (plan, outcomes, units) = crate::dataset::units::merge_shards(shards, out)?;
+    // The shards' records name their procedural shapes; the merged dataset gets their files.
+    let procedural: Vec<(u64, usize)> = plan.config["object_sources"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|o| ProceduralShape::parse_source(o["mesh"].as_str()?))
+        .collect();
+    write_procedural_meshes(out, &procedural)?;
     let pose_seconds: Vec<Real> = plan
         .poses
         .iter()
