@@ -27,6 +27,12 @@
 //! 3. **Assembly**: units in order, at most `max_grasps_per_pose` grasps per pose, into one
 //!    MCAP file ([`crate::dataset::units::assemble`]).
 //!
+//! # Objects
+//! [`ObjectSource`]s: catalogue objects, seeded procedural shapes
+//! ([`crate::geometry::procedural`], `procedural:N`, their meshes also written as OBJ files
+//! into [`meshes_dir`], by a run and by [`merge`]) and the mesh files of `mesh_dir`, loaded and checked as
+//! `infer --mesh` loads a mesh. Names must be unique: they seed the samplers.
+//!
 //! # Determinism
 //! The output is a function of the configuration and the seed only. Sampling seeds are
 //! derived from (seed, object name, rest pose) by [`crate::seed::named_seed`], so an
@@ -44,12 +50,14 @@ mod plan;
 pub mod report;
 mod schedule;
 
-pub use config::{GenConfig, Preset, RunOptions};
+pub use config::{GenConfig, ObjectSource, Preset, RunOptions};
 pub use report::{summary_table, GenReport, ObjectSummary, UnitFailure};
 pub use schedule::Progress;
 
 use crate::dataset::units::Journal;
 use crate::dataset::DatasetError;
+use crate::geometry::mesh_io::save_obj;
+use crate::geometry::procedural::{procedural_shape, ProceduralShape};
 use crate::hand::HandModel;
 use crate::math::Real;
 use std::path::{Path, PathBuf};
@@ -95,13 +103,13 @@ fn run_inner(
         path: opts.out.clone(),
         error,
     })?;
-    let names = config.canonical_objects()?;
-    let record = config.record(&names, hand);
+    let sources = config.object_sources(&opts.out)?;
+    let record = config.record(&sources, hand);
     schedule::probe_writable(&opts.out)?;
     let header = serde_json::json!({"config": record, "shard": opts.shard});
     let (journal, journaled) = Journal::open(&opts.out, &header)?;
     let pool = schedule::pool(opts)?;
-    let objects = plan::load_objects(config, &names, &pool)?;
+    let objects = plan::load_objects(config, &sources, &pool)?;
     let (work, plan) = plan::plan_poses(config, hand, &objects, record, &pool, progress)?;
     let plan_seconds = t0.elapsed().as_secs_f64();
 
@@ -136,6 +144,14 @@ fn run_inner(
             ..Default::default()
         });
     }
+    let procedural: Vec<(u64, usize)> = sources
+        .iter()
+        .filter_map(|s| match s {
+            ObjectSource::Procedural { seed, index } => Some((*seed, *index)),
+            _ => None,
+        })
+        .collect();
+    write_procedural_meshes(&opts.out, &procedural)?;
     let outcomes = schedule::write_output(&opts.out, opts.shard, &plan, &work, &units)?;
     journal.remove()?;
 
@@ -165,11 +181,44 @@ fn run_inner(
     })
 }
 
+/// The folder beside `out` that holds the OBJ files of a run's procedural shapes:
+/// `dataset.mcap` → `dataset.meshes/`.
+pub fn meshes_dir(out: &Path) -> PathBuf {
+    out.with_extension("meshes")
+}
+
+/// Writes each procedural shape of `sources` as `NAME.obj` into [`meshes_dir`]`(out)`,
+/// atomically, so that tools without this crate can load the shapes the records name
+/// `procedural:SEED:INDEX`. Writes nothing (no folder) for a run without procedural shapes.
+fn write_procedural_meshes(out: &Path, sources: &[(u64, usize)]) -> crate::Result<()> {
+    if sources.is_empty() {
+        return Ok(());
+    }
+    let dir = meshes_dir(out);
+    std::fs::create_dir_all(&dir).map_err(|source| DatasetError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    for &(seed, index) in sources {
+        let shape = procedural_shape(seed, index);
+        save_obj(&shape.mesh, &dir.join(format!("{}.obj", shape.name)))?;
+    }
+    Ok(())
+}
+
 /// Merges shard files into the dataset `out`, identical to a single-process run.
 pub fn merge(shards: &[PathBuf], out: &Path) -> crate::Result<GenReport> {
     let t0 = Instant::now();
     schedule::probe_writable(out)?;
     let (plan, outcomes, units) = crate::dataset::units::merge_shards(shards, out)?;
+    // The shards' records name their procedural shapes; the merged dataset gets their files.
+    let procedural: Vec<(u64, usize)> = plan.config["object_sources"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|o| ProceduralShape::parse_source(o["mesh"].as_str()?))
+        .collect();
+    write_procedural_meshes(out, &procedural)?;
     let pose_seconds: Vec<Real> = plan
         .poses
         .iter()
