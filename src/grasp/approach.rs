@@ -49,11 +49,13 @@ pub struct ApproachConfig {
 }
 
 impl Default for ApproachConfig {
-    /// 15 mm aimed at (DexGraspBench's pregrasp distance), 10 mm required.
+    /// 15 mm aimed at (DexGraspBench's pregrasp distance), 5 mm required: a finger close to
+    /// the table often has room for little more, and such grasps held in MuJoCo as well
+    /// (README, "Certification").
     fn default() -> Self {
         Self {
             opening: 0.015,
-            min_opening: 0.010,
+            min_opening: 0.005,
         }
     }
 }

@@ -18,7 +18,7 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
-//! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 10 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
+//! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
 //! inside the friction cones as possible, with total normal force `grip_force`. The margin

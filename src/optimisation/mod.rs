@@ -78,10 +78,12 @@ pub struct RefineConfig {
     pub clearance_margin: Real,
     /// When set, a planner tip's pad may press into the object at most this much deeper than
     /// its tip sphere, metres (the object then feels the sphere's contact, not the pad's
-    /// side). Default 0.5 mm: in paired runs (seed 0, the same objects) the MuJoCo judge held
-    /// 36 of 37 YCB grasps and 37 of 46 on our own shapes with it, 36 of 39 and 33 of 45
-    /// without; runs vary a lot (a rerun with it: 22 of 26 and 35 of 45). It costs IK about a
-    /// third of its successes on the mustard scan.
+    /// side). Default `None`: the certificate's pad floor (no deeper than the sphere's band)
+    /// holds either way. With the approach of [`crate::grasp::approach`], paired runs (seed 0,
+    /// six YCB scans and twelve shapes of our own) held 86 of 86 MuJoCo grasps without it
+    /// (together with a 5 mm minimum opening) and 80 of 80 with 0.5 mm, and found grasps
+    /// from 10–50 % fewer samples without it. (Before the approach it had helped: 36 of 37
+    /// YCB grasps held with it, 36 of 39 without.)
     pub pad_press_slack: Option<Real>,
     /// A hinge counts as satisfied when its violation is at most this, metres.
     pub tolerance: Real,
@@ -121,7 +123,7 @@ impl Default for RefineConfig {
             band_max_ratio: 0.9,
             band_inset: 2.5e-4,
             clearance_margin: 1e-3,
-            pad_press_slack: Some(5e-4),
+            pad_press_slack: None,
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,

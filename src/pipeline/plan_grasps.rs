@@ -11,8 +11,8 @@
 //! For every accepted grasp the report gives its repeats, counted since the previous accepted
 //! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
 
-use crate::geometry::mesh::Mesh;
 use crate::geometry::camera::complete_cloud;
+use crate::geometry::mesh::Mesh;
 use crate::grasp::certify::{certify, CertifyConfig, CertifyOptions, CheckCounts};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
