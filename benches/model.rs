@@ -43,6 +43,7 @@ fn cylinder_data(clouds: usize, grasps: usize) -> TrainData {
             let z = rng.random_range(0.02..0.08);
             let tip = |a: f64| Point3::new(r * (t + a).cos(), r * (t + a).sin(), z);
             data.grasps.push(TrainGrasp {
+                views: vec![],
                 cloud: c,
                 contacts: [tip(0.0), tip(2.1), tip(-2.1)],
             });

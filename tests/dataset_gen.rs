@@ -66,8 +66,25 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
 
     // The content is real: certified grasps on the cloud of the pose, counts that add up.
     let d = read_dataset(&one).unwrap();
-    assert_eq!(d.clouds.len(), 1);
-    assert_eq!(d.clouds[0].points.len(), 64);
+    // The complete cloud first (id 0, the face on the table left out, as infer observes a
+    // mesh), then the camera views (ids after it, each with its camera).
+    assert_eq!(
+        d.clouds.len(),
+        1 + config.views,
+        "no view came out empty here"
+    );
+    let complete = &d.clouds[0];
+    assert_eq!((complete.cloud_id, complete.camera.is_none()), (0, true));
+    assert!(complete.points.len() > 48 && complete.points.len() <= 64);
+    assert!(complete.points.iter().all(|p| p.z >= 0.002));
+    let view_ids: Vec<u32> = d.clouds[1..].iter().map(|c| c.cloud_id).collect();
+    assert_eq!(view_ids, (1..=config.views as u32).collect::<Vec<_>>());
+    for v in &d.clouds[1..] {
+        assert!(v.camera.is_some() && !v.points.is_empty() && v.points.len() <= 64);
+    }
+    for g in &d.grasps {
+        assert_eq!((g.cloud_id, &g.view_clouds), (0, &view_ids));
+    }
     assert!(
         !d.grasps.is_empty(),
         "no certified grasp: {:?}",
@@ -321,4 +338,49 @@ fn a_failing_unit_leaves_the_others_journaled_and_a_rerun_completes() {
     assert_eq!(report.units_resumed, report.units_planned - 1);
     assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
     assert!(!journal_dir(&out).exists());
+}
+
+#[test]
+fn camera_views_lie_on_the_surface_facing_their_cameras_and_train_draws_on_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = GenConfig {
+        views: 3,
+        cloud_points: 400,
+        ..tiny()
+    };
+    let out = dir.path().join("views.mcap");
+    run(&config, &out, 2, None);
+    let d = read_dataset(&out).unwrap();
+    assert_eq!(d.clouds.len(), 4);
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let pose = d.meta["objects"][0]["poses"][0]["pose"].clone();
+    let pose: dexgrasp::grasp::json::PoseRecord = serde_json::from_value(pose).unwrap();
+    let body_to_world = pose.to_iso().unwrap();
+    let centre = body_to_world * object.com;
+    let sigma = config.view.intrinsics.depth_noise;
+    for v in &d.clouds[1..] {
+        let camera = v.camera.as_ref().unwrap().to_iso().unwrap();
+        let eye = dexgrasp::math::Point3::from(camera.translation.vector);
+        let (dist, el) = (
+            (eye - centre).norm(),
+            ((eye.z - centre.z) / (eye - centre).norm()).asin(),
+        );
+        assert!(dist >= config.view.distance.0 - 1e-9 && dist <= config.view.distance.1 + 1e-9);
+        assert!(el >= config.view.elevation.0 - 1e-9 && el <= config.view.elevation.1 + 1e-9);
+        assert!(
+            v.points.len() > 100 && v.points.len() <= 400,
+            "{}",
+            v.points.len()
+        );
+        for (p, n) in v.points.iter().zip(&v.normals) {
+            // On the surface to within the depth noise (5σ), on the side facing the camera.
+            let body = body_to_world.inverse_transform_point(p);
+            let sd = object.sdf.query(&body).distance;
+            assert!(sd.abs() < 5.0 * sigma + 1e-6, "{sd}");
+            assert!(n.dot(&(eye - p)) > 0.0);
+        }
+    }
+    let train = dexgrasp::model::data::load_datasets(&[out]).unwrap();
+    assert_eq!(train.clouds.len(), 4);
+    assert!(train.grasps.iter().all(|g| g.views == vec![1, 2, 3]));
 }

@@ -29,6 +29,7 @@ fn cloud(cloud_id: u32, object: &str, rest_pose: usize, n: usize, seed: u64) -> 
         rest_pose,
         points,
         normals,
+        camera: None,
     }
 }
 
@@ -71,6 +72,7 @@ fn tiny_dataset() -> Dataset {
         .enumerate()
         .map(|(i, grasp)| DatasetGrasp {
             cloud_id: (i % 2) as u32,
+            view_clouds: vec![],
             object: "005_tomato_soup_can".into(),
             rest_pose: i % 2,
             assignment: [i, 17 + i, 101 - i],

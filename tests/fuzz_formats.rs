@@ -137,6 +137,7 @@ fn dataset_mcap() -> Vec<u8> {
         normals: (0..16)
             .map(|i| Vec3::new(1.0, 0.1 * i as f64, 0.2).normalize())
             .collect(),
+        camera: None,
     };
     let model = HandModel::allegro_right();
     let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
@@ -160,6 +161,7 @@ fn dataset_mcap() -> Vec<u8> {
     for i in 0..2 {
         w.write_grasp(&DatasetGrasp {
             cloud_id: i as u32,
+            view_clouds: vec![],
             object: "005_tomato_soup_can".into(),
             rest_pose: i,
             assignment: [i, 17, 101],

@@ -164,6 +164,7 @@ fn sphere_data(clouds: usize, grasps_per_cloud: usize, points: usize, seed: u64)
             };
             data.grasps.push(TrainGrasp {
                 cloud: c,
+                views: vec![],
                 contacts: [tip(0.0), tip(1.0), tip(2.0)],
             });
         }

@@ -139,7 +139,13 @@ fn gen_dataset_writes_procedural_shapes_and_their_obj_files() {
     run(&config, &out).unwrap();
 
     let d = read_dataset(&out).unwrap();
-    let names: Vec<&str> = d.clouds.iter().map(|c| c.object.as_str()).collect();
+    // Each pose's complete cloud (its camera views follow all of them).
+    let names: Vec<&str> = d
+        .clouds
+        .iter()
+        .filter(|c| c.camera.is_none())
+        .map(|c| c.object.as_str())
+        .collect();
     assert_eq!(names, ["procedural_0000", "procedural_0001"]);
     assert_eq!(
         d.meta["config"]["objects"],
@@ -252,8 +258,8 @@ fn mesh_dir_objects_and_bad_object_input() {
     std::fs::write(meshes.join("notes.txt"), "not a mesh").unwrap();
     run(&with_dir(&[]), &out).unwrap();
     let d = read_dataset(&out).unwrap();
-    assert_eq!(d.clouds.len(), 1);
-    assert_eq!(d.clouds[0].object, "brick");
+    assert_eq!(d.clouds.iter().filter(|c| c.camera.is_none()).count(), 1);
+    assert!(d.clouds.iter().all(|c| c.object == "brick"));
     let path = meshes.join("brick.obj").display().to_string();
     assert_eq!(d.meta["config"]["object_sources"][0]["mesh"], path);
     assert!(!meshes_dir(&out).exists(), "no procedural shape, no folder");

@@ -56,6 +56,7 @@ fn can_cloud(cloud_id: u32, n: usize) -> CloudRecord {
         rest_pose: cloud_id as usize,
         points,
         normals,
+        camera: None,
     }
 }
 
@@ -71,6 +72,7 @@ fn write_dataset(path: &Path) {
     for i in 0..8 {
         let g = DatasetGrasp {
             cloud_id: (i % 2) as u32,
+            view_clouds: vec![],
             object: "005_tomato_soup_can".into(),
             rest_pose: i % 2,
             assignment: [0, 1, 2],

@@ -94,9 +94,19 @@ pub struct RunArgs {
     /// table are left out [preset: 256].
     #[arg(long, value_parser = super::positive_int::<usize>)]
     pub points: Option<usize>,
-    /// Points of each network-input cloud [preset: 2048].
+    /// Points of each network-input complete cloud; a camera view keeps at most this many
+    /// [preset: 2048].
     #[arg(long, value_parser = super::positive_int::<usize>)]
     pub cloud_points: Option<usize>,
+    /// Virtual depth-camera views per rest pose, stored on /clouds with their camera poses
+    /// besides the complete cloud: azimuths spread around the object, elevation 20–70°,
+    /// distance 0.4–0.7 m, 640 × 480 pixels, 45° field of view (0: complete clouds only)
+    /// [preset: 8].
+    #[arg(long, value_name = "V")]
+    pub views: Option<usize>,
+    /// Standard deviation of the views' Gaussian depth noise, metres [preset: 0.0005].
+    #[arg(long, value_name = "M", value_parser = super::positive_real)]
+    pub depth_noise: Option<f64>,
     /// Use the K most probable rest poses of each object [default preset: 2; paper: all].
     #[arg(long, value_name = "K", value_parser = super::positive_int::<usize>)]
     pub rest_poses: Option<usize>,
@@ -151,6 +161,8 @@ impl From<&RunArgs> for GenConfig {
         c.seed = a.seed;
         c.points = a.points.unwrap_or(c.points);
         c.cloud_points = a.cloud_points.unwrap_or(c.cloud_points);
+        c.views = a.views.unwrap_or(c.views);
+        c.view.intrinsics.depth_noise = a.depth_noise.unwrap_or(c.view.intrinsics.depth_noise);
         if a.all_rest_poses {
             c.rest_poses = None;
         } else if a.rest_poses.is_some() {

@@ -346,21 +346,21 @@ fn read_checked(reader: impl std::io::Read, path: &Path) -> Result<Dataset, Data
     let meta = meta.ok_or_else(|| {
         invalid("no /meta message: not a dataset written by gen_dataset or DatasetWriter".into())
     })?;
+    let by_id: std::collections::HashMap<u32, &CloudRecord> =
+        clouds.iter().map(|c| (c.cloud_id, c)).collect();
     for (i, g) in grasps.iter().enumerate() {
-        let c = clouds
-            .iter()
-            .find(|c| c.cloud_id == g.cloud_id)
-            .ok_or_else(|| {
+        for id in std::iter::once(g.cloud_id).chain(g.view_clouds.iter().copied()) {
+            let c = by_id.get(&id).ok_or_else(|| {
                 invalid(format!(
-                    "/grasps message {i} refers to cloud {}, which is not in the file",
-                    g.cloud_id
+                    "/grasps message {i} refers to cloud {id}, which is not in the file"
                 ))
             })?;
-        if c.object != g.object || c.rest_pose != g.rest_pose {
-            return Err(invalid(format!(
-                "/grasps message {i} is on {} rest pose {} but its cloud {} is {} rest pose {}",
-                g.object, g.rest_pose, c.cloud_id, c.object, c.rest_pose
-            )));
+            if c.object != g.object || c.rest_pose != g.rest_pose {
+                return Err(invalid(format!(
+                    "/grasps message {i} is on {} rest pose {} but its cloud {} is {} rest pose {}",
+                    g.object, g.rest_pose, c.cloud_id, c.object, c.rest_pose
+                )));
+            }
         }
     }
     Ok(Dataset {

@@ -52,13 +52,18 @@ pub struct CloudRecord {
     pub points: Vec<Point3>,
     /// Unit outward normals, same length.
     pub normals: Vec<Vec3>,
+    /// For a camera view, the camera's pose (camera to world, OpenCV frame: +z along the
+    /// optical axis); `None` for the complete cloud.
+    pub camera: Option<PoseRecord>,
 }
 
 /// One certified grasp from the `/grasps` channel.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DatasetGrasp {
-    /// The cloud of this (object, rest pose).
+    /// The complete cloud of this (object, rest pose).
     pub cloud_id: u32,
+    /// The camera views of the same (object, rest pose): the grasp goes with each of them.
+    pub view_clouds: Vec<u32>,
     /// Catalogue name.
     pub object: String,
     /// Index of the rest pose.
@@ -167,6 +172,8 @@ struct CloudMessage {
     cloud_id: u32,
     object: String,
     rest_pose: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    camera: Option<PoseRecord>,
 }
 
 /// The `/grasps` message: the spec's grasp object with the dataset's fields around it.
@@ -174,6 +181,8 @@ struct CloudMessage {
 #[serde(deny_unknown_fields)]
 struct GraspMessage {
     cloud_id: u32,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    view_clouds: Vec<u32>,
     object: ObjectRecord,
     rest_pose: usize,
     friction: Real,
@@ -420,6 +429,7 @@ pub fn encode_cloud(cloud: &CloudRecord) -> Result<Vec<u8>, RecordError> {
         cloud_id: cloud.cloud_id,
         object: cloud.object.clone(),
         rest_pose: cloud.rest_pose,
+        camera: cloud.camera.clone(),
     };
     Ok(serde_json::to_vec(&msg)?)
 }
@@ -474,6 +484,7 @@ pub fn decode_cloud(bytes: &[u8]) -> Result<CloudRecord, RecordError> {
         rest_pose: msg.rest_pose,
         points,
         normals,
+        camera: msg.camera,
     };
     validate_cloud(&cloud)?;
     Ok(cloud)
@@ -485,6 +496,7 @@ pub fn encode_grasp(g: &DatasetGrasp, object: &ObjectRecord) -> Result<Vec<u8>, 
     let r = &g.grasp;
     let msg = GraspMessage {
         cloud_id: g.cloud_id,
+        view_clouds: g.view_clouds.clone(),
         object: object.clone(),
         rest_pose: g.rest_pose,
         friction: g.friction,
@@ -505,6 +517,7 @@ pub fn decode_grasp(bytes: &[u8]) -> Result<(DatasetGrasp, ObjectRecord), Record
     let m: GraspMessage = serde_json::from_slice(bytes)?;
     let g = DatasetGrasp {
         cloud_id: m.cloud_id,
+        view_clouds: m.view_clouds,
         object: m.object.name.clone(),
         rest_pose: m.rest_pose,
         assignment: m.assignment,
@@ -584,7 +597,14 @@ pub fn cloud_schema() -> serde_json::Value {
                 "description": "Id that /grasps messages refer to"},
             "object": {"type": "string", "description": "Catalogue name of the object"},
             "rest_pose": {"type": "integer", "minimum": 0,
-                "description": "Index of the rest pose, most probable first"}
+                "description": "Index of the rest pose, most probable first"},
+            "camera": {"type": "object", "description": "A camera view's camera pose (camera to world, OpenCV frame: +z along the optical axis, +y down the image); absent for the complete cloud",
+                "properties": {
+                    "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+                    "quaternion": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                        "description": "[w, x, y, z]"}
+                },
+                "required": ["position", "quaternion"]}
         },
         "required": ["frame_id", "point_stride", "fields", "data", "cloud_id", "object", "rest_pose"]
     })
@@ -614,7 +634,9 @@ pub fn grasp_schema() -> serde_json::Value {
             friction, rest pose, cloud id and finger assignment, so each message stands alone.",
         "type": "object",
         "properties": {
-            "cloud_id": {"type": "integer", "minimum": 0, "description": "The /clouds message of this object and rest pose"},
+            "cloud_id": {"type": "integer", "minimum": 0, "description": "The complete /clouds message of this object and rest pose"},
+            "view_clouds": {"type": "array", "items": {"type": "integer", "minimum": 0},
+                "description": "The camera-view /clouds messages of the same object and rest pose (absent without views)"},
             "object": {"type": "object", "description": "The spec's object block",
                 "properties": {
                     "name": {"type": "string"},

@@ -105,6 +105,9 @@ pub struct PosePlan {
     pub probability: Real,
     /// The spec's object block with this rest pose's world pose.
     pub object_block: ObjectRecord,
+    /// Ids of this pose's camera-view clouds (the complete cloud is `cloud_id`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub view_clouds: Vec<u32>,
     /// Candidate points kept (above the table margin).
     pub candidates: usize,
     /// Stage 1–4 counts.
@@ -429,10 +432,14 @@ pub fn assemble(
         });
         messages.push(grasps);
     }
+    let ordered = clouds_in_order(plan, clouds).map_err(|message| DatasetError::Invalid {
+        path: out.to_path_buf(),
+        message,
+    })?;
     let mut w = DatasetWriter::new(out)?;
     w.write_meta(&dataset_meta(plan, &outcomes))?;
-    for (p, c) in plan.poses.iter().zip(clouds) {
-        w.write_cloud_with_object(c, &p.object_block)?;
+    for (c, object) in ordered {
+        w.write_cloud_with_object(c, object)?;
     }
     for (p, grasps) in plan.poses.iter().zip(&messages) {
         for g in grasps {
@@ -458,6 +465,38 @@ fn units_schema() -> serde_json::Value {
     })
 }
 
+/// Every planned cloud of `clouds` with its pose's object block, by cloud id (each pose's
+/// complete cloud, then the camera views); an error when a planned cloud is missing or one
+/// is not in the plan.
+fn clouds_in_order<'a>(
+    plan: &'a Plan,
+    clouds: &'a [CloudRecord],
+) -> Result<Vec<(&'a CloudRecord, &'a ObjectRecord)>, String> {
+    let mut block = BTreeMap::new();
+    for p in &plan.poses {
+        for id in std::iter::once(p.cloud_id).chain(p.view_clouds.iter().copied()) {
+            block.insert(id, &p.object_block);
+        }
+    }
+    if clouds.len() != block.len() {
+        return Err(format!(
+            "{} clouds for the {} the plan names ({} poses)",
+            clouds.len(),
+            block.len(),
+            plan.poses.len()
+        ));
+    }
+    let mut out = Vec::with_capacity(clouds.len());
+    for c in clouds {
+        let object = block
+            .get(&c.cloud_id)
+            .ok_or_else(|| format!("cloud {} is not in the plan", c.cloud_id))?;
+        out.push((c, *object));
+    }
+    out.sort_by_key(|(c, _)| c.cloud_id);
+    Ok(out)
+}
+
 /// Writes shard `shard`'s file: `/meta` with the plan, every cloud, and the given units.
 pub fn write_shard(
     out: &Path,
@@ -466,6 +505,10 @@ pub fn write_shard(
     clouds: &[CloudRecord],
     units: &[&UnitResult],
 ) -> Result<(), DatasetError> {
+    let ordered = clouds_in_order(plan, clouds).map_err(|message| DatasetError::Invalid {
+        path: out.to_path_buf(),
+        message,
+    })?;
     let mut w = DatasetWriter::new(out)?;
     let meta = serde_json::json!({
         "schema": SHARD_SCHEMA,
@@ -474,8 +517,8 @@ pub fn write_shard(
         "plan": plan,
     });
     w.write_meta(&meta)?;
-    for (p, c) in plan.poses.iter().zip(clouds) {
-        w.write_cloud_with_object(c, &p.object_block)?;
+    for (c, object) in ordered {
+        w.write_cloud_with_object(c, object)?;
     }
     let ch = w.add_json_channel(UNITS_TOPIC, "dexgrasp.DatasetUnit", &units_schema())?;
     for (i, r) in units.iter().enumerate() {
@@ -550,13 +593,7 @@ pub fn read_shard(path: &Path) -> Result<ShardFile, DatasetError> {
         .map_err(|e| invalid(format!("/meta shard: {e}")))?;
     let plan: Plan = serde_json::from_value(meta["plan"].clone())
         .map_err(|e| invalid(format!("/meta plan: {e}")))?;
-    if clouds.len() != plan.poses.len() {
-        return Err(invalid(format!(
-            "{} clouds for {} poses in the plan",
-            clouds.len(),
-            plan.poses.len()
-        )));
-    }
+    clouds_in_order(&plan, &clouds).map_err(invalid)?;
     Ok(ShardFile {
         shard,
         plan,

@@ -339,8 +339,11 @@ pub struct TrainCloud {
 /// One certified grasp: the index of its cloud and its contact points (thumb, index, middle).
 #[derive(Debug, Clone)]
 pub struct TrainGrasp {
-    /// Index into [`TrainData::clouds`].
+    /// Index into [`TrainData::clouds`]: the complete cloud.
     pub cloud: usize,
+    /// Indices of the camera views of the same object and rest pose; training draws the
+    /// grasp's input among the complete cloud and these.
+    pub views: Vec<usize>,
     /// Contact points, world frame, metres.
     pub contacts: [Point3; 3],
 }
@@ -378,8 +381,21 @@ pub fn load_datasets(paths: &[PathBuf]) -> Result<TrainData, TrainError> {
                     g.cloud_id
                 ))
             })?;
+            let views = g
+                .view_clouds
+                .iter()
+                .map(|id| {
+                    index.get(id).copied().ok_or_else(|| {
+                        TrainError::Invalid(format!(
+                            "{}: grasp {i} names view cloud {id} but the file has no such cloud; regenerate it with gen_dataset",
+                            path.display()
+                        ))
+                    })
+                })
+                .collect::<Result<_, _>>()?;
             data.grasps.push(TrainGrasp {
                 cloud,
+                views,
                 contacts: g.contact_points(),
             });
         }
@@ -542,7 +558,19 @@ fn assemble_batch(
         eps: Vec::new(),
     };
     for group in groups {
-        let cloud = &data.clouds[data.grasps[group[0]].cloud];
+        // A group shares one pose, so one draw among its complete cloud and views serves it
+        // (validation always takes the complete cloud).
+        let first = &data.grasps[group[0]];
+        let pick = if augment && !first.views.is_empty() {
+            rng.random_range(0..=first.views.len())
+        } else {
+            0
+        };
+        let cloud = &data.clouds[if pick == 0 {
+            first.cloud
+        } else {
+            first.views[pick - 1]
+        }];
         let (mut net_cloud, centroid) =
             subsample_centred(&cloud.points, &cloud.normals, cfg.num_points, rng);
         let aug = if augment {

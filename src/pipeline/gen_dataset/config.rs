@@ -5,6 +5,7 @@ use crate::dataset::triples::PruneConfig;
 use crate::dataset::units::Shard;
 use crate::dataset::ConfigError;
 use crate::dataset::DatasetError;
+use crate::geometry::camera::ViewConfig;
 use crate::geometry::catalogue;
 use crate::geometry::procedural::{ProceduralShape, ProceduralSpec};
 use crate::hand::HandModel;
@@ -36,8 +37,13 @@ pub struct GenConfig {
     pub seed: u64,
     /// Candidate points sampled per (object, rest pose), before the table margin.
     pub points: usize,
-    /// Points of the network-input cloud.
+    /// Points of the network-input complete cloud; a camera view keeps at most this many.
     pub cloud_points: usize,
+    /// Camera views rendered per (object, rest pose) besides the complete cloud
+    /// ([`crate::geometry::camera`]).
+    pub views: usize,
+    /// Where the view cameras stand and what they are.
+    pub view: ViewConfig,
     /// Candidates lower than this above the table are left out, metres.
     pub table_margin: Real,
     /// Use the `K` most probable rest poses (`None`: all).
@@ -87,6 +93,8 @@ impl GenConfig {
             seed: 0,
             points: 256,
             cloud_points: 2048,
+            views: 8,
+            view: ViewConfig::default(),
             table_margin: 0.015,
             rest_poses: Some(2),
             max_grasps_per_pose: Some(8),

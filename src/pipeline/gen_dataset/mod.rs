@@ -7,7 +7,11 @@
 //!    - the candidate set
 //!      ([`sample_candidates`](crate::dataset::candidates::sample_candidates): `points`
 //!      surface points, those within `table_margin` of the table left out);
-//!    - the network-input cloud (`cloud_points` points);
+//!    - the network-input clouds: the complete cloud
+//!      ([`complete_cloud`](crate::geometry::camera::complete_cloud), `cloud_points` points,
+//!      the face on the table left out, as `infer` observes a mesh) and `views` camera views
+//!      ([`render`](crate::geometry::camera::render), at most `cloud_points` points each);
+//!      complete clouds take ids 0, 1, … by pose, views the ids after all of them;
 //!    - all C(N, 3) triples through the pruning stages 1–4 of [`crate::dataset::triples`];
 //!    - the survivors shuffled by a seed derived from (seed, object, rest pose), so that a
 //!      cap takes an unbiased sample of them;

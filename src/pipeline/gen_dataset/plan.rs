@@ -4,11 +4,12 @@
 
 use super::config::{GenConfig, ObjectSource};
 use super::schedule::Progress;
-use crate::dataset::candidates::{sample_candidates, sample_surface, HandSpan, SurfacePoints};
+use crate::dataset::candidates::{sample_candidates, HandSpan, SurfacePoints};
 use crate::dataset::records::CloudRecord;
 use crate::dataset::triples::{enumerate_triples, select_attempts, QpStage};
 use crate::dataset::units::{Plan, PosePlan};
 use crate::dataset::DatasetError;
+use crate::geometry::camera::{complete_cloud, render_object, sample_cameras};
 use crate::geometry::mesh_io::validate;
 use crate::geometry::object::Object;
 use crate::geometry::procedural::procedural_shape;
@@ -32,6 +33,9 @@ pub(super) struct PoseWork<'a> {
     pub scene: Scene<'a>,
     pub candidates: SurfacePoints,
     pub cloud: CloudRecord,
+    /// The camera views, ids `first_view`, `first_view + 1`, … (a view that saw nothing is
+    /// left out).
+    pub views: Vec<CloudRecord>,
     pub attempts: Vec<[u32; 3]>,
     /// Wall time of planning this pose, seconds.
     pub seconds: Real,
@@ -101,7 +105,10 @@ pub(super) fn plan_poses<'a>(
     let total = poses.len();
     let mut work: Vec<PoseWork> = Vec::with_capacity(total);
     for (cloud_id, (o, i, p)) in poses.iter().enumerate() {
-        let w = pool.install(|| plan_pose(config, hand, o, *i, p, cloud_id as u32, &span))?;
+        // Views take the ids after every complete cloud, so complete clouds keep 0, 1, …
+        let first_view = (total + cloud_id * config.views) as u32;
+        let w = pool
+            .install(|| plan_pose(config, hand, o, *i, p, (cloud_id as u32, first_view), &span))?;
         work.push(w);
         progress(Progress::Planned {
             done: cloud_id + 1,
@@ -125,7 +132,7 @@ fn plan_pose<'a>(
     object: &'a Object,
     pose_index: usize,
     pose: &RestPose,
-    cloud_id: u32,
+    (cloud_id, first_view): (u32, u32),
     span: &HandSpan,
 ) -> crate::Result<PoseWork<'a>> {
     let start = Instant::now();
@@ -145,7 +152,7 @@ fn plan_pose<'a>(
         named_seed(config.seed, "candidates", name, pose_index),
     )
     .map_err(sample_err)?;
-    let cloud_points = sample_surface(
+    let (points, normals) = complete_cloud(
         object,
         &pose.body_to_world,
         config.cloud_points,
@@ -156,9 +163,11 @@ fn plan_pose<'a>(
         cloud_id,
         object: name.to_string(),
         rest_pose: pose_index,
-        points: cloud_points.points,
-        normals: cloud_points.normals,
+        points,
+        normals,
+        camera: None,
     };
+    let views = render_views(config, object, pose, pose_index, first_view);
     let (mut survivors, mut prune) = enumerate_triples(&candidates, span, &config.prune);
     let mut rng = ChaCha8Rng::seed_from_u64(named_seed(config.seed, "order", name, pose_index));
     survivors.shuffle(&mut rng);
@@ -193,6 +202,7 @@ fn plan_pose<'a>(
             mesh_to_object: PoseRecord::from_iso(&object.mesh_to_body),
             pose: PoseRecord::from_iso(&pose.body_to_world),
         },
+        view_clouds: views.iter().map(|v| v.cloud_id).collect(),
         candidates: candidates.len(),
         prune,
         attempts: attempts.len() as u64,
@@ -203,7 +213,54 @@ fn plan_pose<'a>(
         scene,
         candidates,
         cloud,
+        views,
         attempts,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The `config.views` camera views of `object` in `pose` ([`sample_cameras`] around its
+/// centre of mass, [`render_object`]), each thinned to at most `cloud_points` points by an
+/// even stride; ids from `first_view` on, in camera order.
+fn render_views(
+    config: &GenConfig,
+    object: &Object,
+    pose: &RestPose,
+    pose_index: usize,
+    first_view: u32,
+) -> Vec<CloudRecord> {
+    let name = object.name.as_str();
+    let target = pose.body_to_world * object.com;
+    let cameras = sample_cameras(
+        &target,
+        config.views,
+        &config.view,
+        named_seed(config.seed, "cameras", name, pose_index),
+    );
+    let mut views = Vec::new();
+    for (k, camera) in cameras.iter().enumerate() {
+        let seed = named_seed(config.seed, "view", name, pose_index * config.views + k);
+        let Some(view) = render_object(
+            object,
+            &pose.body_to_world,
+            camera,
+            &config.view.intrinsics,
+            seed,
+        ) else {
+            break;
+        };
+        if view.points.is_empty() {
+            continue;
+        }
+        let stride = view.points.len().div_ceil(config.cloud_points);
+        views.push(CloudRecord {
+            cloud_id: first_view + views.len() as u32,
+            object: name.to_string(),
+            rest_pose: pose_index,
+            points: view.points.iter().step_by(stride).copied().collect(),
+            normals: view.normals.iter().step_by(stride).copied().collect(),
+            camera: Some(PoseRecord::from_iso(camera)),
+        });
+    }
+    views
 }

@@ -281,7 +281,10 @@ pub(super) fn write_output(
     work: &[PoseWork],
     units: &UnitsDone,
 ) -> crate::Result<Vec<PoseOutcome>> {
-    let clouds: Vec<CloudRecord> = work.iter().map(|w| w.cloud.clone()).collect();
+    let clouds: Vec<CloudRecord> = work
+        .iter()
+        .flat_map(|w| std::iter::once(&w.cloud).chain(&w.views).cloned())
+        .collect();
     let Some(shard) = shard else {
         return Ok(assemble(plan, &clouds, &units.done, out)?);
     };
@@ -371,6 +374,7 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
             Ok(Some((cert, q))) => {
                 let g = DatasetGrasp {
                     cloud_id: work.plan.cloud_id,
+                    view_clouds: work.plan.view_clouds.clone(),
                     object: work.plan.object.clone(),
                     rest_pose: work.plan.rest_pose,
                     assignment: a.map(|i| i as usize),
