@@ -1,9 +1,11 @@
 //! gen_dataset throughput: triples per second through each pruning stage, IK attempts and
 //! certified grasps per second through the whole pipeline, and peak RSS.
 //!
-//! `cargo bench --bench dataset` (release). Built-in shapes, 256 candidates, rest pose 0;
-//! the pipeline part runs `gen_dataset::run` on the soup can and the gelatin box (2 threads,
-//! 16 IK attempts per pose) and reports the rates over the IK phase and over the whole run.
+//! `cargo bench --bench dataset` (release). The pruning part: built-in shapes, 256
+//! candidates, rest pose 0. The pipeline part runs `gen_dataset::run` on the six real YCB
+//! scans (`$DEXGRASP_ASSETS` or `../shared/assets`; most probable rest pose, 16 IK attempts
+//! per pose, 8 camera views, all threads) and prints certified grasps per second (wall) and
+//! per CPU-second, the time of each stage and the yield of each.
 
 use dexgrasp::dataset::candidates::{sample_candidates, HandSpan};
 use dexgrasp::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, QpStage};
@@ -85,8 +87,15 @@ fn main() {
     }
 
     let dir = tempfile::tempdir().unwrap();
+    // The pipeline on the six real scans (issue 12's measure): the most probable rest pose,
+    // 16 IK attempts per pose, the default 8 camera views.
+    let assets = std::env::var_os("DEXGRASP_ASSETS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
+        });
     let config = GenConfig {
-        objects: vec!["005_tomato_soup_can".into(), "009_gelatin_box".into()],
+        ycb_dir: Some(assets.join("ycb/meshes")),
         rest_poses: Some(1),
         max_ik_per_pose: Some(16),
         max_grasps_per_pose: None,
@@ -97,23 +106,39 @@ fn main() {
         threads: Some(threads),
         shard: None,
     };
+    let cpu0 = process_cpu_seconds();
     let r = gen_dataset::run(&config, &model, &opts, &|_| {}).unwrap();
+    let cpu = process_cpu_seconds() - cpu0;
     print!("{}", gen_dataset::summary_table(&r));
     let attempts: u64 = r.objects.iter().map(|o| o.ik.attempts).sum();
     let ik: u64 = r.objects.iter().map(|o| o.ik.ik_passed).sum();
     let certified: u64 = r.objects.iter().map(|o| o.ik.certified).sum();
     println!(
-        "pipeline ({threads} threads): planning {:.2} s, IK phase {:.2} s, total {:.2} s",
+        "pipeline, six real scans ({threads} threads): planning {:.2} s, IK phase {:.2} s, total {:.2} s wall, {cpu:.2} CPU-s",
         r.plan_seconds, r.unit_seconds, r.seconds
     );
     println!(
-        "IK attempts/s {:.2}, IK passes/s {:.2}, certified grasps/s {:.3} (IK phase) {:.3} (whole run), yield {}/{}",
-        attempts as f64 / r.unit_seconds,
-        ik as f64 / r.unit_seconds,
-        certified as f64 / r.unit_seconds,
+        "yield per stage: IK attempts {attempts} -> IK passed {ik} ({:.2}) -> certified {certified} ({:.2} of attempts)",
+        ik as f64 / attempts.max(1) as f64,
+        certified as f64 / attempts.max(1) as f64
+    );
+    println!(
+        "certified grasps/s {:.3} wall (whole run), {:.3} wall (IK phase), {:.3} per CPU-second; IK attempts/s {:.2}",
         certified as f64 / r.seconds,
-        certified,
-        attempts
+        certified as f64 / r.unit_seconds,
+        certified as f64 / cpu,
+        attempts as f64 / r.unit_seconds,
     );
     println!("peak_rss_mib {:.1}", peak_rss_mib());
+}
+
+/// CPU time of the whole process (every thread), seconds.
+fn process_cpu_seconds() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID) failed");
+    t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
 }
