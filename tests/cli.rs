@@ -106,6 +106,23 @@ fn bad_input_gets_an_error_that_names_it() {
         &["--hand", "/nonexistent/hand.toml", "--list-rest-poses"],
     );
     assert!(code == 2 && err.contains("/nonexistent/hand.toml"), "{err}");
+
+    // Camera views: too many is refused before any work, a negative noise by the parser.
+    let out = dir.path().join("views.mcap");
+    let (code, _, err) = run(
+        "gen_dataset",
+        &["--views", "1000", "--out", out.to_str().unwrap()],
+    );
+    assert!(
+        code == 2 && err.contains("--views 1000") && err.contains("256"),
+        "{err}"
+    );
+    let (code, _, err) = run(
+        "gen_dataset",
+        &["--depth-noise=-1", "--out", out.to_str().unwrap()],
+    );
+    assert!(code == 2 && err.contains("--depth-noise"), "{err}");
+    assert!(!out.exists());
 }
 
 /// Soup-can ring placements in the body frame (axis = body y), radius 4 cm, mid-height.

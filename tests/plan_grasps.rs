@@ -122,3 +122,54 @@ fn budget_ends_a_run_without_certified_grasps() {
     assert_eq!(proposer.seeds.len(), 3, "batches of 4, 4, then 2 used of 4");
     assert_ne!(proposer.seeds[0], proposer.seeds[1]);
 }
+
+/// A batch is refined in parallel but taken in proposal order: one thread and two give the
+/// same grasps, counts and repeats.
+#[test]
+fn the_same_grasps_for_one_thread_and_two() {
+    let model = HandModel::allegro_right();
+    let (object, upright) = common::upright_soup_can();
+    let scene = Scene::new(&model, &object, upright);
+    let script = vec![
+        ring(&scene, [-30.0, 0.0, 30.0]),
+        ring(&scene, [40.0, 160.0, 280.0]),
+        ring(&scene, [0.0, 120.0, 240.0]),
+        ring(&scene, [200.0, 320.0, 440.0]),
+        ring(&scene, [10.0, 170.0, 250.0]),
+        ring(&scene, [100.0, 220.0, 340.0]),
+    ];
+    let config = PlanConfig {
+        grasps: 3,
+        batch: 6,
+        ..PlanConfig::default()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut proposer = Scripted {
+            script: script.clone(),
+            seeds: Vec::new(),
+        };
+        pool.install(|| plan(&scene, &mut proposer, &config, |_, _| {}).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(!one.grasps.is_empty());
+    assert_eq!(
+        (one.z_samples, one.certified, one.rejections.by_check),
+        (two.z_samples, two.certified, two.rejections.by_check)
+    );
+    assert_eq!(one.grasps.len(), two.grasps.len());
+    for (a, b) in one.grasps.iter().zip(&two.grasps) {
+        assert_eq!(a.config.joints, b.config.joints);
+        assert_eq!(a.config.wrist, b.config.wrist);
+        assert_eq!(
+            (a.z_samples, a.ik_solves, a.bilevel_solves, a.spare),
+            (b.z_samples, b.ik_solves, b.bilevel_solves, b.spare)
+        );
+        let (mut ra, mut rb) = (a.record.clone(), b.record.clone());
+        (ra.seconds, rb.seconds) = (0.0, 0.0);
+        assert_eq!(ra, rb);
+    }
+}

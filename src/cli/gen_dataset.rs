@@ -105,7 +105,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "V")]
     pub views: Option<usize>,
     /// Standard deviation of the views' Gaussian depth noise, metres [preset: 0.0005].
-    #[arg(long, value_name = "M", value_parser = super::positive_real)]
+    #[arg(long, value_name = "M", value_parser = super::non_negative_real)]
     pub depth_noise: Option<f64>,
     /// Use the K most probable rest poses of each object [default preset: 2; paper: all].
     #[arg(long, value_name = "K", value_parser = super::positive_int::<usize>)]

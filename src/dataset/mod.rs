@@ -121,6 +121,12 @@ pub enum ConfigError {
     /// An empty network-input cloud.
     #[error("--cloud-points 0: the cloud needs at least one point")]
     NoCloudPoints,
+    /// Too many camera views per pose.
+    #[error("--views {0}: at most {max} camera views per rest pose (each is a ray-cast image)", max = crate::pipeline::gen_dataset::MAX_VIEWS)]
+    TooManyViews(usize),
+    /// A depth noise that is negative or not finite.
+    #[error("--depth-noise {0}: must be a finite standard deviation ≥ 0, in metres (e.g. 0.0005)")]
+    BadDepthNoise(f64),
     /// Units of no attempts.
     #[error("--unit-attempts 0: a unit needs at least one attempt")]
     NoUnitAttempts,

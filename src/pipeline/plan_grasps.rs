@@ -13,7 +13,7 @@
 
 use crate::geometry::camera::complete_cloud;
 use crate::geometry::mesh::Mesh;
-use crate::grasp::certify::{certify, CertifyConfig, CertifyOptions, CheckCounts};
+use crate::grasp::certify::{certify, Certificate, CertifyConfig, CertifyOptions, CheckCounts};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
 };
@@ -183,6 +183,59 @@ fn contact_points(record: &GraspRecord) -> Vec<Point3> {
         .collect()
 }
 
+/// What refining one placement gave ([`refine_one`]).
+enum Refined {
+    /// Projection or IK returned an error.
+    Error,
+    /// IK ended with a constraint violated; its configuration's certificate says which (when
+    /// it could be computed).
+    IkFailed(Option<Certificate>),
+    /// The bilevel step returned an error.
+    BilevelError,
+    /// The final configuration and its certificate (certified or not), and the seconds spent.
+    Certified {
+        q: HandConfig,
+        cert: Certificate,
+        seconds: Real,
+    },
+}
+
+/// Projects `placement`, solves IK, refines by the bilevel step (with `config.bilevel`) and
+/// certifies the result: one sample of [`plan`], independent of every other.
+fn refine_one(
+    scene: &Scene,
+    placement: &[Point3],
+    config: &PlanConfig,
+    cert_cfg: &CertifyConfig,
+) -> Refined {
+    let start = Instant::now();
+    let Ok(ik) = project_placement(scene, placement)
+        .and_then(|projected| solve_ik(scene, &projected, &config.refine))
+    else {
+        return Refined::Error;
+    };
+    if !ik.constraints_hold {
+        return Refined::IkFailed(certify(scene, &ik.config, cert_cfg).ok());
+    }
+    let q = if config.bilevel {
+        match solve_bilevel(scene, &ik.config, &ik.targets, &config.refine) {
+            Ok(b) => b.config,
+            Err(_) => return Refined::BilevelError,
+        }
+    } else {
+        ik.config
+    };
+    // One configuration that cannot be certified rejects that sample, not the run.
+    match certify(scene, &q, cert_cfg) {
+        Ok(cert) => Refined::Certified {
+            q,
+            cert,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        Err(_) => Refined::Error,
+    }
+}
+
 /// Draws, refines and certifies placements until `config.grasps` distinct certified grasps or
 /// the budget. `progress` gets (accepted, samples drawn) after every placement.
 ///
@@ -237,53 +290,48 @@ pub fn plan(
     'outer: while grasps.len() < config.grasps && !out_of_budget(z_samples) {
         let seed = crate::seed::indexed_seed(config.seed, batch_index);
         batch_index += 1;
-        let batch = proposer.propose(config.batch.max(1), seed)?;
-        for placement in batch {
+        let mut batch = proposer.propose(config.batch.max(1), seed)?;
+        batch.truncate(config.max_samples - z_samples);
+        // Each placement is refined and certified on its own, so a batch runs in parallel;
+        // the outcomes are then taken in proposal order, as one thread would, so the result
+        // does not depend on the thread count.
+        let outcomes: Vec<Refined> = {
+            use rayon::prelude::*;
+            batch
+                .par_iter()
+                .map(|placement| refine_one(scene, placement, config, &cert_cfg))
+                .collect()
+        };
+        for outcome in outcomes {
             if grasps.len() >= config.grasps || out_of_budget(z_samples) {
                 break 'outer;
             }
             z_samples += 1;
             z_run += 1;
-            let attempt_start = Instant::now();
-            let outcome = project_placement(scene, &placement)
-                .and_then(|projected| solve_ik(scene, &projected, &config.refine));
             ik_run += 1;
-            let ik = match outcome {
-                Ok(ik) => ik,
-                Err(_) => {
+            let (q, cert, seconds) = match outcome {
+                Refined::Error => {
                     rejections.errors += 1;
                     progress(grasps.len(), z_samples);
                     continue;
                 }
-            };
-            if !ik.constraints_hold {
-                rejections.ik += 1;
-                if let Ok(cert) = certify(scene, &ik.config, &cert_cfg) {
-                    rejections.by_check.add(&cert);
-                }
-                progress(grasps.len(), z_samples);
-                continue;
-            }
-            let q = if config.bilevel {
-                bl_run += 1;
-                match solve_bilevel(scene, &ik.config, &ik.targets, &config.refine) {
-                    Ok(b) => b.config,
-                    Err(_) => {
-                        rejections.errors += 1;
-                        progress(grasps.len(), z_samples);
-                        continue;
+                Refined::IkFailed(cert) => {
+                    rejections.ik += 1;
+                    if let Some(cert) = cert {
+                        rejections.by_check.add(&cert);
                     }
+                    progress(grasps.len(), z_samples);
+                    continue;
                 }
-            } else {
-                ik.config
-            };
-            // One configuration that cannot be certified rejects that sample, not the run.
-            let cert = match certify(scene, &q, &cert_cfg) {
-                Ok(cert) => cert,
-                Err(_) => {
+                Refined::BilevelError => {
+                    bl_run += 1;
                     rejections.errors += 1;
                     progress(grasps.len(), z_samples);
                     continue;
+                }
+                Refined::Certified { q, cert, seconds } => {
+                    bl_run += usize::from(config.bilevel);
+                    (q, cert, seconds)
                 }
             };
             if !cert.certified {
@@ -294,12 +342,7 @@ pub fn plan(
                 continue;
             }
             certified += 1;
-            let record = GraspRecord::from_certificate(
-                scene,
-                &q,
-                &cert,
-                attempt_start.elapsed().as_secs_f64(),
-            );
+            let record = GraspRecord::from_certificate(scene, &q, &cert, seconds);
             let points = contact_points(&record);
             let duplicate = grasps.iter().any(|g| {
                 placement_distance(&contact_points(&g.record), &points) <= config.min_separation

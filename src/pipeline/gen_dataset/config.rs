@@ -131,6 +131,13 @@ impl GenConfig {
         if self.cloud_points == 0 {
             return Err(ConfigError::NoCloudPoints);
         }
+        if self.views > super::MAX_VIEWS {
+            return Err(ConfigError::TooManyViews(self.views));
+        }
+        let noise = self.view.intrinsics.depth_noise;
+        if !(noise.is_finite() && noise >= 0.0) {
+            return Err(ConfigError::BadDepthNoise(noise));
+        }
         if self.unit_attempts == 0 {
             return Err(ConfigError::NoUnitAttempts);
         }

@@ -58,6 +58,9 @@ pub use config::{GenConfig, ObjectSource, Preset, RunOptions};
 pub use report::{summary_table, GenReport, ObjectSummary, UnitFailure};
 pub use schedule::Progress;
 
+/// The most camera views per rest pose `gen_dataset` renders.
+pub const MAX_VIEWS: usize = 256;
+
 use crate::dataset::units::Journal;
 use crate::dataset::DatasetError;
 use crate::geometry::mesh_io::save_obj;
