@@ -69,6 +69,12 @@ pub struct InferArgs {
     /// Write one two-view picture per grasp (grasp_NNN.png) into this folder.
     #[arg(long, value_name = "DIR")]
     pub png: Option<PathBuf>,
+    /// Write a machine-readable report of the model run here (JSON, `dexgrasp.infer-report/1`):
+    /// grasps, samples, certified, seconds, rejections by failed constraint, samples and
+    /// certified grasps per proposer, and per grasp its source, seconds, samples and the mean
+    /// distance from the proposed fingertip positions to the final contacts (cm).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["contacts", "contacts_file"])]
+    pub report: Option<PathBuf>,
     /// Skip the bilevel step: IK only, then certify (the paper's "CVAE + kinematics").
     #[arg(long)]
     pub no_bilevel: bool,
@@ -136,6 +142,7 @@ impl TryFrom<InferArgs> for InferConfig {
                 json: args.out,
                 mcap: args.mcap,
                 png: args.png,
+                report: args.report,
             },
         })
     }

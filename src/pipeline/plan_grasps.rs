@@ -13,7 +13,9 @@
 
 use crate::geometry::camera::complete_cloud;
 use crate::geometry::mesh::Mesh;
-use crate::grasp::certify::{certify, Certificate, CertifyConfig, CertifyOptions, CheckCounts};
+use crate::grasp::certify::{
+    certify, Certificate, CertifyConfig, CertifyOptions, Check, CheckCounts,
+};
 use crate::grasp::diversity::{
     cluster_placements, hand_joint_entropy, placement_distance, DEFAULT_CLUSTER_DISTANCE,
 };
@@ -137,6 +139,8 @@ pub struct PlannedGrasp {
     pub seconds: Real,
     /// Used only to fill up: within `min_separation` of an earlier grasp.
     pub spare: bool,
+    /// The proposed placement it was refined from (world frame, thumb, index, middle).
+    pub placement: Vec<Point3>,
 }
 
 /// Why a placement was rejected, counted over the run.
@@ -172,6 +176,59 @@ pub struct PlanReport {
     pub seconds: Real,
     /// True when the time or sample budget ended the run before N grasps.
     pub budget_exhausted: bool,
+}
+
+impl PlanReport {
+    /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
+    /// (wall), `rejections` (by kind and by failed constraint), `sources` (per proposer:
+    /// `samples`, `certified`) and per grasp its `source`, `seconds` (since the previous
+    /// accepted grasp), `samples` (drawn since then) and `proposal_distance_cm`: the mean
+    /// over the fingers of the distance from the proposed position to the final contact.
+    pub fn to_json(&self) -> serde_json::Value {
+        let r = &self.rejections;
+        let by_check: serde_json::Map<String, serde_json::Value> = Check::ALL
+            .iter()
+            .map(|c| (c.name().to_string(), r.by_check.get(*c).into()))
+            .collect();
+        let per_grasp: Vec<serde_json::Value> = self
+            .grasps
+            .iter()
+            .map(|g| {
+                let contacts = contact_points(&g.record);
+                let d = g
+                    .placement
+                    .iter()
+                    .zip(&contacts)
+                    .map(|(p, c)| (p - c).norm())
+                    .sum::<Real>()
+                    / contacts.len().max(1) as Real;
+                serde_json::json!({
+                    "source": "cvae",
+                    "seconds": g.seconds,
+                    "samples": g.z_samples,
+                    "spare": g.spare,
+                    "proposal_distance_cm": 100.0 * d,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "schema": "dexgrasp.infer-report/1",
+            "grasps": self.grasps.len(),
+            "samples": self.z_samples,
+            "certified": self.certified,
+            "seconds": self.seconds,
+            "budget_exhausted": self.budget_exhausted,
+            "rejections": {
+                "errors": r.errors,
+                "ik": r.ik,
+                "certify": r.certify,
+                "duplicate": r.duplicate,
+                "by_check": by_check,
+            },
+            "sources": {"cvae": {"samples": self.z_samples, "certified": self.certified}},
+            "per_grasp": per_grasp,
+        })
+    }
 }
 
 /// The contact points of a grasp record, in contact order.
@@ -302,7 +359,7 @@ pub fn plan(
                 .map(|placement| refine_one(scene, placement, config, &cert_cfg))
                 .collect()
         };
-        for outcome in outcomes {
+        for (placement, outcome) in batch.iter().zip(outcomes) {
             if grasps.len() >= config.grasps || out_of_budget(z_samples) {
                 break 'outer;
             }
@@ -355,6 +412,7 @@ pub fn plan(
                 bilevel_solves: bl_run,
                 seconds: last_accept.elapsed().as_secs_f64(),
                 spare: duplicate,
+                placement: placement.to_vec(),
             };
             if duplicate {
                 rejections.duplicate += 1;
@@ -410,6 +468,8 @@ pub struct PlanOutputs {
     pub mcap: Option<PathBuf>,
     /// A folder for one two-view picture per grasp.
     pub png: Option<PathBuf>,
+    /// The machine-readable run report ([`PlanReport::to_json`], written atomically).
+    pub report: Option<PathBuf>,
 }
 
 /// Writes the accepted grasps of `report` to `outputs`; returns the picture paths.
@@ -423,6 +483,15 @@ pub fn write_outputs(
     let mut file = GraspsFile::new(scene, options.friction, records.clone());
     file.grip_force = Some(options.grip_force);
     write_grasps_file(scene, &outputs.json, file)?;
+    if let Some(path) = &outputs.report {
+        let bytes = serde_json::to_vec_pretty(&report.to_json()).expect("a JSON value serialises");
+        crate::atomic_file::write_atomic(path, &bytes).map_err(|source| {
+            crate::grasp::json::GraspsFileError::Io {
+                path: path.clone(),
+                source,
+            }
+        })?;
+    }
     write_views(scene, &records, outputs)
 }
 
