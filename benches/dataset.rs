@@ -18,6 +18,8 @@ use dexgrasp::pipeline::gen_dataset::{self, GenConfig, Preset, RunOptions};
 use dexgrasp::wrench::WrenchConfig;
 use std::time::Instant;
 
+mod common;
+
 fn peak_rss_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -106,9 +108,9 @@ fn main() {
         threads: Some(threads),
         shard: None,
     };
-    let cpu0 = process_cpu_seconds();
+    let cpu0 = common::cpu_seconds(libc::CLOCK_PROCESS_CPUTIME_ID);
     let r = gen_dataset::run(&config, &model, &opts, &|_| {}).unwrap();
-    let cpu = process_cpu_seconds() - cpu0;
+    let cpu = common::cpu_seconds(libc::CLOCK_PROCESS_CPUTIME_ID) - cpu0;
     print!("{}", gen_dataset::summary_table(&r));
     let attempts: u64 = r.objects.iter().map(|o| o.ik.attempts).sum();
     let ik: u64 = r.objects.iter().map(|o| o.ik.ik_passed).sum();
@@ -130,15 +132,4 @@ fn main() {
         attempts as f64 / r.unit_seconds,
     );
     println!("peak_rss_mib {:.1}", peak_rss_mib());
-}
-
-/// CPU time of the whole process (every thread), seconds.
-fn process_cpu_seconds() -> f64 {
-    let mut t = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID) failed");
-    t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
 }

@@ -22,16 +22,11 @@ use dexgrasp::math::{Iso3, Point3, Real, Vec3};
 use dexgrasp::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
 use std::path::PathBuf;
 
+mod common;
+
 /// CPU seconds used by this thread so far (immune to other processes on a shared machine).
 fn cpu_seconds() -> Real {
-    let mut t = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant Linux supports.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    t.tv_sec as Real + 1e-9 * t.tv_nsec as Real
+    common::cpu_seconds(libc::CLOCK_THREAD_CPUTIME_ID)
 }
 
 fn percentile(v: &mut [Real], p: Real) -> Real {

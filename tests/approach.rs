@@ -5,40 +5,18 @@ use dexgrasp::geometry::object::Object;
 use dexgrasp::grasp::certify::{certify, CertifyConfig, Check};
 use dexgrasp::grasp::json::GraspRecord;
 use dexgrasp::grasp::Scene;
-use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
-use dexgrasp::math::{Iso3, Point3, Real, UnitQuat, Vec3};
-use dexgrasp::optimisation::{refine, RefineConfig};
+use dexgrasp::hand::{HandModel, Kinematics};
+use dexgrasp::math::Real;
 use dexgrasp::wrench::contact::tip_contact;
 
-const CAN_HALF_LENGTH: Real = 0.5 * (0.0999 + 0.002);
-
-fn upright() -> Iso3 {
-    Iso3::from_parts(
-        Vec3::new(0.0, 0.0, CAN_HALF_LENGTH).into(),
-        UnitQuat::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2),
-    )
-}
-
-/// A certified grasp of the built-in soup can: three placements 120° apart around its
-/// centre of mass, refined.
-fn ring_grasp(model: &HandModel, object: &Object) -> HandConfig {
-    let scene = Scene::new(model, object, upright());
-    let ring: Vec<Point3> = [0.0, 120.0, 240.0]
-        .iter()
-        .map(|d: &Real| {
-            let t = d.to_radians();
-            scene.body_to_world * (object.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
-        })
-        .collect();
-    let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
-    out.config().clone()
-}
+mod common;
+use common::{refined_ring, standing_can_pose as upright};
 
 #[test]
 fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
     let model = HandModel::allegro_right();
     let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let q = ring_grasp(&model, &object);
+    let q = refined_ring(&model, &object, upright());
     let scene = Scene::new(&model, &object, upright());
     let cfg = CertifyConfig::for_scene(&scene);
     let cert = certify(&scene, &q, &cfg).unwrap();
@@ -118,7 +96,7 @@ fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
 fn a_finger_that_cannot_open_fails_the_approach() {
     let model = HandModel::allegro_right();
     let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-    let q = ring_grasp(&model, &object);
+    let q = refined_ring(&model, &object, upright());
 
     // The same hand with the index finger unable to extend or spread away from the grasp.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/hands/allegro_right");

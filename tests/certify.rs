@@ -9,22 +9,16 @@ use dexgrasp::math::{Iso3, Point3, Real, UnitQuat, Vec3};
 use dexgrasp::wrench::contact::tip_contact;
 use nalgebra::{DMatrix, DVector};
 
-/// Half the built-in can's length and its radius, metres.
-const CAN_HALF_LENGTH: Real = 0.5 * (0.0999 + 0.002);
+mod common;
+use common::{refined_ring, standing_can_pose as upright, CAN_HALF_LENGTH};
+
+/// The built-in can's radius, metres.
 const CAN_RADIUS: Real = 0.03185 + 0.001;
 /// The target tip-centre signed distance, inside the default band [7.2, 10.8] mm.
 const TARGET_D: Real = 0.009;
 
 fn can() -> Object {
     Object::from_catalogue("005_tomato_soup_can", None).unwrap()
-}
-
-/// The can standing upright (body y → world z) on the table, centred on the z axis.
-fn upright() -> Iso3 {
-    Iso3::from_parts(
-        Vec3::new(0.0, 0.0, CAN_HALF_LENGTH).into(),
-        UnitQuat::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2),
-    )
 }
 
 /// Tip-centre targets at `TARGET_D` outside the can at mid-height, at the given angles
@@ -413,20 +407,11 @@ fn a_contact_on_the_rim_fails_normal_stability() {
 /// index finger.
 #[test]
 fn a_pad_pressed_deeper_than_the_band_fails_object_clearance() {
-    use dexgrasp::optimisation::{refine, RefineConfig};
     let model = HandModel::allegro_right();
     let object = can();
     let scene = Scene::new(&model, &object, upright());
     let cfg = CertifyConfig::for_scene(&scene);
-    let ring: Vec<Point3> = [0.0, 120.0, 240.0]
-        .iter()
-        .map(|d: &Real| {
-            let t = d.to_radians();
-            scene.body_to_world * (object.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
-        })
-        .collect();
-    let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
-    let q = out.config().clone();
+    let q = refined_ring(&model, &object, upright());
     let cert = certify(&scene, &q, &cfg).unwrap();
     assert!(cert.certified, "{:?}", cert.failures);
 

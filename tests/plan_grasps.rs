@@ -33,7 +33,7 @@ fn ring(scene: &Scene, degrees: [Real; 3]) -> [Point3; 3] {
 }
 
 #[test]
-fn rejects_resamples_and_keeps_distinct_certified_grasps() {
+fn rejects_resamples_keeps_distinct_certified_grasps_and_reports_the_run() {
     let model = HandModel::allegro_right();
     let (object, upright) = common::upright_soup_can();
     let scene = Scene::new(&model, &object, upright);
@@ -92,6 +92,33 @@ fn rejects_resamples_and_keeps_distinct_certified_grasps() {
     let b = &report.grasps[1].record.contacts[0].point;
     let d: Real = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<Real>().sqrt();
     assert!(d > 0.02, "{d}");
+
+    // `--report`: the JSON says what the run did, and each grasp's proposal distance is the
+    // mean distance from its proposed fingertips to its final contacts.
+    let j = report.to_json();
+    assert_eq!(j["schema"], "dexgrasp.infer-report/1");
+    assert_eq!(j["grasps"].as_u64().unwrap() as usize, report.grasps.len());
+    assert_eq!(j["samples"].as_u64().unwrap(), 5);
+    assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
+    assert_eq!(j["rejections"]["errors"].as_u64().unwrap(), 1);
+    let by_check = j["rejections"]["by_check"].as_object().unwrap();
+    assert_eq!(by_check.len(), 9, "every check named");
+    let per = j["per_grasp"].as_array().unwrap();
+    assert_eq!(per.len(), report.grasps.len());
+    let samples: u64 = per.iter().map(|g| g["samples"].as_u64().unwrap()).sum();
+    assert!(samples <= 5);
+    for (g, r) in report.grasps.iter().zip(per) {
+        let d: Real = g
+            .placement
+            .iter()
+            .zip(&g.record.contacts)
+            .map(|(p, c)| (p - Point3::from(c.point)).norm())
+            .sum::<Real>()
+            / 3.0;
+        let got = r["proposal_distance_cm"].as_f64().unwrap();
+        assert!((got - 100.0 * d).abs() < 1e-9 && got > 0.0, "{got} vs {d}");
+        assert_eq!(r["source"], "cvae");
+    }
 }
 
 #[test]
@@ -171,54 +198,5 @@ fn the_same_grasps_for_one_thread_and_two() {
         let (mut ra, mut rb) = (a.record.clone(), b.record.clone());
         (ra.seconds, rb.seconds) = (0.0, 0.0);
         assert_eq!(ra, rb);
-    }
-}
-
-/// `--report`: the JSON says what the run did, and each grasp's proposal distance is the mean
-/// distance from its proposed fingertips to its final contacts.
-#[test]
-fn the_run_report_adds_up() {
-    let model = HandModel::allegro_right();
-    let (object, upright) = common::upright_soup_can();
-    let scene = Scene::new(&model, &object, upright);
-    let nan = Point3::new(Real::NAN, 0.0, 0.0);
-    let mut proposer = Scripted {
-        script: vec![
-            [nan; 3],
-            ring(&scene, [-30.0, 0.0, 30.0]),
-            ring(&scene, [40.0, 160.0, 280.0]),
-            ring(&scene, [200.0, 320.0, 440.0]),
-        ],
-        seeds: Vec::new(),
-    };
-    let config = PlanConfig {
-        grasps: 2,
-        batch: 4,
-        ..PlanConfig::default()
-    };
-    let report = plan(&scene, &mut proposer, &config, |_, _| {}).unwrap();
-    let j = report.to_json();
-    assert_eq!(j["schema"], "dexgrasp.infer-report/1");
-    assert_eq!(j["grasps"].as_u64().unwrap() as usize, report.grasps.len());
-    assert_eq!(j["samples"].as_u64().unwrap(), 4);
-    assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
-    assert_eq!(j["rejections"]["errors"].as_u64().unwrap(), 1);
-    let by_check = j["rejections"]["by_check"].as_object().unwrap();
-    assert_eq!(by_check.len(), 9, "every check named");
-    let per = j["per_grasp"].as_array().unwrap();
-    assert_eq!(per.len(), report.grasps.len());
-    let samples: u64 = per.iter().map(|g| g["samples"].as_u64().unwrap()).sum();
-    assert!(samples <= 4);
-    for (g, r) in report.grasps.iter().zip(per) {
-        let d: Real = g
-            .placement
-            .iter()
-            .zip(&g.record.contacts)
-            .map(|(p, c)| (p - Point3::from(c.point)).norm())
-            .sum::<Real>()
-            / 3.0;
-        let got = r["proposal_distance_cm"].as_f64().unwrap();
-        assert!((got - 100.0 * d).abs() < 1e-9 && got > 0.0, "{got} vs {d}");
-        assert_eq!(r["source"], "cvae");
     }
 }

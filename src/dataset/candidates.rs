@@ -1,18 +1,20 @@
 //! Candidate contact points, the network-input cloud, and the hand's span (paper §3.3.1).
 //!
 //! - Candidates: `n` well-spread surface points with their normals (exactly `n` by weighted
-//!   sample elimination, [`sample_poisson_count`]), placed in the world by the rest pose; the
-//!   points within `table_margin` of the table (z < margin) are left out, since no fingertip
+//!   sample elimination, [`crate::geometry::sample::sample_poisson_count`]), placed in the
+//!   world by the rest pose; the points within `table_margin` of the table (z < margin) are left out, since no fingertip
 //!   reaches under the object.
 //! - Cloud: the same sampler with another seed and `cloud_points` points, world frame, table at
-//!   z = 0, every point kept: the input the network sees.
+//!   z = 0, the face on the table left out ([`crate::geometry::camera::complete_cloud`]):
+//!   the input the network sees, as `infer` observes a mesh.
 //! - Hand span: the largest distance between each pair of planner tip centres over the joint
 //!   ranges, estimated from forward kinematics at random joint values. A contact pair further
 //!   apart than that (plus twice the band's depth, since contacts lie up to d_max from the
 //!   tip centres) cannot be reached by that pair of fingers.
 
+use crate::geometry::camera::sample_above_table;
 use crate::geometry::object::Object;
-use crate::geometry::sample::{sample_poisson_count, SampleError};
+use crate::geometry::sample::SampleError;
 use crate::hand::{HandConfig, HandModel, Kinematics};
 use crate::math::{Iso3, Point3, Real, Vec3};
 use rand::{Rng, SeedableRng};
@@ -46,18 +48,12 @@ pub fn sample_surface(
     n: usize,
     seed: u64,
 ) -> Result<SurfacePoints, SampleError> {
-    let samples = sample_poisson_count(&object.mesh, n, seed)?;
-    Ok(SurfacePoints {
-        points: samples.iter().map(|s| body_to_world * s.point).collect(),
-        normals: samples
-            .iter()
-            .map(|s| (body_to_world.rotation * s.normal).normalize())
-            .collect(),
-    })
+    sample_candidates(object, body_to_world, n, Real::NEG_INFINITY, seed)
 }
 
 /// The candidate set: `n` points sampled on the whole surface, those below `table_margin`
-/// (world z) left out, the rest in sampling order.
+/// (world z) left out, the rest in sampling order (the sampler of the complete cloud,
+/// [`sample_above_table`], with the candidates' own margin).
 pub fn sample_candidates(
     object: &Object,
     body_to_world: &Iso3,
@@ -65,13 +61,7 @@ pub fn sample_candidates(
     table_margin: Real,
     seed: u64,
 ) -> Result<SurfacePoints, SampleError> {
-    let all = sample_surface(object, body_to_world, n, seed)?;
-    let (points, normals) = all
-        .points
-        .into_iter()
-        .zip(all.normals)
-        .filter(|(p, _)| p.z >= table_margin)
-        .unzip();
+    let (points, normals) = sample_above_table(object, body_to_world, n, table_margin, seed)?;
     Ok(SurfacePoints { points, normals })
 }
 

@@ -111,6 +111,19 @@ pub fn complete_cloud(
     n: usize,
     seed: u64,
 ) -> Result<(Vec<Point3>, Vec<Vec3>), SampleError> {
+    sample_above_table(object, body_to_world, n, TABLE_MARGIN, seed)
+}
+
+/// `n` Poisson-disk samples of `object`'s surface placed by `body_to_world` (deterministic in
+/// `seed`), world frame, in sampling order, with the points lower than `margin` above the
+/// table left out, and their outward normals.
+pub fn sample_above_table(
+    object: &Object,
+    body_to_world: &Iso3,
+    n: usize,
+    margin: Real,
+    seed: u64,
+) -> Result<(Vec<Point3>, Vec<Vec3>), SampleError> {
     Ok(sample_poisson_count(&object.mesh, n, seed)?
         .iter()
         .map(|s| {
@@ -119,7 +132,7 @@ pub fn complete_cloud(
                 (body_to_world.rotation * s.normal).normalize(),
             )
         })
-        .filter(|(p, _)| p.z >= TABLE_MARGIN)
+        .filter(|(p, _)| p.z >= margin)
         .unzip())
 }
 

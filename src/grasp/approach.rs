@@ -31,7 +31,7 @@
 //! solvers' sampled field ([`Scene::solver_object_collider`]) and, for any shape it puts
 //! within 5 mm of the surface, from the exact field and mesh, as in the grasp's own checks.
 
-use super::certify::{passes, Check, Failure};
+use super::certify::{clearance_failure, passes, self_collision_failure, Check, Failure};
 use super::scene::Scene;
 use crate::hand::collision::Obstacle;
 use crate::hand::{HandConfig, Kinematics};
@@ -245,23 +245,12 @@ pub fn check_approach(
                 }
             }
             let shape = &scene.collider.shapes[c.shape];
-            let touching_finger = shape.planner_tip.is_some()
-                || shape
-                    .pad_of
-                    .is_some_and(|t| model.planner_fingers.contains(&t));
+            // Pads are built for planner tips only (`HandShape::pad_of`).
+            let touching_finger = shape.planner_tip.is_some() || shape.pad_of.is_some();
             if (tips_too || !touching_finger) && !passes(c.distance, -clearance_tol) {
-                let obstacle = match c.obstacle {
-                    Obstacle::Object => "object",
-                    Obstacle::Table => "table",
-                };
                 out.push(Failure {
                     check: Check::Approach,
-                    message: format!(
-                        "{stage}: {} (shape {}) {:.2} mm into the {obstacle}",
-                        model.links[shape.link].name,
-                        c.shape,
-                        -1e3 * c.distance
-                    ),
+                    message: format!("{stage}: {}", clearance_failure(scene, &c, clearance_tol)),
                 });
             }
         }
@@ -271,14 +260,11 @@ pub fn check_approach(
             .evaluate(model, &scene.collider, &kin, reach)
         {
             if !passes(c.distance, -clearance_tol) {
-                let name = |s: usize| &model.links[scene.collider.shapes[s].link].name;
                 out.push(Failure {
                     check: Check::Approach,
                     message: format!(
-                        "{stage}: {} and {} overlap by {:.2} mm",
-                        name(c.a),
-                        name(c.b),
-                        -1e3 * c.distance
+                        "{stage}: {}",
+                        self_collision_failure(scene, &c, clearance_tol)
                     ),
                 });
             }

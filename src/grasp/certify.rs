@@ -29,6 +29,7 @@ use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
+use crate::hand::self_collision::PairClearance;
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Point3, Real, Vec3};
 use crate::wrench::certificate::{certify_wrench, WrenchTolerances};
@@ -486,18 +487,9 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
     {
         min_self_clearance = min_self_clearance.min(c.distance);
         if !passes(c.distance, -cfg.clearance_tol) {
-            let name = |s: usize| &model.links[scene.collider.shapes[s].link].name;
             fail(
                 Check::SelfCollision,
-                format!(
-                    "{} (shape {}) and {} (shape {}) overlap by {:.2} mm > {:.2} mm",
-                    name(c.a),
-                    c.a,
-                    name(c.b),
-                    c.b,
-                    -1e3 * c.distance,
-                    1e3 * cfg.clearance_tol
-                ),
+                self_collision_failure(scene, &c, cfg.clearance_tol),
             );
         }
     }
@@ -615,8 +607,22 @@ pub(crate) fn passes(x: Real, min: Real) -> bool {
     x >= min
 }
 
+/// "link_1 (shape 5) and link_5 (shape 9) overlap by 3.36 mm > 0.50 mm".
+pub(crate) fn self_collision_failure(scene: &Scene, c: &PairClearance, tol: Real) -> String {
+    let name = |s: usize| &scene.model.links[scene.collider.shapes[s].link].name;
+    format!(
+        "{} (shape {}) and {} (shape {}) overlap by {:.2} mm > {:.2} mm",
+        name(c.a),
+        c.a,
+        name(c.b),
+        c.b,
+        -1e3 * c.distance,
+        1e3 * tol
+    )
+}
+
 /// "link link_2 (shape 1) clearance to the object −1.23 mm < −0.50 mm".
-fn clearance_failure(scene: &Scene, c: &ShapeClearance, tol: Real) -> String {
+pub(crate) fn clearance_failure(scene: &Scene, c: &ShapeClearance, tol: Real) -> String {
     let shape = &scene.collider.shapes[c.shape];
     let link = &scene.model.links[shape.link].name;
     let what = match (shape.planner_tip, shape.fingertip) {

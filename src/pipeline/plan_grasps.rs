@@ -247,10 +247,10 @@ enum Refined {
     /// IK ended with a constraint violated; its configuration's certificate says which (when
     /// it could be computed).
     IkFailed(Option<Certificate>),
-    /// The bilevel step returned an error.
+    /// The bilevel step (or, after it, the certificate's set-up) returned an error.
     BilevelError,
     /// The final configuration and its certificate (certified or not), and the seconds spent.
-    Certified {
+    Finished {
         q: HandConfig,
         cert: Certificate,
         seconds: Real,
@@ -282,13 +282,15 @@ fn refine_one(
     } else {
         ik.config
     };
-    // One configuration that cannot be certified rejects that sample, not the run.
+    // One configuration that cannot be certified rejects that sample, not the run; it is
+    // counted as an error past the bilevel step, as one thread counted it.
     match certify(scene, &q, cert_cfg) {
-        Ok(cert) => Refined::Certified {
+        Ok(cert) => Refined::Finished {
             q,
             cert,
             seconds: start.elapsed().as_secs_f64(),
         },
+        Err(_) if config.bilevel => Refined::BilevelError,
         Err(_) => Refined::Error,
     }
 }
@@ -386,7 +388,7 @@ pub fn plan(
                     progress(grasps.len(), z_samples);
                     continue;
                 }
-                Refined::Certified { q, cert, seconds } => {
+                Refined::Finished { q, cert, seconds } => {
                     bl_run += usize::from(config.bilevel);
                     (q, cert, seconds)
                 }

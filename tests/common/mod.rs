@@ -193,3 +193,35 @@ pub fn sphere_points(c: &Point3, r: Real, spacing: Real) -> Vec<Point3> {
         })
         .collect()
 }
+
+/// Half the built-in soup can's length (body y, with its 1 mm skin), metres.
+pub const CAN_HALF_LENGTH: Real = 0.5 * (0.0999 + 0.002);
+
+/// The built-in soup can standing upright (body y → world z) on the table, centred on the z
+/// axis.
+pub fn standing_can_pose() -> dexgrasp::math::Iso3 {
+    dexgrasp::math::Iso3::from_parts(
+        Vec3::new(0.0, 0.0, CAN_HALF_LENGTH).into(),
+        dexgrasp::math::UnitQuat::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2),
+    )
+}
+
+/// A certified grasp of `object` placed by `pose`: three placements 120° apart, 4 cm around
+/// its centre of mass in the body x–z plane, refined by IK and the bilevel step.
+pub fn refined_ring(
+    model: &dexgrasp::hand::HandModel,
+    object: &dexgrasp::geometry::object::Object,
+    pose: dexgrasp::math::Iso3,
+) -> dexgrasp::hand::HandConfig {
+    use dexgrasp::optimisation::{refine, RefineConfig};
+    let scene = dexgrasp::grasp::Scene::new(model, object, pose);
+    let ring: Vec<Point3> = [0.0, 120.0, 240.0]
+        .iter()
+        .map(|d: &Real| {
+            let t = d.to_radians();
+            scene.body_to_world * (object.com + Vec3::new(0.04 * t.cos(), 0.0, 0.04 * t.sin()))
+        })
+        .collect();
+    let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
+    out.config().clone()
+}
