@@ -6,7 +6,7 @@
 //!   `x = (1 − s) a + s (1 − r₂) b + s r₂ c`, which is uniform on the triangle.
 //! * [`sample_poisson_disk`]: dart throwing over a dense area-weighted candidate set (about
 //!   `30 A / r²` candidates, forty times a saturated packing), accepting a candidate when no
-//!   accepted point lies within Euclidean distance `r`, with a uniform hash grid of cell `r`
+//!   accepted point lies within Euclidean distance `r`, with a uniform grid of cell `r`
 //!   for the test. Candidates come in random order, so the result is a random maximal
 //!   Poisson-disk set: pairwise distance `≥ r`, and every candidate within `r` of a sample.
 //! * [`sample_poisson_count`]: weighted sample elimination (Yuksel 2015) for a target count
@@ -92,6 +92,17 @@ impl<'m> AreaSampler<'m> {
     }
 
     fn sample(&self, rng: &mut ChaCha8Rng) -> SurfaceSample {
+        let (point, face) = self.sample_point(rng);
+        SurfaceSample {
+            point,
+            normal: self.mesh.face_cross(face as usize).normalize(),
+            face,
+        }
+    }
+
+    /// The point and face of [`AreaSampler::sample`], without the normal (the same random
+    /// numbers).
+    fn sample_point(&self, rng: &mut ChaCha8Rng) -> (Point3, u32) {
         let total = self.cdf[self.cdf.len() - 1];
         let u = rng.random::<Real>() * total;
         // First face whose cumulative area exceeds u: never a zero-area face.
@@ -104,12 +115,7 @@ impl<'m> AreaSampler<'m> {
         let r2 = rng.random::<Real>();
         let point =
             Point3::from(a.coords * (1.0 - s) + b.coords * (s * (1.0 - r2)) + c.coords * (s * r2));
-        let normal = self.mesh.face_cross(f).normalize();
-        SurfaceSample {
-            point,
-            normal,
-            face: f as u32,
-        }
+        (point, f as u32)
     }
 }
 
@@ -161,6 +167,77 @@ impl Grid {
     }
 }
 
+/// A dense uniform grid over a box, cell size `cell`, each cell a linked list of point ids:
+/// the Poisson-disk test probes 27 cells per candidate, millions of times per mesh, so the
+/// cells are array slots rather than hash-map entries.
+struct DenseGrid {
+    origin: Point3,
+    inv_cell: Real,
+    dims: [usize; 3],
+    /// First id in each cell, `u32::MAX` when empty.
+    head: Vec<u32>,
+    /// Next id in the same cell, by id.
+    next: Vec<u32>,
+}
+
+/// Largest [`DenseGrid`] built (cells); a finer spacing over a larger box uses the hash grid.
+const MAX_DENSE_CELLS: usize = 1 << 24;
+
+impl DenseGrid {
+    /// A grid over `[lo, hi]` with one spare cell on every side, `None` when it would exceed
+    /// [`MAX_DENSE_CELLS`].
+    fn new(lo: Point3, hi: Point3, cell: Real) -> Option<Self> {
+        let origin = lo - Vec3::repeat(cell);
+        let extent = hi - origin + Vec3::repeat(cell);
+        let dims = [0, 1, 2].map(|a| (extent[a] / cell).ceil().max(1.0) as usize + 1);
+        let cells = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d))?;
+        (cells <= MAX_DENSE_CELLS).then(|| Self {
+            origin,
+            inv_cell: 1.0 / cell,
+            dims,
+            head: vec![u32::MAX; cells],
+            next: Vec::new(),
+        })
+    }
+
+    fn key(&self, p: &Point3) -> [usize; 3] {
+        [0, 1, 2].map(|a| {
+            let k = ((p[a] - self.origin[a]) * self.inv_cell).floor().max(0.0) as usize;
+            k.min(self.dims[a] - 1)
+        })
+    }
+
+    fn insert(&mut self, p: &Point3, id: u32) {
+        let [x, y, z] = self.key(p);
+        let c = x + self.dims[0] * (y + self.dims[1] * z);
+        debug_assert_eq!(id as usize, self.next.len());
+        self.next.push(self.head[c]);
+        self.head[c] = id;
+    }
+
+    /// Whether `f` holds for every id in the 27 cells around `p` (stops at the first that
+    /// fails).
+    fn all_near(&self, p: &Point3, mut f: impl FnMut(u32) -> bool) -> bool {
+        let [x, y, z] = self.key(p);
+        let range = |k: usize, a: usize| k.saturating_sub(1)..=(k + 1).min(self.dims[a] - 1);
+        for zz in range(z, 2) {
+            for yy in range(y, 1) {
+                let row = self.dims[0] * (yy + self.dims[1] * zz);
+                for xx in range(x, 0) {
+                    let mut i = self.head[row + xx];
+                    while i != u32::MAX {
+                        if !f(i) {
+                            return false;
+                        }
+                        i = self.next[i as usize];
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
 /// A Poisson-disk set: no two points closer than `min_spacing` (Euclidean), and no gap wider
 /// than about `2 · min_spacing`, with at most `max_points` points when given.
 ///
@@ -184,20 +261,35 @@ pub fn sample_poisson_disk(
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let r2 = min_spacing * min_spacing;
+    let mut dense = mesh
+        .aabb()
+        .and_then(|(lo, hi)| DenseGrid::new(lo, hi, min_spacing));
     let mut grid = Grid::new(min_spacing);
     let mut out: Vec<SurfaceSample> = Vec::new();
     for _ in 0..candidates {
         if out.len() >= limit {
             break;
         }
-        let s = sampler.sample(&mut rng);
-        let mut free = true;
-        grid.for_near(&s.point, |i| {
-            free &= (out[i as usize].point - s.point).norm_squared() >= r2
-        });
+        let (point, face) = sampler.sample_point(&mut rng);
+        let far = |i: u32| (out[i as usize].point - point).norm_squared() >= r2;
+        let free = match &dense {
+            Some(d) => d.all_near(&point, far),
+            None => {
+                let mut free = true;
+                grid.for_near(&point, |i| free &= far(i));
+                free
+            }
+        };
         if free {
-            grid.insert(&s.point, out.len() as u32);
-            out.push(s);
+            match &mut dense {
+                Some(d) => d.insert(&point, out.len() as u32),
+                None => grid.insert(&point, out.len() as u32),
+            }
+            out.push(SurfaceSample {
+                point,
+                normal: mesh.face_cross(face as usize).normalize(),
+                face,
+            });
         }
     }
     Ok(out)
