@@ -126,6 +126,14 @@ pub struct RunArgs {
     /// paper: 16].
     #[arg(long, value_parser = super::positive_int::<usize>)]
     pub unit_attempts: Option<usize>,
+    /// Screen S planned attempts per full IK attempt: each unit runs IK's cheap reach phase
+    /// (forward kinematics only, about 6 ms) on S × unit-attempts assigned triples and the
+    /// full IK, bilevel step and certificate on the unit-attempts that reach best
+    /// (on the real scans, attempts in the best quarter pass IK about 4 times as often);
+    /// 1 turns screening off. --max-ik-per-pose counts full IK attempts [default preset: 4;
+    /// paper: 1].
+    #[arg(long, value_name = "S", value_parser = super::positive_int::<usize>)]
+    pub screen: Option<usize>,
     /// Worker threads (default: all cores). Does not change the output.
     #[arg(long, value_parser = super::positive_int::<usize>)]
     pub threads: Option<usize>,
@@ -175,6 +183,7 @@ impl From<&RunArgs> for GenConfig {
             c.max_ik_per_pose = a.max_ik_per_pose;
         }
         c.unit_attempts = a.unit_attempts.unwrap_or(c.unit_attempts);
+        c.screen = a.screen.unwrap_or(c.screen);
         c.refine.certificate = a.certify.options();
         c.prune.mu = a.certify.friction;
         c

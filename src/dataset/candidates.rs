@@ -14,7 +14,9 @@
 
 use crate::geometry::camera::sample_above_table;
 use crate::geometry::object::Object;
+use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::geometry::sample::SampleError;
+use crate::geometry::sdf::ObjectSdf;
 use crate::hand::{HandConfig, HandModel, Kinematics};
 use crate::math::{Iso3, Point3, Real, Vec3};
 use rand::{Rng, SeedableRng};
@@ -63,6 +65,40 @@ pub fn sample_candidates(
 ) -> Result<SurfacePoints, SampleError> {
     let (points, normals) = sample_above_table(object, body_to_world, n, table_margin, seed)?;
     Ok(SurfacePoints { points, normals })
+}
+
+/// The candidates a pad can rest on: those whose contact patch of radius
+/// `patch.radius + slack` has a stable normal ([`crate::geometry::patch`]; `slack` covers
+/// how far the final contact may slide from the candidate), each with its normal replaced
+/// by the patch normal, which is the normal the certificate's wrench QP uses. Points on an
+/// edge or a rim would fail the certificate's normal-stability check after the whole IK
+/// and bilevel work; they are dropped here instead. Returns the kept points in input order
+/// and how many were dropped.
+pub fn stable_candidates(
+    cands: &SurfacePoints,
+    sdf: &ObjectSdf,
+    body_to_world: &Iso3,
+    patch: &PatchConfig,
+    slack: Real,
+) -> (SurfacePoints, usize) {
+    let wide = PatchConfig {
+        radius: patch.radius + slack,
+        ..*patch
+    };
+    let mut kept = SurfacePoints {
+        points: Vec::with_capacity(cands.len()),
+        normals: Vec::with_capacity(cands.len()),
+    };
+    for p in &cands.points {
+        if let Ok(n) = patch_normal_world(sdf, body_to_world, p, wide.radius) {
+            if n.is_stable(&wide) {
+                kept.points.push(*p);
+                kept.normals.push(n.normal);
+            }
+        }
+    }
+    let dropped = cands.len() - kept.len();
+    (kept, dropped)
 }
 
 /// Largest tip-centre distance of each planner-finger pair: `max[a][b]` for fingers a, b in

@@ -130,6 +130,9 @@ pub enum ConfigError {
     /// Units of no attempts.
     #[error("--unit-attempts 0: a unit needs at least one attempt")]
     NoUnitAttempts,
+    /// A screening ratio of zero.
+    #[error("--screen 0: screen at least one attempt per full IK attempt (1 turns screening off)")]
+    NoScreen,
     /// No rest pose.
     #[error("--rest-poses 0: use at least one rest pose")]
     NoRestPoses,

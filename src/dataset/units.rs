@@ -48,7 +48,11 @@ pub type UnitKey = (u32, u32);
 /// Counts of one unit's IK attempts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct UnitStats {
-    /// Assigned triples given to IK.
+    /// Assigned triples screened by IK's phase 1 ([`crate::optimisation::reach`]); equal to
+    /// `attempts` without screening.
+    #[serde(default)]
+    pub screened: u64,
+    /// Assigned triples given to the full IK.
     pub attempts: u64,
     /// IK reached the targets with the band, clearance and limit constraints holding.
     pub ik_passed: u64,
@@ -61,6 +65,7 @@ pub struct UnitStats {
 impl UnitStats {
     /// Adds `o` to `self`.
     pub fn add(&mut self, o: &UnitStats) {
+        self.screened += o.screened;
         self.attempts += o.attempts;
         self.ik_passed += o.ik_passed;
         self.certified += o.certified;
@@ -108,8 +113,11 @@ pub struct PosePlan {
     /// Ids of this pose's camera-view clouds (the complete cloud is `cloud_id`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub view_clouds: Vec<u32>,
-    /// Candidate points kept (above the table margin).
+    /// Candidate points kept (above the table margin, on a stable patch).
     pub candidates: usize,
+    /// Candidates above the table margin dropped for an unstable patch (an edge or a rim).
+    #[serde(default)]
+    pub unstable: usize,
     /// Stage 1–4 counts.
     pub prune: PruneCounts,
     /// IK attempts planned (after the cap).
@@ -322,6 +330,7 @@ pub fn dataset_meta(plan: &Plan, outcomes: &[PoseOutcome]) -> serde_json::Value 
                 "probability": p.probability,
                 "pose": p.object_block.pose,
                 "candidates": p.candidates,
+                "unstable_candidates": p.unstable,
                 "triples": p.prune,
                 "ik_attempts_planned": p.attempts,
                 "units_planned": p.units,

@@ -26,7 +26,7 @@ pub mod project;
 pub mod solver;
 
 pub use bilevel::{solve_bilevel, BilevelOutcome};
-pub use ik::{solve_ik, wrist_seeds, IkOutcome};
+pub use ik::{reach, solve_ik, wrist_seeds, IkOutcome, Reach};
 pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
 
@@ -107,6 +107,11 @@ pub struct RefineConfig {
     pub clearance_weight: Real,
     /// Stop trying wrist seeds once one gives an IK solution whose constraints hold.
     pub ik_first_success: bool,
+    /// IK is of use only when it reaches its targets (`gen_dataset` keeps an attempt only
+    /// then): a seed's phase 2 stops once its tips are farther than `ik_position_tolerance`
+    /// from their targets (a lower position weight only moves them farther), and the
+    /// fallback from the raw seed, which trades the targets for feasibility, is skipped.
+    pub ik_targets_required: bool,
     /// IK enforces the tip band (false: the nearest collision-free IK to the targets, the
     /// paper's "CVAE only" ablation; the bilevel step always enforces the band).
     pub ik_band: bool,
@@ -134,6 +139,7 @@ impl Default for RefineConfig {
             band_weight: 1000.0,
             clearance_weight: 1000.0,
             ik_first_success: true,
+            ik_targets_required: false,
             ik_band: true,
             solver: LevenbergMarquardt::default(),
             certificate: CertifyOptions::default(),

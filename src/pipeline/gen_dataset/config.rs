@@ -55,6 +55,15 @@ pub struct GenConfig {
     pub max_ik_per_pose: Option<usize>,
     /// IK attempts per work unit: the grain of parallelism, resume and sharding.
     pub unit_attempts: usize,
+    /// Each unit screens `screen × unit_attempts` planned attempts by IK's cheap phase 1
+    /// ([`crate::optimisation::reach`], about 6 ms each) and gives the full IK only to the
+    /// `unit_attempts` with the best reach score; `max_ik_per_pose` then counts full IK
+    /// attempts (1: no screening, every planned attempt gets the full IK).
+    pub screen: usize,
+    /// Candidates whose contact patch, widened by this much, has an unstable normal are
+    /// dropped before enumeration ([`crate::dataset::candidates::stable_candidates`]),
+    /// metres; `None` keeps every candidate.
+    pub patch_slack: Option<Real>,
     /// Stages 1–4.
     pub prune: PruneConfig,
     /// Joint samples of the hand-span estimate.
@@ -69,6 +78,10 @@ pub struct GenConfig {
 fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok, S::Error> {
     p.as_ref().map(|d| d.display().to_string()).serialize(s)
 }
+
+/// Default [`GenConfig::patch_slack`]: the IK's tangential tolerance, how far a final
+/// contact may slide from its candidate, metres.
+pub const DEFAULT_PATCH_SLACK: Real = 0.002;
 
 /// The presets of `--preset`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -100,10 +113,15 @@ impl GenConfig {
             max_grasps_per_pose: Some(8),
             max_ik_per_pose: Some(16),
             unit_attempts: 4,
+            screen: 4,
+            patch_slack: Some(DEFAULT_PATCH_SLACK),
             prune: PruneConfig::default(),
             span_samples: 20_000,
             span_slack: 0.005,
-            refine: RefineConfig::default(),
+            refine: RefineConfig {
+                ik_targets_required: true,
+                ..RefineConfig::default()
+            },
         };
         match preset {
             Preset::Default => base,
@@ -112,9 +130,15 @@ impl GenConfig {
                 max_grasps_per_pose: None,
                 max_ik_per_pose: None,
                 unit_attempts: 16,
+                screen: 1,
                 ..base
             },
         }
+    }
+
+    /// Planned attempts per work unit: `unit_attempts × screen`.
+    pub fn unit_span(&self) -> usize {
+        self.unit_attempts.saturating_mul(self.screen)
     }
 
     /// Checks every parameter; the error names the option and the fix.
@@ -141,6 +165,9 @@ impl GenConfig {
         if self.unit_attempts == 0 {
             return Err(ConfigError::NoUnitAttempts);
         }
+        if self.screen == 0 {
+            return Err(ConfigError::NoScreen);
+        }
         if self.rest_poses == Some(0) {
             return Err(ConfigError::NoRestPoses);
         }
@@ -157,6 +184,7 @@ impl GenConfig {
             ("prune J", self.prune.j_max),
             ("tip depth", self.prune.tip_depth),
             ("span slack", self.span_slack),
+            ("patch slack", self.patch_slack.unwrap_or(0.0)),
         ];
         if let Some(&(name, value)) = finite.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
             return Err(ConfigError::Negative { name, value });

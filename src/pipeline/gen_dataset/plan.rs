@@ -4,7 +4,7 @@
 
 use super::config::{GenConfig, ObjectSource};
 use super::schedule::Progress;
-use crate::dataset::candidates::{sample_candidates, HandSpan, SurfacePoints};
+use crate::dataset::candidates::{sample_candidates, stable_candidates, HandSpan, SurfacePoints};
 use crate::dataset::records::CloudRecord;
 use crate::dataset::triples::{enumerate_triples, select_attempts, QpStage};
 use crate::dataset::units::{Plan, PosePlan};
@@ -152,6 +152,17 @@ fn plan_pose<'a>(
         named_seed(config.seed, "candidates", name, pose_index),
     )
     .map_err(sample_err)?;
+    let cert = CertifyConfig::for_scene(&scene).with_options(&config.refine.certificate);
+    let (candidates, unstable) = match config.patch_slack {
+        Some(slack) => stable_candidates(
+            &candidates,
+            &object.sdf,
+            &pose.body_to_world,
+            &cert.patch,
+            slack,
+        ),
+        None => (candidates, 0),
+    };
     let (points, normals) = complete_cloud(
         object,
         &pose.body_to_world,
@@ -171,7 +182,6 @@ fn plan_pose<'a>(
     let (mut survivors, mut prune) = enumerate_triples(&candidates, span, &config.prune);
     let mut rng = ChaCha8Rng::seed_from_u64(named_seed(config.seed, "order", name, pose_index));
     survivors.shuffle(&mut rng);
-    let cert = CertifyConfig::for_scene(&scene).with_options(&config.refine.certificate);
     let qps = QpStage {
         prune: WrenchConfig {
             mu: config.prune.mu,
@@ -186,11 +196,13 @@ fn plan_pose<'a>(
         &candidates,
         &scene.com_world,
         &qps,
-        config.max_ik_per_pose,
+        config
+            .max_ik_per_pose
+            .map(|m| m.saturating_mul(config.screen)),
     )?;
     drop(survivors);
     prune.add(&qp_counts);
-    let units = attempts.len().div_ceil(config.unit_attempts) as u32;
+    let units = attempts.len().div_ceil(config.unit_span()) as u32;
     let plan = PosePlan {
         cloud_id,
         object: name.to_string(),
@@ -204,6 +216,7 @@ fn plan_pose<'a>(
         },
         view_clouds: views.iter().map(|v| v.cloud_id).collect(),
         candidates: candidates.len(),
+        unstable,
         prune,
         attempts: attempts.len() as u64,
         units,

@@ -105,7 +105,7 @@ pub(super) fn summarise(
 /// The per-object table of a report: triples at each stage, IK, certified, grasps, time.
 pub fn summary_table(report: &GenReport) -> String {
     let mut s = String::from(
-        "object                 poses     triples    distance    friction        span   qp_tested     qp_pass     closing   ik_tried  ik_passed  certified  grasps    time_s\n",
+        "object                 poses     triples    distance    friction        span   qp_tested     qp_pass     closing   screened   ik_tried  ik_passed  certified  grasps    time_s\n",
     );
     let mut total = ObjectSummary {
         name: "total".into(),
@@ -125,7 +125,7 @@ pub fn summary_table(report: &GenReport) -> String {
 
 fn row(o: &ObjectSummary) -> String {
     format!(
-        "{:<22} {:>5} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>10} {:>10} {:>10} {:>7} {:>9.1}\n",
+        "{:<22} {:>5} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9.1}\n",
         o.name,
         o.poses,
         o.prune.enumerated,
@@ -135,6 +135,7 @@ fn row(o: &ObjectSummary) -> String {
         o.prune.qp_tested,
         o.prune.qp,
         o.prune.closing,
+        o.ik.screened,
         o.ik.attempts,
         o.ik.ik_passed,
         o.ik.certified,

@@ -18,7 +18,7 @@ use crate::grasp::certify::{certify, Certificate, CertifyConfig};
 use crate::grasp::json::GraspRecord;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
-use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use crate::optimisation::{project_placement, reach, solve_bilevel, Reach, RefineConfig};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -173,8 +173,8 @@ pub(super) fn run_units(
     }
     let unit_len = |k: &UnitKey| -> u64 {
         let w = &work[k.0 as usize];
-        let lo = k.1 as usize * config.unit_attempts;
-        (w.attempts.len().min(lo + config.unit_attempts) - lo) as u64
+        let lo = k.1 as usize * config.unit_span();
+        (w.attempts.len().min(lo + config.unit_span()) - lo) as u64
     };
     let (resumed, todo): (Vec<UnitKey>, Vec<UnitKey>) =
         owned.iter().copied().partition(|k| done.contains_key(k));
@@ -248,7 +248,7 @@ pub(super) fn run_units(
                     break;
                 }
                 progress(Progress::Unit {
-                    attempts: r.stats.attempts,
+                    attempts: r.stats.screened,
                     certified: r.stats.certified,
                 });
                 st.run += 1;
@@ -314,19 +314,18 @@ pub(super) fn write_output(
         .collect())
 }
 
-/// One IK attempt (module docs of [`super`], stage 2): the certificate and its
-/// configuration, or `Ok(None)` when it did not certify.
+/// The full IK of one screened attempt, the bilevel step and the certificate (module docs
+/// of [`super`], stage 2): the certificate and its configuration, or `Ok(None)` when it did
+/// not certify.
 fn run_attempt(
     scene: &Scene,
-    cands: &SurfacePoints,
     a: [u32; 3],
+    reach: Reach,
     refine: &RefineConfig,
     cert_cfg: &CertifyConfig,
     stats: &mut UnitStats,
 ) -> crate::Result<Option<(Certificate, HandConfig)>> {
-    let placement: Vec<_> = a.iter().map(|&i| cands.points[i as usize]).collect();
-    let projected = project_placement(scene, &placement)?;
-    let ik = solve_ik(scene, &projected, refine)?;
+    let ik = reach.finish(scene, refine)?;
     if !(ik.constraints_hold && ik.position_error <= refine.ik_position_tolerance) {
         tracing::debug!("attempt {a:?}: IK failed");
         return Ok(None);
@@ -351,26 +350,49 @@ fn run_attempt(
     Ok(None)
 }
 
-/// Runs one unit of `work`.
+/// Phase 1 of IK for attempt `a` ([`reach`]).
+fn screen_attempt(
+    scene: &Scene,
+    cands: &SurfacePoints,
+    a: [u32; 3],
+    refine: &RefineConfig,
+) -> crate::Result<Reach> {
+    let placement: Vec<_> = a.iter().map(|&i| cands.points[i as usize]).collect();
+    let projected = project_placement(scene, &placement)?;
+    Ok(reach(scene, &projected, refine)?)
+}
+
+/// Runs one unit of `work`: its `screen × unit_attempts` planned attempts screened by
+/// [`reach`], the best `unit_attempts` by reach score (ties by plan order) given the full
+/// IK, in plan order.
 fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let start = Instant::now();
-    let n = config.unit_attempts;
+    let n = config.unit_span();
     let lo = unit as usize * n;
     let hi = (lo + n).min(work.attempts.len());
     let scene = &work.scene;
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut stats = UnitStats::default();
+    let mut screened = Vec::new();
+    for (i, &a) in work.attempts[lo..hi].iter().enumerate() {
+        stats.screened += 1;
+        match screen_attempt(scene, &work.candidates, a, &config.refine) {
+            Ok(r) => screened.push((r.score(), i, a, r)),
+            Err(e) => {
+                tracing::debug!("attempt {a:?} on cloud {}: {e}", work.plan.cloud_id);
+                stats.errors += 1;
+            }
+        }
+    }
+    if config.screen > 1 {
+        screened.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        screened.truncate(config.unit_attempts);
+        screened.sort_by_key(|x| x.1);
+    }
     let mut grasps = Vec::new();
-    for &a in &work.attempts[lo..hi] {
+    for (_, _, a, reach) in screened {
         stats.attempts += 1;
-        match run_attempt(
-            scene,
-            &work.candidates,
-            a,
-            &config.refine,
-            &cert_cfg,
-            &mut stats,
-        ) {
+        match run_attempt(scene, a, reach, &config.refine, &cert_cfg, &mut stats) {
             Ok(Some((cert, q))) => {
                 let g = DatasetGrasp {
                     cloud_id: work.plan.cloud_id,
