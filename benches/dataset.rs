@@ -112,6 +112,7 @@ fn main() {
     let r = gen_dataset::run(&config, &model, &opts, &|_| {}).unwrap();
     let cpu = common::cpu_seconds(libc::CLOCK_PROCESS_CPUTIME_ID) - cpu0;
     print!("{}", gen_dataset::summary_table(&r));
+    let screened: u64 = r.objects.iter().map(|o| o.ik.screened).sum();
     let attempts: u64 = r.objects.iter().map(|o| o.ik.attempts).sum();
     let ik: u64 = r.objects.iter().map(|o| o.ik.ik_passed).sum();
     let certified: u64 = r.objects.iter().map(|o| o.ik.certified).sum();
@@ -120,7 +121,8 @@ fn main() {
         r.plan_seconds, r.unit_seconds, r.seconds
     );
     println!(
-        "yield per stage: IK attempts {attempts} -> IK passed {ik} ({:.2}) -> certified {certified} ({:.2} of attempts)",
+        "yield per stage: screened by IK's reach phase {screened} -> full IK attempts {attempts} ({:.2}) -> IK passed {ik} ({:.2}) -> certified {certified} ({:.2} of attempts)",
+        attempts as f64 / screened.max(1) as f64,
         ik as f64 / attempts.max(1) as f64,
         certified as f64 / attempts.max(1) as f64
     );

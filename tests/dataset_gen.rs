@@ -384,3 +384,24 @@ fn camera_views_lie_on_the_surface_facing_their_cameras_and_train_draws_on_them(
     assert_eq!(train.clouds.len(), 4);
     assert!(train.grasps.iter().all(|g| g.views == vec![1, 2, 3]));
 }
+
+#[test]
+fn screening_gives_the_full_ik_to_one_planned_attempt_in_screen() {
+    let dir = tempfile::tempdir().unwrap();
+    let screened = GenConfig {
+        screen: 3,
+        max_grasps_per_pose: None,
+        ..tiny()
+    };
+    let r = run(&screened, &dir.path().join("s.mcap"), 2, None);
+    let ik = &r.objects[0].ik;
+    // Four units of one full attempt each, from three planned attempts per unit.
+    assert_eq!((ik.screened, ik.attempts), (12, 4));
+    let plain = GenConfig {
+        screen: 1,
+        ..screened
+    };
+    let r = run(&plain, &dir.path().join("p.mcap"), 2, None);
+    let ik = &r.objects[0].ik;
+    assert_eq!((ik.screened, ik.attempts), (4, 4));
+}

@@ -184,6 +184,54 @@ mod tests {
         assert_eq!(a.len() + low, 200);
     }
 
+    /// Distance from a point on the surface of the axis-aligned box `[lo, hi]` to the nearest
+    /// edge of the face it lies on.
+    fn edge_distance(p: &Point3, lo: &Point3, hi: &Point3) -> Real {
+        let gaps: Vec<Real> = (0..3).map(|a| (p[a] - lo[a]).min(hi[a] - p[a])).collect();
+        // The face is the axis with the smallest gap; the edge distance is the smaller of the
+        // other two.
+        let face = (0..3).min_by(|&a, &b| gaps[a].total_cmp(&gaps[b])).unwrap();
+        (0..3)
+            .filter(|&a| a != face)
+            .map(|a| gaps[a])
+            .fold(Real::INFINITY, Real::min)
+    }
+
+    #[test]
+    fn stable_candidates_keep_the_faces_and_drop_the_edges_of_a_box() {
+        // The built-in gelatin box: a box, so the patch analysis of `geometry::patch` gives
+        // the answer. A 6 mm patch (4 mm + 2 mm slack) varies by more than 20° when its centre
+        // lies within about 0.93 × 6 = 5.6 mm of an edge, and by 0 on a face farther than 6 mm.
+        let object = Object::from_catalogue("009_gelatin_box", None).unwrap();
+        let pose = Iso3::translation(0.0, 0.0, 0.0125);
+        let cands = sample_surface(&object, &pose, 600, 3).unwrap();
+        let patch = PatchConfig::default();
+        let (kept, dropped) = stable_candidates(&cands, &object.sdf, &pose, &patch, 0.002);
+        assert_eq!(kept.len() + dropped, cands.len());
+        let (lo, hi) = object.mesh.aabb().unwrap();
+        let mut kept_iter = kept.points.iter().zip(&kept.normals).peekable();
+        let (mut near_kept, mut far_dropped) = (0, 0);
+        for (p, n) in cands.points.iter().zip(&cands.normals) {
+            let body = pose.inverse_transform_point(p);
+            let d = edge_distance(&body, &lo, &hi);
+            let is_kept = kept_iter.peek().is_some_and(|(k, _)| *k == p);
+            if is_kept {
+                let (_, kn) = kept_iter.next().unwrap();
+                // On a flat face the patch normal is the face normal.
+                if d > 0.0065 {
+                    assert!((kn - n).norm() < 1e-6, "{kn} vs {n}");
+                }
+                near_kept += usize::from(d < 0.0055);
+            } else {
+                far_dropped += usize::from(d > 0.0065);
+            }
+        }
+        assert!(kept_iter.next().is_none(), "kept points keep the input order");
+        assert_eq!(near_kept, 0, "a candidate within 5.5 mm of an edge was kept");
+        assert_eq!(far_dropped, 0, "a candidate farther than 6.5 mm from an edge was dropped");
+        assert!(dropped > 50 && kept.len() > 300, "{dropped} dropped, {} kept", kept.len());
+    }
+
     #[test]
     fn hand_span_is_symmetric_and_bounds_sampled_configurations() {
         let model = HandModel::allegro_right();

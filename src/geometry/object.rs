@@ -17,8 +17,10 @@ use super::cloud::{
 use super::mesh::Mesh;
 use super::mesh_io::{load_mesh, MeshError};
 use super::sdf::ObjectSdf;
+use super::sdf_grid::SdfGrid;
 use crate::math::{point_from_glam, to_glam, Iso3, Point3, Real};
 use std::path::Path;
+use std::sync::{Arc, OnceLock};
 
 /// Mass given to a user mesh when none is stated: a typical one-hand YCB object (0.1–0.6 kg).
 pub const DEFAULT_MASS: Real = 0.3;
@@ -67,6 +69,21 @@ pub struct Object {
     pub com: Point3,
     /// Signed distance to `mesh`.
     pub sdf: ObjectSdf,
+    /// Body-frame structures built from `mesh` and `sdf` on first use and shared by every
+    /// scene of this object (each rest pose, each planning run).
+    pub(crate) derived: Derived,
+}
+
+/// Body-frame structures of an [`Object`] that do not depend on where it stands: building
+/// them takes longer than the rest of a scene (the solvers' grid samples the exact field at
+/// about 10⁶ nodes), so rest poses of one object share them.
+#[derive(Debug, Default)]
+pub(crate) struct Derived {
+    /// The clearance tests' surface samples ([`crate::grasp::Scene::new`]).
+    pub(crate) surface_samples: OnceLock<Arc<Vec<Point3>>>,
+    /// The solvers' signed-distance grid, `None` when it cannot be built
+    /// ([`crate::grasp::Scene::solver_object_collider`]).
+    pub(crate) solver_grid: OnceLock<Option<Arc<SdfGrid>>>,
 }
 
 impl std::fmt::Debug for Object {
@@ -100,6 +117,7 @@ impl Object {
             mass,
             com,
             sdf,
+            derived: Derived::default(),
         }
     }
 
@@ -184,6 +202,7 @@ impl Object {
             mass,
             com,
             sdf: ObjectSdf::from_cloud(surface),
+            derived: Derived::default(),
         })
     }
 }

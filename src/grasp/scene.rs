@@ -3,6 +3,7 @@
 
 use crate::geometry::object::Object;
 use crate::geometry::sample::sample_poisson_disk;
+use crate::geometry::field::SignedDistanceField;
 use crate::geometry::sdf_grid::SdfGrid;
 use crate::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider};
 use crate::hand::self_collision::SelfCollision;
@@ -51,10 +52,15 @@ impl<'a> Scene<'a> {
     /// Builds the scene. Surface samples for the clearance test are the mesh vertices plus a
     /// Poisson-disk set at [`SURFACE_SAMPLE_SPACING`] (deterministic).
     pub fn new(model: &'a HandModel, object: &'a Object, body_to_world: Iso3) -> Self {
-        let mut samples = object.mesh.vertices.clone();
-        if let Ok(extra) = sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0) {
-            samples.extend(extra.iter().map(|s| s.point));
-        }
+        // Body frame, so built once per object and shared by its rest poses.
+        let samples = object.derived.surface_samples.get_or_init(|| {
+            let mut samples = object.mesh.vertices.clone();
+            if let Ok(extra) = sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0)
+            {
+                samples.extend(extra.iter().map(|s| s.point));
+            }
+            Arc::new(samples)
+        });
         let object_radius = object
             .mesh
             .vertices
@@ -70,7 +76,7 @@ impl<'a> Scene<'a> {
             com_world: body_to_world * object.com,
             self_collision: SelfCollision::new(model, &collider),
             collider,
-            object_collider: ObjectCollider::new(&object.sdf, body_to_world, &samples)
+            object_collider: ObjectCollider::new(&object.sdf, body_to_world, samples)
                 .with_mesh(trimesh),
             object_radius,
             solver_object: OnceLock::new(),
@@ -85,28 +91,27 @@ impl<'a> Scene<'a> {
     /// object known only as a point cloud.
     pub fn solver_object_collider(&self) -> &ObjectCollider<'a> {
         self.solver_object.get_or_init(|| {
-            // A cloud surface (no faces) is only defined near its points; sampled on a grid
-            // far from them it misleads the solvers, so they query it exactly.
-            let mesh = &self.object.mesh;
-            let grid = (!mesh.faces.is_empty())
-                .then(|| mesh.aabb())
-                .flatten()
-                .and_then(|(lo, hi)| {
-                    SdfGrid::build(
-                        &self.object.sdf,
-                        lo,
-                        hi,
-                        SOLVER_GRID_PAD,
-                        SOLVER_GRID_SPACING,
-                    )
-                    .map_err(|e| {
-                        tracing::warn!("solver grid not built, using the exact field: {e}")
+            // Body frame, so built once per object and shared by its rest poses. A cloud
+            // surface (no faces) is only defined near its points; sampled on a grid far from
+            // them it misleads the solvers, so they query it exactly.
+            let object = self.object;
+            let grid = object.derived.solver_grid.get_or_init(|| {
+                let mesh = &object.mesh;
+                (!mesh.faces.is_empty())
+                    .then(|| mesh.aabb())
+                    .flatten()
+                    .and_then(|(lo, hi)| {
+                        SdfGrid::build(&object.sdf, lo, hi, SOLVER_GRID_PAD, SOLVER_GRID_SPACING)
+                            .map_err(|e| {
+                                tracing::warn!("solver grid not built, using the exact field: {e}")
+                            })
+                            .ok()
                     })
-                    .ok()
-                });
+                    .map(Arc::new)
+            });
             let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
             match grid {
-                Some(g) => thinned.with_field(Arc::new(g)),
+                Some(g) => thinned.with_field(Arc::clone(g) as Arc<dyn SignedDistanceField>),
                 None => thinned,
             }
         })
