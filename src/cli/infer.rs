@@ -7,6 +7,7 @@ use super::{
 use crate::optimisation::RefineConfig;
 use crate::pipeline::infer::{default_model_dir, BodyPose, InferConfig, InferTask};
 use crate::pipeline::plan_grasps::{PlanConfig, PlanOutputs};
+use crate::pipeline::proposers::ProposerChoice;
 use clap::Parser;
 use std::path::PathBuf;
 
@@ -51,6 +52,13 @@ pub struct InferArgs {
     /// A trained model folder (`train --out DIR`); default: the model shipped in data/model.
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
+    /// Where placements come from: `cvae` the model alone (the paper, with --no-bilevel and
+    /// --no-ik its ablations); `analytic` the dataset generator's pruning chain (distance,
+    /// friction cones, hand span, wrench QP) on the observed cloud, no model needed; `mixed`
+    /// the model first, half of each batch analytic once fewer than 20 % of the model's
+    /// samples (after 2 batches) certify.
+    #[arg(long, value_enum, default_value_t = ProposerChoice::Mixed)]
+    pub proposer: ProposerChoice,
     /// N: certified grasps wanted from the model.
     #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]
     pub grasps: usize,
@@ -115,6 +123,7 @@ impl TryFrom<InferArgs> for InferConfig {
                 },
                 (None, None) => InferTask::Plan {
                     model: args.model.clone().unwrap_or_else(default_model_dir),
+                    proposer: args.proposer,
                     plan: PlanConfig {
                         grasps: args.grasps,
                         budget_seconds: args.budget_seconds,

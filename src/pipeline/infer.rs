@@ -16,9 +16,13 @@ use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
 use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
+use crate::model::config::DEFAULT_OBSERVED_POINTS;
 use crate::pipeline::plan_grasps::{
     self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlanConfig,
-    PlanOutputs, PlanReport,
+    PlanOutputs, PlanReport, Proposers, TaggedProposer,
+};
+use crate::pipeline::proposers::{
+    AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource, ProposerChoice,
 };
 use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -55,11 +59,14 @@ pub enum InferTask {
         /// Optimiser settings.
         refine: RefineConfig,
     },
-    /// Propose placements with the CVAE of `model` until `plan.grasps` distinct certified
-    /// grasps or the budget; `plan.seed` also seeds the observed cloud's sampling.
+    /// Propose placements with the CVAE of `model`, the analytic chain or both until
+    /// `plan.grasps` distinct certified grasps or the budget; `plan.seed` also seeds the
+    /// observed cloud's sampling and the analytic proposer.
     Plan {
-        /// The model folder (`train --out DIR`).
+        /// The model folder (`train --out DIR`); not loaded for [`ProposerChoice::Analytic`].
         model: PathBuf,
+        /// Which sources propose.
+        proposer: ProposerChoice,
         /// Budget, seed and optimiser settings.
         plan: PlanConfig,
     },
@@ -134,7 +141,7 @@ pub enum InferError {
     /// The model folder could not be loaded.
     #[error(
         "loading the model in {} (train one with `train --out DIR` and pass --model DIR, or \
-         give --contacts)",
+         give --contacts, or use --proposer analytic)",
         dir.display()
     )]
     Model {
@@ -203,9 +210,13 @@ pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
             let scene = Scene::new(&config.hand, object, body_to_world);
             run_refine(&scene, &contacts, &config.outputs).map(InferReport::Refined)
         }
-        InferTask::Plan { model, plan } => {
+        InferTask::Plan {
+            model,
+            proposer,
+            plan,
+        } => {
             let scene = Scene::new(&config.hand, object, body_to_world(config)?);
-            run_plan(&scene, model, plan, &config.outputs).map(InferReport::Planned)
+            run_plan(&scene, model, *proposer, plan, &config.outputs).map(InferReport::Planned)
         }
     }
 }
@@ -286,34 +297,82 @@ fn run_refine(
     Ok(report)
 }
 
-/// The model pipeline: proposes with the CVAE, keeps N distinct certified grasps, prints the
-/// repeats per grasp, the rejections, the time per grasp and the diversity.
+/// The model pipeline: proposes with the chosen sources, keeps N distinct certified grasps,
+/// prints the repeats per grasp, the rejections, the samples and certified grasps per source,
+/// the time per grasp and the diversity.
 fn run_plan(
     scene: &Scene,
     dir: &Path,
+    choice: ProposerChoice,
     config: &PlanConfig,
     outputs: &PlanOutputs,
 ) -> Result<PlanReport, InferError> {
-    let model = Proposer::load(dir).map_err(|source| InferError::Model {
-        dir: dir.to_path_buf(),
-        source,
-    })?;
-    let (points, normals) = observed_cloud(scene, model.config().observed_points, config.seed)?;
-    println!(
-        "model {}: observed cloud of {} points",
-        dir.display(),
-        points.len()
-    );
-    let mut proposer = CvaeProposer {
-        model: &model,
+    let model = match choice {
+        ProposerChoice::Analytic => None,
+        ProposerChoice::Cvae | ProposerChoice::Mixed => {
+            Some(Proposer::load(dir).map_err(|source| InferError::Model {
+                dir: dir.to_path_buf(),
+                source,
+            })?)
+        }
+    };
+    let observed = model
+        .as_ref()
+        .map_or(DEFAULT_OBSERVED_POINTS, |m| m.config().observed_points);
+    let (points, normals) = observed_cloud(scene, observed, config.seed)?;
+    match &model {
+        Some(_) => println!(
+            "model {}: observed cloud of {} points",
+            dir.display(),
+            points.len()
+        ),
+        None => println!("observed cloud of {} points", points.len()),
+    }
+    let mut analytic = match choice {
+        ProposerChoice::Cvae => None,
+        ProposerChoice::Analytic | ProposerChoice::Mixed => {
+            let a = AnalyticProposer::new(
+                scene,
+                &points,
+                &normals,
+                &config.refine.certificate,
+                &AnalyticConfig::default(),
+                config.seed,
+            )?;
+            println!(
+                "analytic proposer: {} candidates, {} triples past distance, friction and span",
+                a.candidates().len(),
+                a.survivors()
+            );
+            Some(a)
+        }
+    };
+    let mut cvae = model.as_ref().map(|model| CvaeProposer {
+        model,
         points,
         normals,
+    });
+    let tag = |source, proposer| TaggedProposer { source, proposer };
+    let proposers = match (cvae.as_mut(), analytic.as_mut()) {
+        (Some(c), None) => Proposers {
+            primary: tag(ProposalSource::Cvae, c),
+            fallback: None,
+        },
+        (Some(c), Some(a)) => Proposers {
+            primary: tag(ProposalSource::Cvae, c),
+            fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
+        },
+        (None, Some(a)) => Proposers {
+            primary: tag(ProposalSource::Analytic, a),
+            fallback: None,
+        },
+        (None, None) => unreachable!("every choice builds a proposer"),
     };
     let bar = ProgressBar::new(config.grasps as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} grasps  {msg}  {elapsed}")
             .expect("valid template"),
     );
-    let report = plan_grasps::plan(scene, &mut proposer, config, |done, drawn| {
+    let report = plan_grasps::plan_sources(scene, proposers, config, |done, drawn| {
         bar.set_position(done as u64);
         bar.set_message(format!("{drawn} z samples"));
     })?;
@@ -346,6 +405,20 @@ fn run_plan(
         r.errors,
         r.duplicate
     );
+    let per_source: Vec<String> = report
+        .sources
+        .iter()
+        .map(|c| {
+            format!(
+                "{}: {} samples, {} certified ({:.3} per sample)",
+                c.source.name(),
+                c.samples,
+                c.certified,
+                c.certified as f64 / c.samples.max(1) as f64
+            )
+        })
+        .collect();
+    println!("by source: {}", per_source.join("; "));
     print_checks(&r.by_check);
     if !report.grasps.is_empty() {
         let mut t: Vec<f64> = report.grasps.iter().map(|g| g.seconds).collect();

@@ -3,5 +3,6 @@
 pub mod gen_dataset;
 pub mod infer;
 pub mod plan_grasps;
+pub mod proposers;
 pub mod refine_contacts;
 pub mod view;

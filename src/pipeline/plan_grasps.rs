@@ -25,6 +25,7 @@ use crate::hand::HandConfig;
 use crate::math::{least_aligned_axis, Point3, Real, Vec3};
 use crate::model::Proposer;
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use crate::pipeline::proposers::{MixPolicy, ProposalSource};
 use crate::viz::foxglove::write_scene;
 use crate::viz::render::{render_grasp_png, RenderOptions};
 use crate::viz::scene::GraspFrame;
@@ -53,6 +54,23 @@ impl PlacementProposer for CvaeProposer<'_> {
             .model
             .sample(&self.points, &self.normals, count, seed)?)
     }
+}
+
+/// A proposer and the source it is reported as.
+pub struct TaggedProposer<'a> {
+    /// What the report calls it.
+    pub source: ProposalSource,
+    /// The proposer.
+    pub proposer: &'a mut dyn PlacementProposer,
+}
+
+/// The sources of a run ([`plan_sources`]): a primary proposer and, optionally, a fallback
+/// whose placements join each batch as `policy` says.
+pub struct Proposers<'a> {
+    /// Proposes every placement the fallback does not.
+    pub primary: TaggedProposer<'a>,
+    /// The fallback and when it joins.
+    pub fallback: Option<(TaggedProposer<'a>, MixPolicy)>,
 }
 
 pub use crate::geometry::camera::TABLE_MARGIN;
@@ -141,6 +159,19 @@ pub struct PlannedGrasp {
     pub spare: bool,
     /// The proposed placement it was refined from (world frame, thumb, index, middle).
     pub placement: Vec<Point3>,
+    /// Which proposer proposed it.
+    pub source: ProposalSource,
+}
+
+/// Samples taken and certified grasps found from one source.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SourceCounts {
+    /// The source.
+    pub source: ProposalSource,
+    /// Its placements taken (refined or rejected).
+    pub samples: usize,
+    /// Of those, certified (duplicates included).
+    pub certified: usize,
 }
 
 /// Why a placement was rejected, counted over the run.
@@ -174,8 +205,12 @@ pub struct PlanReport {
     pub certificate: CertifyOptions,
     /// Wall time of the run, seconds.
     pub seconds: Real,
-    /// True when the time or sample budget ended the run before N grasps.
+    /// True when the time or sample budget, or the proposers running out, ended the run
+    /// before N grasps.
     pub budget_exhausted: bool,
+    /// Samples and certified grasps per source (primary first); they add up to `z_samples`
+    /// and `certified`.
+    pub sources: Vec<SourceCounts>,
 }
 
 impl PlanReport {
@@ -203,12 +238,22 @@ impl PlanReport {
                     .sum::<Real>()
                     / contacts.len().max(1) as Real;
                 serde_json::json!({
-                    "source": "cvae",
+                    "source": g.source.name(),
                     "seconds": g.seconds,
                     "samples": g.z_samples,
                     "spare": g.spare,
                     "proposal_distance_cm": 100.0 * d,
                 })
+            })
+            .collect();
+        let sources: serde_json::Map<String, serde_json::Value> = self
+            .sources
+            .iter()
+            .map(|c| {
+                (
+                    c.source.name().to_string(),
+                    serde_json::json!({"samples": c.samples, "certified": c.certified}),
+                )
             })
             .collect();
         serde_json::json!({
@@ -225,7 +270,7 @@ impl PlanReport {
                 "duplicate": r.duplicate,
                 "by_check": by_check,
             },
-            "sources": {"cvae": {"samples": self.z_samples, "certified": self.certified}},
+            "sources": sources,
             "per_grasp": per_grasp,
         })
     }
@@ -330,9 +375,42 @@ pub fn plan(
     scene: &Scene,
     proposer: &mut dyn PlacementProposer,
     config: &PlanConfig,
+    progress: impl FnMut(usize, usize),
+) -> crate::Result<PlanReport> {
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: ProposalSource::Cvae,
+            proposer,
+        },
+        fallback: None,
+    };
+    plan_sources(scene, proposers, config, progress)
+}
+
+/// [`plan`] with several sources: each batch takes [`MixPolicy::fallback_count`] placements
+/// from the fallback (judged on the primary's outcomes so far, in order) and the rest from
+/// the primary, primary first. A fallback that returns fewer than asked is not asked again;
+/// the run ends (as out of budget) when a batch comes back empty.
+pub fn plan_sources(
+    scene: &Scene,
+    mut proposers: Proposers,
+    config: &PlanConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> crate::Result<PlanReport> {
     config.refine.validate()?;
+    let mut sources = vec![SourceCounts {
+        source: proposers.primary.source,
+        samples: 0,
+        certified: 0,
+    }];
+    if let Some((f, _)) = &proposers.fallback {
+        sources.push(SourceCounts {
+            source: f.source,
+            samples: 0,
+            certified: 0,
+        });
+    }
+    let mut fallback_done = false;
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let start = Instant::now();
     let mut grasps: Vec<PlannedGrasp> = Vec::new();
@@ -348,8 +426,28 @@ pub fn plan(
     };
     'outer: while grasps.len() < config.grasps && !out_of_budget(z_samples) {
         let seed = crate::seed::indexed_seed(config.seed, batch_index);
+        let n = config.batch.max(1);
+        let mut extra = Vec::new();
+        if let Some((f, policy)) = proposers.fallback.as_mut().filter(|_| !fallback_done) {
+            let k = policy.fallback_count(batch_index, n, sources[0].samples, sources[0].certified);
+            if k > 0 {
+                extra = f
+                    .proposer
+                    .propose(k, crate::seed::indexed_seed(seed, 1))?;
+                extra.truncate(k);
+                fallback_done = extra.len() < k;
+            }
+        }
         batch_index += 1;
-        let mut batch = proposer.propose(config.batch.max(1), seed)?;
+        let mut batch: Vec<([Point3; 3], usize)> = Vec::with_capacity(n);
+        if n > extra.len() {
+            let main = proposers.primary.proposer.propose(n - extra.len(), seed)?;
+            batch.extend(main.into_iter().map(|p| (p, 0)));
+        }
+        batch.extend(extra.into_iter().map(|p| (p, 1)));
+        if batch.is_empty() {
+            break;
+        }
         batch.truncate(config.max_samples - z_samples);
         // Each placement is refined and certified on its own, so a batch runs in parallel;
         // the outcomes are then taken in proposal order, as one thread would, so the result
@@ -358,14 +456,15 @@ pub fn plan(
             use rayon::prelude::*;
             batch
                 .par_iter()
-                .map(|placement| refine_one(scene, placement, config, &cert_cfg))
+                .map(|(placement, _)| refine_one(scene, placement, config, &cert_cfg))
                 .collect()
         };
-        for (placement, outcome) in batch.iter().zip(outcomes) {
+        for ((placement, from), outcome) in batch.iter().zip(outcomes) {
             if grasps.len() >= config.grasps || out_of_budget(z_samples) {
                 break 'outer;
             }
             z_samples += 1;
+            sources[*from].samples += 1;
             z_run += 1;
             ik_run += 1;
             let (q, cert, seconds) = match outcome {
@@ -401,6 +500,7 @@ pub fn plan(
                 continue;
             }
             certified += 1;
+            sources[*from].certified += 1;
             let record = GraspRecord::from_certificate(scene, &q, &cert, seconds);
             let points = contact_points(&record);
             let duplicate = grasps.iter().any(|g| {
@@ -415,6 +515,7 @@ pub fn plan(
                 seconds: last_accept.elapsed().as_secs_f64(),
                 spare: duplicate,
                 placement: placement.to_vec(),
+                source: sources[*from].source,
             };
             if duplicate {
                 rejections.duplicate += 1;
@@ -438,6 +539,7 @@ pub fn plan(
         certificate: config.refine.certificate,
         seconds: start.elapsed().as_secs_f64(),
         budget_exhausted,
+        sources,
     })
 }
 

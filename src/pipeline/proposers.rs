@@ -1,0 +1,302 @@
+//! Where `infer` gets its finger placements: the CVAE, the dataset generator's own analytic
+//! pruning chain run on the observed cloud, or both (`infer --proposer cvae|analytic|mixed`).
+//!
+//! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
+//!   by farthest-point sampling (seeded start, points within the table margin left out), then
+//!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
+//!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
+//!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
+//!   time, only when the placements already selected run out. Placements are handed out in
+//!   that order; once every survivor is used the proposer returns empty batches.
+//! - [`MixPolicy`]: how `mixed` adds analytic placements to the CVAE's batches when the
+//!   CVAE's share of certified samples stays low.
+//!
+//! Built from points and normals only, the analytic proposer works for a `--cloud` object as
+//! for a mesh.
+
+use crate::dataset::candidates::{HandSpan, SurfacePoints};
+use crate::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, QpStage, Survivor};
+use crate::grasp::certify::{CertifyConfig, CertifyOptions};
+use crate::grasp::Scene;
+use crate::math::{Point3, Real, Vec3};
+use crate::pipeline::plan_grasps::PlacementProposer;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
+
+/// Which source proposed a placement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ProposalSource {
+    /// The CVAE decoder, z ~ N(0, I).
+    Cvae,
+    /// The analytic pruning chain ([`AnalyticProposer`]).
+    Analytic,
+}
+
+impl ProposalSource {
+    /// The name written to the report (`"cvae"`, `"analytic"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ProposalSource::Cvae => "cvae",
+            ProposalSource::Analytic => "analytic",
+        }
+    }
+}
+
+/// `infer --proposer`: which sources propose placements.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProposerChoice {
+    /// The CVAE alone: the paper's pipeline and its ablations.
+    Cvae,
+    /// The dataset generator's pruning chain (distance, friction, span, wrench QP) on the
+    /// observed cloud; needs no model.
+    Analytic,
+    /// The CVAE first; analytic placements join its batches while its share of certified
+    /// samples stays low ([`MixPolicy`]).
+    #[default]
+    Mixed,
+}
+
+/// When `mixed` adds analytic placements to a batch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MixPolicy {
+    /// Batches drawn from the CVAE alone before its share is judged.
+    pub warmup_batches: u64,
+    /// Below this share of certified CVAE samples (so far), analytic placements join.
+    pub threshold: Real,
+    /// The fraction of such a batch that is analytic.
+    pub share: Real,
+}
+
+impl Default for MixPolicy {
+    /// 2 warm-up batches, threshold 0.2, half of each batch. On the shipped model the objects
+    /// it grasps well certify 0.3–0.6 of their samples and the hard ones 0–0.05, so 0.2 keeps
+    /// the former CVAE-only and helps the latter.
+    fn default() -> Self {
+        Self {
+            warmup_batches: 2,
+            threshold: 0.2,
+            share: 0.5,
+        }
+    }
+}
+
+impl MixPolicy {
+    /// How many of the `batch` placements of batch `batch_index` (0-based) come from the
+    /// fallback, given the primary's samples and certified grasps so far (taken in order, so
+    /// the answer does not depend on the thread count).
+    pub fn fallback_count(
+        &self,
+        batch_index: u64,
+        batch: usize,
+        primary_samples: usize,
+        primary_certified: usize,
+    ) -> usize {
+        if batch_index < self.warmup_batches
+            || primary_certified as Real >= self.threshold * primary_samples as Real
+        {
+            return 0;
+        }
+        ((self.share.clamp(0.0, 1.0) * batch as Real).round() as usize).min(batch)
+    }
+}
+
+/// Survivors of stages 1–3 given to the wrench QP at a time (~20 ms on 2 cores).
+pub const QP_CHUNK: usize = 1024;
+
+/// Settings of [`AnalyticProposer`]: the dataset generator's defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalyticConfig {
+    /// Candidates picked from the cloud (`gen_dataset --points`).
+    pub points: usize,
+    /// Cloud points lower than this above the table are no candidates, metres.
+    pub table_margin: Real,
+    /// Joint samples of the hand-span estimate.
+    pub span_samples: usize,
+    /// Added to the sampled hand span, metres.
+    pub span_slack: Real,
+    /// Stages 1–4; its `mu` is raised to the certificate's friction when that is higher.
+    pub prune: PruneConfig,
+}
+
+impl Default for AnalyticConfig {
+    fn default() -> Self {
+        Self {
+            points: 256,
+            table_margin: 0.015,
+            span_samples: 20_000,
+            span_slack: 0.005,
+            prune: PruneConfig::default(),
+        }
+    }
+}
+
+/// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
+pub struct AnalyticProposer {
+    candidates: SurfacePoints,
+    survivors: Vec<Survivor>,
+    next_survivor: usize,
+    queue: VecDeque<[u32; 3]>,
+    com: Point3,
+    qps: QpStage,
+}
+
+impl AnalyticProposer {
+    /// Picks the candidates from `points`/`normals` (world frame, outward unit normals, the
+    /// observed cloud of `scene`), enumerates and shuffles the triples; deterministic in
+    /// `seed`. `certificate` gives stage 4's certificate QP and the friction floor.
+    pub fn new(
+        scene: &Scene,
+        points: &[Point3],
+        normals: &[Vec3],
+        certificate: &CertifyOptions,
+        config: &AnalyticConfig,
+        seed: u64,
+    ) -> crate::Result<Self> {
+        let candidates = farthest_points(
+            points,
+            normals,
+            config.points,
+            config.table_margin,
+            crate::seed::indexed_seed(seed, 0),
+        );
+        let span = HandSpan::estimate(
+            scene.model,
+            config.span_samples,
+            config.span_slack,
+            crate::seed::indexed_seed(seed, 1),
+        );
+        let prune = PruneConfig {
+            mu: config.prune.mu.max(certificate.friction),
+            ..config.prune
+        };
+        let (mut survivors, _) = enumerate_triples(&candidates, &span, &prune);
+        survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
+            seed, 2,
+        )));
+        let cert = CertifyConfig::for_scene(scene).with_options(certificate);
+        let qps = QpStage {
+            prune: crate::wrench::WrenchConfig {
+                mu: prune.mu,
+                ..crate::wrench::WrenchConfig::dataset(scene.object_radius)
+            },
+            j_max: prune.j_max,
+            certificate: cert.wrench,
+            certificate_j: cert.wrench_tol.max_j,
+        };
+        Ok(Self {
+            candidates,
+            survivors,
+            next_survivor: 0,
+            queue: VecDeque::new(),
+            com: scene.com_world,
+            qps,
+        })
+    }
+
+    /// The candidates picked from the cloud.
+    pub fn candidates(&self) -> &SurfacePoints {
+        &self.candidates
+    }
+
+    /// Triples that passed stages 1–3, not all of them QP-tested yet.
+    pub fn survivors(&self) -> usize {
+        self.survivors.len()
+    }
+}
+
+impl PlacementProposer for AnalyticProposer {
+    /// The next `count` placements in order (the batch seed is not used: the order was fixed
+    /// by the construction seed); fewer, down to none, once every survivor is used.
+    fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
+        while self.queue.len() < count && self.next_survivor < self.survivors.len() {
+            let end = (self.next_survivor + QP_CHUNK).min(self.survivors.len());
+            let (attempts, _) = select_attempts(
+                &self.survivors[self.next_survivor..end],
+                &self.candidates,
+                &self.com,
+                &self.qps,
+                None,
+            )?;
+            self.next_survivor = end;
+            self.queue.extend(attempts);
+        }
+        let n = count.min(self.queue.len());
+        Ok(self
+            .queue
+            .drain(..n)
+            .map(|a| a.map(|m| self.candidates.points[m as usize]))
+            .collect())
+    }
+}
+
+/// Up to `n` points of `points` at least `table_margin` above the table, picked by farthest
+/// point sampling from a seeded start: each next point is the one farthest from those
+/// picked, so the set covers the surface evenly.
+pub fn farthest_points(
+    points: &[Point3],
+    normals: &[Vec3],
+    n: usize,
+    table_margin: Real,
+    seed: u64,
+) -> SurfacePoints {
+    let pool: Vec<usize> = (0..points.len().min(normals.len()))
+        .filter(|&i| points[i].z >= table_margin && points[i].coords.iter().all(|c| c.is_finite()))
+        .collect();
+    let mut picked = SurfacePoints {
+        points: Vec::new(),
+        normals: Vec::new(),
+    };
+    if pool.is_empty() || n == 0 {
+        return picked;
+    }
+    let mut dist = vec![Real::INFINITY; pool.len()];
+    let mut next = ChaCha8Rng::seed_from_u64(seed).random_range(0..pool.len());
+    for _ in 0..n.min(pool.len()) {
+        let p = points[pool[next]];
+        picked.points.push(p);
+        picked.normals.push(normals[pool[next]]);
+        let mut best = (0, -1.0);
+        for (k, d) in dist.iter_mut().enumerate() {
+            *d = d.min((points[pool[k]] - p).norm_squared());
+            if *d > best.1 {
+                best = (k, *d);
+            }
+        }
+        next = best.0;
+    }
+    picked
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fallback_joins_after_the_warmup_only_below_the_threshold() {
+        let p = MixPolicy::default();
+        assert_eq!(p.fallback_count(0, 16, 0, 0), 0);
+        assert_eq!(p.fallback_count(1, 16, 16, 0), 0);
+        assert_eq!(p.fallback_count(2, 16, 32, 0), 8);
+        assert_eq!(p.fallback_count(2, 16, 32, 6), 8, "6/32 < 0.2");
+        assert_eq!(p.fallback_count(2, 16, 30, 6), 0, "6/30 = 0.2");
+        assert_eq!(p.fallback_count(5, 16, 80, 40), 0);
+    }
+
+    #[test]
+    fn farthest_points_spread_out_and_skip_the_table_band() {
+        let pts: Vec<Point3> = (0..100)
+            .map(|i| Point3::new(i as Real * 0.001, 0.0, 0.01 + i as Real * 0.001))
+            .collect();
+        let nrm = vec![Vec3::z(); 100];
+        let s = farthest_points(&pts, &nrm, 3, 0.0155, 7);
+        assert_eq!(s.len(), 3);
+        assert!(s.points.iter().all(|p| p.z >= 0.0155));
+        // Both ends of the segment are among the three.
+        let zs: Vec<Real> = s.points.iter().map(|p| p.z).collect();
+        assert!(zs.iter().any(|z| (z - 0.016).abs() < 1e-9), "{zs:?}");
+        assert!(zs.iter().any(|z| (z - 0.109).abs() < 1e-9), "{zs:?}");
+        assert_eq!(s, farthest_points(&pts, &nrm, 3, 0.0155, 7));
+    }
+}
