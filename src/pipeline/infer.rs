@@ -14,9 +14,9 @@ use crate::grasp::certify::CheckCounts;
 use crate::grasp::Scene;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
+use crate::model::config::DEFAULT_OBSERVED_POINTS;
 use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
-use crate::model::config::DEFAULT_OBSERVED_POINTS;
 use crate::pipeline::plan_grasps::{
     self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlanConfig,
     PlanOutputs, PlanReport, Proposers, TaggedProposer,

@@ -431,9 +431,7 @@ pub fn plan_sources(
         if let Some((f, policy)) = proposers.fallback.as_mut().filter(|_| !fallback_done) {
             let k = policy.fallback_count(batch_index, n, sources[0].samples, sources[0].certified);
             if k > 0 {
-                extra = f
-                    .proposer
-                    .propose(k, crate::seed::indexed_seed(seed, 1))?;
+                extra = f.proposer.propose(k, crate::seed::indexed_seed(seed, 1))?;
                 extra.truncate(k);
                 fallback_done = extra.len() < k;
             }

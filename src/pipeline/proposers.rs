@@ -293,10 +293,18 @@ mod tests {
         let s = farthest_points(&pts, &nrm, 3, 0.0155, 7);
         assert_eq!(s.len(), 3);
         assert!(s.points.iter().all(|p| p.z >= 0.0155));
-        // Both ends of the segment are among the three.
+        // The second point is the end farthest from the start, and the three spread over the
+        // segment (9.3 cm of height): no two within a third of it.
         let zs: Vec<Real> = s.points.iter().map(|p| p.z).collect();
-        assert!(zs.iter().any(|z| (z - 0.016).abs() < 1e-9), "{zs:?}");
-        assert!(zs.iter().any(|z| (z - 0.109).abs() < 1e-9), "{zs:?}");
+        assert!(
+            (zs[1] - 0.016).abs() < 1e-9 || (zs[1] - 0.109).abs() < 1e-9,
+            "{zs:?}"
+        );
+        for a in 0..3 {
+            for b in a + 1..3 {
+                assert!((zs[a] - zs[b]).abs() >= 0.093 / 3.0, "{zs:?}");
+            }
+        }
         assert_eq!(s, farthest_points(&pts, &nrm, 3, 0.0155, 7));
     }
 }

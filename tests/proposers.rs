@@ -1,0 +1,264 @@
+//! `infer --proposer analytic|mixed` (pipeline::proposers): the dataset generator's pruning
+//! chain run on the observed cloud of a real scan certifies grasps where the CVAE seldom
+//! does, mixed runs bring it in when the primary certifies nothing, the report counts each
+//! source, and the grasps do not depend on the thread count.
+
+mod common;
+
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::grasp::certify::{certify, CertifyConfig, CertifyOptions};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::HandModel;
+use dexgrasp::math::{Point3, Real};
+use dexgrasp::pipeline::plan_grasps::{
+    observed_cloud, plan_sources, PlacementProposer, PlanConfig, PlanReport, Proposers,
+    TaggedProposer,
+};
+use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource};
+use std::process::Command;
+
+/// A primary that never certifies: every placement is NaN.
+struct Hopeless;
+
+impl PlacementProposer for Hopeless {
+    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        Ok(vec![[Point3::new(Real::NAN, 0.0, 0.0); 3]; count])
+    }
+}
+
+fn sugar_box() -> Object {
+    Object::from_catalogue("004_sugar_box", Some(&common::ycb_dir())).unwrap()
+}
+
+fn analytic(scene: &Scene) -> AnalyticProposer {
+    let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
+    AnalyticProposer::new(
+        scene,
+        &points,
+        &normals,
+        &CertifyOptions::default(),
+        &AnalyticConfig::default(),
+        0,
+    )
+    .unwrap()
+}
+
+/// Every grasp re-certifies from its record; the per-source counts add up to the totals and
+/// every grasp names one of the sources.
+fn check_report(scene: &Scene, report: &PlanReport) {
+    let names: Vec<&str> = scene.model.joints.iter().map(|j| j.name.as_str()).collect();
+    let cfg = CertifyConfig::for_scene(scene);
+    for g in &report.grasps {
+        let q = g.record.to_config(&names).unwrap();
+        let cert = certify(scene, &q, &cfg).unwrap();
+        assert!(cert.certified, "{:?}", cert.failures);
+    }
+    let j = report.to_json();
+    let sources = j["sources"].as_object().unwrap();
+    let sum = |k: &str| -> u64 { sources.values().map(|s| s[k].as_u64().unwrap()).sum() };
+    assert_eq!(sum("samples"), j["samples"].as_u64().unwrap());
+    assert_eq!(sum("certified"), j["certified"].as_u64().unwrap());
+    for g in j["per_grasp"].as_array().unwrap() {
+        let s = g["source"].as_str().unwrap();
+        assert!(sources.contains_key(s), "{s} not in {sources:?}");
+    }
+}
+
+fn mixed_run(scene: &Scene, config: &PlanConfig) -> PlanReport {
+    let mut hopeless = Hopeless;
+    let mut fallback = analytic(scene);
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: ProposalSource::Cvae,
+            proposer: &mut hopeless,
+        },
+        fallback: Some((
+            TaggedProposer {
+                source: ProposalSource::Analytic,
+                proposer: &mut fallback,
+            },
+            MixPolicy::default(),
+        )),
+    };
+    plan_sources(scene, proposers, config, |_, _| {}).unwrap()
+}
+
+#[test]
+fn analytic_placements_certify_on_the_sugar_box() {
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    let start = std::time::Instant::now();
+    let mut proposer = analytic(&scene);
+    let built = start.elapsed().as_secs_f64();
+    assert!(proposer.survivors() > 1000, "{}", proposer.survivors());
+    let config = PlanConfig {
+        grasps: 3,
+        max_samples: 64,
+        ..PlanConfig::default()
+    };
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: ProposalSource::Analytic,
+            proposer: &mut proposer,
+        },
+        fallback: None,
+    };
+    let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+    assert_eq!(report.grasps.len(), 3, "{:?}", report.rejections);
+    assert!(report.grasps.iter().all(|g| !g.spare));
+    assert!(report
+        .grasps
+        .iter()
+        .all(|g| g.source == ProposalSource::Analytic));
+    // The CVAE certifies about 0.01 per sample here.
+    assert!(
+        report.certified as Real / report.z_samples as Real > 0.1,
+        "{} of {}",
+        report.certified,
+        report.z_samples
+    );
+    check_report(&scene, &report);
+    // Cloud, candidates, span and stages 1–3 (the cloud sampling included).
+    assert!(built < 2.0, "built in {built} s");
+}
+
+#[test]
+fn mixed_brings_in_analytic_placements_when_the_primary_certifies_nothing() {
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    let config = PlanConfig {
+        grasps: 2,
+        batch: 8,
+        max_samples: 96,
+        ..PlanConfig::default()
+    };
+    let report = mixed_run(&scene, &config);
+    assert_eq!(report.grasps.len(), 2, "{:?}", report.sources);
+    assert!(report
+        .grasps
+        .iter()
+        .all(|g| g.source == ProposalSource::Analytic));
+    let [primary, fallback] = report.sources[..] else {
+        panic!("{:?}", report.sources)
+    };
+    assert_eq!(primary.source, ProposalSource::Cvae);
+    assert_eq!(primary.certified, 0);
+    // The two warm-up batches are the primary's alone, then half of each batch.
+    assert!(primary.samples >= 16, "{primary:?}");
+    assert!(
+        fallback.samples > 0 && fallback.certified >= 2,
+        "{fallback:?}"
+    );
+    assert_eq!(report.rejections.errors, primary.samples);
+    check_report(&scene, &report);
+
+    // Both threads counts give the same run.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| mixed_run(&scene, &config))
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(
+        (one.z_samples, one.certified, one.rejections.by_check),
+        (two.z_samples, two.certified, two.rejections.by_check)
+    );
+    assert_eq!(one.sources, two.sources);
+    assert_eq!(one.grasps.len(), two.grasps.len());
+    for (a, b) in one.grasps.iter().zip(&two.grasps) {
+        assert_eq!(a.config.joints, b.config.joints);
+        assert_eq!(a.config.wrist, b.config.wrist);
+        assert_eq!((a.source, a.z_samples), (b.source, b.z_samples));
+        let (mut ra, mut rb) = (a.record.clone(), b.record.clone());
+        (ra.seconds, rb.seconds) = (0.0, 0.0);
+        assert_eq!(ra, rb);
+    }
+}
+
+#[test]
+fn an_exhausted_analytic_proposer_ends_the_run() {
+    // Six candidates leave a dozen triples: the run stops when they are used up.
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let config = AnalyticConfig {
+        points: 6,
+        ..AnalyticConfig::default()
+    };
+    let mut proposer =
+        AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap();
+    let all = proposer.propose(10_000, 0).unwrap();
+    assert!(!all.is_empty() && all.len() < 10_000, "{}", all.len());
+    assert!(proposer.propose(4, 1).unwrap().is_empty());
+    let mut fresh =
+        AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap();
+    let plan_config = PlanConfig {
+        grasps: 1000,
+        ..PlanConfig::default()
+    };
+    let report = plan_sources(
+        &scene,
+        Proposers {
+            primary: TaggedProposer {
+                source: ProposalSource::Analytic,
+                proposer: &mut fresh,
+            },
+            fallback: None,
+        },
+        &plan_config,
+        |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(report.z_samples, all.len());
+    assert!(report.budget_exhausted);
+}
+
+#[test]
+fn infer_proposer_analytic_needs_no_model_and_reports_its_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    let report = dir.path().join("report.json");
+    let output = Command::new(env!("CARGO_BIN_EXE_infer"))
+        .args([
+            "--object",
+            "009_gelatin_box",
+            "--ycb-dir",
+            common::ycb_dir().to_str().unwrap(),
+            "--proposer",
+            "analytic",
+            "--model",
+            dir.path().join("no-such-model").to_str().unwrap(),
+            "--grasps",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(stdout.contains("by source: analytic: "), "{stdout}");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(j["grasps"], 2);
+    assert_eq!(j["sources"]["analytic"]["samples"], j["samples"]);
+    assert_eq!(j["sources"]["analytic"]["certified"], j["certified"]);
+    assert!(j["sources"].get("cvae").is_none());
+    for g in j["per_grasp"].as_array().unwrap() {
+        assert_eq!(g["source"], "analytic");
+    }
+}
