@@ -9,6 +9,11 @@
 //! rejected samples included; the scene setup is reported separately), certified grasps per z
 //! sample, and H_mean with the placement-cluster count. The YCB objects are the real scans
 //! when `../shared/assets` (or `$DEXGRASP_ASSETS`) is there, else the built-in shapes.
+//!
+//! Each object runs three times: `cvae` (the paper's pipeline, the row above), `mixed`
+//! (`infer`'s default: analytic placements join when the CVAE certifies little; certified
+//! per sample per source) and `analytic` alone (the dataset's pruning chain on the observed
+//! cloud; its set-up is the proposer's construction).
 
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::object::Object;
@@ -18,7 +23,13 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real};
 use dexgrasp::model::Proposer;
-use dexgrasp::pipeline::plan_grasps::{diversity, observed_cloud, plan, CvaeProposer, PlanConfig};
+use dexgrasp::pipeline::plan_grasps::{
+    diversity, observed_cloud, plan_sources, CvaeProposer, PlanConfig, PlanReport, Proposers,
+    TaggedProposer,
+};
+use dexgrasp::pipeline::proposers::{
+    AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource, ProposerChoice,
+};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -88,6 +99,57 @@ fn percentile(v: &mut [Real], p: Real) -> Real {
     v[((v.len() as Real - 1.0) * p).round() as usize]
 }
 
+/// One line per (object, proposer): grasps, samples, certified per sample (per source for
+/// `mixed`), time per grasp and diversity.
+fn print_row(
+    scene: &Scene,
+    label: &str,
+    choice: ProposerChoice,
+    report: &PlanReport,
+    setup: Real,
+    built: Real,
+) {
+    let mut t: Vec<Real> = report.grasps.iter().map(|g| 1e3 * g.seconds).collect();
+    let d = if report.grasps.is_empty() {
+        None
+    } else {
+        Some(diversity(scene, &report.grasps).unwrap())
+    };
+    let per = |samples: usize, certified: usize| certified as Real / samples.max(1) as Real;
+    let sources: Vec<String> = report
+        .sources
+        .iter()
+        .map(|c| {
+            format!(
+                "{} {:.3} of {}",
+                c.source.name(),
+                per(c.samples, c.certified),
+                c.samples
+            )
+        })
+        .collect();
+    let name = match choice {
+        ProposerChoice::Cvae => "cvae",
+        ProposerChoice::Mixed => "mixed",
+        ProposerChoice::Analytic => "analytic",
+    };
+    let setup = match choice {
+        ProposerChoice::Cvae => format!("scene setup {:.0} ms", 1e3 * setup),
+        _ => format!("proposer setup {:.0} ms", 1e3 * built),
+    };
+    println!(
+        "infer {label} [{name}]: {} grasps, {} z samples, certified per z sample {:.3} ({}); ms per certified grasp median {:.1} p90 {:.1}; H_mean {:.3} nats, {} clusters; {setup}",
+        report.grasps.len(),
+        report.z_samples,
+        per(report.z_samples, report.certified),
+        sources.join(", "),
+        percentile(&mut t, 0.5),
+        percentile(&mut t, 0.9),
+        d.map_or(Real::NAN, |d| d.h_mean),
+        d.map_or(0, |d| d.clusters),
+    );
+}
+
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let model = Proposer::load(&PathBuf::from(concat!(
@@ -141,33 +203,53 @@ fn main() {
         let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
         let _ = scene.solver_object_collider();
         let setup = setup.elapsed().as_secs_f64();
-        let mut proposer = CvaeProposer {
-            model: &model,
-            points,
-            normals,
-        };
-        let report = plan(&scene, &mut proposer, &config, |_, _| {}).unwrap();
-        let mut t: Vec<Real> = report.grasps.iter().map(|g| 1e3 * g.seconds).collect();
-        all_times.extend(t.iter().copied());
-        let d = if report.grasps.is_empty() {
-            None
-        } else {
-            Some(diversity(&scene, &report.grasps).unwrap())
-        };
-        println!(
-            "infer {label}: {} grasps, {} z samples, certified per z sample {:.3}; ms per certified grasp median {:.1} p90 {:.1}; H_mean {:.3} nats, {} clusters; scene setup {:.0} ms",
-            report.grasps.len(),
-            report.z_samples,
-            report.certified as Real / report.z_samples.max(1) as Real,
-            percentile(&mut t, 0.5),
-            percentile(&mut t, 0.9),
-            d.map_or(Real::NAN, |d| d.h_mean),
-            d.map_or(0, |d| d.clusters),
-            1e3 * setup
-        );
+        for choice in [
+            ProposerChoice::Cvae,
+            ProposerChoice::Mixed,
+            ProposerChoice::Analytic,
+        ] {
+            let built = Instant::now();
+            let mut analytic = (choice != ProposerChoice::Cvae).then(|| {
+                AnalyticProposer::new(
+                    &scene,
+                    &points,
+                    &normals,
+                    &config.refine.certificate,
+                    &AnalyticConfig::default(),
+                    config.seed,
+                )
+                .unwrap()
+            });
+            let built = built.elapsed().as_secs_f64();
+            let mut cvae = CvaeProposer {
+                model: &model,
+                points: points.clone(),
+                normals: normals.clone(),
+            };
+            let tag = |source, proposer| TaggedProposer { source, proposer };
+            let proposers = match (choice, analytic.as_mut()) {
+                (ProposerChoice::Analytic, Some(a)) => Proposers {
+                    primary: tag(ProposalSource::Analytic, a),
+                    fallback: None,
+                },
+                (ProposerChoice::Mixed, Some(a)) => Proposers {
+                    primary: tag(ProposalSource::Cvae, &mut cvae),
+                    fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
+                },
+                _ => Proposers {
+                    primary: tag(ProposalSource::Cvae, &mut cvae),
+                    fallback: None,
+                },
+            };
+            let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+            if choice == ProposerChoice::Cvae {
+                all_times.extend(report.grasps.iter().map(|g| 1e3 * g.seconds));
+            }
+            print_row(&scene, label, choice, &report, setup, built);
+        }
     }
     println!(
-        "infer all: ms per certified grasp median {:.1} p90 {:.1} over {} grasps",
+        "infer all [cvae]: ms per certified grasp median {:.1} p90 {:.1} over {} grasps",
         percentile(&mut all_times, 0.5),
         percentile(&mut all_times, 0.9),
         all_times.len()

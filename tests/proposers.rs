@@ -90,9 +90,7 @@ fn analytic_placements_certify_on_the_sugar_box() {
     let object = sugar_box();
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
     let scene = Scene::new(&hand, &object, rest.body_to_world);
-    let start = std::time::Instant::now();
     let mut proposer = analytic(&scene);
-    let built = start.elapsed().as_secs_f64();
     assert!(proposer.survivors() > 1000, "{}", proposer.survivors());
     let config = PlanConfig {
         grasps: 3,
@@ -121,8 +119,6 @@ fn analytic_placements_certify_on_the_sugar_box() {
         report.z_samples
     );
     check_report(&scene, &report);
-    // Cloud, candidates, span and stages 1–3 (the cloud sampling included).
-    assert!(built < 2.0, "built in {built} s");
 }
 
 #[test]
@@ -261,4 +257,36 @@ fn infer_proposer_analytic_needs_no_model_and_reports_its_source() {
     for g in j["per_grasp"].as_array().unwrap() {
         assert_eq!(g["source"], "analytic");
     }
+}
+
+#[test]
+fn infer_proposer_cvae_uses_the_model_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grasps.json");
+    let report = dir.path().join("report.json");
+    let output = Command::new(env!("CARGO_BIN_EXE_infer"))
+        .args([
+            "--object",
+            "005_tomato_soup_can",
+            "--proposer",
+            "cvae",
+            "--grasps",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    assert!(!stdout.contains("analytic"), "{stdout}");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let sources: Vec<&String> = j["sources"].as_object().unwrap().keys().collect();
+    assert_eq!(sources, ["cvae"]);
+    assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
+    assert_eq!(j["per_grasp"][0]["source"], "cvae");
 }

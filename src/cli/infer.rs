@@ -14,9 +14,11 @@ use std::path::PathBuf;
 /// Plan N diverse, physically certified grasps on an object resting on a table.
 ///
 /// By default the shipped CVAE (or `--model DIR`) proposes finger placements from the object's
-/// point cloud (z ~ N(0, I) through the decoder); each is projected onto the surface, solved by
-/// IK, refined by the bilevel optimisation (Eq. 6) and certified from its final configuration
-/// alone, rejecting and resampling until `--grasps N` distinct certified grasps or the budget.
+/// point cloud (z ~ N(0, I) through the decoder), helped by the dataset generator's analytic
+/// pruning chain when it certifies little (`--proposer`); each placement is projected onto the
+/// surface, solved by IK, refined by the bilevel optimisation (Eq. 6) and certified from its
+/// final configuration alone, rejecting and resampling until `--grasps N` distinct certified
+/// grasps or the budget.
 /// With `--contacts` or `--contacts-file` (thumb; index; middle in the object's body frame)
 /// the given placements are refined instead. The result is a `dexgrasp.grasps/1` JSON file,
 /// optionally a Foxglove scene (`--mcap`) and pictures (`--png`).

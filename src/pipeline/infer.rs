@@ -2,8 +2,9 @@
 //!
 //! The object is placed by a stable rest pose (most probable first), by a given body → world
 //! pose, or, for a point cloud already on the table, as it stands. Then either the CVAE of a
-//! model folder proposes placements that [`plan_grasps::plan`] refines, certifies and filters
-//! until N distinct grasps (paper Fig. 2), or [`refine_contacts::run`] refines the placements
+//! model folder, the analytic chain of [`crate::pipeline::proposers`] or both propose
+//! placements that [`plan_grasps::plan_sources`] refines, certifies and filters until N
+//! distinct grasps (paper Fig. 2), or [`refine_contacts::run`] refines the placements
 //! given (paper §3.4). [`run`] prints what a user of the `infer` command reads, writes the
 //! grasps file, the Foxglove scene and the pictures, and returns the pipeline's report.
 
@@ -432,7 +433,15 @@ fn run_plan(
             d.clusters
         );
     }
-    if report.budget_exhausted {
+    let ran_out = report.z_samples < config.max_samples && report.seconds < config.budget_seconds;
+    if report.budget_exhausted && ran_out {
+        println!(
+            "the proposers ran out of placements with {} of {} grasps (try --proposer mixed or \
+             another --seed)",
+            report.grasps.len(),
+            config.grasps
+        );
+    } else if report.budget_exhausted {
         println!(
             "budget ended the run with {} of {} grasps (raise --budget-seconds or --max-samples)",
             report.grasps.len(),

@@ -10,6 +10,10 @@
 //!
 //! For every accepted grasp the report gives its repeats, counted since the previous accepted
 //! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
+//!
+//! [`plan_sources`] draws from a primary proposer and an optional fallback
+//! ([`crate::pipeline::proposers`]); every placement carries its source, and the report
+//! counts samples and certified grasps per source.
 
 use crate::geometry::camera::complete_cloud;
 use crate::geometry::mesh::Mesh;
