@@ -345,7 +345,8 @@ fn refine_one(
 }
 
 /// Draws, refines and certifies placements until `config.grasps` distinct certified grasps or
-/// the budget. `progress` gets (accepted, samples drawn) after every placement.
+/// the budget. `progress` gets (accepted, samples drawn) after every placement. The proposer
+/// is reported as [`ProposalSource::Cvae`]; [`plan_sources`] takes other or several sources.
 ///
 /// # Example
 ///

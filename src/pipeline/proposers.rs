@@ -70,9 +70,9 @@ pub struct MixPolicy {
 }
 
 impl Default for MixPolicy {
-    /// 2 warm-up batches, threshold 0.2, half of each batch. On the shipped model the objects
-    /// it grasps well certify 0.3–0.6 of their samples and the hard ones 0–0.05, so 0.2 keeps
-    /// the former CVAE-only and helps the latter.
+    /// 2 warm-up batches, threshold 0.2, half of each batch. In `cargo bench --bench infer`
+    /// the shipped model certifies 0.59 of its samples on a sphere but 0–0.14 on the YCB
+    /// scans, where the analytic chain certifies 0.1–0.7: below 0.2 it pays to mix.
     fn default() -> Self {
         Self {
             warmup_batches: 2,
