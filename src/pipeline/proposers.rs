@@ -53,7 +53,7 @@ pub enum ProposerChoice {
     /// observed cloud; needs no model.
     Analytic,
     /// The CVAE first; analytic placements join its batches while its share of certified
-    /// samples stays low ([`MixPolicy`]).
+    /// samples stays low (see `MixPolicy`).
     #[default]
     Mixed,
 }
