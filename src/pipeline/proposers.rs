@@ -2,7 +2,8 @@
 //! pruning chain run on the observed cloud, or both (`infer --proposer cvae|analytic|mixed`).
 //!
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
-//!   by farthest-point sampling (seeded start, points within the table margin left out), then
+//!   by farthest-point sampling (seeded start, points within the table margin left out), those
+//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
@@ -14,11 +15,12 @@
 //! Built from points and normals only, the analytic proposer works for a `--cloud` object as
 //! for a mesh.
 
-use crate::dataset::candidates::{HandSpan, SurfacePoints};
+use crate::dataset::candidates::{stable_candidates, HandSpan, SurfacePoints};
 use crate::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, QpStage, Survivor};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
 use crate::math::{Point3, Real, Vec3};
+use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -118,6 +120,9 @@ pub struct AnalyticConfig {
     pub span_slack: Real,
     /// Stages 1–4; its `mu` is raised to the certificate's friction when that is higher.
     pub prune: PruneConfig,
+    /// Candidates whose contact patch, widened by this, has an unstable normal are dropped
+    /// ([`stable_candidates`], as `gen_dataset`), metres.
+    pub patch_slack: Real,
 }
 
 impl Default for AnalyticConfig {
@@ -128,6 +133,7 @@ impl Default for AnalyticConfig {
             span_samples: 20_000,
             span_slack: 0.005,
             prune: PruneConfig::default(),
+            patch_slack: DEFAULT_PATCH_SLACK,
         }
     }
 }
@@ -161,6 +167,15 @@ impl AnalyticProposer {
             config.table_margin,
             crate::seed::indexed_seed(seed, 0),
         );
+        let cert = CertifyConfig::for_scene(scene).with_options(certificate);
+        // As in gen_dataset: no candidate where a pad would sit on an edge or a rim.
+        let (candidates, _) = stable_candidates(
+            &candidates,
+            &scene.object.sdf,
+            &scene.body_to_world,
+            &cert.patch,
+            config.patch_slack,
+        );
         let span = HandSpan::estimate(
             scene.model,
             config.span_samples,
@@ -175,7 +190,6 @@ impl AnalyticProposer {
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
         )));
-        let cert = CertifyConfig::for_scene(scene).with_options(certificate);
         let qps = QpStage {
             prune: crate::wrench::WrenchConfig {
                 mu: prune.mu,
