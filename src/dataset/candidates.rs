@@ -226,10 +226,23 @@ mod tests {
                 far_dropped += usize::from(d > 0.0065);
             }
         }
-        assert!(kept_iter.next().is_none(), "kept points keep the input order");
-        assert_eq!(near_kept, 0, "a candidate within 5.5 mm of an edge was kept");
-        assert_eq!(far_dropped, 0, "a candidate farther than 6.5 mm from an edge was dropped");
-        assert!(dropped > 50 && kept.len() > 300, "{dropped} dropped, {} kept", kept.len());
+        assert!(
+            kept_iter.next().is_none(),
+            "kept points keep the input order"
+        );
+        assert_eq!(
+            near_kept, 0,
+            "a candidate within 5.5 mm of an edge was kept"
+        );
+        assert_eq!(
+            far_dropped, 0,
+            "a candidate farther than 6.5 mm from an edge was dropped"
+        );
+        assert!(
+            dropped > 50 && kept.len() > 300,
+            "{dropped} dropped, {} kept",
+            kept.len()
+        );
     }
 
     #[test]

@@ -1,9 +1,9 @@
 //! Everything a grasp is planned and certified against: the hand, the object placed in the
 //! world, the table top z = 0, and the precomputed collision structures.
 
+use crate::geometry::field::SignedDistanceField;
 use crate::geometry::object::Object;
 use crate::geometry::sample::sample_poisson_disk;
-use crate::geometry::field::SignedDistanceField;
 use crate::geometry::sdf_grid::SdfGrid;
 use crate::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider};
 use crate::hand::self_collision::SelfCollision;
@@ -55,8 +55,7 @@ impl<'a> Scene<'a> {
         // Body frame, so built once per object and shared by its rest poses.
         let samples = object.derived.surface_samples.get_or_init(|| {
             let mut samples = object.mesh.vertices.clone();
-            if let Ok(extra) = sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0)
-            {
+            if let Ok(extra) = sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0) {
                 samples.extend(extra.iter().map(|s| s.point));
             }
             Arc::new(samples)
