@@ -31,7 +31,7 @@ fn sugar_box() -> Object {
     Object::from_catalogue("004_sugar_box", Some(&common::ycb_dir())).unwrap()
 }
 
-fn analytic(scene: &Scene) -> AnalyticProposer {
+fn analytic<'s, 'a>(scene: &'s Scene<'a>) -> AnalyticProposer<'s, 'a> {
     let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
     AnalyticProposer::new(
         scene,
@@ -289,4 +289,41 @@ fn infer_proposer_cvae_uses_the_model_alone() {
     assert_eq!(sources, ["cvae"]);
     assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
     assert_eq!(j["per_grasp"][0]["source"], "cvae");
+}
+
+#[test]
+fn the_reach_screen_keeps_the_best_placements_of_each_draw() {
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let make = |screen: usize| {
+        let config = AnalyticConfig {
+            screen,
+            ..AnalyticConfig::default()
+        };
+        AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap()
+    };
+    // Without the screen the same proposer hands out the full draw, in order.
+    let draw = make(1).propose(32, 0).unwrap();
+    let mut screened = make(4);
+    let kept = screened.propose(8, 0).unwrap();
+    assert_eq!(kept.len(), 8);
+    assert_eq!(screened.screened(), 32);
+    let refine = dexgrasp::optimisation::RefineConfig::default();
+    let score = |p: &[Point3; 3]| {
+        let projected = dexgrasp::optimisation::project_placement(&scene, p).unwrap();
+        dexgrasp::optimisation::reach(&scene, &projected, &refine)
+            .unwrap()
+            .score()
+    };
+    let scores: Vec<Real> = draw.iter().map(score).collect();
+    // The kept placements are the draw's eight best by reach score, in draw order.
+    let mut order: Vec<usize> = (0..draw.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
+    let mut best: Vec<usize> = order[..8].to_vec();
+    best.sort_unstable();
+    let expected: Vec<[Point3; 3]> = best.iter().map(|&k| draw[k]).collect();
+    assert_eq!(kept, expected);
 }

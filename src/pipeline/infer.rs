@@ -337,7 +337,10 @@ fn run_plan(
                 &points,
                 &normals,
                 &config.refine.certificate,
-                &AnalyticConfig::default(),
+                &AnalyticConfig {
+                    refine: config.refine,
+                    ..AnalyticConfig::default()
+                },
                 config.seed,
             )?;
             println!(

@@ -7,8 +7,10 @@
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
-//!   time, only when the placements already selected run out. Placements are handed out in
-//!   that order; once every survivor is used the proposer returns empty batches.
+//!   time, only when the placements already selected run out. Each batch of `count` is the best
+//!   `count` of the next `screen × count` by IK's reach score ([`reach`], forward kinematics
+//!   only, as `gen_dataset --screen`), in their order; once every survivor is used the
+//!   proposer returns empty batches.
 //! - [`MixPolicy`]: how `mixed` adds analytic placements to the CVAE's batches when the
 //!   CVAE's share of certified samples stays low.
 //!
@@ -20,6 +22,7 @@ use crate::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, Q
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
 use crate::math::{Point3, Real, Vec3};
+use crate::optimisation::{project_placement, reach, RefineConfig};
 use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
 use rand::seq::SliceRandom;
@@ -123,6 +126,11 @@ pub struct AnalyticConfig {
     /// Candidates whose contact patch, widened by this, has an unstable normal are dropped
     /// ([`stable_candidates`], as `gen_dataset`), metres.
     pub patch_slack: Real,
+    /// Each batch of `count` placements is the best `count` of `screen × count` QP-passing
+    /// triples by IK's reach score ([`reach`], as `gen_dataset --screen`); 1: no screening.
+    pub screen: usize,
+    /// The IK settings of the reach screen (`infer` passes its own).
+    pub refine: RefineConfig,
 }
 
 impl Default for AnalyticConfig {
@@ -134,12 +142,18 @@ impl Default for AnalyticConfig {
             span_slack: 0.005,
             prune: PruneConfig::default(),
             patch_slack: DEFAULT_PATCH_SLACK,
+            screen: 4,
+            refine: RefineConfig::default(),
         }
     }
 }
 
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
-pub struct AnalyticProposer {
+pub struct AnalyticProposer<'s, 'a> {
+    scene: &'s Scene<'a>,
+    screen: usize,
+    refine: RefineConfig,
+    screened: usize,
     candidates: SurfacePoints,
     survivors: Vec<Survivor>,
     next_survivor: usize,
@@ -148,12 +162,12 @@ pub struct AnalyticProposer {
     qps: QpStage,
 }
 
-impl AnalyticProposer {
+impl<'s, 'a> AnalyticProposer<'s, 'a> {
     /// Picks the candidates from `points`/`normals` (world frame, outward unit normals, the
     /// observed cloud of `scene`), enumerates and shuffles the triples; deterministic in
     /// `seed`. `certificate` gives stage 4's certificate QP and the friction floor.
     pub fn new(
-        scene: &Scene,
+        scene: &'s Scene<'a>,
         points: &[Point3],
         normals: &[Vec3],
         certificate: &CertifyOptions,
@@ -200,6 +214,10 @@ impl AnalyticProposer {
             certificate_j: cert.wrench_tol.max_j,
         };
         Ok(Self {
+            scene,
+            screen: config.screen.max(1),
+            refine: config.refine,
+            screened: 0,
             candidates,
             survivors,
             next_survivor: 0,
@@ -218,13 +236,33 @@ impl AnalyticProposer {
     pub fn survivors(&self) -> usize {
         self.survivors.len()
     }
+
+    /// QP-passing placements scored by the reach screen so far (those proposed among them
+    /// included).
+    pub fn screened(&self) -> usize {
+        self.screened
+    }
+
+    /// IK's reach score of placement `a` ([`Reach::score`]; infinite when it cannot be
+    /// projected or solved).
+    fn reach_score(&self, a: &[u32; 3]) -> Real {
+        let placement: Vec<Point3> = a
+            .iter()
+            .map(|&m| self.candidates.points[m as usize])
+            .collect();
+        project_placement(self.scene, &placement)
+            .and_then(|p| reach(self.scene, &p, &self.refine))
+            .map_or(Real::INFINITY, |r| r.score())
+    }
 }
 
-impl PlacementProposer for AnalyticProposer {
-    /// The next `count` placements in order (the batch seed is not used: the order was fixed
-    /// by the construction seed); fewer, down to none, once every survivor is used.
+impl PlacementProposer for AnalyticProposer<'_, '_> {
+    /// The next `count` placements (the batch seed is not used: the order was fixed by the
+    /// construction seed): of the next `screen × count` QP-passing triples, the `count` with
+    /// the best reach score, in their order; fewer, down to none, once every survivor is used.
     fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
-        while self.queue.len() < count && self.next_survivor < self.survivors.len() {
+        let want = count.saturating_mul(self.screen);
+        while self.queue.len() < want && self.next_survivor < self.survivors.len() {
             let end = (self.next_survivor + QP_CHUNK).min(self.survivors.len());
             let (attempts, _) = select_attempts(
                 &self.survivors[self.next_survivor..end],
@@ -236,11 +274,21 @@ impl PlacementProposer for AnalyticProposer {
             self.next_survivor = end;
             self.queue.extend(attempts);
         }
-        let n = count.min(self.queue.len());
-        Ok(self
-            .queue
-            .drain(..n)
-            .map(|a| a.map(|m| self.candidates.points[m as usize]))
+        let n = want.min(self.queue.len());
+        let drawn: Vec<[u32; 3]> = self.queue.drain(..n).collect();
+        let mut picked: Vec<usize> = (0..drawn.len()).collect();
+        if self.screen > 1 && drawn.len() > count {
+            // Scored in parallel, ranked by (score, order): the same for any thread count.
+            use rayon::prelude::*;
+            let scores: Vec<Real> = drawn.par_iter().map(|a| self.reach_score(a)).collect();
+            self.screened += drawn.len();
+            picked.sort_by(|&x, &y| scores[x].total_cmp(&scores[y]).then(x.cmp(&y)));
+            picked.truncate(count);
+            picked.sort_unstable();
+        }
+        Ok(picked
+            .into_iter()
+            .map(|k| drawn[k].map(|m| self.candidates.points[m as usize]))
             .collect())
     }
 }
