@@ -129,7 +129,8 @@ pub struct RunArgs {
     /// Screen S planned attempts per full IK attempt: each unit runs IK's cheap reach phase
     /// (forward kinematics only, about 6 ms) on S × unit-attempts assigned triples and the
     /// full IK, bilevel step and certificate on the unit-attempts that reach best
-    /// (on the real scans, attempts in the best quarter pass IK about 4 times as often);
+    /// (on four real scans, 129 of 160 attempts in the best quarter passed IK, 70 of 160
+    /// unscreened);
     /// 1 turns screening off. --max-ik-per-pose counts full IK attempts [default preset: 4;
     /// paper: 1].
     #[arg(long, value_name = "S", value_parser = super::positive_int::<usize>)]

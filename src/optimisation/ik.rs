@@ -440,21 +440,6 @@ pub struct Reach {
     attempts: Vec<SolveStats>,
 }
 
-impl Reach {
-    /// The best basin's score: its phase-1 cost ½‖r‖² (tip and knuckle residuals) plus the
-    /// squared band and clearance hinge violations at its phase-1 result. Lower is better;
-    /// measured on the six YCB scans (40 QP-passing triples each), placements whose score is
-    /// below 100 passed IK 98 % of the time, those above 1000 12 %.
-    pub fn score(&self) -> Real {
-        self.basins.first().map_or(Real::INFINITY, |b| b.0)
-    }
-
-    /// The tip-centre targets tᵢ.
-    pub fn targets(&self) -> &[Point3] {
-        &self.targets
-    }
-}
-
 /// Phase 1 of [`solve_ik`] (module docs): the placement checked, every wrist seed solved
 /// for reach, the distinct basins scored.
 pub fn reach(
@@ -537,6 +522,19 @@ pub fn solve_ik(
 }
 
 impl Reach {
+    /// The best basin's score: its phase-1 cost ½‖r‖² (tip and knuckle residuals) plus the
+    /// squared band and clearance hinge violations at its phase-1 result. Lower is better;
+    /// measured on the six YCB scans (40 QP-passing triples each), placements whose score is
+    /// below 100 passed IK 96 % of the time (77 of 80), those above 1000 8 % (7 of 87).
+    pub fn score(&self) -> Real {
+        self.basins.first().map_or(Real::INFINITY, |b| b.0)
+    }
+
+    /// The tip-centre targets tᵢ.
+    pub fn targets(&self) -> &[Point3] {
+        &self.targets
+    }
+
     /// Phase 2 of [`solve_ik`] from the basins of phase 1, best score first. A seed succeeds
     /// when the constraints hold *and* every tip is within `ik_position_tolerance` of its
     /// target; the loop stops at the first success (with `ik_first_success`). The result is

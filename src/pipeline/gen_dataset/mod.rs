@@ -6,7 +6,9 @@
 //! 1. **Plan** (every process computes it identically):
 //!    - the candidate set
 //!      ([`sample_candidates`](crate::dataset::candidates::sample_candidates): `points`
-//!      surface points, those within `table_margin` of the table left out);
+//!      surface points, those within `table_margin` of the table left out, and those whose
+//!      contact patch widened by `patch_slack` has an unstable normal, an edge or a rim
+//!      ([`stable_candidates`](crate::dataset::candidates::stable_candidates));
 //!    - the network-input clouds: the complete cloud
 //!      ([`complete_cloud`](crate::geometry::camera::complete_cloud), `cloud_points` points,
 //!      the face on the table left out, as `infer` observes a mesh) and `views` camera views
@@ -16,11 +18,15 @@
 //!    - the survivors shuffled by a seed derived from (seed, object, rest pose), so that a
 //!      cap takes an unbiased sample of them;
 //!    - each survivor contributing its in-span assignments (thumb, index, middle) as IK
-//!      attempts, the list cut at `max_ik_per_pose` and into units of `unit_attempts`.
-//! 2. **Units** (in parallel on a rayon pool; [`crate::dataset::units`]): each attempt is
-//!    - projected onto the surface
-//!      ([`project_placement`](crate::optimisation::project_placement));
-//!    - solved by IK over the wrist seeds ([`solve_ik`](crate::optimisation::solve_ik));
+//!      attempts, the list cut at `screen × max_ik_per_pose` and into units of
+//!      `screen × unit_attempts`.
+//! 2. **Units** (in parallel on a rayon pool; [`crate::dataset::units`]): each planned attempt
+//!    is projected onto the surface
+//!    ([`project_placement`](crate::optimisation::project_placement)) and screened by IK's
+//!    reach phase ([`reach`](crate::optimisation::reach)); the `unit_attempts` with the best
+//!    reach score, in plan order, are
+//!    - solved by IK's second phase over the wrist seeds' basins
+//!      ([`Reach::finish`](crate::optimisation::Reach::finish));
 //!    - if IK reached its targets with the constraints holding, refined by the bilevel step
 //!      of Eq. (6) ([`solve_bilevel`](crate::optimisation::solve_bilevel));
 //!    - certified from the final configuration alone
