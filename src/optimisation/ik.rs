@@ -44,7 +44,7 @@ use super::constraints::{push_constraints, solver_collider, tips, Rows};
 use super::solver::{
     free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
 };
-use super::{OptimisationError, RefineConfig, SurfacePoint};
+use super::{project_placement, OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
 use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, HandModel, Kinematics};
@@ -438,6 +438,9 @@ pub struct Reach {
     /// (score, seed index, phase-1 result) per distinct basin, best score first.
     basins: Vec<(Real, usize, HandConfig)>,
     attempts: Vec<SolveStats>,
+    /// The solvers' collider and free directions, shared by both phases.
+    collider: HandCollider,
+    free: Vec<usize>,
 }
 
 /// Phase 1 of [`solve_ik`] (module docs): the placement checked, every wrist seed solved
@@ -508,7 +511,29 @@ pub fn reach(
         seeds,
         basins,
         attempts,
+        collider,
+        free,
     })
+}
+
+/// [`project_placement`] then [`reach`]: a raw placement (world frame, planner-finger
+/// order) screened by IK's first phase.
+pub fn reach_placement(
+    scene: &Scene,
+    placement: &[Point3],
+    config: &RefineConfig,
+) -> Result<Reach, OptimisationError> {
+    reach(scene, &project_placement(scene, placement)?, config)
+}
+
+/// The indices of the `keep` lowest `scores` (ties by index), in index order: the screen of
+/// `gen_dataset --screen` and of the analytic proposer.
+pub fn best_by_score(scores: &[Real], keep: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
+    order.truncate(keep);
+    order.sort_unstable();
+    order
 }
 
 /// IK over the seeds of [`wrist_seeds`], two phases per seed (module docs): [`reach`], then
@@ -530,11 +555,6 @@ impl Reach {
         self.basins.first().map_or(Real::INFINITY, |b| b.0)
     }
 
-    /// The tip-centre targets tᵢ.
-    pub fn targets(&self) -> &[Point3] {
-        &self.targets
-    }
-
     /// Phase 2 of [`solve_ik`] from the basins of phase 1, best score first. A seed succeeds
     /// when the constraints hold *and* every tip is within `ik_position_tolerance` of its
     /// target; the loop stops at the first success (with `ik_first_success`). The result is
@@ -553,9 +573,9 @@ impl Reach {
             seeds,
             basins,
             mut attempts,
+            collider,
+            free,
         } = self;
-        let free = free_directions(model);
-        let collider = solver_collider(scene, config);
         let mut best: Option<(HandConfig, usize, bool, Real)> = None;
         let tol = config.ik_position_tolerance;
         for (rank, (_, k, q1)) in basins.into_iter().enumerate() {

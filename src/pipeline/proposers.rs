@@ -8,9 +8,9 @@
 //!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
 //!   time, only when the placements already selected run out. Each batch of `count` is the best
-//!   `count` of the next `screen × count` by IK's reach score ([`reach`], forward kinematics
-//!   only, as `gen_dataset --screen`), in their order; once every survivor is used the
-//!   proposer returns empty batches.
+//!   `count` of the next `screen × count` by IK's reach score
+//!   ([`crate::optimisation::reach`], forward kinematics only, as `gen_dataset --screen`), in
+//!   their order; once every survivor is used the proposer returns empty batches.
 //! - [`MixPolicy`]: how `mixed` adds analytic placements to the CVAE's batches when the
 //!   CVAE's share of certified samples stays low.
 //!
@@ -22,7 +22,7 @@ use crate::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, Q
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
 use crate::math::{Point3, Real, Vec3};
-use crate::optimisation::{project_placement, reach, RefineConfig};
+use crate::optimisation::{best_by_score, reach_placement, RefineConfig};
 use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
 use rand::seq::SliceRandom;
@@ -127,7 +127,8 @@ pub struct AnalyticConfig {
     /// ([`stable_candidates`], as `gen_dataset`), metres.
     pub patch_slack: Real,
     /// Each batch of `count` placements is the best `count` of `screen × count` QP-passing
-    /// triples by IK's reach score ([`reach`], as `gen_dataset --screen`); 1: no screening.
+    /// triples by IK's reach score ([`crate::optimisation::reach`], as `gen_dataset
+    /// --screen`); 1: no screening.
     pub screen: usize,
     /// The IK settings of the reach screen (`infer` passes its own).
     pub refine: RefineConfig,
@@ -250,9 +251,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             .iter()
             .map(|&m| self.candidates.points[m as usize])
             .collect();
-        project_placement(self.scene, &placement)
-            .and_then(|p| reach(self.scene, &p, &self.refine))
-            .map_or(Real::INFINITY, |r| r.score())
+        reach_placement(self.scene, &placement, &self.refine).map_or(Real::INFINITY, |r| r.score())
     }
 }
 
@@ -282,9 +281,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
             use rayon::prelude::*;
             let scores: Vec<Real> = drawn.par_iter().map(|a| self.reach_score(a)).collect();
             self.screened += drawn.len();
-            picked.sort_by(|&x, &y| scores[x].total_cmp(&scores[y]).then(x.cmp(&y)));
-            picked.truncate(count);
-            picked.sort_unstable();
+            picked = best_by_score(&scores, count);
         }
         Ok(picked
             .into_iter()

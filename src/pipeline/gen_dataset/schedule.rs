@@ -7,7 +7,6 @@
 
 use super::config::{GenConfig, RunOptions};
 use super::plan::PoseWork;
-use crate::dataset::candidates::SurfacePoints;
 use crate::dataset::records::{encode_grasp, CloudRecord, DatasetGrasp};
 use crate::dataset::units::{
     assemble, unit_is_redundant, write_shard, Journal, Plan, PoseOutcome, Shard, UnitKey,
@@ -18,7 +17,7 @@ use crate::grasp::certify::{certify, Certificate, CertifyConfig};
 use crate::grasp::json::GraspRecord;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
-use crate::optimisation::{project_placement, reach, solve_bilevel, Reach, RefineConfig};
+use crate::optimisation::{best_by_score, reach_placement, solve_bilevel, Reach, RefineConfig};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -350,21 +349,9 @@ fn run_attempt(
     Ok(None)
 }
 
-/// Phase 1 of IK for attempt `a` ([`reach`]).
-fn screen_attempt(
-    scene: &Scene,
-    cands: &SurfacePoints,
-    a: [u32; 3],
-    refine: &RefineConfig,
-) -> crate::Result<Reach> {
-    let placement: Vec<_> = a.iter().map(|&i| cands.points[i as usize]).collect();
-    let projected = project_placement(scene, &placement)?;
-    Ok(reach(scene, &projected, refine)?)
-}
-
 /// Runs one unit of `work`: its `screen × unit_attempts` planned attempts screened by
-/// [`reach`], the best `unit_attempts` by reach score (ties by plan order) given the full
-/// IK, in plan order.
+/// [`crate::optimisation::reach_placement`], the best `unit_attempts` by reach score
+/// ([`best_by_score`]: ties by plan order) given the full IK, in plan order.
 fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let start = Instant::now();
     let n = config.unit_span();
@@ -374,23 +361,28 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut stats = UnitStats::default();
     let mut screened = Vec::new();
-    for (i, &a) in work.attempts[lo..hi].iter().enumerate() {
+    for &a in &work.attempts[lo..hi] {
         stats.screened += 1;
-        match screen_attempt(scene, &work.candidates, a, &config.refine) {
-            Ok(r) => screened.push((r.score(), i, a, r)),
+        let placement: Vec<_> = a
+            .iter()
+            .map(|&i| work.candidates.points[i as usize])
+            .collect();
+        match reach_placement(scene, &placement, &config.refine) {
+            Ok(r) => screened.push((a, r)),
             Err(e) => {
                 tracing::debug!("attempt {a:?} on cloud {}: {e}", work.plan.cloud_id);
                 stats.errors += 1;
             }
         }
     }
-    if config.screen > 1 {
-        screened.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        screened.truncate(config.unit_attempts);
-        screened.sort_by_key(|x| x.1);
-    }
+    let scores: Vec<_> = screened.iter().map(|(_, r)| r.score()).collect();
+    let keep = best_by_score(&scores, config.unit_attempts);
     let mut grasps = Vec::new();
-    for (_, _, a, reach) in screened {
+    for (_, (a, reach)) in screened
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| keep.binary_search(k).is_ok())
+    {
         stats.attempts += 1;
         match run_attempt(scene, a, reach, &config.refine, &cert_cfg, &mut stats) {
             Ok(Some((cert, q))) => {
