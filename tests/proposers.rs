@@ -218,38 +218,44 @@ fn an_exhausted_analytic_proposer_ends_the_run() {
     assert!(report.budget_exhausted);
 }
 
-#[test]
-fn infer_proposer_analytic_needs_no_model_and_reports_its_source() {
+/// Runs `infer` with `args` plus `--out` and `--report` in a fresh folder; asserts success and
+/// returns its stdout and the parsed report.
+fn infer_with_report(args: &[&str]) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("grasps.json");
     let report = dir.path().join("report.json");
     let output = Command::new(env!("CARGO_BIN_EXE_infer"))
-        .args([
-            "--object",
-            "009_gelatin_box",
-            "--ycb-dir",
-            common::ycb_dir().to_str().unwrap(),
-            "--proposer",
-            "analytic",
-            "--model",
-            dir.path().join("no-such-model").to_str().unwrap(),
-            "--grasps",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-            "--report",
-            report.to_str().unwrap(),
-        ])
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .args(["--report", report.to_str().unwrap()])
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     assert!(
         output.status.success(),
         "{stdout}{}",
         String::from_utf8_lossy(&output.stderr)
     );
+    let j = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    (stdout, j)
+}
+
+#[test]
+fn infer_proposer_analytic_needs_no_model_and_reports_its_source() {
+    let ycb = common::ycb_dir();
+    let (stdout, j) = infer_with_report(&[
+        "--object",
+        "009_gelatin_box",
+        "--ycb-dir",
+        ycb.to_str().unwrap(),
+        "--proposer",
+        "analytic",
+        "--model",
+        "no-such-model-folder",
+        "--grasps",
+        "2",
+    ]);
     assert!(stdout.contains("by source: analytic: "), "{stdout}");
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(j["grasps"], 2);
     assert_eq!(j["sources"]["analytic"]["samples"], j["samples"]);
     assert_eq!(j["sources"]["analytic"]["certified"], j["certified"]);
@@ -261,30 +267,17 @@ fn infer_proposer_analytic_needs_no_model_and_reports_its_source() {
 
 #[test]
 fn infer_proposer_cvae_uses_the_model_alone() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("grasps.json");
-    let report = dir.path().join("report.json");
-    let output = Command::new(env!("CARGO_BIN_EXE_infer"))
-        .args([
-            "--object",
-            "005_tomato_soup_can",
-            "--proposer",
-            "cvae",
-            "--grasps",
-            "1",
-            "--seed",
-            "3",
-            "--out",
-            out.to_str().unwrap(),
-            "--report",
-            report.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{stdout}");
+    let (stdout, j) = infer_with_report(&[
+        "--object",
+        "005_tomato_soup_can",
+        "--proposer",
+        "cvae",
+        "--grasps",
+        "1",
+        "--seed",
+        "3",
+    ]);
     assert!(!stdout.contains("analytic"), "{stdout}");
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     let sources: Vec<&String> = j["sources"].as_object().unwrap().keys().collect();
     assert_eq!(sources, ["cvae"]);
     assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
