@@ -12,7 +12,7 @@ use dexgrasp::model::data::{build_batch, TrainCloud, TrainData, TrainGrasp};
 use dexgrasp::model::data::{subsample_centred, GroupedCloud};
 use dexgrasp::model::store::{ModelFile, FORMAT};
 use dexgrasp::model::training::{self as train, TrainConfig};
-use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, Proposer, Variant};
+use dexgrasp::model::{cpu_device, keep_freed_memory, CvaeConfig, CvaeNet, Proposer, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -105,7 +105,9 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
 
 fn main() {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
-    println!("model bench: paper-size CVAE, 1024 points, CPU (burn flex), threads: {threads}");
+    // DEXGRASP_GLIBC_DEFAULT=1 leaves glibc's thresholds, for the before/after ratio.
+    let kept = std::env::var_os("DEXGRASP_GLIBC_DEFAULT").is_none() && keep_freed_memory();
+    println!("model bench: paper-size CVAE, 1024 points, CPU (burn flex), threads: {threads}, freed memory kept: {kept}");
     let data = cylinder_data(4, 64);
     let steps: usize = std::env::var("BENCH_STEPS")
         .ok()
@@ -146,6 +148,7 @@ fn main() {
                 cvae: cfg,
                 steps: 0,
                 val_recon_cm: None,
+                val_mae_cm: None,
             },
             &net,
             &device,

@@ -198,6 +198,7 @@ fn model_output_is_nine_numbers_per_sample() {
             cvae: cfg.clone(),
             steps: 0,
             val_recon_cm: None,
+            val_mae_cm: None,
         };
         let proposer = Proposer::from_net(file, &net, &device);
         let data = sphere_data(1, 0, 300, 3);
@@ -227,6 +228,76 @@ fn model_output_is_nine_numbers_per_sample() {
         let fwd = net.forward(&tcfg.cvae, &t, false);
         assert_eq!(fwd.prediction.dims(), [8, 9]);
         assert_eq!(fwd.mu.dims(), [8, 3]);
+    }
+}
+
+/// The step's gradient, summed over parallel sub-batches, against one backward pass over the
+/// whole batch (Eq. 3 is a mean over rows, so the two agree up to float rounding).
+#[test]
+fn split_step_gradient_equals_the_whole_batch_gradient() {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::optim::GradientsParams;
+    use dexgrasp::model::cvae::loss;
+
+    struct Compare<'a> {
+        split: &'a GradientsParams,
+        whole: &'a GradientsParams,
+        params: usize,
+        worst: f32,
+    }
+    impl ModuleVisitor for Compare<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let a = self.split.get::<D>(param.id).expect("split gradient");
+            let b = self.whole.get::<D>(param.id).expect("whole-batch gradient");
+            let scale = b.clone().abs().max().into_scalar::<f32>().max(1e-6);
+            let diff = (a - b).abs().max().into_scalar::<f32>();
+            self.worst = self.worst.max(diff / scale);
+            self.params += 1;
+        }
+    }
+
+    let device = cpu_device().autodiff();
+    for variant in [Variant::PerGrasp, Variant::SharedCloud] {
+        let cfg = tiny_config(variant, 1);
+        let data = sphere_data(5, 4, 300, 9);
+        // Unequal clouds: the sub-batches get different row counts and weights.
+        let groups = [
+            vec![0, 1, 2],
+            vec![4],
+            vec![8, 9, 10, 11],
+            vec![12, 13],
+            vec![16],
+        ];
+        let batch = build_batch(&data, &groups, &cfg, &mut ChaCha8Rng::seed_from_u64(3));
+        assert!(batch.split(train::STEP_REPLICAS).len() > 1);
+        let net = CvaeNet::new(&cfg.cvae, &mut ChaCha8Rng::seed_from_u64(2), &device);
+
+        let (split, terms) = train::step_gradients(&net, &cfg, &batch, &device);
+        let t = batch.to_tensors(&cfg.cvae, &device);
+        let l = loss(
+            &net.forward(&cfg.cvae, &t, false),
+            t.grasps.clone().unwrap(),
+        );
+        let total = l.total.clone().into_scalar::<f32>() as f64;
+        let whole = GradientsParams::from_grads(l.total.backward(), &net);
+
+        assert!(
+            (terms.total - total).abs() < 1e-5 * total.abs().max(1.0),
+            "{variant:?}"
+        );
+        let mut cmp = Compare {
+            split: &split,
+            whole: &whole,
+            params: 0,
+            worst: 0.0,
+        };
+        net.visit(&mut cmp);
+        assert!(cmp.params > 10, "{variant:?}: {} parameters", cmp.params);
+        assert!(
+            cmp.worst < 1e-4,
+            "{variant:?}: relative gradient error {}",
+            cmp.worst
+        );
     }
 }
 
@@ -318,6 +389,7 @@ fn bad_inputs_are_clear_errors() {
         cvae: cfg,
         steps: 0,
         val_recon_cm: None,
+        val_mae_cm: None,
     };
     let p = Proposer::from_net(file, &net, &device);
     let mut data = sphere_data(1, 0, 50, 1);

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 fn run(args: TrainArgs) -> Result<()> {
     let job = TrainJob::try_from(args)?;
+    dexgrasp::model::keep_freed_memory();
     // Every failure to read the datasets named on the command line is the input's.
     let data = load_datasets(&job.datasets).map_err(dexgrasp::cli::bad_input)?;
     let config = &job.config;
@@ -46,6 +47,10 @@ fn run(args: TrainArgs) -> Result<()> {
         report.val_grasps,
         report.val_evaluated,
         job.out.display()
+    );
+    println!(
+        "val_mae_cm: {:.3} (mean absolute error per coordinate, the paper's figure)",
+        report.val_mae_cm
     );
     println!("val_recon_cm: {:.3}", report.val_recon_cm);
     Ok(())

@@ -277,6 +277,58 @@ impl Batch {
         self.cloud_of.len()
     }
 
+    /// The batch cut into at most `parts` sub-batches of whole clouds, in order, each with
+    /// about the same number of grasps (no sub-batch is empty). A cloud's grasps stay
+    /// together, so SharedCloud's one pass per cloud is kept, and the rows of the sub-batches
+    /// put together are the rows of `self`. Assumes the grasps of a cloud are contiguous, as
+    /// [`build_batch`] makes them; otherwise the whole batch is one part.
+    pub fn split(&self, parts: usize) -> Vec<Batch> {
+        let contiguous = self
+            .cloud_of
+            .windows(2)
+            .all(|w| w[1] == w[0] || w[1] == w[0] + 1)
+            && self.cloud_of.first().is_none_or(|&c| c == 0);
+        if parts <= 1 || self.clouds.len() < 2 || !contiguous {
+            return vec![self.clone()];
+        }
+        let n = self.len();
+        let parts = parts.min(self.clouds.len());
+        let mut out = Vec::with_capacity(parts);
+        let (mut first_row, mut first_cloud) = (0, 0);
+        for k in 1..=parts {
+            // End at the first cloud boundary at or past the k-th share of rows.
+            let target = (n * k).div_ceil(parts);
+            let mut end = first_row;
+            while end < n && (end < target || self.cloud_of[end] == self.cloud_of[end - 1]) {
+                end += 1;
+            }
+            if k == parts {
+                end = n;
+            }
+            if end == first_row {
+                continue;
+            }
+            let last_cloud = self.cloud_of[end - 1];
+            let latent = self.eps.len() / n.max(1);
+            out.push(Batch {
+                clouds: self.clouds[first_cloud..=last_cloud].to_vec(),
+                cloud_of: self.cloud_of[first_row..end]
+                    .iter()
+                    .map(|&c| c - first_cloud)
+                    .collect(),
+                grasps: if self.grasps.is_empty() {
+                    Vec::new()
+                } else {
+                    self.grasps[first_row..end].to_vec()
+                },
+                eps: self.eps[first_row * latent..end * latent].to_vec(),
+            });
+            first_row = end;
+            first_cloud = last_cloud + 1;
+        }
+        out
+    }
+
     /// True for a batch without grasps.
     pub fn is_empty(&self) -> bool {
         self.cloud_of.is_empty()

@@ -78,6 +78,31 @@ pub fn gpu_device() -> Device {
     Device::wgpu(Default::default())
 }
 
+/// Keeps memory freed by burn's tensors in the process instead of handing it back to the OS.
+///
+/// burn's CPU backend allocates a fresh buffer for every tensor op. glibc serves blocks above
+/// its mmap threshold (128 KiB, growing to at most 32 MiB) with `mmap` and unmaps them on free,
+/// so each op of a training step faulted in fresh zeroed pages: in `perf`, the kernel's
+/// page-fault path took 30 % of a step. Raising the mmap and trim thresholds lets freed blocks be
+/// reused. Call it once, before the first tensor, in processes that train or sample the model;
+/// RSS then stays at its peak. Returns whether the allocator accepted both settings (always
+/// `false` off glibc, where it does nothing).
+pub fn keep_freed_memory() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: `mallopt` takes no pointers and only changes allocator parameters; glibc
+        // serialises it with allocation.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30) == 1
+                && libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX) == 1
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
 /// Checks a cloud: same number of points and normals, at least one, all finite.
 pub fn validate_cloud(
     points: &[crate::math::Point3],

@@ -31,6 +31,10 @@ pub struct ModelFile {
     pub steps: u64,
     /// Held-out mean fingertip error at save time, cm (absent before any validation).
     pub val_recon_cm: Option<f64>,
+    /// Held-out mean absolute error per coordinate at save time, cm (Eq. 3's L1, z = μ);
+    /// absent in models saved before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_mae_cm: Option<f64>,
 }
 
 /// Writes `bytes` to `path` atomically (temporary file in the same folder, fsync, rename).

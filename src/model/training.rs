@@ -17,11 +17,12 @@ use super::cvae::{fingertip_distance_sum, loss, CvaeNet};
 use super::data::{build_batch, split, validation_batches, Batch, Plan, TrainData};
 use super::store::{save_model, write_atomic, ModelFile, FORMAT};
 use super::{validate_cloud, CvaeConfig, ModelError, Variant};
-use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::module::{Module, ModuleMapper, Param};
+use burn::optim::{GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -162,6 +163,23 @@ pub struct LogRow {
     pub kl: f64,
     /// Held-out mean fingertip distance, cm (z = μ).
     pub val_recon_cm: f64,
+    /// Held-out mean absolute error per coordinate, cm (z = μ); NaN in rows logged before it
+    /// was recorded.
+    #[serde(default = "not_recorded")]
+    pub val_mae_cm: f64,
+}
+
+fn not_recorded() -> f64 {
+    f64::NAN
+}
+
+/// Held-out reconstruction errors with `z = μ` (the posterior mean), in cm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Mean absolute error per coordinate: Eq. (3)'s L1 term, the figure the paper reports.
+    pub mae_cm: f64,
+    /// Mean Euclidean distance per fingertip.
+    pub fingertip_cm: f64,
 }
 
 /// Progress passed to the caller after every step.
@@ -194,6 +212,8 @@ pub struct TrainReport {
     pub val_evaluated: usize,
     /// Final held-out mean fingertip distance, cm (z = μ).
     pub val_recon_cm: f64,
+    /// Final held-out mean absolute error per coordinate, cm (z = μ).
+    pub val_mae_cm: f64,
     /// Last logged training loss.
     pub final_loss: f64,
     /// Wall time of this process's steps, seconds (validation excluded).
@@ -282,21 +302,29 @@ fn check(data: &TrainData, config: &TrainConfig) -> Result<(), TrainError> {
     Ok(())
 }
 
-/// Mean fingertip distance (cm) over `batches`, with `z = μ` (the reconstruction error the
-/// paper reports).
-pub fn validate(net: &CvaeNet, cfg: &CvaeConfig, batches: &[Batch], device: &Device) -> f64 {
+/// The reconstruction errors over `batches`, with `z = μ`: per coordinate (the paper's figure)
+/// and per fingertip.
+pub fn validate(net: &CvaeNet, cfg: &CvaeConfig, batches: &[Batch], device: &Device) -> Validation {
     let device = device.clone().inner();
     let net = net.valid().to_device(&device);
-    let mut sum = 0.0f64;
-    let mut count = 0usize;
+    let (mut dist, mut abs) = (0.0f64, 0.0f64);
+    let mut tips = 0usize;
     for b in batches {
         let t = b.to_tensors(cfg, &device);
         let target = t.grasps.clone().expect("validation grasps");
         let fwd = net.forward(cfg, &t, true);
-        sum += fingertip_distance_sum(fwd.prediction, target).into_scalar::<f32>() as f64;
-        count += 3 * b.len();
+        abs += (fwd.prediction.clone() - target.clone())
+            .abs()
+            .sum()
+            .into_scalar::<f32>() as f64;
+        dist += fingertip_distance_sum(fwd.prediction, target).into_scalar::<f32>() as f64;
+        tips += 3 * b.len();
     }
-    100.0 * sum / count.max(1) as f64
+    let tips = tips.max(1) as f64;
+    Validation {
+        mae_cm: 100.0 * abs / (3.0 * tips),
+        fingertip_cm: 100.0 * dist / tips,
+    }
 }
 
 /// Adam built from [`TrainConfig::adam`].
@@ -315,6 +343,25 @@ pub struct StepLoss {
     pub kl: f64,
 }
 
+/// Sub-batches a training step is cut into ([`Batch::split`]); their forward and backward
+/// passes run in parallel. burn's CPU backend runs element-wise ops on one thread, and those are
+/// most of a step, so parallel passes are how a step uses several cores. A fixed count keeps the
+/// arithmetic the same for any thread count; 4 measured faster than 2 on 2 cores (smaller
+/// graphs, better balance) for both variants.
+pub const STEP_REPLICAS: usize = 4;
+
+/// A copy of `net` whose parameters are fresh autodiff leaves with the same values and ids.
+/// Two replicas' graphs share no node, so burn records and runs them independently.
+fn replica(net: &CvaeNet) -> CvaeNet {
+    struct Detach;
+    impl ModuleMapper for Detach {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            param.map(|t| t.detach().require_grad())
+        }
+    }
+    net.clone().map(&mut Detach)
+}
+
 /// One optimiser step on `batch`: forward (`z = μ + σ ε`), Eq. (3), backward, Adam.
 /// `device` must be an autodiff device holding `net`.
 pub fn train_step(
@@ -324,26 +371,62 @@ pub fn train_step(
     batch: &Batch,
     device: &Device,
 ) -> (CvaeNet, StepLoss) {
-    let t = batch.to_tensors(&config.cvae, device);
-    let fwd = net.forward(&config.cvae, &t, false);
-    let l = loss(&fwd, t.grasps.clone().expect("training grasps"));
-    let grads = GradientsParams::from_grads(l.total.backward(), &net);
-    let net = optim.step(config.learning_rate, net, grads);
+    let (grads, out) = step_gradients(&net, config, batch, device);
+    (optim.step(config.learning_rate, net, grads), out)
+}
+
+/// The gradient of Eq. (3) on `batch` and the loss terms, computed on [`STEP_REPLICAS`]
+/// sub-batches in parallel.
+///
+/// # Math
+/// Both terms of Eq. (3) are means over the batch's rows, so for sub-batches `b` of `n_b` of the
+/// `n` rows, `L = Σ_b (n_b / n) L_b` and `∇L = Σ_b (n_b / n) ∇L_b`. Each sub-batch runs on its
+/// own [`replica`]; the gradients are summed in sub-batch order, so the result does not depend
+/// on the thread count.
+pub fn step_gradients(
+    net: &CvaeNet,
+    config: &TrainConfig,
+    batch: &Batch,
+    device: &Device,
+) -> (GradientsParams, StepLoss) {
+    let n = batch.len() as f64;
+    let parts = batch.split(STEP_REPLICAS);
+    let results: Vec<(GradientsParams, [f64; 3])> = parts
+        .par_iter()
+        .map(|part| {
+            let net = replica(net);
+            let t = part.to_tensors(&config.cvae, device);
+            let fwd = net.forward(&config.cvae, &t, false);
+            let l = loss(&fwd, t.grasps.clone().expect("training grasps"));
+            let w = part.len() as f64 / n;
+            let grads = GradientsParams::from_grads(l.total.clone().mul_scalar(w).backward(), &net);
+            let terms = [l.total, l.recon, l.kl].map(|v| w * v.into_scalar::<f32>() as f64);
+            (grads, terms)
+        })
+        .collect();
+    let mut sum = GradientsAccumulator::<CvaeNet>::new();
+    let mut terms = [0.0; 3];
+    for (grads, t) in results {
+        sum.accumulate(net, grads);
+        for (a, b) in terms.iter_mut().zip(t) {
+            *a += b;
+        }
+    }
     let out = StepLoss {
-        total: l.total.into_scalar::<f32>() as f64,
-        recon: l.recon.into_scalar::<f32>() as f64,
-        kl: l.kl.into_scalar::<f32>() as f64,
+        total: terms[0],
+        recon: terms[1],
+        kl: terms[2],
     };
-    (net, out)
+    (sum.grads(), out)
 }
 
 /// `loss.csv` with one row per logged point.
 fn write_csv(out: &Path, history: &[LogRow]) -> Result<(), TrainError> {
-    let mut s = String::from("step,epoch,loss,recon_m,kl,val_recon_cm\n");
+    let mut s = String::from("step,epoch,loss,recon_m,kl,val_recon_cm,val_mae_cm\n");
     for r in history {
         s.push_str(&format!(
-            "{},{:.4},{:.6e},{:.6e},{:.6e},{:.4}\n",
-            r.step, r.epoch, r.loss, r.recon_m, r.kl, r.val_recon_cm
+            "{},{:.4},{:.6e},{:.6e},{:.6e},{:.4},{:.4}\n",
+            r.step, r.epoch, r.loss, r.recon_m, r.kl, r.val_recon_cm, r.val_mae_cm
         ));
     }
     Ok(write_atomic(&out.join("loss.csv"), s.as_bytes())?)
@@ -414,7 +497,10 @@ pub fn run(
         }
     };
 
-    let mut val_cm = history.last().map(|r: &LogRow| r.val_recon_cm);
+    let mut val = history.last().map(|r: &LogRow| Validation {
+        mae_cm: r.val_mae_cm,
+        fingertip_cm: r.val_recon_cm,
+    });
     let (mut acc_loss, mut acc_recon, mut acc_kl, mut acc_n) = (0.0, 0.0, 0.0, 0u64);
     let mut epoch_cache: Option<(u64, Vec<Vec<Vec<usize>>>)> = None;
     let mut train_seconds = 0.0;
@@ -444,7 +530,7 @@ pub fn run(
         let done = step + 1;
         if done.is_multiple_of(config.val_every) || done == total {
             let v = validate(&net, &config.cvae, &val_batches, &device);
-            val_cm = Some(v);
+            val = Some(v);
             let n = acc_n.max(1) as f64;
             history.push(LogRow {
                 step: done,
@@ -452,7 +538,8 @@ pub fn run(
                 loss: acc_loss / n,
                 recon_m: acc_recon / n,
                 kl: acc_kl / n,
-                val_recon_cm: v,
+                val_recon_cm: v.fingertip_cm,
+                val_mae_cm: v.mae_cm,
             });
             (acc_loss, acc_recon, acc_kl, acc_n) = (0.0, 0.0, 0.0, 0);
             write_csv(out, &history)?;
@@ -474,10 +561,10 @@ pub fn run(
             step: done,
             total,
             loss: last_loss,
-            val_recon_cm: val_cm,
+            val_recon_cm: val.map(|v| v.fingertip_cm),
         });
     }
-    let val_recon_cm = match val_cm {
+    let val = match val {
         Some(v) => v,
         None => validate(&net, &config.cvae, &val_batches, &device),
     };
@@ -485,7 +572,8 @@ pub fn run(
         format: FORMAT.into(),
         cvae: config.cvae.clone(),
         steps: total,
-        val_recon_cm: Some(val_recon_cm),
+        val_recon_cm: Some(val.fingertip_cm),
+        val_mae_cm: Some(val.mae_cm),
     };
     save_model(out, &net, &file)?;
     Ok(TrainReport {
@@ -495,7 +583,8 @@ pub fn run(
         train_grasps: split.train.len(),
         val_grasps: split.val.len(),
         val_evaluated,
-        val_recon_cm,
+        val_recon_cm: val.fingertip_cm,
+        val_mae_cm: val.mae_cm,
         final_loss: history.last().map_or(last_loss, |r| r.loss),
         train_seconds,
         samples_per_second: samples as f64 / train_seconds.max(1e-9),
