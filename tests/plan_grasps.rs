@@ -102,7 +102,7 @@ fn rejects_resamples_keeps_distinct_certified_grasps_and_reports_the_run() {
     assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
     assert_eq!(j["rejections"]["errors"].as_u64().unwrap(), 1);
     let by_check = j["rejections"]["by_check"].as_object().unwrap();
-    assert_eq!(by_check.len(), 9, "every check named");
+    assert_eq!(by_check.len(), 10, "every check named");
     let per = j["per_grasp"].as_array().unwrap();
     assert_eq!(per.len(), report.grasps.len());
     let samples: u64 = per.iter().map(|g| g["samples"].as_u64().unwrap()).sum();

@@ -47,6 +47,30 @@ pub struct ObjectArgs {
     /// Mass of a --mesh or --cloud object in kg (a cloud's default: 500 kg/m³ × its volume).
     #[arg(long, requires = "object_file", value_parser = positive_real)]
     pub mass: Option<Real>,
+    /// The camera a --cloud was seen from, "x y z" (metres, world frame): the cloud is one
+    /// view, the hand stays out of the space hidden behind it and the contacts lie on what
+    /// was seen. Default: estimated from the normals (0.5 m out along their mean), the cloud
+    /// taken as one view when 90 % of them face that point, else as a whole surface.
+    #[arg(long, value_name = "X Y Z", requires = "cloud", value_parser = parse_camera, allow_hyphen_values = true)]
+    pub camera: Option<crate::math::Point3>,
+}
+
+/// A `value_parser` for a camera position "x y z": three finite numbers, metres (commas
+/// allowed between them).
+pub fn parse_camera(s: &str) -> Result<crate::math::Point3, FlagValueError> {
+    let v: Vec<Real> = s
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+        .map(str::parse::<Real>)
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}; give the camera position as \"x y z\" in metres"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(crate::math::Point3::new(x, y, z)),
+        _ => Err(format!(
+            "`{s}`: expected three finite numbers \"x y z\" (metres, world frame), e.g. --camera \"0.35 0 0.4\""
+        )
+        .into()),
+    }
 }
 
 impl ObjectArgs {
@@ -59,7 +83,14 @@ impl ObjectArgs {
                 let name = path
                     .file_stem()
                     .map_or_else(|| "cloud".into(), |s| s.to_string_lossy().into_owned());
-                Object::from_cloud(name, cloud, self.mass, Default::default())
+                Object::from_view(
+                    name,
+                    cloud,
+                    self.camera,
+                    self.mass,
+                    Default::default(),
+                    &Default::default(),
+                )
             }
             (None, None) => Object::from_catalogue(&self.object, self.ycb_dir.as_deref()),
         }

@@ -8,10 +8,19 @@
 //! distance is then the cloud's implicit surface, and its `mesh` holds the cloud's points as
 //! vertices without faces, so the collision samples of [`crate::grasp::Scene::new`] and the
 //! object radius come from the points.
+//!
+//! A cloud from one camera ([`Object::from_view`]) becomes the solid of its shadow volume
+//! ([`crate::geometry::cloud::shadow`]): the observed surface and the space hidden behind it,
+//! a closed mesh the hand must stay out of, with the observed points kept in
+//! [`Object::observed`] for the contacts must lie on them.
 
 use super::catalogue::{find, CatalogueError};
+use super::cloud::shadow::{
+    check_camera, estimate_camera, shadow_mesh, ObservedView, ShadowConfig,
+    OBSERVED_TOLERANCE_SPACINGS,
+};
 use super::cloud::{
-    downsample_to, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud,
+    downsample_to, median_spacing, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud,
     DEFAULT_NORMAL_NEIGHBOURS,
 };
 use super::mesh::Mesh;
@@ -69,6 +78,9 @@ pub struct Object {
     pub com: Point3,
     /// Signed distance to `mesh`.
     pub sdf: ObjectSdf,
+    /// For a single camera view ([`Object::from_view`]): the camera and the points it saw,
+    /// the only surface contacts may lie on. `None` for a mesh or a complete cloud.
+    pub observed: Option<ObservedView>,
     /// Body-frame structures built from `mesh` and `sdf` on first use and shared by every
     /// scene of this object (each rest pose, each planning run).
     pub(crate) derived: Derived,
@@ -117,6 +129,7 @@ impl Object {
             mass,
             com,
             sdf,
+            observed: None,
             derived: Derived::default(),
         }
     }
@@ -170,31 +183,9 @@ impl Object {
         config: CloudSurfaceConfig,
     ) -> Result<Object, ObjectError> {
         let name = name.into();
-        let before = cloud.points.len();
-        let (cloud, cell) = downsample_to(cloud, config.max_points)?;
-        if let Some(cell) = cell {
-            tracing::warn!(
-                "{}: {before} points are over the limit of {}; voxel-downsampled ({:.2} mm voxels) to {} points",
-                cloud.source,
-                config.max_points,
-                1e3 * cell,
-                cloud.points.len()
-            );
-        }
-        let cloud = cloud.with_normals(DEFAULT_NORMAL_NEIGHBOURS)?;
+        let (cloud, cell) = prepare(cloud, &config)?;
         let surface = CloudSurface::new(&cloud, config)?;
-        // A thinned cloud's hull (for the mass only) comes from a coarser copy: parry's hull of
-        // 2 × 200,000 points takes seconds, and the volume changes by about a voxel's depth.
-        let hull = match cell {
-            Some(_) => shadow_hull(&downsample_to(cloud.clone(), HULL_POINTS)?.0)?,
-            None => shadow_hull(&cloud)?,
-        };
-        let volume = hull.volume();
-        let mass = mass.unwrap_or(DEFAULT_CLOUD_DENSITY * volume);
-        if !(mass.is_finite() && mass > 0.0) {
-            return Err(ObjectError::InvalidMass { name, mass });
-        }
-        let com = hull.center_of_mass();
+        let (mass, com) = mass_and_com(&name, &cloud, cell, mass)?;
         Ok(Object {
             name,
             mesh: Mesh::new(cloud.source.clone(), cloud.points, Vec::new()),
@@ -202,9 +193,134 @@ impl Object {
             mass,
             com,
             sdf: ObjectSdf::from_cloud(surface),
+            observed: None,
             derived: Derived::default(),
         })
     }
+
+    /// A point cloud that may be one camera view: with `camera` given (world frame), or when
+    /// the camera estimated from the normals ([`estimate_camera`]) sees at least
+    /// [`crate::geometry::cloud::shadow::SINGLE_VIEW_FACING`] of them facing it, the object is
+    /// the view's shadow volume ([`shadow_mesh`] with `shadow`): its mesh, signed distance and
+    /// the solvers' grid are the closed solid of the observed surface and the space hidden
+    /// behind it, and [`Object::observed`] keeps the observed points (normals turned to face
+    /// the camera) with a contact tolerance of [`OBSERVED_TOLERANCE_SPACINGS`] median
+    /// spacings. Otherwise (normals facing every way: a complete or fused cloud) it is
+    /// [`Object::from_cloud`], with a log line saying so. Mass and centre of mass are
+    /// [`Object::from_cloud`]'s.
+    ///
+    /// Errors: those of [`Object::from_cloud`], and a camera that is not finite, not above the
+    /// table or does not see the cloud ([`check_camera`]).
+    pub fn from_view(
+        name: impl Into<String>,
+        cloud: PointCloud,
+        camera: Option<Point3>,
+        mass: Option<Real>,
+        config: CloudSurfaceConfig,
+        shadow: &ShadowConfig,
+    ) -> Result<Object, ObjectError> {
+        let name = name.into();
+        if let Some(eye) = &camera {
+            check_camera(eye, &cloud.points, "--camera")?;
+        }
+        let (mut cloud, cell) = prepare(cloud, &config)?;
+        let normals = cloud.normals.clone().unwrap_or_default();
+        let eye = match camera {
+            Some(eye) => eye,
+            None => match estimate_camera(&cloud.points, &normals) {
+                Some(est) if est.is_single_view() => {
+                    tracing::info!(
+                        "{}: one camera view ({:.0} % of the normals face the estimated camera at ({:.3}, {:.3}, {:.3}) m); the hidden space behind it is kept free of the hand (--camera to give it)",
+                        cloud.source,
+                        100.0 * est.facing,
+                        est.eye.x,
+                        est.eye.y,
+                        est.eye.z
+                    );
+                    est.eye
+                }
+                est => {
+                    tracing::info!(
+                        "{}: not one camera view (only {:.0} % of the normals face one camera); planning on the whole cloud's surface (--camera forces single-view treatment)",
+                        cloud.source,
+                        100.0 * est.map_or(0.0, |e| e.facing)
+                    );
+                    return Object::from_cloud(name, cloud, mass, config);
+                }
+            },
+        };
+        check_camera(&eye, &cloud.points, "--camera")?;
+        if let Some(n) = &mut cloud.normals {
+            for (p, n) in cloud.points.iter().zip(n.iter_mut()) {
+                if n.dot(&(eye - p)) < 0.0 {
+                    *n = -*n;
+                }
+            }
+        }
+        let surface = CloudSurface::new(&cloud, config)?;
+        let mesh = shadow_mesh(&cloud.points, &eye, Some(&surface), shadow, &cloud.source)?;
+        let (mass, com) = mass_and_com(&name, &cloud, cell, mass)?;
+        let tolerance = OBSERVED_TOLERANCE_SPACINGS * median_spacing(&cloud.points);
+        let normals = cloud.normals.clone().unwrap_or_default();
+        let observed =
+            ObservedView::new(eye, cloud.points, normals, tolerance).ok_or_else(|| {
+                CloudError::BadParameter(format!("{}: no finite observed points", cloud.source))
+            })?;
+        let sdf = ObjectSdf::new(&mesh);
+        Ok(Object {
+            name,
+            mesh,
+            mesh_to_body: Iso3::identity(),
+            mass,
+            com,
+            sdf,
+            observed: Some(observed),
+            derived: Derived::default(),
+        })
+    }
+}
+
+/// The cloud thinned to `config.max_points` (with a log line) and with normals, and the
+/// voxel size used when it was thinned.
+fn prepare(
+    cloud: PointCloud,
+    config: &CloudSurfaceConfig,
+) -> Result<(PointCloud, Option<Real>), CloudError> {
+    let before = cloud.points.len();
+    let (cloud, cell) = downsample_to(cloud, config.max_points)?;
+    if let Some(cell) = cell {
+        tracing::warn!(
+                "{}: {before} points are over the limit of {}; voxel-downsampled ({:.2} mm voxels) to {} points",
+                cloud.source,
+                config.max_points,
+                1e3 * cell,
+                cloud.points.len()
+            );
+    }
+    Ok((cloud.with_normals(DEFAULT_NORMAL_NEIGHBOURS)?, cell))
+}
+
+/// `mass` (else [`DEFAULT_CLOUD_DENSITY`] × the shadow hull's volume) and the hull's centroid.
+fn mass_and_com(
+    name: &str,
+    cloud: &PointCloud,
+    cell: Option<Real>,
+    mass: Option<Real>,
+) -> Result<(Real, Point3), ObjectError> {
+    // A thinned cloud's hull (for the mass only) comes from a coarser copy: parry's hull of
+    // 2 × 200,000 points takes seconds, and the volume changes by about a voxel's depth.
+    let hull = match cell {
+        Some(_) => shadow_hull(&downsample_to(cloud.clone(), HULL_POINTS)?.0)?,
+        None => shadow_hull(cloud)?,
+    };
+    let mass = mass.unwrap_or(DEFAULT_CLOUD_DENSITY * hull.volume());
+    if !(mass.is_finite() && mass > 0.0) {
+        return Err(ObjectError::InvalidMass {
+            name: name.to_string(),
+            mass,
+        });
+    }
+    Ok((mass, hull.center_of_mass()))
 }
 
 /// The convex hull of a cloud's points and their projections onto z = 0, as a mesh.

@@ -18,6 +18,7 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
+//! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
@@ -111,11 +112,14 @@ pub enum Check {
     /// The pregrasp or the closing path overlaps the object, the table or the hand, or a
     /// finger cannot open.
     Approach,
+    /// A contact of a single-view object farther than its tolerance from every observed
+    /// point: on the hidden side of its shadow volume, where the object may not be.
+    Unobserved,
 }
 
 impl Check {
     /// Every check, in report order.
-    pub const ALL: [Check; 9] = [
+    pub const ALL: [Check; 10] = [
         Check::Band,
         Check::ObjectClearance,
         Check::TableClearance,
@@ -125,6 +129,7 @@ impl Check {
         Check::Wrench,
         Check::Margin,
         Check::Approach,
+        Check::Unobserved,
     ];
 
     /// Its name in reports and JSON, e.g. `object clearance`.
@@ -139,6 +144,7 @@ impl Check {
             Check::Wrench => "wrench",
             Check::Margin => "margin",
             Check::Approach => "approach",
+            Check::Unobserved => "unobserved contact",
         }
     }
 }
@@ -438,6 +444,20 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                     format!("{finger} contact: no patch normal: {e}"),
                 );
                 variation.push(Real::NAN);
+            }
+        }
+        if let Some(view) = &scene.object.observed {
+            let local = scene.body_to_world.inverse_transform_point(&contact.point);
+            let gap = view.distance(&local);
+            if !(gap <= view.tolerance) {
+                fail(
+                    Check::Unobserved,
+                    format!(
+                        "{finger} contact {:.2} mm from the nearest observed point > {:.2} mm: on the hidden side of the view",
+                        1e3 * gap,
+                        1e3 * view.tolerance
+                    ),
+                );
             }
         }
         tip_centers.push(center);

@@ -81,14 +81,24 @@ pub use crate::geometry::camera::TABLE_MARGIN;
 
 /// The cloud the network observes, world frame: for a mesh its complete cloud of `n` points
 /// ([`complete_cloud`], the dataset's own), for an object given as a cloud its own points
-/// with those within [`TABLE_MARGIN`] of the table left out. Normals are the surface's
-/// outward normals.
+/// with those within [`TABLE_MARGIN`] of the table left out, for a single view
+/// ([`crate::geometry::object::Object::observed`]) the observed points alone (not samples of
+/// its shadow volume) likewise. Normals are the surface's outward normals.
 pub fn observed_cloud(
     scene: &Scene,
     n: usize,
     seed: u64,
 ) -> crate::Result<(Vec<Point3>, Vec<Vec3>)> {
     let object = scene.object;
+    if let Some(view) = &object.observed {
+        return Ok(view
+            .points
+            .iter()
+            .zip(&view.normals)
+            .map(|(p, n)| (scene.body_to_world * p, scene.body_to_world.rotation * n))
+            .filter(|(p, _)| p.z >= TABLE_MARGIN)
+            .unzip());
+    }
     if !object.mesh.faces.is_empty() {
         return Ok(complete_cloud(object, &scene.body_to_world, n, seed)?);
     }

@@ -16,18 +16,21 @@
 //!
 //! # Parts
 //! [`io`] reads files (`pcd` the PCL format), [`normals`] estimates normals, [`index`]
-//! finds neighbours, and [`surface`] answers signed-distance queries from the cloud.
+//! finds neighbours, [`surface`] answers signed-distance queries from the cloud, and
+//! [`shadow`] turns one camera view into the solid of what it saw and what it could not.
 
 pub mod index;
 pub mod io;
 pub mod normals;
 pub(crate) mod pcd;
+pub mod shadow;
 pub mod surface;
 pub mod voxel;
 
 pub use index::{median_spacing, PointIndex};
 pub use io::load_cloud;
 pub use normals::{estimate_normals, DEFAULT_NORMAL_NEIGHBOURS};
+pub use shadow::{estimate_camera, shadow_mesh, CameraEstimate, ObservedView, ShadowConfig};
 pub use surface::{CloudQuery, CloudSurface, CloudSurfaceConfig, ImplicitValue};
 pub use voxel::{downsample_to, DEFAULT_MAX_SURFACE_POINTS};
 

@@ -1,0 +1,519 @@
+//! The shadow volume of a single camera view: the observed surface and the space hidden
+//! behind it, as one closed, consistently oriented, 2-manifold triangle mesh.
+//!
+//! A camera at `o` sees the front of an object. Whatever it did not see may be object, so a
+//! hand planned on the view must stay out of every point behind the observed surface along
+//! the rays from `o`. [`shadow_mesh`] builds that region as a solid, so every collision
+//! test, signed distance and certificate that works on a mesh keeps the hand out of it.
+//!
+//! # Construction
+//! 1. **Depth image.** The camera looks at the cloud's centroid ([`look_at`]). A point with
+//!    camera coordinates `(x, y, z)` falls in the pixel of `(x/z, y/z)` on a square grid of
+//!    pitch `h = pitch_spacings · s / z̄` (`s` the median point spacing, `z̄` the median depth),
+//!    so a pixel is about `pitch_spacings` point spacings wide at the object. Each pixel keeps
+//!    the nearest depth `z` of its points.
+//! 2. **Mask.** A morphological closing (dilation then erosion, a square of `2·closing + 1`
+//!    pixels) fills the small holes of sparse sampling, which would otherwise be free tunnels
+//!    through the object; a filled pixel takes the mean depth of the observed pixels in its
+//!    window. Pixels with no 8-neighbour are dropped. Then every 2 × 2 block whose two
+//!    occupied pixels touch only at a corner gets a third pixel, so no corner is a bow tie.
+//! 3. **Front surface.** Each pixel is a square whose corners lie on the corner rays
+//!    `d = R (a, b, 1)` at the mean depth of the pixels sharing the corner, then moved along
+//!    the ray onto the cloud's implicit surface `f = 0` by Newton steps
+//!    `z ← z − f(o + z d)/(∇f·d)` when given one (smoother normals than raw depths; a step
+//!    that does not converge within one pitch keeps the raw depth).
+//! 4. **Back surface.** Each front corner `o + z d` is pushed along its ray to the table plane
+//!    `z_world = 0`, at most `max_thickness` and at least `min_thickness` behind the front.
+//! 5. **Walls.** Every boundary edge of the front (silhouettes and holes) is joined to its
+//!    back copy by two triangles along the rays.
+//!
+//! The front faces the camera, the back faces away, the walls outward. For a triangle of
+//! three rays with front depths `tᵢ` and back depths `sᵢ > tᵢ`, a ray `r = Σμᵢdᵢ` inside
+//! their cone meets the planes at `1/Σ(μᵢ/tᵢ) < 1/Σ(μᵢ/sᵢ)`: front and back never cross, so
+//! the surface is embedded. Depth discontinuities are not split: the slope joining a near and
+//! a far pixel closes the space between them, which may be free, so the volume errs on the
+//! side of caution.
+//!
+//! # Camera estimate
+//! Every normal of a view faces its camera, so [`estimate_camera`] puts the camera at
+//! `c + ESTIMATED_CAMERA_DISTANCE · n̄/|n̄|` (`c` the centroid, `n̄` the mean unit normal)
+//! and calls the cloud a single view when at least [`SINGLE_VIEW_FACING`] of the normals
+//! face that point. A complete or fused cloud has normals facing every way and fails.
+
+use super::{bounds, median_spacing, CloudError, CloudSurface, PointIndex};
+use crate::geometry::camera::look_at;
+use crate::geometry::mesh::Mesh;
+use crate::math::{Point3, Real, Vec3};
+
+/// How far from the centroid [`estimate_camera`] puts the camera, metres (the dataset's
+/// views are 0.4–0.7 m away).
+pub const ESTIMATED_CAMERA_DISTANCE: Real = 0.5;
+
+/// The fraction of normals that must face the estimated camera for a cloud to be one view.
+pub const SINGLE_VIEW_FACING: Real = 0.9;
+
+/// The largest angle between the optical axis and the ray to a point, degrees: a camera
+/// closer than this allows is inside or beside the cloud.
+pub const MAX_RAY_ANGLE_DEG: Real = 60.0;
+
+/// Most pixels of the depth image.
+const MAX_PIXELS: usize = 4_000_000;
+
+/// How a shadow volume is built (module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadowConfig {
+    /// Pixel pitch at the object in median point spacings.
+    pub pitch_spacings: Real,
+    /// Radius of the closing, pixels.
+    pub closing: usize,
+    /// Largest depth of the hidden space behind the front, metres, along the ray.
+    pub max_thickness: Real,
+    /// Smallest depth behind the front, metres: a front point on the table still bounds a
+    /// solid.
+    pub min_thickness: Real,
+}
+
+impl Default for ShadowConfig {
+    /// 1.5 spacings a pixel, a 2-pixel closing, 0.3 m at most (more than any one-hand
+    /// object) and 1 mm at least behind the front.
+    fn default() -> Self {
+        Self {
+            pitch_spacings: 1.5,
+            closing: 2,
+            max_thickness: 0.3,
+            min_thickness: 1e-3,
+        }
+    }
+}
+
+/// A camera position estimated from a cloud's normals ([`estimate_camera`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraEstimate {
+    /// The estimated camera centre, world frame.
+    pub eye: Point3,
+    /// The fraction of normals `n̂ᵢ` with `n̂ᵢ·(eye − pᵢ) > 0`.
+    pub facing: Real,
+}
+
+impl CameraEstimate {
+    /// True when the cloud looks like one view: at least [`SINGLE_VIEW_FACING`] of its
+    /// normals face `eye`.
+    pub fn is_single_view(&self) -> bool {
+        self.facing >= SINGLE_VIEW_FACING
+    }
+}
+
+/// The camera of a view estimated from its outward normals (module docs); `None` for an
+/// empty cloud or normals that cancel out.
+pub fn estimate_camera(points: &[Point3], normals: &[Vec3]) -> Option<CameraEstimate> {
+    if points.is_empty() || normals.len() != points.len() {
+        return None;
+    }
+    let centroid = centroid(points);
+    let mean: Vec3 = normals.iter().sum::<Vec3>() / normals.len() as Real;
+    if !(mean.norm() > 1e-6) {
+        return None;
+    }
+    let eye = centroid + ESTIMATED_CAMERA_DISTANCE * mean.normalize();
+    Some(CameraEstimate {
+        eye,
+        facing: facing_fraction(points, normals, &eye),
+    })
+}
+
+/// The fraction of normals `n̂ᵢ` with `n̂ᵢ·(eye − pᵢ) > 0` (0 for no points).
+pub fn facing_fraction(points: &[Point3], normals: &[Vec3], eye: &Point3) -> Real {
+    let facing = points
+        .iter()
+        .zip(normals)
+        .filter(|(p, n)| n.dot(&(eye - *p)) > 0.0)
+        .count();
+    facing as Real / points.len().max(1) as Real
+}
+
+/// Checks that `eye` can be the camera of `points`: finite, above the table (z > 0), and
+/// seeing every point within [`MAX_RAY_ANGLE_DEG`] of its axis towards their centroid.
+/// `what` names the flag or estimate in the message.
+pub fn check_camera(eye: &Point3, points: &[Point3], what: &str) -> Result<(), CloudError> {
+    let err = |m: String| CloudError::BadParameter(format!("{what}: {m}"));
+    if !eye.coords.iter().all(|x| x.is_finite()) {
+        return Err(err(format!(
+            "camera ({}, {}, {}) is not finite; give \"x y z\" in metres",
+            eye.x, eye.y, eye.z
+        )));
+    }
+    if eye.z <= 0.0 {
+        return Err(err(format!(
+            "camera z = {:.3} m is not above the table top z = 0; give the camera position the view was taken from (world frame, metres)",
+            eye.z
+        )));
+    }
+    if points.is_empty() {
+        return Err(err("the cloud has no points".into()));
+    }
+    let c = centroid(points);
+    if (c - eye).norm() < 1e-6 {
+        return Err(err(
+            "camera at the cloud's centroid; give the position the view was taken from".into(),
+        ));
+    }
+    let cam = look_at(eye, &c);
+    let cos_max = MAX_RAY_ANGLE_DEG.to_radians().cos();
+    for (i, p) in points.iter().enumerate() {
+        let q = cam.inverse_transform_point(p);
+        let cos = q.z / q.coords.norm();
+        if !(cos >= cos_max) {
+            return Err(err(format!(
+                "point {i} ({:.3}, {:.3}, {:.3}) is {:.0}° off the camera's axis to the cloud (at most {MAX_RAY_ANGLE_DEG}°): the camera ({:.3}, {:.3}, {:.3}) is inside, beside or behind the cloud; give the position the view was taken from, e.g. 0.5 m from the object",
+                p.x,
+                p.y,
+                p.z,
+                cos.clamp(-1.0, 1.0).acos().to_degrees(),
+                eye.x,
+                eye.y,
+                eye.z
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The shadow volume of `points` seen from `eye` (module docs), world frame, table at
+/// z = 0. `surface` (the cloud's implicit surface) smooths the front; `source` names the
+/// cloud in errors and in the mesh. Checks `eye` with [`check_camera`] first.
+pub fn shadow_mesh(
+    points: &[Point3],
+    eye: &Point3,
+    surface: Option<&CloudSurface>,
+    config: &ShadowConfig,
+    source: &str,
+) -> Result<Mesh, CloudError> {
+    let bad = |m: String| CloudError::BadParameter(format!("{source}: shadow volume: {m}"));
+    check_camera(eye, points, source)?;
+    if !(config.pitch_spacings > 0.0
+        && config.max_thickness > config.min_thickness
+        && config.min_thickness > 0.0)
+    {
+        return Err(bad(format!("invalid settings {config:?}")));
+    }
+    let cam = look_at(eye, &centroid(points));
+    let local: Vec<Point3> = points
+        .iter()
+        .map(|p| cam.inverse_transform_point(p))
+        .collect();
+    let mut depths: Vec<Real> = local.iter().map(|q| q.z).collect();
+    depths.sort_by(|a, b| a.total_cmp(b));
+    let z_med = depths[depths.len() / 2];
+    let spacing = median_spacing(points);
+    if !(spacing > 0.0) {
+        return Err(bad(
+            "the points have no spacing (fewer than two distinct points)".into(),
+        ));
+    }
+    let pitch_m = config.pitch_spacings * spacing;
+    let h = pitch_m / z_med;
+    let ab: Vec<(Real, Real)> = local.iter().map(|q| (q.x / q.z, q.y / q.z)).collect();
+    let (lo, hi) = bounds(
+        &ab.iter()
+            .map(|&(a, b)| Point3::new(a, b, 0.0))
+            .collect::<Vec<_>>(),
+    );
+    // A margin of closing + 2 pixels keeps every dilated pixel and corner inside the image.
+    let margin = config.closing + 2;
+    let (a0, b0) = (lo.x - margin as Real * h, lo.y - margin as Real * h);
+    let w = ((hi.x - lo.x) / h).floor() as usize + 2 * margin + 1;
+    let ht = ((hi.y - lo.y) / h).floor() as usize + 2 * margin + 1;
+    if w.saturating_mul(ht) > MAX_PIXELS {
+        return Err(bad(format!(
+            "a {w} × {ht} depth image at {:.2} mm pitch is too large; thin the cloud or give a camera that sees it whole",
+            1e3 * pitch_m
+        )));
+    }
+    let mut img = DepthImage::new(w, ht);
+    for (&(a, b), q) in ab.iter().zip(&local) {
+        let i = ((a - a0) / h).floor() as usize;
+        let j = ((b - b0) / h).floor() as usize;
+        let d = img.at_mut(i, j);
+        *d = d.min(q.z);
+    }
+    img.close(config.closing);
+    img.drop_isolated();
+    img.fix_bow_ties();
+
+    // Corners (i, j), i in 0..=w, j in 0..=ht, at a = a0 + i h, b = b0 + j h.
+    let (cw, ch) = (w + 1, ht + 1);
+    let mut corner_index = vec![u32::MAX; cw * ch];
+    let mut front = Vec::new();
+    let mut back = Vec::new();
+    for j in 0..ch {
+        for i in 0..cw {
+            let mut sum = 0.0;
+            let mut n = 0usize;
+            for (di, dj) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                if i >= di && j >= dj && i - di < w && j - dj < ht {
+                    let d = img.at(i - di, j - dj);
+                    if d.is_finite() {
+                        sum += d;
+                        n += 1;
+                    }
+                }
+            }
+            if n == 0 {
+                continue;
+            }
+            let dir = cam.rotation * Vec3::new(a0 + i as Real * h, b0 + j as Real * h, 1.0);
+            let mut z = sum / n as Real;
+            if let Some(s) = surface {
+                z = onto_surface(s, eye, &dir, z, pitch_m / dir.norm());
+            }
+            let t_table = if dir.z < 0.0 {
+                -eye.z / dir.z
+            } else {
+                Real::INFINITY
+            };
+            let len = dir.norm();
+            let zb = t_table
+                .min(z + config.max_thickness / len)
+                .max(z + config.min_thickness / len);
+            corner_index[j * cw + i] = front.len() as u32;
+            front.push(eye + dir * z);
+            back.push(eye + dir * zb);
+        }
+    }
+    let nf = front.len() as u32;
+    let mut vertices = front;
+    vertices.extend(back);
+    let mut faces = Vec::new();
+    let c = |i: usize, j: usize| corner_index[j * cw + i];
+    for j in 0..ht {
+        for i in 0..w {
+            if !img.at(i, j).is_finite() {
+                continue;
+            }
+            let (p00, p10, p01, p11) = (c(i, j), c(i + 1, j), c(i, j + 1), c(i + 1, j + 1));
+            // (a, b) image axes: (i,j) → (i,j+1) → (i+1,j) turns clockwise seen from the
+            // camera, so the normal faces it.
+            faces.push([p00, p01, p10]);
+            faces.push([p10, p01, p11]);
+            faces.push([p00 + nf, p10 + nf, p01 + nf]);
+            faces.push([p10 + nf, p11 + nf, p01 + nf]);
+            // The square's edges in its front winding, each with the pixel across it.
+            let edges = [
+                (p00, p01, i.checked_sub(1).map(|x| (x, j))),
+                (p01, p11, Some((i, j + 1))),
+                (p11, p10, Some((i + 1, j))),
+                (p10, p00, j.checked_sub(1).map(|y| (i, y))),
+            ];
+            for (a, b, across) in edges {
+                let open = across.is_none_or(|(x, y)| !img.get(x, y).is_finite());
+                if open {
+                    faces.push([b, a, a + nf]);
+                    faces.push([b, a + nf, b + nf]);
+                }
+            }
+        }
+    }
+    if faces.is_empty() {
+        return Err(bad("no pixel of the depth image is occupied".into()));
+    }
+    Ok(Mesh::new(format!("shadow of {source}"), vertices, faces))
+}
+
+/// How far a contact may lie from every observed point, in median point spacings: the
+/// front surface runs between points, so a contact on it is within about one spacing of one;
+/// 2.5 spacings admit the noise and reject the walls and the back.
+pub const OBSERVED_TOLERANCE_SPACINGS: Real = 2.5;
+
+/// A single view's camera and the points it saw (world frame), for the contacts must lie on
+/// what was seen.
+#[derive(Debug)]
+pub struct ObservedView {
+    /// The camera centre.
+    pub camera: Point3,
+    /// The observed points.
+    pub points: Vec<Point3>,
+    /// Their unit normals, facing the camera.
+    pub normals: Vec<Vec3>,
+    /// Largest distance from a contact to the nearest observed point, metres.
+    pub tolerance: Real,
+    index: PointIndex,
+}
+
+impl ObservedView {
+    /// The view of `points` (with `normals`) from `camera`; `None` when the points are empty
+    /// or not finite, or the counts differ.
+    pub fn new(
+        camera: Point3,
+        points: Vec<Point3>,
+        normals: Vec<Vec3>,
+        tolerance: Real,
+    ) -> Option<Self> {
+        if normals.len() != points.len() {
+            return None;
+        }
+        let index = PointIndex::new(&points)?;
+        Some(Self {
+            camera,
+            points,
+            normals,
+            tolerance,
+            index,
+        })
+    }
+
+    /// Distance from `p` to the nearest observed point, metres.
+    pub fn distance(&self, p: &Point3) -> Real {
+        self.index.nearest(p).1.sqrt()
+    }
+
+    /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
+    pub fn sees(&self, p: &Point3) -> bool {
+        self.distance(p) <= self.tolerance
+    }
+}
+
+/// Moves `o + z d` along `d` onto `f = 0` (module docs, step 3); keeps `z` when Newton's
+/// method does not converge within `max_shift`.
+fn onto_surface(s: &CloudSurface, eye: &Point3, d: &Vec3, z0: Real, max_shift: Real) -> Real {
+    let mut z = z0;
+    for _ in 0..6 {
+        let Some(v) = s.implicit(&(eye + d * z)) else {
+            return z0;
+        };
+        let slope = v.gradient.dot(d);
+        if !(slope.abs() > 1e-9) {
+            return z0;
+        }
+        let step = v.value / slope;
+        z -= step;
+        if !(z.is_finite() && (z - z0).abs() <= max_shift) {
+            return z0;
+        }
+        if step.abs() * d.norm() < 1e-6 {
+            return z;
+        }
+    }
+    z0
+}
+
+fn centroid(points: &[Point3]) -> Point3 {
+    Point3::from(points.iter().map(|p| p.coords).sum::<Vec3>() / points.len().max(1) as Real)
+}
+
+/// Nearest depth per pixel, `+∞` where empty.
+struct DepthImage {
+    w: usize,
+    h: usize,
+    depth: Vec<Real>,
+}
+
+impl DepthImage {
+    fn new(w: usize, h: usize) -> Self {
+        Self {
+            w,
+            h,
+            depth: vec![Real::INFINITY; w * h],
+        }
+    }
+
+    fn at(&self, i: usize, j: usize) -> Real {
+        self.depth[j * self.w + i]
+    }
+
+    fn at_mut(&mut self, i: usize, j: usize) -> &mut Real {
+        &mut self.depth[j * self.w + i]
+    }
+
+    /// `+∞` outside the image.
+    fn get(&self, i: usize, j: usize) -> Real {
+        if i < self.w && j < self.h {
+            self.at(i, j)
+        } else {
+            Real::INFINITY
+        }
+    }
+
+    /// The occupied pixels within the `(2r+1)²` window of `(i, j)`: their count and mean depth.
+    fn window(&self, i: usize, j: usize, r: usize) -> (usize, Real) {
+        let (mut n, mut sum) = (0usize, 0.0);
+        for y in j.saturating_sub(r)..=(j + r).min(self.h - 1) {
+            for x in i.saturating_sub(r)..=(i + r).min(self.w - 1) {
+                let d = self.at(x, y);
+                if d.is_finite() {
+                    n += 1;
+                    sum += d;
+                }
+            }
+        }
+        (n, if n > 0 { sum / n as Real } else { Real::NAN })
+    }
+
+    /// Closing of radius `r` (module docs, step 2).
+    fn close(&mut self, r: usize) {
+        if r == 0 {
+            return;
+        }
+        let (w, h) = (self.w, self.h);
+        let dilated: Vec<bool> = (0..w * h)
+            .map(|k| self.window(k % w, k / w, r).0 > 0)
+            .collect();
+        let inside = |x: usize, y: usize| x < w && y < h && dilated[y * w + x];
+        let mut filled = self.depth.clone();
+        for j in 0..h {
+            for i in 0..w {
+                if self.at(i, j).is_finite() || !dilated[j * w + i] {
+                    continue;
+                }
+                let eroded = (j.saturating_sub(r)..=j + r)
+                    .all(|y| (i.saturating_sub(r)..=i + r).all(|x| inside(x, y)))
+                    && i >= r
+                    && j >= r;
+                if eroded {
+                    filled[j * w + i] = self.window(i, j, r).1;
+                }
+            }
+        }
+        self.depth = filled;
+    }
+
+    /// Empties pixels with no occupied 8-neighbour.
+    fn drop_isolated(&mut self) {
+        let lone: Vec<usize> = (0..self.w * self.h)
+            .filter(|&k| self.depth[k].is_finite() && self.window(k % self.w, k / self.w, 1).0 == 1)
+            .collect();
+        for k in lone {
+            self.depth[k] = Real::INFINITY;
+        }
+    }
+
+    /// Fills one empty pixel of every 2 × 2 block whose occupied pixels touch only at a
+    /// corner, until there is none.
+    fn fix_bow_ties(&mut self) {
+        loop {
+            let mut changed = false;
+            for j in 0..self.h.saturating_sub(1) {
+                for i in 0..self.w.saturating_sub(1) {
+                    let d = [
+                        self.at(i, j),
+                        self.at(i + 1, j),
+                        self.at(i, j + 1),
+                        self.at(i + 1, j + 1),
+                    ];
+                    let occ = d.map(Real::is_finite);
+                    let fill = match occ {
+                        [true, false, false, true] => Some((i + 1, j, 0.5 * (d[0] + d[3]))),
+                        [false, true, true, false] => Some((i, j, 0.5 * (d[1] + d[2]))),
+                        _ => None,
+                    };
+                    if let Some((x, y, z)) = fill {
+                        *self.at_mut(x, y) = z;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+}

@@ -1,0 +1,363 @@
+//! Single camera views (`infer --cloud` on one view): the real scans in their most probable
+//! rest pose rendered from one camera like gen_dataset's views, the shadow volume built from
+//! the view (closed, holding the true object, leaving the space in front of the surface
+//! free), the camera estimated from the normals, and grasps planned on the view that must
+//! hold on the true mesh.
+
+mod common;
+
+use dexgrasp::geometry::camera::{look_at, render_object, CameraIntrinsics};
+use dexgrasp::geometry::cloud::shadow::{estimate_camera, shadow_mesh, ShadowConfig};
+use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
+use dexgrasp::geometry::mesh::Mesh;
+use dexgrasp::geometry::mesh_io::validate;
+use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::rest_pose::stable_rest_poses;
+use dexgrasp::geometry::sample::sample_poisson_count;
+use dexgrasp::grasp::certify::{certify, CertifyConfig, CertifyOptions, Check};
+use dexgrasp::grasp::Scene;
+use dexgrasp::hand::collision::Obstacle;
+use dexgrasp::hand::{HandModel, Kinematics};
+use dexgrasp::math::{Iso3, Point3, Real, Vec3};
+use dexgrasp::pipeline::plan_grasps::{
+    observed_cloud, plan_sources, PlanConfig, Proposers, TaggedProposer,
+};
+use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer, ProposalSource};
+use std::time::Instant;
+
+/// One real scan in its most probable rest pose and the view one camera has of it.
+struct Fixture {
+    object: Object,
+    pose: Iso3,
+    world: Mesh,
+    eye: Point3,
+    cloud: PointCloud,
+}
+
+/// The scan `name` seen from elevation 45° and `azimuth_deg`, 0.5 m from its centre, with the
+/// renderer's default camera (640 × 480, 45° field of view, 0.5 mm depth noise).
+fn view_of(name: &str, azimuth_deg: Real) -> Fixture {
+    let object = Object::from_catalogue(name, Some(&common::ycb_dir())).unwrap();
+    let pose =
+        stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world;
+    let world = object.mesh.transformed(&pose);
+    let (lo, hi) = world.aabb().unwrap();
+    let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+    let (el, az) = (45f64.to_radians(), azimuth_deg.to_radians());
+    let eye = centre + 0.5 * Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+    let view = render_object(
+        &object,
+        &pose,
+        &look_at(&eye, &centre),
+        &CameraIntrinsics::default(),
+        7,
+    )
+    .unwrap();
+    let cloud = PointCloud::new(format!("view of {name}"), view.points, Some(view.normals));
+    Fixture {
+        object,
+        pose,
+        world,
+        eye,
+        cloud,
+    }
+}
+
+#[test]
+fn shadow_volume_is_closed_holds_the_true_object_and_leaves_the_front_free() {
+    for (name, az) in [("005_tomato_soup_can", 30.0), ("006_mustard_bottle", 200.0)] {
+        let f = view_of(name, az);
+        let start = Instant::now();
+        let view = Object::from_view(
+            name,
+            f.cloud.clone(),
+            Some(f.eye),
+            None,
+            CloudSurfaceConfig::default(),
+            &ShadowConfig::default(),
+        )
+        .unwrap();
+        let seconds = start.elapsed().as_secs_f64();
+        let topo = validate(&view.mesh).unwrap();
+        assert!(topo.is_watertight_manifold(), "{name}: {topo:?}");
+        assert_eq!(topo.degenerate_faces, 0, "{name}");
+        assert!(view.mesh.volume() > 0.0, "{name}: outward faces");
+        let observed = view.observed.as_ref().expect("a view");
+        let spacing = observed.tolerance / 2.5;
+
+        // Every surface point of the true object is inside the shadow or on its surface.
+        let truth = sample_poisson_count(&f.world, 4000, 1).unwrap();
+        let mut worst = Real::NEG_INFINITY;
+        for s in &truth {
+            worst = worst.max(view.sdf.signed_distance(&s.point));
+        }
+        // In front of the observed surface is free: 3 mm out along each point's normal, and
+        // 1 cm towards the camera along its ray.
+        let mut nearest_free = Real::INFINITY;
+        let mut ray_free = Real::INFINITY;
+        for (p, n) in observed.points.iter().zip(&observed.normals) {
+            nearest_free = nearest_free.min(view.sdf.signed_distance(&(p + 0.003 * n)));
+            let q = p + 0.01 * (f.eye - p).normalize();
+            ray_free = ray_free.min(view.sdf.signed_distance(&q));
+        }
+        eprintln!(
+            "{name}: {} points, spacing {:.2} mm, shadow {} faces in {seconds:.2} s; true surface at most {:.2} mm outside; 3 mm out along the normals at least {:.2} mm outside, 1 cm along the rays {:.2} mm",
+            observed.points.len(),
+            1e3 * spacing,
+            view.mesh.faces.len(),
+            1e3 * worst,
+            1e3 * nearest_free,
+            1e3 * ray_free
+        );
+        assert!(
+            worst <= 0.002,
+            "{name}: the true surface is {worst} m outside the shadow"
+        );
+        assert!(nearest_free > 0.001, "{name}: {nearest_free}");
+        assert!(ray_free > 0.0, "{name}: {ray_free}");
+        assert!(seconds < 5.0, "{name}: {seconds} s");
+
+        // The same front without the implicit surface: still closed.
+        let raw = shadow_mesh(
+            &observed.points,
+            &f.eye,
+            None,
+            &ShadowConfig::default(),
+            name,
+        )
+        .unwrap();
+        assert!(validate(&raw).unwrap().is_watertight_manifold());
+    }
+}
+
+#[test]
+fn the_camera_is_estimated_from_the_normals_of_a_view_and_a_complete_cloud_is_not_a_view() {
+    let mut worst: Real = 0.0;
+    for (name, az) in [
+        ("003_cracker_box", 10.0),
+        ("005_tomato_soup_can", 120.0),
+        ("006_mustard_bottle", 250.0),
+    ] {
+        let f = view_of(name, az);
+        let points = &f.cloud.points;
+        let centroid =
+            Point3::from(points.iter().map(|p| p.coords).sum::<Vec3>() / points.len() as Real);
+        // Given normals (rendered) and normals estimated from the points alone.
+        let estimated = f.cloud.clone();
+        let estimated = PointCloud::new("no normals", estimated.points, None)
+            .with_normals(16)
+            .unwrap();
+        for normals in [
+            f.cloud.normals.clone().unwrap(),
+            estimated.normals.clone().unwrap(),
+        ] {
+            let est = estimate_camera(points, &normals).unwrap();
+            let angle = (est.eye - centroid).angle(&(f.eye - centroid)).to_degrees();
+            eprintln!(
+                "{name}: estimated camera {angle:.1}° off, {:.0} % of the normals face it",
+                100.0 * est.facing
+            );
+            assert!(est.is_single_view(), "{name}: {}", est.facing);
+            worst = worst.max(angle);
+        }
+    }
+    assert!(worst < 40.0, "{worst}°");
+
+    // A complete cloud keeps the whole-surface treatment.
+    let object = Object::from_catalogue("005_tomato_soup_can", Some(&common::ycb_dir())).unwrap();
+    let pose =
+        stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world;
+    let (points, normals) =
+        dexgrasp::geometry::camera::complete_cloud(&object, &pose, 4000, 0).unwrap();
+    let est = estimate_camera(&points, &normals).unwrap();
+    assert!(!est.is_single_view(), "{}", est.facing);
+    let cloud = PointCloud::new("complete", points, Some(normals));
+    let o = Object::from_view(
+        "complete",
+        cloud,
+        None,
+        None,
+        CloudSurfaceConfig::default(),
+        &ShadowConfig::default(),
+    )
+    .unwrap();
+    assert!(o.observed.is_none() && o.sdf.cloud().is_some() && o.mesh.faces.is_empty());
+}
+
+#[test]
+fn bad_cameras_are_errors_naming_the_flag() {
+    let f = view_of("005_tomato_soup_can", 30.0);
+    let centroid = Point3::from(
+        f.cloud.points.iter().map(|p| p.coords).sum::<Vec3>() / f.cloud.points.len() as Real,
+    );
+    for eye in [
+        centroid,
+        Point3::new(Real::NAN, 0.0, 0.3),
+        Point3::new(0.3, 0.0, -0.1),
+        centroid + Vec3::new(0.0, 0.0, 0.01),
+    ] {
+        let e = Object::from_view(
+            "can",
+            f.cloud.clone(),
+            Some(eye),
+            None,
+            CloudSurfaceConfig::default(),
+            &ShadowConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--camera"), "{e}");
+    }
+}
+
+/// Plans on the view with the analytic proposer and re-certifies every certified grasp from
+/// its final configuration against the true mesh in the same pose.
+#[test]
+fn grasps_certified_on_a_view_hold_on_the_true_mesh() {
+    let hand = HandModel::allegro_right();
+    let mut certified_total = 0;
+    for (name, az) in [("005_tomato_soup_can", 30.0), ("006_mustard_bottle", 200.0)] {
+        let f = view_of(name, az);
+        let view = Object::from_view(
+            name,
+            f.cloud.clone(),
+            Some(f.eye),
+            None,
+            CloudSurfaceConfig::default(),
+            &ShadowConfig::default(),
+        )
+        .unwrap();
+        let scene = Scene::new(&hand, &view, Iso3::identity());
+        let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+        let mut proposer = AnalyticProposer::new(
+            &scene,
+            &points,
+            &normals,
+            &CertifyOptions::default(),
+            &AnalyticConfig::default(),
+            0,
+        )
+        .unwrap();
+        {
+            use dexgrasp::geometry::patch::{patch_normal_world, PatchConfig};
+            let mut v: Vec<Real> = points
+                .iter()
+                .step_by(20)
+                .filter_map(|p| patch_normal_world(&view.sdf, &Iso3::identity(), p, 0.006).ok())
+                .map(|n| n.variation.to_degrees())
+                .collect();
+            v.sort_by(|a, b| a.total_cmp(b));
+            let _ = PatchConfig::default();
+            eprintln!(
+                "DIAG {name}: survivors {} observed {} patch variation median {:.1} p90 {:.1} ({} ok)",
+                proposer.survivors(),
+                points.len(),
+                v[v.len() / 2],
+                v[v.len() * 9 / 10],
+                v.len()
+            );
+        }
+        let config = PlanConfig {
+            grasps: 3,
+            max_samples: 48,
+            ..PlanConfig::default()
+        };
+        let proposers = Proposers {
+            primary: TaggedProposer {
+                source: ProposalSource::Analytic,
+                proposer: &mut proposer,
+            },
+            fallback: None,
+        };
+        let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+        eprintln!(
+            "{name}: {} certified of {} samples, {} grasps; rejections {:?}",
+            report.certified,
+            report.z_samples,
+            report.grasps.len(),
+            report.rejections
+        );
+        let truth = Scene::new(&hand, &f.object, f.pose);
+        let cfg_view = CertifyConfig::for_scene(&scene);
+        let cfg_true = CertifyConfig::for_scene(&truth);
+        let names: Vec<&str> = hand.joints.iter().map(|j| j.name.as_str()).collect();
+        for g in &report.grasps {
+            let q = g.record.to_config(&names).unwrap();
+            assert!(certify(&scene, &q, &cfg_view).unwrap().certified);
+            let cert = certify(&truth, &q, &cfg_true).unwrap();
+            // No hand shape enters the true object beyond the clearance tolerance (the pads
+            // may press in as deep as their sphere's band).
+            let kin = Kinematics::new(&hand, &q);
+            for c in truth
+                .collider
+                .evaluate(&hand, &kin, Some(&truth.object_collider), true)
+            {
+                let shape = &truth.collider.shapes[c.shape];
+                if c.obstacle == Obstacle::Object && shape.fingertip.is_none() {
+                    assert!(
+                        c.distance >= -cfg_true.clearance_tol,
+                        "{name}: link {} {} mm into the true object",
+                        hand.links[shape.link].name,
+                        -1e3 * c.distance
+                    );
+                }
+            }
+            // Each contact lies within the band of the true surface.
+            for (d, tip) in cert
+                .metrics
+                .tip_signed_distances
+                .iter()
+                .zip(&cert.tip_centers)
+            {
+                assert!(
+                    *d >= cfg_true.d_min - 1e-3 && *d <= cfg_true.d_max + 1e-3,
+                    "{name}: tip at {tip} is {} mm from the true surface, band [{}, {}] mm",
+                    1e3 * d,
+                    1e3 * cfg_true.d_min,
+                    1e3 * cfg_true.d_max
+                );
+            }
+            let object_failures: Vec<_> = cert
+                .failures
+                .iter()
+                .filter(|x| x.check == Check::ObjectClearance)
+                .collect();
+            assert!(object_failures.is_empty(), "{name}: {object_failures:?}");
+            eprintln!(
+                "{name}: on the true mesh certified {} ({})",
+                cert.certified,
+                cert.failure_summary()
+            );
+        }
+        certified_total += report.grasps.len();
+    }
+    assert!(certified_total > 0, "no grasp certified on either view");
+}
+
+/// `infer --camera` with a value that is not a position, or a camera that cannot have seen
+/// the cloud, is a usage error (exit 2) naming the flag.
+#[test]
+fn infer_camera_flag_errors_are_clear() {
+    let f = view_of("005_tomato_soup_can", 30.0);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("view.xyz");
+    let text: String = f
+        .cloud
+        .points
+        .iter()
+        .map(|p| format!("{} {} {}\n", p.x, p.y, p.z))
+        .collect();
+    std::fs::write(&path, text).unwrap();
+    for camera in ["0.3 0", "0.3 nan 0.4", "a b c", "0.3 0 -0.2", "0 0 0.05"] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_infer"))
+            .arg("--cloud")
+            .arg(&path)
+            .args(["--camera", camera, "--proposer", "analytic", "--out"])
+            .arg(dir.path().join("g.json"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{camera}: {stderr}");
+        assert!(stderr.contains("--camera"), "{camera}: {stderr}");
+    }
+}
