@@ -30,6 +30,7 @@ pub use ik::{best_by_score, reach, reach_placement, solve_ik, wrist_seeds, IkOut
 pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
 
+use crate::geometry::cloud::shadow::VIEW_SURFACE_ERROR;
 use crate::grasp::certify::CertifyOptions;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
@@ -148,14 +149,25 @@ impl Default for RefineConfig {
 }
 
 impl RefineConfig {
-    /// [d_min, d_max] for the hand of `scene` (the smallest planner tip radius).
+    /// [d_min, d_max] for the hand of `scene` (the smallest planner tip radius), both lowered
+    /// by [`VIEW_SURFACE_ERROR`] for a single camera view
+    /// ([`crate::geometry::object::Object::observed`]): its front may lie that far outside
+    /// the true surface, so the tips press that much deeper into it.
     pub fn band(&self, scene: &Scene) -> (Real, Real) {
         let r = scene
             .model
             .planner_tips()
             .map(|t| t.radius)
             .fold(Real::INFINITY, Real::min);
-        (self.band_min_ratio * r, self.band_max_ratio * r)
+        let shift = scene
+            .object
+            .observed
+            .as_ref()
+            .map_or(0.0, |_| VIEW_SURFACE_ERROR);
+        (
+            self.band_min_ratio * r - shift,
+            self.band_max_ratio * r - shift,
+        )
     }
 
     /// The band the solvers aim for: [d_min + inset, d_max − inset].

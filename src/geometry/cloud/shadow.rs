@@ -21,7 +21,11 @@
 //!    `d = R (a, b, 1)` at the mean depth of the pixels sharing the corner, then moved along
 //!    the ray onto the cloud's implicit surface `f = 0` by Newton steps
 //!    `z ← z − f(o + z d)/(∇f·d)` when given one (smoother normals than raw depths; a step
-//!    that does not converge within one pitch keeps the raw depth).
+//!    that does not converge within one pitch keeps the raw depth). A corner on the
+//!    silhouette (fewer than four occupied pixels around it) lies up to a pixel beyond the
+//!    object's outline, and contacts at the outline are those that oppose each other; it is
+//!    moved onto `f = 0` by gradient steps `x ← x − f ∇f/|∇f|²`, at most ¾ pitch (further
+//!    folds the front over its neighbours).
 //! 4. **Back surface.** Each front corner `o + z d` is pushed along its ray to the table plane
 //!    `z_world = 0`, at most `max_thickness` and at least `min_thickness` behind the front.
 //! 5. **Walls.** Every boundary edge of the front (silhouettes and holes) is joined to its
@@ -263,8 +267,12 @@ pub fn shadow_mesh(
             }
             let dir = cam.rotation * Vec3::new(a0 + i as Real * h, b0 + j as Real * h, 1.0);
             let mut z = sum / n as Real;
+            let mut front_point = None;
             if let Some(s) = surface {
                 z = onto_surface(s, eye, &dir, z, pitch_m / dir.norm());
+                if n < 4 {
+                    front_point = onto_silhouette(s, &(eye + dir * z), 0.75 * pitch_m);
+                }
             }
             let t_table = if dir.z < 0.0 {
                 -eye.z / dir.z
@@ -276,7 +284,7 @@ pub fn shadow_mesh(
                 .min(z + config.max_thickness / len)
                 .max(z + config.min_thickness / len);
             corner_index[j * cw + i] = front.len() as u32;
-            front.push(eye + dir * z);
+            front.push(front_point.unwrap_or(eye + dir * z));
             back.push(eye + dir * zb);
         }
     }
@@ -323,6 +331,13 @@ pub fn shadow_mesh(
 /// front surface runs between points, so a contact on it is within about one spacing of one;
 /// 2.5 spacings admit the noise and reject the walls and the back.
 pub const OBSERVED_TOLERANCE_SPACINGS: Real = 2.5;
+
+/// How far the true surface may lie inside a view's front at a contact, metres: the front
+/// is within 0.2 mm of the true surface where the camera sees it head-on, but up to about
+/// 1.3 mm outside it on the outline (p90 0.5–1.3 mm on the real scans at 45°), where the
+/// contacts that oppose each other lie. The solvers press this much deeper on a view and the
+/// certificate's band ends this much lower, so the tips stay in the band on the true object.
+pub const VIEW_SURFACE_ERROR: Real = 1.2e-3;
 
 /// A single view's camera and the points it saw (world frame), for the contacts must lie on
 /// what was seen.
@@ -394,6 +409,29 @@ fn onto_surface(s: &CloudSurface, eye: &Point3, d: &Vec3, z0: Real, max_shift: R
         }
     }
     z0
+}
+
+/// A silhouette corner moved to the closest point of `f = 0` by steps
+/// `x ← x − f ∇f/|∇f|²` (module docs, step 3); `None` when that is farther than `max_shift`
+/// or the steps do not converge.
+fn onto_silhouette(s: &CloudSurface, x0: &Point3, max_shift: Real) -> Option<Point3> {
+    let mut x = *x0;
+    for _ in 0..6 {
+        let v = s.implicit(&x)?;
+        let g2 = v.gradient.norm_squared();
+        if !(g2 > 1e-12) {
+            return None;
+        }
+        let step = v.gradient * (v.value / g2);
+        x -= step;
+        if !((x - x0).norm() <= max_shift) {
+            return None;
+        }
+        if step.norm() < 1e-6 {
+            return Some(x);
+        }
+    }
+    None
 }
 
 fn centroid(points: &[Point3]) -> Point3 {
