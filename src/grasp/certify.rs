@@ -459,7 +459,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
         if let Some(view) = &scene.object.observed {
             let local = scene.body_to_world.inverse_transform_point(&contact.point);
             let gap = view.distance(&local);
-            if !(gap <= view.tolerance) {
+            if gap.is_nan() || gap > view.tolerance {
                 fail(
                     Check::Unobserved,
                     format!(

@@ -115,7 +115,7 @@ pub fn estimate_camera(points: &[Point3], normals: &[Vec3]) -> Option<CameraEsti
     }
     let centroid = centroid(points);
     let mean: Vec3 = normals.iter().sum::<Vec3>() / normals.len() as Real;
-    if !(mean.norm() > 1e-6) {
+    if mean.norm().is_nan() || mean.norm() <= 1e-6 {
         return None;
     }
     let eye = centroid + ESTIMATED_CAMERA_DISTANCE * mean.normalize();
@@ -166,7 +166,7 @@ pub fn check_camera(eye: &Point3, points: &[Point3], what: &str) -> Result<(), C
     for (i, p) in points.iter().enumerate() {
         let q = cam.inverse_transform_point(p);
         let cos = q.z / q.coords.norm();
-        if !(cos >= cos_max) {
+        if cos.is_nan() || cos < cos_max {
             return Err(err(format!(
                 "point {i} ({:.3}, {:.3}, {:.3}) is {:.0}° off the camera's axis to the cloud (at most {MAX_RAY_ANGLE_DEG}°): the camera ({:.3}, {:.3}, {:.3}) is inside, beside or behind the cloud; give the position the view was taken from, e.g. 0.5 m from the object",
                 p.x,
@@ -209,7 +209,7 @@ pub fn shadow_mesh(
     depths.sort_by(|a, b| a.total_cmp(b));
     let z_med = depths[depths.len() / 2];
     let spacing = median_spacing(points);
-    if !(spacing > 0.0) {
+    if spacing.is_nan() || spacing <= 0.0 {
         return Err(bad(
             "the points have no spacing (fewer than two distinct points)".into(),
         ));
@@ -396,7 +396,7 @@ fn onto_surface(s: &CloudSurface, eye: &Point3, d: &Vec3, z0: Real, max_shift: R
             return z0;
         };
         let slope = v.gradient.dot(d);
-        if !(slope.abs() > 1e-9) {
+        if slope.is_nan() || slope.abs() <= 1e-9 {
             return z0;
         }
         let step = v.value / slope;
@@ -419,12 +419,13 @@ fn onto_silhouette(s: &CloudSurface, x0: &Point3, max_shift: Real) -> Option<Poi
     for _ in 0..6 {
         let v = s.implicit(&x)?;
         let g2 = v.gradient.norm_squared();
-        if !(g2 > 1e-12) {
+        if g2.is_nan() || g2 <= 1e-12 {
             return None;
         }
         let step = v.gradient * (v.value / g2);
         x -= step;
-        if !((x - x0).norm() <= max_shift) {
+        let moved = (x - x0).norm();
+        if moved.is_nan() || moved > max_shift {
             return None;
         }
         if step.norm() < 1e-6 {
