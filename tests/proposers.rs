@@ -144,8 +144,13 @@ fn mixed_brings_in_analytic_placements_when_the_primary_certifies_nothing() {
     };
     assert_eq!(primary.source, ProposalSource::Cvae);
     assert_eq!(primary.certified, 0);
-    // The two warm-up batches are the primary's alone, then half of each batch.
-    assert!(primary.samples >= 16, "{primary:?}");
+    // The warm-up batch is the primary's alone (8); after it the primary's rate (1/10 and
+    // falling) against the fallback's (1/2 and up) leaves the primary at most 1 of each 8.
+    assert!(primary.samples >= 8, "{primary:?}");
+    assert!(
+        primary.samples - 8 <= fallback.samples / 7 + 1,
+        "{primary:?} {fallback:?}"
+    );
     assert!(
         fallback.samples > 0 && fallback.certified >= 2,
         "{fallback:?}"

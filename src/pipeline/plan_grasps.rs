@@ -434,7 +434,8 @@ pub fn plan_sources(
         let n = config.batch.max(1);
         let mut extra = Vec::new();
         if let Some((f, policy)) = proposers.fallback.as_mut().filter(|_| !fallback_done) {
-            let k = policy.fallback_count(batch_index, n, sources[0].samples, sources[0].certified);
+            let tally = |s: &SourceCounts| (s.samples, s.certified);
+            let k = policy.fallback_count(batch_index, n, tally(&sources[0]), tally(&sources[1]));
             if k > 0 {
                 extra = f.proposer.propose(k, crate::seed::indexed_seed(seed, 1))?;
                 extra.truncate(k);

@@ -63,47 +63,56 @@ pub enum ProposerChoice {
     Mixed,
 }
 
-/// When `mixed` adds analytic placements to a batch.
+/// When `mixed` adds analytic placements to a batch, and how many.
+///
+/// # Method
+/// After `warmup_batches` batches from the primary alone, while fewer than `threshold` of the
+/// primary's samples have certified, each batch is split between the sources in proportion to
+/// their estimated certification rates, `r = (certified + 1)/(samples + 2)` (the posterior mean
+/// under a uniform prior, so a source not yet tried counts as ½), with at least `min_share` of
+/// the batch from the fallback.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MixPolicy {
-    /// Batches drawn from the CVAE alone before its share is judged.
+    /// Batches drawn from the primary alone before its share is judged.
     pub warmup_batches: u64,
-    /// Below this share of certified CVAE samples (so far), analytic placements join.
+    /// Below this share of certified primary samples (so far), fallback placements join.
     pub threshold: Real,
-    /// The fraction of such a batch that is analytic.
-    pub share: Real,
+    /// The least fraction of such a batch that comes from the fallback.
+    pub min_share: Real,
 }
 
 impl Default for MixPolicy {
-    /// 2 warm-up batches, threshold 0.2, half of each batch. In `cargo bench --bench infer`
-    /// the shipped model certifies 0.59 of its samples on a sphere but 0–0.14 on the YCB
-    /// scans, where the analytic chain certifies 0.1–0.7: below 0.2 it pays to mix.
+    /// 1 warm-up batch, threshold 0.2, at least half of each batch. The first CVAE batch
+    /// already tells a hopeless case (0 of 16 on the lying cracker box); each further batch
+    /// spent on it lowers the run's certified share.
     fn default() -> Self {
         Self {
-            warmup_batches: 2,
+            warmup_batches: 1,
             threshold: 0.2,
-            share: 0.5,
+            min_share: 0.5,
         }
     }
 }
 
 impl MixPolicy {
     /// How many of the `batch` placements of batch `batch_index` (0-based) come from the
-    /// fallback, given the primary's samples and certified grasps so far (taken in order, so
-    /// the answer does not depend on the thread count).
+    /// fallback, given each source's `(samples, certified)` so far (taken in order, so the
+    /// answer does not depend on the thread count).
     pub fn fallback_count(
         &self,
         batch_index: u64,
         batch: usize,
-        primary_samples: usize,
-        primary_certified: usize,
+        primary: (usize, usize),
+        fallback: (usize, usize),
     ) -> usize {
-        if batch_index < self.warmup_batches
-            || primary_certified as Real >= self.threshold * primary_samples as Real
-        {
+        let (ps, pc) = primary;
+        if batch_index < self.warmup_batches || pc as Real >= self.threshold * ps as Real {
             return 0;
         }
-        ((self.share.clamp(0.0, 1.0) * batch as Real).round() as usize).min(batch)
+        let rate = |(s, c): (usize, usize)| (c as Real + 1.0) / (s as Real + 2.0);
+        let (rp, rf) = (rate(primary), rate(fallback));
+        let share = (rf / (rp + rf)).max(self.min_share).clamp(0.0, 1.0);
+        ((share * batch as Real).round() as usize).min(batch)
     }
 }
 
@@ -335,12 +344,15 @@ mod tests {
     #[test]
     fn the_fallback_joins_after_the_warmup_only_below_the_threshold() {
         let p = MixPolicy::default();
-        assert_eq!(p.fallback_count(0, 16, 0, 0), 0);
-        assert_eq!(p.fallback_count(1, 16, 16, 0), 0);
-        assert_eq!(p.fallback_count(2, 16, 32, 0), 8);
-        assert_eq!(p.fallback_count(2, 16, 32, 6), 8, "6/32 < 0.2");
-        assert_eq!(p.fallback_count(2, 16, 30, 6), 0, "6/30 = 0.2");
-        assert_eq!(p.fallback_count(5, 16, 80, 40), 0);
+        assert_eq!(p.fallback_count(0, 16, (0, 0), (0, 0)), 0, "warm-up");
+        assert_eq!(p.fallback_count(1, 16, (15, 3), (0, 0)), 0, "3/15 = 0.2");
+        // 0/16: rates 1/18 and 1/2 (untried), so 0.9 of the batch: 14 of 16.
+        assert_eq!(p.fallback_count(1, 16, (16, 0), (0, 0)), 14);
+        // 2/16 primary (rate 1/6) against 10/16 fallback (11/18): 0.786 of 16 = 12.6.
+        assert_eq!(p.fallback_count(2, 16, (16, 2), (16, 10)), 13);
+        // A poor fallback still gets the least share.
+        assert_eq!(p.fallback_count(2, 16, (16, 1), (16, 0)), 8);
+        assert_eq!(p.fallback_count(5, 16, (80, 40), (0, 0)), 0);
     }
 
     #[test]
