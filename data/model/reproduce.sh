@@ -1,18 +1,25 @@
 #!/usr/bin/env bash
-# Reproduces the shipped model in data/model from the six real YCB scans:
-# gen_dataset (certified grasps, 3 rest poses per object) then train (shared-cloud CVAE).
-# Run from the repository root with ../shared/assets beside it (or set YCB_DIR).
-# Measured on the 2-core dev machine: about 6 min for the dataset, 12 min for training.
+# Reproduces the shipped model in data/model: the big set of data/bigset/run.sh (six YCB scans
+# and 240 procedural shapes, all rest poses, 8 camera views each; 112,805 certified grasps),
+# then `train --variant shared-cloud` on it. Run from anywhere with ../shared/assets beside the
+# repository (or set DEXGRASP_ASSETS).
+# Measured on the 2-core dev machine: 1 h 12 min for the set (4 shards one after another),
+# about 45 min for training.
+#   WORK=DIR   where the set and the training run go (default target/model-build)
+#   SHARDS=N   shard processes for the set, one after another (default 4; their merge is the
+#              same bytes as one process)
+#   BIGSET=F   an existing big set to train on instead of building it
 set -euo pipefail
-YCB_DIR="${YCB_DIR:-../shared/assets/ycb/meshes}"
-WORK="${WORK:-target/model-build}"
-mkdir -p "$WORK"
-cargo build --release --locked --bin gen_dataset --bin train
-target/release/gen_dataset --objects all --ycb-dir "$YCB_DIR" --rest-poses 3 \
-    --max-ik-per-pose 600 --max-grasps-per-pose 300 --unit-attempts 16 --seed 0 \
-    --out "$WORK/ycb.mcap"
-target/release/train --dataset "$WORK/ycb.mcap" --out "$WORK/model" --steps 2500 \
-    --variant shared-cloud --val-every 250 --checkpoint-every 500 --seed 0
-cp "$WORK/model/weights.bpk" "$WORK/model/config.json" data/model/
-cp "$WORK/model/loss.csv" "$WORK/model/loss.png" data/model/
-echo "data/model updated from $WORK/model"
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+work="${WORK:-$root/target/model-build}"
+mkdir -p "$work"
+cargo build --release --locked --quiet --bin gen_dataset --bin train --manifest-path "$root/Cargo.toml"
+set_file="${BIGSET:-$work/big.mcap}"
+if [ ! -f "$set_file" ]; then
+    GEN_DATASET="$root/target/release/gen_dataset" "$root/data/bigset/run.sh" "$set_file" "${SHARDS:-4}"
+fi
+"$root/target/release/train" --dataset "$set_file" --out "$work/model" --steps 24000 \
+    --variant shared-cloud --lr 0.0005 --val-every 1000 --checkpoint-every 1000 --seed 0
+cp "$work/model/weights.bpk" "$work/model/config.json" "$work/model/loss.csv" \
+    "$work/model/loss.png" "$root/data/model/"
+echo "data/model updated from $work/model"

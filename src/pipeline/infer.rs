@@ -384,7 +384,7 @@ fn run_plan(
     let pictures = write_outputs(scene, &report, outputs)?;
     for (i, g) in report.grasps.iter().enumerate() {
         println!(
-            "grasp {i}: {:.1} ms, {} z samples, {} IK solves, {} bilevel solves{}",
+            "grasp {i}: {:.1} ms of refinement, {} z samples, {} IK solves, {} bilevel solves{}",
             1e3 * g.seconds,
             g.z_samples,
             g.ik_solves,
@@ -429,7 +429,7 @@ fn run_plan(
         t.sort_by(f64::total_cmp);
         let d = diversity(scene, &report.grasps)?;
         println!(
-            "per grasp: median {:.1} ms, p90 {:.1} ms; diversity: H_mean {:.3} nats, {} placement clusters",
+            "refinement per grasp (its rejected samples included): median {:.1} ms, p90 {:.1} ms; diversity: H_mean {:.3} nats, {} placement clusters",
             1e3 * t[t.len() / 2],
             1e3 * t[(t.len() * 9 / 10).min(t.len() - 1)],
             d.h_mean,

@@ -9,7 +9,8 @@
 //! the budget ends before N distinct grasps were found.
 //!
 //! For every accepted grasp the report gives its repeats, counted since the previous accepted
-//! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each).
+//! grasp: latent samples drawn, IK solves and bilevel solves (the paper's medians are 2 each),
+//! and the refinement seconds those samples took.
 //!
 //! [`plan_sources`] draws from a primary proposer and an optional fallback
 //! ([`crate::pipeline::proposers`]); every placement carries its source, and the report
@@ -157,7 +158,9 @@ pub struct PlannedGrasp {
     pub ik_solves: usize,
     /// Bilevel solves since the previous accepted grasp.
     pub bilevel_solves: usize,
-    /// Wall time since the previous accepted grasp, seconds.
+    /// Refinement time of the samples taken since the previous accepted grasp, this one's
+    /// included, seconds: each sample's own time on the thread that refined it, so that grasps
+    /// taken from one parallel batch do not read as free.
     pub seconds: Real,
     /// Used only to fill up: within `min_separation` of an earlier grasp.
     pub spare: bool,
@@ -220,8 +223,8 @@ pub struct PlanReport {
 impl PlanReport {
     /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
     /// (wall), `rejections` (by kind and by failed constraint), `sources` (per proposer:
-    /// `samples`, `certified`) and per grasp its `source`, `seconds` (since the previous
-    /// accepted grasp), `samples` (drawn since then) and `proposal_distance_cm`: the mean
+    /// `samples`, `certified`) and per grasp its `source`, `seconds` (refinement time of the
+    /// samples since the previous accepted grasp, [`PlannedGrasp::seconds`]), `samples` (drawn since then) and `proposal_distance_cm`: the mean
     /// over the fingers of the distance from the proposed position to the final contact.
     pub fn to_json(&self) -> serde_json::Value {
         let r = &self.rejections;
@@ -424,7 +427,7 @@ pub fn plan_sources(
     let (mut z_samples, mut certified) = (0usize, 0usize);
     // Repeats since the last accepted grasp.
     let (mut z_run, mut ik_run, mut bl_run) = (0usize, 0usize, 0usize);
-    let mut last_accept = Instant::now();
+    let mut effort_run: Real = 0.0;
     let mut batch_index = 0u64;
     let out_of_budget = |z: usize| {
         z >= config.max_samples || start.elapsed().as_secs_f64() >= config.budget_seconds
@@ -456,18 +459,23 @@ pub fn plan_sources(
         // Each placement is refined and certified on its own, so a batch runs in parallel;
         // the outcomes are then taken in proposal order, as one thread would, so the result
         // does not depend on the thread count.
-        let outcomes: Vec<Refined> = {
+        let outcomes: Vec<(Refined, Real)> = {
             use rayon::prelude::*;
             batch
                 .par_iter()
-                .map(|(placement, _)| refine_one(scene, placement, config, &cert_cfg))
+                .map(|(placement, _)| {
+                    let t = Instant::now();
+                    let r = refine_one(scene, placement, config, &cert_cfg);
+                    (r, t.elapsed().as_secs_f64())
+                })
                 .collect()
         };
-        for ((placement, from), outcome) in batch.iter().zip(outcomes) {
+        for ((placement, from), (outcome, sample_seconds)) in batch.iter().zip(outcomes) {
             if grasps.len() >= config.grasps || out_of_budget(z_samples) {
                 break 'outer;
             }
             z_samples += 1;
+            effort_run += sample_seconds;
             sources[*from].samples += 1;
             z_run += 1;
             ik_run += 1;
@@ -516,7 +524,7 @@ pub fn plan_sources(
                 z_samples: z_run,
                 ik_solves: ik_run,
                 bilevel_solves: bl_run,
-                seconds: last_accept.elapsed().as_secs_f64(),
+                seconds: effort_run,
                 spare: duplicate,
                 placement: placement.to_vec(),
                 source: sources[*from].source,
@@ -527,7 +535,7 @@ pub fn plan_sources(
             } else {
                 grasps.push(planned);
                 (z_run, ik_run, bl_run) = (0, 0, 0);
-                last_accept = Instant::now();
+                effort_run = 0.0;
             }
             progress(grasps.len(), z_samples);
         }
