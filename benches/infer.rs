@@ -14,7 +14,15 @@
 //! (`infer`'s default: analytic placements join when the CVAE certifies little; certified
 //! per sample per source) and `analytic` alone (the dataset's pruning chain on the observed
 //! cloud; its set-up is the proposer's construction).
+//!
+//! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose
+//! seen by one camera drawn from gen_dataset's view distribution (seed = the object's index),
+//! planned on that single view (`Object::from_view`: the hand kept out of the hidden space,
+//! contacts on the observed points).
 
+use dexgrasp::geometry::camera::{render_object, sample_cameras, ViewConfig};
+use dexgrasp::geometry::cloud::shadow::ShadowConfig;
+use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::primitives::{box_mesh, revolve, sphere_mesh};
@@ -150,6 +158,104 @@ fn print_row(
     );
 }
 
+const YCB: [&str; 6] = [
+    "003_cracker_box",
+    "004_sugar_box",
+    "005_tomato_soup_can",
+    "006_mustard_bottle",
+    "009_gelatin_box",
+    "010_potted_meat_can",
+];
+
+/// The three proposers' rows on one scene; returns the CVAE's times per grasp, ms.
+fn rows(
+    scene: &Scene,
+    label: &str,
+    model: &Proposer,
+    config: &PlanConfig,
+    setup: Real,
+) -> Vec<Real> {
+    // Sampled again outside the timed set-up: deterministic, so the same cloud.
+    let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
+    let mut times = Vec::new();
+    for choice in [
+        ProposerChoice::Cvae,
+        ProposerChoice::Mixed,
+        ProposerChoice::Analytic,
+    ] {
+        let built = Instant::now();
+        let mut analytic = (choice != ProposerChoice::Cvae).then(|| {
+            AnalyticProposer::new(
+                scene,
+                &points,
+                &normals,
+                &config.refine.certificate,
+                &AnalyticConfig::default(),
+                config.seed,
+            )
+            .unwrap()
+        });
+        let built = built.elapsed().as_secs_f64();
+        let mut cvae = CvaeProposer {
+            model,
+            points: points.clone(),
+            normals: normals.clone(),
+        };
+        let tag = |source, proposer| TaggedProposer { source, proposer };
+        let proposers = match (choice, analytic.as_mut()) {
+            (ProposerChoice::Analytic, Some(a)) => Proposers {
+                primary: tag(ProposalSource::Analytic, a),
+                fallback: None,
+            },
+            (ProposerChoice::Mixed, Some(a)) => Proposers {
+                primary: tag(ProposalSource::Cvae, &mut cvae),
+                fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
+            },
+            _ => Proposers {
+                primary: tag(ProposalSource::Cvae, &mut cvae),
+                fallback: None,
+            },
+        };
+        let report = plan_sources(scene, proposers, config, |_, _| {}).unwrap();
+        if choice == ProposerChoice::Cvae {
+            times.extend(report.grasps.iter().map(|g| 1e3 * g.seconds));
+        }
+        print_row(scene, label, choice, &report, setup, built);
+    }
+    times
+}
+
+/// Single camera views of the six real scans in their most probable rest pose: one camera
+/// each from gen_dataset's view distribution (seed = the object's index), rendered with the
+/// default camera (seed 0), planned on the view's shadow volume.
+fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
+    YCB.iter()
+        .enumerate()
+        .map(|(k, n)| {
+            let truth = Object::from_catalogue(n, Some(ycb)).unwrap();
+            let pose = stable_rest_poses(&truth.mesh, &truth.com, &Default::default()).unwrap()[0]
+                .body_to_world;
+            let (lo, hi) = truth.mesh.transformed(&pose).aabb().unwrap();
+            let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+            let cfg = ViewConfig::default();
+            let cam = sample_cameras(&centre, 1, &cfg, k as u64)[0];
+            let view = render_object(&truth, &pose, &cam, &cfg.intrinsics, 0).unwrap();
+            let eye = Point3::from(cam.translation.vector);
+            let cloud = PointCloud::new(format!("view of {n}"), view.points, Some(view.normals));
+            let object = Object::from_view(
+                *n,
+                cloud,
+                Some(eye),
+                None,
+                CloudSurfaceConfig::default(),
+                &ShadowConfig::default(),
+            )
+            .unwrap();
+            (format!("view {n}"), object)
+        })
+        .collect()
+}
+
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let model = Proposer::load(&PathBuf::from(concat!(
@@ -159,20 +265,13 @@ fn main() {
     .expect("the shipped model in data/model");
     let hand = HandModel::allegro_right();
     let ycb = ycb_dir();
-    let mut objects: Vec<(String, Object)> = [
-        "003_cracker_box",
-        "004_sugar_box",
-        "005_tomato_soup_can",
-        "006_mustard_bottle",
-        "009_gelatin_box",
-        "010_potted_meat_can",
-    ]
-    .iter()
-    .map(|n| {
-        let o = Object::from_catalogue(n, ycb.as_deref()).unwrap();
-        (format!("seen {n}"), o)
-    })
-    .collect();
+    let mut objects: Vec<(String, Object)> = YCB
+        .iter()
+        .map(|n| {
+            let o = Object::from_catalogue(n, ycb.as_deref()).unwrap();
+            (format!("seen {n}"), o)
+        })
+        .collect();
     objects.extend(
         unseen()
             .into_iter()
@@ -200,52 +299,22 @@ fn main() {
         let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
         let setup = Instant::now();
         let scene = Scene::new(&hand, object, poses[0].body_to_world);
-        let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+        let _ = observed_cloud(&scene, 2048, 0).unwrap();
         let _ = scene.solver_object_collider();
         let setup = setup.elapsed().as_secs_f64();
-        for choice in [
-            ProposerChoice::Cvae,
-            ProposerChoice::Mixed,
-            ProposerChoice::Analytic,
-        ] {
-            let built = Instant::now();
-            let mut analytic = (choice != ProposerChoice::Cvae).then(|| {
-                AnalyticProposer::new(
-                    &scene,
-                    &points,
-                    &normals,
-                    &config.refine.certificate,
-                    &AnalyticConfig::default(),
-                    config.seed,
-                )
-                .unwrap()
-            });
-            let built = built.elapsed().as_secs_f64();
-            let mut cvae = CvaeProposer {
-                model: &model,
-                points: points.clone(),
-                normals: normals.clone(),
-            };
-            let tag = |source, proposer| TaggedProposer { source, proposer };
-            let proposers = match (choice, analytic.as_mut()) {
-                (ProposerChoice::Analytic, Some(a)) => Proposers {
-                    primary: tag(ProposalSource::Analytic, a),
-                    fallback: None,
-                },
-                (ProposerChoice::Mixed, Some(a)) => Proposers {
-                    primary: tag(ProposalSource::Cvae, &mut cvae),
-                    fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
-                },
-                _ => Proposers {
-                    primary: tag(ProposalSource::Cvae, &mut cvae),
-                    fallback: None,
-                },
-            };
-            let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
-            if choice == ProposerChoice::Cvae {
-                all_times.extend(report.grasps.iter().map(|g| 1e3 * g.seconds));
+        all_times.extend(rows(&scene, label, &model, &config, setup));
+    }
+    if let Some(dir) = ycb.as_deref() {
+        for (label, object) in views(dir) {
+            if filter.as_ref().is_some_and(|f| !label.contains(f.as_str())) {
+                continue;
             }
-            print_row(&scene, label, choice, &report, setup, built);
+            let setup = Instant::now();
+            let scene = Scene::new(&hand, &object, Iso3::identity());
+            let _ = observed_cloud(&scene, 2048, 0).unwrap();
+            let _ = scene.solver_object_collider();
+            let setup = setup.elapsed().as_secs_f64();
+            rows(&scene, &label, &model, &config, setup);
         }
     }
     println!(

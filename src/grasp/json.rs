@@ -518,14 +518,16 @@ fn finite(what: &str, xs: &[Real]) -> Result<(), RecordError> {
 /// (`builtin:<name>`, which other tools read as the real scan of that name) is first written
 /// beside it as `<stem>.object.obj` in the body frame, and `object.mesh` names that file
 /// (relative to `path`) with an identity `mesh_to_object`, so any tool judges the grasps on
-/// the surface they were planned on.
+/// the surface they were planned on. So is a single camera view's shadow volume
+/// ([`crate::geometry::object::Object::observed`]), which has no file of its own.
 pub fn write_grasps_file(
     scene: &Scene,
     path: &Path,
     mut file: GraspsFile,
 ) -> Result<(), crate::Error> {
     let mesh = &scene.object.mesh;
-    let builtin = mesh.source.starts_with("builtin:") && !mesh.faces.is_empty();
+    let builtin = (mesh.source.starts_with("builtin:") || scene.object.observed.is_some())
+        && !mesh.faces.is_empty();
     let name = format!(
         "{}.object.obj",
         path.file_stem()
