@@ -3,12 +3,18 @@
 //! never saw.
 //!
 //! `cargo bench --bench infer [-- WORD]` runs, per object in its most probable rest pose, the
-//! observed cloud → CVAE proposals → projection, IK, bilevel step → certify loop of
-//! `pipeline::plan_grasps` until N = 10 distinct certified grasps, on one thread, and prints
-//! the median and p90 time per certified grasp (wall time from the previous accepted grasp,
-//! rejected samples included; the scene setup is reported separately), certified grasps per z
-//! sample, and H_mean with the placement-cluster count. The YCB objects are the real scans
+//! observed cloud → proposals → projection, IK, bilevel step → certify loop of
+//! `pipeline::plan_grasps` until N = 10 distinct certified grasps, on rayon's threads, and
+//! prints the wall time of the loop, the median and p90 time per certified grasp (the
+//! refinement time of its samples since the previous accepted grasp, rejected ones included;
+//! the scene setup is reported separately), certified grasps per z sample, and H_mean with
+//! the placement-cluster count. The YCB objects are the real scans
 //! when `../shared/assets` (or `$DEXGRASP_ASSETS`) is there, else the built-in shapes.
+//!
+//! The unseen shapes are four built here and seven procedural shapes the big set never holds:
+//! `procedural_0240` … `procedural_0246` under seed 0, one of each kind (the set's recipe,
+//! `procedural:240`, takes indices 0 … 239). The last lines give each group's certified grasps
+//! per sample, per proposer, over all its samples.
 //!
 //! Each object runs three times: `cvae` (the paper's pipeline, the row above), `mixed`
 //! (`infer`'s default: analytic placements join when the CVAE certifies little; certified
@@ -18,7 +24,7 @@
 //! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose
 //! seen by one camera drawn from gen_dataset's view distribution (seed = the object's index),
 //! planned on that single view (`Object::from_view`: the hand kept out of the hidden space,
-//! contacts on the observed points).
+//! contacts on the observed points), with a 20 s budget per run.
 
 use dexgrasp::geometry::camera::{render_object, sample_cameras, ViewConfig};
 use dexgrasp::geometry::cloud::shadow::ShadowConfig;
@@ -26,6 +32,7 @@ use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::primitives::{box_mesh, revolve, sphere_mesh};
+use dexgrasp::geometry::procedural::procedural_shape;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
@@ -85,7 +92,7 @@ fn unseen() -> Vec<Object> {
         (0.012, 0.2),
         (0.0, 0.2),
     ];
-    vec![
+    let mut objects = vec![
         mk("tetrahedron", tetrahedron(0.09)),
         mk("sphere", sphere_mesh("sphere, r 4 cm", 0.04, 24)),
         mk(
@@ -96,7 +103,10 @@ fn unseen() -> Vec<Object> {
             "flat_case",
             box_mesh("flat case 16 x 10 x 3 cm", [0.08, 0.05, 0.015]),
         ),
-    ]
+    ];
+    // The big set's recipe draws procedural:240 under seed 0, so 240 onwards are new shapes.
+    objects.extend((240..247).map(|k| procedural_shape(0, k).to_object()));
+    objects
 }
 
 fn percentile(v: &mut [Real], p: Real) -> Real {
@@ -105,6 +115,14 @@ fn percentile(v: &mut [Real], p: Real) -> Real {
         return Real::NAN;
     }
     v[((v.len() as Real - 1.0) * p).round() as usize]
+}
+
+fn choice_name(choice: ProposerChoice) -> &'static str {
+    match choice {
+        ProposerChoice::Cvae => "cvae",
+        ProposerChoice::Mixed => "mixed",
+        ProposerChoice::Analytic => "analytic",
+    }
 }
 
 /// One line per (object, proposer): grasps, samples, certified per sample (per source for
@@ -116,6 +134,7 @@ fn print_row(
     report: &PlanReport,
     setup: Real,
     built: Real,
+    wall: Real,
 ) {
     let mut t: Vec<Real> = report.grasps.iter().map(|g| 1e3 * g.seconds).collect();
     let d = if report.grasps.is_empty() {
@@ -136,21 +155,18 @@ fn print_row(
             )
         })
         .collect();
-    let name = match choice {
-        ProposerChoice::Cvae => "cvae",
-        ProposerChoice::Mixed => "mixed",
-        ProposerChoice::Analytic => "analytic",
-    };
+    let name = choice_name(choice);
     let setup = match choice {
         ProposerChoice::Cvae => format!("scene setup {:.0} ms", 1e3 * setup),
         _ => format!("proposer setup {:.0} ms", 1e3 * built),
     };
     println!(
-        "infer {label} [{name}]: {} grasps, {} z samples, certified per z sample {:.3} ({}); ms per certified grasp median {:.1} p90 {:.1}; H_mean {:.3} nats, {} clusters; {setup}",
+        "infer {label} [{name}]: {} grasps, {} z samples, certified per z sample {:.3} ({}); {:.2} s wall; ms per certified grasp median {:.1} p90 {:.1}; H_mean {:.3} nats, {} clusters; {setup}",
         report.grasps.len(),
         report.z_samples,
         per(report.z_samples, report.certified),
         sources.join(", "),
+        wall,
         percentile(&mut t, 0.5),
         percentile(&mut t, 0.9),
         d.map_or(Real::NAN, |d| d.h_mean),
@@ -167,6 +183,9 @@ const YCB: [&str; 6] = [
     "010_potted_meat_can",
 ];
 
+/// (group, proposer) → (samples, certified), summed over the group's objects.
+type Totals = std::collections::BTreeMap<(&'static str, &'static str), (usize, usize)>;
+
 /// The three proposers' rows on one scene; returns the CVAE's times per grasp, ms.
 fn rows(
     scene: &Scene,
@@ -174,6 +193,7 @@ fn rows(
     model: &Proposer,
     config: &PlanConfig,
     setup: Real,
+    totals: &mut Totals,
 ) -> Vec<Real> {
     // Sampled again outside the timed set-up: deterministic, so the same cloud.
     let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
@@ -216,11 +236,25 @@ fn rows(
                 fallback: None,
             },
         };
+        let run = Instant::now();
         let report = plan_sources(scene, proposers, config, |_, _| {}).unwrap();
+        let wall = run.elapsed().as_secs_f64();
+        let group = if label.starts_with("seen") {
+            "seen YCB"
+        } else if label.starts_with("view") {
+            "single views"
+        } else if label.contains("procedural") {
+            "unseen procedural"
+        } else {
+            "unseen built here"
+        };
+        let t = totals.entry((group, choice_name(choice))).or_default();
+        t.0 += report.z_samples;
+        t.1 += report.certified;
         if choice == ProposerChoice::Cvae {
             times.extend(report.grasps.iter().map(|g| 1e3 * g.seconds));
         }
-        print_row(scene, label, choice, &report, setup, built);
+        print_row(scene, label, choice, &report, setup, built, wall);
     }
     times
 }
@@ -292,6 +326,7 @@ fn main() {
         ..PlanConfig::default()
     };
     let mut all_times = Vec::new();
+    let mut totals = Totals::new();
     for (label, object) in &objects {
         if filter.as_ref().is_some_and(|f| !label.contains(f.as_str())) {
             continue;
@@ -302,8 +337,13 @@ fn main() {
         let _ = observed_cloud(&scene, 2048, 0).unwrap();
         let _ = scene.solver_object_collider();
         let setup = setup.elapsed().as_secs_f64();
-        all_times.extend(rows(&scene, label, &model, &config, setup));
+        all_times.extend(rows(&scene, label, &model, &config, setup, &mut totals));
     }
+    // A view that admits no grasp would spend the full minute on each CVAE run.
+    let view_config = PlanConfig {
+        budget_seconds: 20.0,
+        ..config.clone()
+    };
     if let Some(dir) = ycb.as_deref() {
         for (label, object) in views(dir) {
             if filter.as_ref().is_some_and(|f| !label.contains(f.as_str())) {
@@ -314,8 +354,14 @@ fn main() {
             let _ = observed_cloud(&scene, 2048, 0).unwrap();
             let _ = scene.solver_object_collider();
             let setup = setup.elapsed().as_secs_f64();
-            rows(&scene, &label, &model, &config, setup);
+            rows(&scene, &label, &model, &view_config, setup, &mut totals);
         }
+    }
+    for ((group, name), (samples, certified)) in &totals {
+        println!(
+            "infer {group} [{name}]: certified per sample {:.3} ({certified} of {samples})",
+            *certified as Real / (*samples).max(1) as Real
+        );
     }
     println!(
         "infer all [cvae]: ms per certified grasp median {:.1} p90 {:.1} over {} grasps",
