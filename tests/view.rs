@@ -7,7 +7,7 @@
 mod common;
 
 use dexgrasp::geometry::camera::{look_at, render_object, CameraIntrinsics};
-use dexgrasp::geometry::cloud::shadow::{estimate_camera, shadow_mesh, ShadowConfig};
+use dexgrasp::geometry::cloud::shadow::{estimate_camera, shadow_mesh, ObservedView, ShadowConfig};
 use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::mesh_io::validate;
@@ -355,4 +355,45 @@ fn infer_camera_flag_errors_are_clear() {
         assert_eq!(out.status.code(), Some(2), "{camera}: {stderr}");
         assert!(stderr.contains("--camera"), "{camera}: {stderr}");
     }
+}
+
+/// `ObservedView::normal_spread` against the analytic answer on an edge seen as two faces: the
+/// top z = 0 (x ≤ 0, normal +z) and the side x = 0 (z ≤ 0, normal +x), points 1 mm apart. Within
+/// a 4 mm patch, a point 10 mm from the edge sees only the top (0°), one 2 mm from it sees the
+/// side too (90° from +z), and the bisector normal at the edge is 45° from both.
+#[test]
+fn observed_normals_turning_across_a_patch_are_measured_exactly() {
+    let mut points = Vec::new();
+    let mut normals = Vec::new();
+    for i in 0..=30 {
+        for j in -10..=10 {
+            let (a, b) = (-1e-3 * i as Real, 1e-3 * j as Real);
+            points.push(Point3::new(a, b, 0.0));
+            normals.push(Vec3::z());
+            if i > 0 {
+                points.push(Point3::new(0.0, b, a));
+                normals.push(Vec3::x());
+            }
+        }
+    }
+    let view = ObservedView::new(Point3::new(0.3, 0.0, 0.3), points, normals, 2e-3).unwrap();
+    let r = 4e-3;
+    let far = view.normal_spread(&Point3::new(-0.010, 0.0, 0.0), &Vec3::z(), r);
+    assert!(far.abs() < 1e-12, "{far}");
+    let near = view.normal_spread(&Point3::new(-0.002, 0.0, 0.0), &Vec3::z(), r);
+    assert!(
+        (near.to_degrees() - 90.0).abs() < 1e-9,
+        "{}",
+        near.to_degrees()
+    );
+    let bisector = Vec3::new(1.0, 0.0, 1.0).normalize();
+    let edge = view.normal_spread(&Point3::origin(), &bisector, r);
+    assert!(
+        (edge.to_degrees() - 45.0).abs() < 1e-9,
+        "{}",
+        edge.to_degrees()
+    );
+    assert!(view
+        .normal_spread(&Point3::new(0.5, 0.0, 0.0), &Vec3::z(), r)
+        .is_nan());
 }

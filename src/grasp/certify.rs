@@ -19,6 +19,7 @@
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
 //! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point |
+//! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]) |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
@@ -466,6 +467,21 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                         "{finger} contact {:.2} mm from the nearest observed point > {:.2} mm: on the hidden side of the view",
                         1e3 * gap,
                         1e3 * view.tolerance
+                    ),
+                );
+            }
+            let normal = scene
+                .body_to_world
+                .inverse_transform_vector(&contact.normal);
+            let spread = view.normal_spread(&local, &normal, cfg.patch.radius);
+            if !(spread <= cfg.patch.max_variation) {
+                fail(
+                    Check::NormalStability,
+                    format!(
+                        "{finger} contact: the observed normals within {:.1} mm turn by {:.1}° > {:.1}° from the contact normal (an edge the view rounds off)",
+                        1e3 * cfg.patch.radius,
+                        spread.to_degrees(),
+                        cfg.patch.max_variation.to_degrees()
                     ),
                 );
             }

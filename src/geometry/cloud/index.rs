@@ -42,6 +42,17 @@ impl PointIndex {
         (r.item as usize, r.distance)
     }
 
+    /// The indices of every point within `radius` of `p`, in no particular order.
+    pub fn within(&self, p: &Point3, radius: Real) -> Vec<usize> {
+        self.tree
+            .query(&[p.x, p.y, p.z])
+            .within::<SquaredEuclidean<Real>>(radius * radius)
+            .execute()
+            .into_iter()
+            .map(|x| x.item as usize)
+            .collect()
+    }
+
     /// The `k` nearest points' indices, nearest first (ties by index).
     pub fn nearest_k(&self, p: &Point3, k: NonZeroUsize) -> Vec<usize> {
         let mut r = self

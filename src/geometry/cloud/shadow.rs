@@ -381,6 +381,20 @@ impl ObservedView {
         self.index.nearest(p).1.sqrt()
     }
 
+    /// The largest angle, radians, between the unit normal `n` and the normals of the observed
+    /// points within `radius` of `p`; NaN when no point lies that close. A contact at an edge
+    /// or a rim the view's surface rounds off (a silhouette seen at a grazing angle) has
+    /// observed normals turning across its patch, though the smooth shadow surface does not.
+    pub fn normal_spread(&self, p: &Point3, n: &Vec3, radius: Real) -> Real {
+        let near = self.index.within(p, radius);
+        if near.is_empty() {
+            return Real::NAN;
+        }
+        near.iter()
+            .map(|&i| self.normals[i].dot(n).clamp(-1.0, 1.0).acos())
+            .fold(0.0, Real::max)
+    }
+
     /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
     pub fn sees(&self, p: &Point3) -> bool {
         self.distance(p) <= self.tolerance
