@@ -474,7 +474,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                 .body_to_world
                 .inverse_transform_vector(&contact.normal);
             let spread = view.normal_spread(&local, &normal, cfg.patch.radius);
-            if !(spread <= cfg.patch.max_variation) {
+            if spread.is_nan() || spread > cfg.patch.max_variation {
                 fail(
                     Check::NormalStability,
                     format!(
