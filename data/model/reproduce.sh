@@ -3,11 +3,11 @@
 # and 240 procedural shapes, all rest poses, 8 camera views each; 112,805 certified grasps),
 # then `train --variant shared-cloud` on it. Run from anywhere with ../shared/assets beside the
 # repository (or set DEXGRASP_ASSETS).
-# Measured on the 2-core dev machine: 1 h 12 min for the set (4 shards one after another),
-# about 45 min for training.
+# Measured on the 2-core dev machine: 1 h 12 min for the set (one process, 2.3 GB peak),
+# 17 min for training (12,000 steps, 0.95 GB peak).
 #   WORK=DIR   where the set and the training run go (default target/model-build)
-#   SHARDS=N   shard processes for the set, one after another (default 4; their merge is the
-#              same bytes as one process)
+#   SHARDS=N   shard processes for the set, one after another (default 1; their merge is the
+#              same bytes as one process, and each peaks lower)
 #   BIGSET=F   an existing big set to train on instead of building it
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -16,9 +16,9 @@ mkdir -p "$work"
 cargo build --release --locked --quiet --bin gen_dataset --bin train --manifest-path "$root/Cargo.toml"
 set_file="${BIGSET:-$work/big.mcap}"
 if [ ! -f "$set_file" ]; then
-    GEN_DATASET="$root/target/release/gen_dataset" "$root/data/bigset/run.sh" "$set_file" "${SHARDS:-4}"
+    GEN_DATASET="$root/target/release/gen_dataset" "$root/data/bigset/run.sh" "$set_file" "${SHARDS:-1}"
 fi
-"$root/target/release/train" --dataset "$set_file" --out "$work/model" --steps 24000 \
+"$root/target/release/train" --dataset "$set_file" --out "$work/model" --steps 12000 \
     --variant shared-cloud --lr 0.0005 --val-every 1000 --checkpoint-every 1000 --seed 0
 cp "$work/model/weights.bpk" "$work/model/config.json" "$work/model/loss.csv" \
     "$work/model/loss.png" "$root/data/model/"

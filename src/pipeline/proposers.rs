@@ -82,13 +82,15 @@ pub struct MixPolicy {
 }
 
 impl Default for MixPolicy {
-    /// 1 warm-up batch, threshold 0.2, at least half of each batch. The first CVAE batch
-    /// already tells a hopeless case (0 of 16 on the lying cracker box); each further batch
-    /// spent on it lowers the run's certified share.
+    /// 1 warm-up batch, threshold 0.5, at least half of each batch. The first CVAE batch
+    /// already tells a poor case; each further batch spent on it lowers the run's certified
+    /// share. With the shipped model the CVAE certifies 0.18–0.53 of its samples on the real
+    /// scans and the analytic chain 0.25–0.85 (`cargo bench --bench infer`), so below one in
+    /// two the analytic placements raise the run's share.
     fn default() -> Self {
         Self {
             warmup_batches: 1,
-            threshold: 0.2,
+            threshold: 0.5,
             min_share: 0.5,
         }
     }
@@ -345,7 +347,9 @@ mod tests {
     fn the_fallback_joins_after_the_warmup_only_below_the_threshold() {
         let p = MixPolicy::default();
         assert_eq!(p.fallback_count(0, 16, (0, 0), (0, 0)), 0, "warm-up");
-        assert_eq!(p.fallback_count(1, 16, (15, 3), (0, 0)), 0, "3/15 = 0.2");
+        assert_eq!(p.fallback_count(1, 16, (16, 8), (0, 0)), 0, "8/16 = 0.5");
+        // 7/16 is below: rates 8/18 and 1/2, so 0.53 of the batch: 8 of 16.
+        assert_eq!(p.fallback_count(1, 16, (16, 7), (0, 0)), 8);
         // 0/16: rates 1/18 and 1/2 (untried), so 0.9 of the batch: 14 of 16.
         assert_eq!(p.fallback_count(1, 16, (16, 0), (0, 0)), 14);
         // 2/16 primary (rate 1/6) against 10/16 fallback (11/18): 0.786 of 16 = 12.6.
