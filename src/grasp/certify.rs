@@ -30,6 +30,7 @@
 use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
 use crate::geometry::cloud::shadow::VIEW_SURFACE_ERROR;
+use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
 use crate::hand::self_collision::PairClearance;
@@ -262,7 +263,8 @@ pub const BAND_FRACTIONS: (Real, Real) = (0.6, 0.9);
 impl CertifyConfig {
     /// The defaults for `scene`: band [0.6 r, 0.9 r] with r the smallest planner tip radius
     /// (for a single view, [`crate::geometry::object::Object::observed`], its upper end
-    /// lowered by [`VIEW_SURFACE_ERROR`]),
+    /// lowered by [`VIEW_SURFACE_ERROR`]; for a complete cloud both ends moved in by
+    /// [`CLOUD_SURFACE_ERROR`]),
     /// 0.1 mm band tolerance, 0.5 mm clearance tolerance, 1e-9 rad joint tolerance,
     /// [`WrenchConfig::refinement`] with L = the object's radius and μ = [`DEFAULT_FRICTION`],
     /// [`WrenchTolerances::default`] (ε = 1e-7, ratios ≤ 1 %), a 4 mm patch with at most 20°
@@ -277,15 +279,18 @@ impl CertifyConfig {
         let mut wrench = WrenchConfig::refinement(scene.object_radius);
         wrench.mu = DEFAULT_FRICTION;
         // A view's front may lie outside the true surface (VIEW_SURFACE_ERROR): a tip
-        // certified that much below d_max on the view is within d_max on the object.
-        let shift = scene
-            .object
-            .observed
-            .as_ref()
-            .map_or(0.0, |_| VIEW_SURFACE_ERROR);
+        // certified that much below d_max on the view is within d_max on the object. A
+        // complete cloud's surface may lie either side (CLOUD_SURFACE_ERROR).
+        let (raise, lower) = if scene.object.observed.is_some() {
+            (0.0, VIEW_SURFACE_ERROR)
+        } else if scene.object.sdf.cloud().is_some() {
+            (CLOUD_SURFACE_ERROR, CLOUD_SURFACE_ERROR)
+        } else {
+            (0.0, 0.0)
+        };
         Self {
-            d_min: BAND_FRACTIONS.0 * r,
-            d_max: BAND_FRACTIONS.1 * r - shift,
+            d_min: BAND_FRACTIONS.0 * r + raise,
+            d_max: BAND_FRACTIONS.1 * r - lower,
             band_tol: 1e-4,
             clearance_tol: 5e-4,
             joint_tol: 1e-9,

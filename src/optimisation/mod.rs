@@ -31,6 +31,7 @@ pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
 
 use crate::geometry::cloud::shadow::VIEW_SURFACE_ERROR;
+use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
 use crate::grasp::certify::CertifyOptions;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
@@ -152,22 +153,22 @@ impl RefineConfig {
     /// [d_min, d_max] for the hand of `scene` (the smallest planner tip radius), both lowered
     /// by [`VIEW_SURFACE_ERROR`] for a single camera view
     /// ([`crate::geometry::object::Object::observed`]): its front may lie that far outside
-    /// the true surface, so the tips press that much deeper into it.
+    /// the true surface, so the tips press that much deeper into it; for a complete cloud,
+    /// both moved in by [`CLOUD_SURFACE_ERROR`], its surface's error either side.
     pub fn band(&self, scene: &Scene) -> (Real, Real) {
         let r = scene
             .model
             .planner_tips()
             .map(|t| t.radius)
             .fold(Real::INFINITY, Real::min);
-        let shift = scene
-            .object
-            .observed
-            .as_ref()
-            .map_or(0.0, |_| VIEW_SURFACE_ERROR);
-        (
-            self.band_min_ratio * r - shift,
-            self.band_max_ratio * r - shift,
-        )
+        let (lo, hi) = (self.band_min_ratio * r, self.band_max_ratio * r);
+        if scene.object.observed.is_some() {
+            (lo - VIEW_SURFACE_ERROR, hi - VIEW_SURFACE_ERROR)
+        } else if scene.object.sdf.cloud().is_some() {
+            (lo + CLOUD_SURFACE_ERROR, hi - CLOUD_SURFACE_ERROR)
+        } else {
+            (lo, hi)
+        }
     }
 
     /// The band the solvers aim for: [d_min + inset, d_max − inset].

@@ -28,6 +28,14 @@ pub mod surface;
 pub mod voxel;
 
 pub use index::{median_spacing, PointIndex};
+
+/// How far a complete cloud's implicit surface may lie from the object's true surface, on
+/// either side, metres. Certification and refinement narrow the fingertip band by it at both
+/// ends on a cloud object, so a tip inside the narrowed band on the cloud is inside the full
+/// band on the object. On 1,500 points of the built-in soup can (`tests/infer_model.rs`),
+/// grasps at the band's edge on the cloud lay 0.1 mm outside it on the mesh; with this margin
+/// they certify on the mesh, and with 0.5 mm almost no placement refines into the band.
+pub const CLOUD_SURFACE_ERROR: crate::math::Real = 2e-4;
 pub use io::load_cloud;
 pub use normals::{estimate_normals, DEFAULT_NORMAL_NEIGHBOURS};
 pub use shadow::{estimate_camera, shadow_mesh, CameraEstimate, ObservedView, ShadowConfig};
