@@ -27,6 +27,7 @@
 //! contacts on the observed points), with a 20 s budget per run.
 
 use dexgrasp::geometry::camera::{render_object, sample_cameras, ViewConfig};
+use dexgrasp::geometry::catalogue::catalogue;
 use dexgrasp::geometry::cloud::shadow::ShadowConfig;
 use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
@@ -174,15 +175,6 @@ fn print_row(
     );
 }
 
-const YCB: [&str; 6] = [
-    "003_cracker_box",
-    "004_sugar_box",
-    "005_tomato_soup_can",
-    "006_mustard_bottle",
-    "009_gelatin_box",
-    "010_potted_meat_can",
-];
-
 /// (group, proposer) → (samples, certified), summed over the group's objects.
 type Totals = std::collections::BTreeMap<(&'static str, &'static str), (usize, usize)>;
 
@@ -263,7 +255,9 @@ fn rows(
 /// each from gen_dataset's view distribution (seed = the object's index), rendered with the
 /// default camera (seed 0), planned on the view's shadow volume.
 fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
-    YCB.iter()
+    catalogue()
+        .iter()
+        .map(|e| e.name)
         .enumerate()
         .map(|(k, n)| {
             let truth = Object::from_catalogue(n, Some(ycb)).unwrap();
@@ -277,7 +271,7 @@ fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
             let eye = Point3::from(cam.translation.vector);
             let cloud = PointCloud::new(format!("view of {n}"), view.points, Some(view.normals));
             let object = Object::from_view(
-                *n,
+                n,
                 cloud,
                 Some(eye),
                 None,
@@ -299,8 +293,9 @@ fn main() {
     .expect("the shipped model in data/model");
     let hand = HandModel::allegro_right();
     let ycb = ycb_dir();
-    let mut objects: Vec<(String, Object)> = YCB
+    let mut objects: Vec<(String, Object)> = catalogue()
         .iter()
+        .map(|e| e.name)
         .map(|n| {
             let o = Object::from_catalogue(n, ycb.as_deref()).unwrap();
             (format!("seen {n}"), o)

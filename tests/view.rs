@@ -34,6 +34,22 @@ struct Fixture {
     cloud: PointCloud,
 }
 
+impl Fixture {
+    /// The view as `infer --cloud --camera` takes it: the shadow volume with the default
+    /// settings, camera at the true eye.
+    fn shadow_object(&self, name: &str) -> Object {
+        Object::from_view(
+            name,
+            self.cloud.clone(),
+            Some(self.eye),
+            None,
+            CloudSurfaceConfig::default(),
+            &ShadowConfig::default(),
+        )
+        .unwrap()
+    }
+}
+
 /// The scan `name` seen from elevation 45° and `azimuth_deg`, 0.5 m from its centre, with the
 /// renderer's default camera (640 × 480, 45° field of view, 0.5 mm depth noise).
 fn view_of(name: &str, azimuth_deg: Real) -> Fixture {
@@ -68,15 +84,7 @@ fn shadow_volume_is_closed_holds_the_true_object_and_leaves_the_front_free() {
     for (name, az) in [("005_tomato_soup_can", 30.0), ("006_mustard_bottle", 200.0)] {
         let f = view_of(name, az);
         let start = Instant::now();
-        let view = Object::from_view(
-            name,
-            f.cloud.clone(),
-            Some(f.eye),
-            None,
-            CloudSurfaceConfig::default(),
-            &ShadowConfig::default(),
-        )
-        .unwrap();
+        let view = f.shadow_object(name);
         let seconds = start.elapsed().as_secs_f64();
         let topo = validate(&view.mesh).unwrap();
         assert!(topo.is_watertight_manifold(), "{name}: {topo:?}");
@@ -226,15 +234,7 @@ fn grasps_certified_on_a_view_hold_on_the_true_mesh() {
     let mut on_truth = 0;
     for (name, az) in [("005_tomato_soup_can", 90.0), ("006_mustard_bottle", 90.0)] {
         let f = view_of(name, az);
-        let view = Object::from_view(
-            name,
-            f.cloud.clone(),
-            Some(f.eye),
-            None,
-            CloudSurfaceConfig::default(),
-            &ShadowConfig::default(),
-        )
-        .unwrap();
+        let view = f.shadow_object(name);
         let scene = Scene::new(&hand, &view, Iso3::identity());
         let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
         let mut proposer = AnalyticProposer::new(
