@@ -19,6 +19,8 @@
 //! temporary file and renamed, beside a `header.json` holding the configuration; a rerun with
 //! the same configuration loads them and runs only the others. Grasp messages are stored as
 //! their exact JSON bytes, so a resumed run writes the same bytes as an uninterrupted one.
+//! Once journaled, a unit's grasps leave memory ([`UnitResult::spill`]); assembly reads them
+//! back one unit at a time, so a run holds its counts, not its 10⁵ grasps.
 //!
 //! # Assembly
 //! For each pose in order, units are taken in order and their grasps appended; with a cap
@@ -85,14 +87,54 @@ pub struct UnitResult {
     pub stats: UnitStats,
     /// Wall time of the unit, seconds (reported, never written to the dataset).
     pub seconds: Real,
-    /// The certified grasps' `/grasps` messages, exact JSON, in attempt order.
+    /// The certified grasps' `/grasps` messages, exact JSON, in attempt order; empty once
+    /// [`UnitResult::spill`]ed.
     pub grasps: Vec<String>,
+    /// When the grasps live only in the unit's journal file: how many, and the file.
+    #[serde(skip)]
+    pub spilled: Option<(usize, PathBuf)>,
 }
 
 impl UnitResult {
     /// The unit's key.
     pub fn key(&self) -> UnitKey {
         (self.cloud_id, self.unit)
+    }
+
+    /// Number of grasps, held or spilled.
+    pub fn grasp_count(&self) -> usize {
+        self.spilled.as_ref().map_or(self.grasps.len(), |s| s.0)
+    }
+
+    /// Drops the grasps from memory, leaving them in `journal`'s file for this unit (which
+    /// [`Journal::record`] wrote): a big run holds ~3 kB per grasp otherwise, 10⁵ grasps in
+    /// all. [`UnitResult::loaded`] reads them back.
+    pub fn spill(&mut self, journal: &Journal) {
+        if self.spilled.is_none() {
+            let path = journal.unit_path(self.key());
+            self.spilled = Some((self.grasps.len(), path));
+            self.grasps = Vec::new();
+        }
+    }
+
+    /// The unit with its grasps in memory: itself, or its journal file read back.
+    pub fn loaded(&self) -> Result<std::borrow::Cow<'_, UnitResult>, DatasetError> {
+        let Some((count, path)) = &self.spilled else {
+            return Ok(std::borrow::Cow::Borrowed(self));
+        };
+        let text = std::fs::read(path).map_err(io_err(path))?;
+        let r: UnitResult = serde_json::from_slice(&text)
+            .ok()
+            .filter(|r: &UnitResult| r.key() == self.key() && r.grasps.len() == *count)
+            .ok_or_else(|| DatasetError::Invalid {
+                path: path.clone(),
+                message: format!(
+                    "journal file changed during the run (unit {} of cloud {} should hold {count} \
+                     grasps); rerun the same command",
+                    self.unit, self.cloud_id
+                ),
+            })?;
+        Ok(std::borrow::Cow::Owned(r))
     }
 }
 
@@ -266,13 +308,16 @@ impl Journal {
         Ok((Journal { dir }, units))
     }
 
+    /// The file of unit `key`.
+    pub fn unit_path(&self, key: UnitKey) -> PathBuf {
+        self.dir
+            .join(format!("unit-{:05}-{:07}.json", key.0, key.1))
+    }
+
     /// Records a finished unit (atomically).
     pub fn record(&self, r: &UnitResult) -> Result<(), DatasetError> {
-        let path = self
-            .dir
-            .join(format!("unit-{:05}-{:07}.json", r.cloud_id, r.unit));
         let bytes = serde_json::to_vec(r).expect("unit results serialise");
-        write_file_atomic(&path, &bytes)
+        write_file_atomic(&self.unit_path(r.key()), &bytes)
     }
 
     /// Removes the journal once the output it belongs to is in place.
@@ -380,7 +425,7 @@ pub fn units_needed(
                 break;
             }
             let r = have.get(&(p.cloud_id, u)).ok_or((p.cloud_id, u))?;
-            grasps += r.grasps.len();
+            grasps += r.grasp_count();
             n = u + 1;
         }
         used.push((p.cloud_id, n));
@@ -397,7 +442,7 @@ pub fn unit_is_redundant(plan: &Plan, have: &BTreeMap<UnitKey, UnitResult>, key:
     let mut grasps = 0;
     for u in 0..key.1 {
         match have.get(&(key.0, u)) {
-            Some(r) => grasps += r.grasps.len(),
+            Some(r) => grasps += r.grasp_count(),
             None => return false,
         }
         if grasps >= m {
@@ -412,7 +457,7 @@ pub fn unit_is_redundant(plan: &Plan, have: &BTreeMap<UnitKey, UnitResult>, key:
 /// error naming it.
 pub fn assemble(
     plan: &Plan,
-    clouds: &[CloudRecord],
+    clouds: &[&CloudRecord],
     have: &BTreeMap<UnitKey, UnitResult>,
     out: &Path,
 ) -> Result<Vec<PoseOutcome>, DatasetError> {
@@ -421,25 +466,23 @@ pub fn assemble(
         message: format!("cannot assemble: unit {u} of cloud {c} has not been run"),
     })?;
     let mut outcomes = Vec::with_capacity(plan.poses.len());
-    let mut messages: Vec<Vec<&str>> = Vec::with_capacity(plan.poses.len());
     for (p, &(_, n)) in plan.poses.iter().zip(&used) {
         let mut stats = UnitStats::default();
-        let mut grasps: Vec<&str> = Vec::new();
+        let mut grasps = 0;
         for u in 0..n {
             let r = &have[&(p.cloud_id, u)];
             stats.add(&r.stats);
-            grasps.extend(r.grasps.iter().map(String::as_str));
+            grasps += r.grasp_count();
         }
         if let Some(m) = plan.max_grasps_per_pose {
-            grasps.truncate(m);
+            grasps = grasps.min(m);
         }
         outcomes.push(PoseOutcome {
             cloud_id: p.cloud_id,
             units_used: n,
             stats,
-            grasps: grasps.len() as u64,
+            grasps: grasps as u64,
         });
-        messages.push(grasps);
     }
     let ordered = clouds_in_order(plan, clouds).map_err(|message| DatasetError::Invalid {
         path: out.to_path_buf(),
@@ -450,9 +493,15 @@ pub fn assemble(
     for (c, object) in ordered {
         w.write_cloud_with_object(c, object)?;
     }
-    for (p, grasps) in plan.poses.iter().zip(&messages) {
-        for g in grasps {
-            w.write_grasp_bytes(p.cloud_id, g.as_bytes())?;
+    // One unit's grasps in memory at a time (spilled units are read back from the journal).
+    for (p, (o, &(_, n))) in plan.poses.iter().zip(outcomes.iter().zip(&used)) {
+        let mut left = o.grasps as usize;
+        for u in 0..n {
+            let r = have[&(p.cloud_id, u)].loaded()?;
+            for g in r.grasps.iter().take(left) {
+                w.write_grasp_bytes(p.cloud_id, g.as_bytes())?;
+            }
+            left = left.saturating_sub(r.grasps.len());
         }
     }
     w.finish()?;
@@ -479,7 +528,7 @@ fn units_schema() -> serde_json::Value {
 /// is not in the plan.
 fn clouds_in_order<'a>(
     plan: &'a Plan,
-    clouds: &'a [CloudRecord],
+    clouds: &[&'a CloudRecord],
 ) -> Result<Vec<(&'a CloudRecord, &'a ObjectRecord)>, String> {
     let mut block = BTreeMap::new();
     for p in &plan.poses {
@@ -496,7 +545,7 @@ fn clouds_in_order<'a>(
         ));
     }
     let mut out = Vec::with_capacity(clouds.len());
-    for c in clouds {
+    for &c in clouds {
         let object = block
             .get(&c.cloud_id)
             .ok_or_else(|| format!("cloud {} is not in the plan", c.cloud_id))?;
@@ -511,7 +560,7 @@ pub fn write_shard(
     out: &Path,
     plan: &Plan,
     shard: Shard,
-    clouds: &[CloudRecord],
+    clouds: &[&CloudRecord],
     units: &[&UnitResult],
 ) -> Result<(), DatasetError> {
     let ordered = clouds_in_order(plan, clouds).map_err(|message| DatasetError::Invalid {
@@ -531,7 +580,7 @@ pub fn write_shard(
     }
     let ch = w.add_json_channel(UNITS_TOPIC, "dexgrasp.DatasetUnit", &units_schema())?;
     for (i, r) in units.iter().enumerate() {
-        let bytes = serde_json::to_vec(r).expect("unit results serialise");
+        let bytes = serde_json::to_vec(&*r.loaded()?).expect("unit results serialise");
         w.write_json(ch, i as u64, &bytes)?;
     }
     w.finish()
@@ -602,7 +651,7 @@ pub fn read_shard(path: &Path) -> Result<ShardFile, DatasetError> {
         .map_err(|e| invalid(format!("/meta shard: {e}")))?;
     let plan: Plan = serde_json::from_value(meta["plan"].clone())
         .map_err(|e| invalid(format!("/meta plan: {e}")))?;
-    clouds_in_order(&plan, &clouds).map_err(invalid)?;
+    clouds_in_order(&plan, &clouds.iter().collect::<Vec<_>>()).map_err(invalid)?;
     Ok(ShardFile {
         shard,
         plan,
@@ -697,6 +746,51 @@ pub fn merge_shards(
         ));
     }
     let (plan, clouds) = plan.expect("at least one shard");
-    let outcomes = assemble(&plan, &clouds, &have, out)?;
+    let outcomes = assemble(&plan, &clouds.iter().collect::<Vec<_>>(), &have, out)?;
     Ok((plan, outcomes, have.into_values().collect()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit(grasps: &[&str]) -> UnitResult {
+        UnitResult {
+            cloud_id: 3,
+            unit: 7,
+            stats: UnitStats {
+                screened: 8,
+                attempts: 2,
+                ik_passed: 2,
+                certified: grasps.len() as u64,
+                errors: 0,
+            },
+            seconds: 0.5,
+            grasps: grasps.iter().map(|g| g.to_string()).collect(),
+            spilled: None,
+        }
+    }
+
+    /// A spilled unit keeps its count, holds no grasps, and reads back exactly what was
+    /// journaled; a journal file that no longer matches is an error naming it.
+    #[test]
+    fn spilled_units_read_back_from_the_journal() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("d.mcap");
+        let (journal, loaded) = Journal::open(&out, &serde_json::json!({"k": 1})).unwrap();
+        assert!(loaded.is_empty());
+        let original = unit(&[r#"{"a":1}"#, r#"{"b":2}"#]);
+        journal.record(&original).unwrap();
+        let mut r = original.clone();
+        r.spill(&journal);
+        assert!(r.grasps.is_empty());
+        assert_eq!(r.grasp_count(), 2);
+        let back = r.loaded().unwrap().into_owned();
+        assert_eq!(back, original);
+
+        journal.record(&unit(&[r#"{"a":1}"#])).unwrap();
+        let err = r.loaded().unwrap_err().to_string();
+        assert!(err.contains("unit-00003-0000007.json"), "{err}");
+        assert!(err.contains("should hold 2 grasps"), "{err}");
+    }
 }

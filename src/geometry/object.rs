@@ -29,7 +29,7 @@ use super::sdf::ObjectSdf;
 use super::sdf_grid::SdfGrid;
 use crate::math::{point_from_glam, to_glam, Iso3, Point3, Real};
 use std::path::Path;
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Mass given to a user mesh when none is stated: a typical one-hand YCB object (0.1–0.6 kg).
 pub const DEFAULT_MASS: Real = 0.3;
@@ -93,9 +93,24 @@ pub struct Object {
 pub(crate) struct Derived {
     /// The clearance tests' surface samples ([`crate::grasp::Scene::new`]).
     pub(crate) surface_samples: OnceLock<Arc<Vec<Point3>>>,
-    /// The solvers' signed-distance grid, `None` when it cannot be built
-    /// ([`crate::grasp::Scene::solver_object_collider`]).
-    pub(crate) solver_grid: OnceLock<Option<Arc<SdfGrid>>>,
+    /// The solvers' signed-distance grid: `None` until built, then `Some(None)` when it
+    /// cannot be built ([`crate::grasp::Scene::solver_object_collider`]). A lock rather than
+    /// a `OnceLock` so that [`Object::release_solver_grid`] can drop it.
+    pub(crate) solver_grid: Mutex<Option<Option<Arc<SdfGrid>>>>,
+}
+
+impl Derived {
+    /// The solvers' grid, built by `build` on first use (under the lock, so once).
+    pub(crate) fn solver_grid(
+        &self,
+        build: impl FnOnce() -> Option<Arc<SdfGrid>>,
+    ) -> Option<Arc<SdfGrid>> {
+        let mut slot = self
+            .solver_grid
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        slot.get_or_insert_with(build).clone()
+    }
 }
 
 impl std::fmt::Debug for Object {
@@ -163,6 +178,17 @@ impl Object {
         }
         let mesh = load_mesh(path, scale)?;
         Ok(Object::from_mesh(name, mesh, Iso3::identity(), mass))
+    }
+
+    /// Drops the solvers' signed-distance grid (a few MB), for a caller done with every scene
+    /// of this object, e.g. `gen_dataset` after the object's last unit. A later scene builds
+    /// it again, with the same values.
+    pub fn release_solver_grid(&self) {
+        *self
+            .derived
+            .solver_grid
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = None;
     }
 }
 

@@ -94,7 +94,7 @@ impl<'a> Scene<'a> {
             // surface (no faces) is only defined near its points; sampled on a grid far from
             // them it misleads the solvers, so they query it exactly.
             let object = self.object;
-            let grid = object.derived.solver_grid.get_or_init(|| {
+            let grid = object.derived.solver_grid(|| {
                 let mesh = &object.mesh;
                 (!mesh.faces.is_empty())
                     .then(|| mesh.aabb())
@@ -110,9 +110,50 @@ impl<'a> Scene<'a> {
             });
             let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
             match grid {
-                Some(g) => thinned.with_field(Arc::clone(g) as Arc<dyn SignedDistanceField>),
+                Some(g) => thinned.with_field(g as Arc<dyn SignedDistanceField>),
                 None => thinned,
             }
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Vec3;
+
+    /// The solvers' grid of an object outlives its scenes until released; built again after
+    /// [`Object::release_solver_grid`], it answers exactly as before.
+    #[test]
+    fn released_solver_grid_is_rebuilt_with_the_same_values() {
+        let model = HandModel::allegro_right();
+        let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+        let pose = Iso3::translation(0.0, 0.0, 0.05);
+        let probes: Vec<Point3> = (0..20)
+            .map(|k| {
+                let t = k as Real * 0.37;
+                Point3::new(0.05 * t.cos(), 0.05 * t.sin(), 0.01 + 0.004 * k as Real)
+            })
+            .collect();
+        let answers = |scene: &Scene| -> Vec<(Real, Vec3)> {
+            let c = scene.solver_object_collider();
+            probes
+                .iter()
+                .map(|p| {
+                    let (d, _, n) = c.query_world(p);
+                    (d, n)
+                })
+                .collect()
+        };
+        let first = answers(&Scene::new(&model, &object, pose));
+        let held = object
+            .derived
+            .solver_grid(|| unreachable!("the grid is held"));
+        assert!(held.is_some(), "a mesh object has a solver grid");
+        drop(held);
+        object.release_solver_grid();
+        assert!(object.derived.solver_grid.lock().unwrap().is_none());
+        let again = answers(&Scene::new(&model, &object, pose));
+        assert_eq!(first, again);
     }
 }

@@ -51,6 +51,11 @@
 //! units are assembled in key order, and timings stay out of the file (`seconds` is 0 in
 //! every grasp). The thread count and the sharding change only the wall time.
 //!
+//! # Memory
+//! What a run holds is the plan, every pose's clouds (written at the end), and the scenes of
+//! the poses in flight: a pose's scene is dropped after its last unit, its object's solver
+//! grid after the object's last unit, and each unit's grasps once journaled.
+//!
 //! # Files
 //! [`config`] holds the configuration and its checks, `plan` stage 1, `schedule` stages 2
 //! and 3 (the pool, the journal, shards and the writer), [`report`] the summary.

@@ -18,19 +18,27 @@ use crate::grasp::certify::CertifyConfig;
 use crate::grasp::json::{ObjectRecord, PoseRecord};
 use crate::grasp::Scene;
 use crate::hand::HandModel;
-use crate::math::Real;
+use crate::math::{Iso3, Real};
 use crate::seed::named_seed;
 use crate::wrench::WrenchConfig;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 /// A pose's plan with what the workers need.
 pub(super) struct PoseWork<'a> {
     pub plan: PosePlan,
-    pub scene: Scene<'a>,
+    /// The object planned.
+    pub object: &'a Object,
+    hand: &'a HandModel,
+    body_to_world: Iso3,
+    /// The scene, from planning until [`PoseWork::release_scene`]: its world-frame surface
+    /// samples and solver collider are most of a pose's memory, and a big run has hundreds
+    /// of poses.
+    scene: Mutex<Option<Arc<Scene<'a>>>>,
     pub candidates: SurfacePoints,
     pub cloud: CloudRecord,
     /// The camera views, ids `first_view`, `first_view + 1`, … (a view that saw nothing is
@@ -39,6 +47,21 @@ pub(super) struct PoseWork<'a> {
     pub attempts: Vec<[u32; 3]>,
     /// Wall time of planning this pose, seconds.
     pub seconds: Real,
+}
+
+impl<'a> PoseWork<'a> {
+    /// The pose's scene (built again, identically, if it was released).
+    pub fn scene(&self) -> Arc<Scene<'a>> {
+        let mut slot = self.scene.lock().unwrap_or_else(PoisonError::into_inner);
+        Arc::clone(slot.get_or_insert_with(|| {
+            Arc::new(Scene::new(self.hand, self.object, self.body_to_world))
+        }))
+    }
+
+    /// Drops the scene once no unit of the pose is left to run (units running keep theirs).
+    pub fn release_scene(&self) {
+        *self.scene.lock().unwrap_or_else(PoisonError::into_inner) = None;
+    }
 }
 
 fn invalid(path: PathBuf, message: String) -> crate::Error {
@@ -223,7 +246,10 @@ fn plan_pose<'a>(
     };
     Ok(PoseWork {
         plan,
-        scene,
+        object,
+        hand,
+        body_to_world: pose.body_to_world,
+        scene: Mutex::new(Some(Arc::new(scene))),
         candidates,
         cloud,
         views,

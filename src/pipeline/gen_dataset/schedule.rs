@@ -168,6 +168,8 @@ pub(super) fn run_units(
             }
             .into());
         }
+        let mut r = r;
+        r.spill(journal);
         done.insert(r.key(), r);
     }
     let unit_len = |k: &UnitKey| -> u64 {
@@ -181,6 +183,44 @@ pub(super) fn run_units(
         total: owned.iter().map(unit_len).sum(),
         resumed: resumed.iter().map(unit_len).sum(),
     });
+
+    // Units left per pose and per object: a pose's scene, then its object's solver grid,
+    // are dropped after their last unit, so that memory follows the poses in flight rather
+    // than the whole plan.
+    let objects: Vec<&str> = {
+        let mut names: Vec<&str> = work.iter().map(|w| w.object.name.as_str()).collect();
+        names.dedup();
+        names
+    };
+    let object_of = |c: usize| {
+        objects
+            .iter()
+            .position(|&n| n == work[c].object.name)
+            .expect("every pose's object is listed")
+    };
+    let pose_left: Vec<AtomicUsize> = work.iter().map(|_| AtomicUsize::new(0)).collect();
+    let object_left: Vec<AtomicUsize> = objects.iter().map(|_| AtomicUsize::new(0)).collect();
+    for k in &todo {
+        pose_left[k.0 as usize].fetch_add(1, Ordering::Relaxed);
+        object_left[object_of(k.0 as usize)].fetch_add(1, Ordering::Relaxed);
+    }
+    for (c, w) in work.iter().enumerate() {
+        if pose_left[c].load(Ordering::Relaxed) == 0 {
+            w.release_scene();
+        }
+        if object_left[object_of(c)].load(Ordering::Relaxed) == 0 {
+            w.object.release_solver_grid();
+        }
+    }
+    let unit_over = |key: UnitKey| {
+        let c = key.0 as usize;
+        if pose_left[c].fetch_sub(1, Ordering::AcqRel) == 1 {
+            work[c].release_scene();
+        }
+        if object_left[object_of(c)].fetch_sub(1, Ordering::AcqRel) == 1 {
+            work[c].object.release_solver_grid();
+        }
+    };
 
     let start = Instant::now();
     let next = AtomicUsize::new(0);
@@ -207,6 +247,7 @@ pub(super) fn run_units(
                     if skip_allowed && unit_is_redundant(plan, &st.done, key) {
                         st.skipped += 1;
                         drop(st);
+                        unit_over(key);
                         progress(Progress::Unit {
                             attempts: unit_len(&key),
                             certified: 0,
@@ -233,6 +274,7 @@ pub(super) fn run_units(
                             key.0
                         );
                         lock(&state).failed.push((key, why));
+                        unit_over(key);
                         progress(Progress::Unit {
                             attempts: unit_len(&key),
                             certified: 0,
@@ -240,7 +282,11 @@ pub(super) fn run_units(
                         continue;
                     }
                 };
+                let mut r = r;
                 let recorded = journal.record(&r);
+                if recorded.is_ok() {
+                    r.spill(journal);
+                }
                 let mut st = lock(&state);
                 if let Err(e) = recorded {
                     st.error.get_or_insert(e.into());
@@ -252,6 +298,8 @@ pub(super) fn run_units(
                 });
                 st.run += 1;
                 st.done.insert(key, r);
+                drop(st);
+                unit_over(key);
             });
         }
     });
@@ -280,9 +328,9 @@ pub(super) fn write_output(
     work: &[PoseWork],
     units: &UnitsDone,
 ) -> crate::Result<Vec<PoseOutcome>> {
-    let clouds: Vec<CloudRecord> = work
+    let clouds: Vec<&CloudRecord> = work
         .iter()
-        .flat_map(|w| std::iter::once(&w.cloud).chain(&w.views).cloned())
+        .flat_map(|w| std::iter::once(&w.cloud).chain(&w.views))
         .collect();
     let Some(shard) = shard else {
         return Ok(assemble(plan, &clouds, &units.done, out)?);
@@ -357,7 +405,7 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let n = config.unit_span();
     let lo = unit as usize * n;
     let hi = (lo + n).min(work.attempts.len());
-    let scene = &work.scene;
+    let scene = &*work.scene();
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut stats = UnitStats::default();
     let mut screened = Vec::new();
@@ -416,5 +464,6 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
         stats,
         seconds: start.elapsed().as_secs_f64(),
         grasps,
+        spilled: None,
     }
 }
