@@ -35,9 +35,9 @@ pub(super) struct PoseWork<'a> {
     pub object: &'a Object,
     hand: &'a HandModel,
     body_to_world: Iso3,
-    /// The scene, from planning until [`PoseWork::release_scene`]: its world-frame surface
-    /// samples and solver collider are most of a pose's memory, and a big run has hundreds
-    /// of poses.
+    /// The scene, from the pose's first unit until [`PoseWork::release_scene`]: its
+    /// world-frame surface samples and solver collider are most of a pose's memory, and a
+    /// big run has hundreds of poses.
     scene: Mutex<Option<Arc<Scene<'a>>>>,
     pub candidates: SurfacePoints,
     pub cloud: CloudRecord,
@@ -50,7 +50,7 @@ pub(super) struct PoseWork<'a> {
 }
 
 impl<'a> PoseWork<'a> {
-    /// The pose's scene (built again, identically, if it was released).
+    /// The pose's scene, built on first use (again, identically, after a release).
     pub fn scene(&self) -> Arc<Scene<'a>> {
         let mut slot = self.scene.lock().unwrap_or_else(PoisonError::into_inner);
         Arc::clone(slot.get_or_insert_with(|| {
@@ -249,7 +249,9 @@ fn plan_pose<'a>(
         object,
         hand,
         body_to_world: pose.body_to_world,
-        scene: Mutex::new(Some(Arc::new(scene))),
+        // Built again by the first unit: holding every pose's scene until then would cost
+        // a big run ~0.3 MB per pose; building one takes milliseconds.
+        scene: Mutex::new(None),
         candidates,
         cloud,
         views,
