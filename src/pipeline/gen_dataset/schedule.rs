@@ -151,7 +151,7 @@ pub(super) fn run_units(
         .map(|(_, k)| k)
         .collect();
     let mut done: BTreeMap<UnitKey, UnitResult> = BTreeMap::new();
-    for r in journaled {
+    for mut r in journaled {
         let known = plan
             .poses
             .get(r.cloud_id as usize)
@@ -168,7 +168,6 @@ pub(super) fn run_units(
             }
             .into());
         }
-        let mut r = r;
         r.spill(journal);
         done.insert(r.key(), r);
     }
@@ -186,38 +185,27 @@ pub(super) fn run_units(
 
     // Units left per pose and per object: a pose's scene, then its object's solver grid,
     // are dropped after their last unit, so that memory follows the poses in flight rather
-    // than the whole plan.
-    let objects: Vec<&str> = {
-        let mut names: Vec<&str> = work.iter().map(|w| w.object.name.as_str()).collect();
-        names.dedup();
-        names
-    };
-    let object_of = |c: usize| {
-        objects
-            .iter()
-            .position(|&n| n == work[c].object.name)
-            .expect("every pose's object is listed")
-    };
-    let pose_left: Vec<AtomicUsize> = work.iter().map(|_| AtomicUsize::new(0)).collect();
-    let object_left: Vec<AtomicUsize> = objects.iter().map(|_| AtomicUsize::new(0)).collect();
-    for k in &todo {
-        pose_left[k.0 as usize].fetch_add(1, Ordering::Relaxed);
-        object_left[object_of(k.0 as usize)].fetch_add(1, Ordering::Relaxed);
-    }
+    // than the whole plan. An object's poses are consecutive; it is counted under its first
+    // pose's index. Nothing needs dropping up front: planning holds no scene and builds no
+    // grid.
+    let mut object_of: Vec<usize> = Vec::with_capacity(work.len());
     for (c, w) in work.iter().enumerate() {
-        if pose_left[c].load(Ordering::Relaxed) == 0 {
-            w.release_scene();
-        }
-        if object_left[object_of(c)].load(Ordering::Relaxed) == 0 {
-            w.object.release_solver_grid();
-        }
+        let same = c > 0 && std::ptr::eq(work[c - 1].object, w.object);
+        object_of.push(if same { object_of[c - 1] } else { c });
+    }
+    let pose_left: Vec<AtomicUsize> = work.iter().map(|_| AtomicUsize::new(0)).collect();
+    let object_left: Vec<AtomicUsize> = work.iter().map(|_| AtomicUsize::new(0)).collect();
+    for k in &todo {
+        let c = k.0 as usize;
+        pose_left[c].fetch_add(1, Ordering::Relaxed);
+        object_left[object_of[c]].fetch_add(1, Ordering::Relaxed);
     }
     let unit_over = |key: UnitKey| {
         let c = key.0 as usize;
         if pose_left[c].fetch_sub(1, Ordering::AcqRel) == 1 {
             work[c].release_scene();
         }
-        if object_left[object_of(c)].fetch_sub(1, Ordering::AcqRel) == 1 {
+        if object_left[object_of[c]].fetch_sub(1, Ordering::AcqRel) == 1 {
             work[c].object.release_solver_grid();
         }
     };
@@ -261,7 +249,7 @@ pub(super) fn run_units(
                     }
                     run_unit(&work[key.0 as usize], key.1, config)
                 }));
-                let r = match ran {
+                let mut r = match ran {
                     Ok(r) => r,
                     Err(payload) => {
                         let why = panic_message(payload.as_ref());
@@ -282,7 +270,6 @@ pub(super) fn run_units(
                         continue;
                     }
                 };
-                let mut r = r;
                 let recorded = journal.record(&r);
                 if recorded.is_ok() {
                     r.spill(journal);
