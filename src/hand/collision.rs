@@ -63,6 +63,9 @@ pub struct ClearanceConfig {
     pub margin: Real,
     /// Height of the table top (world z).
     pub table_height: Real,
+    /// Whether clearances carry their gradients. Without them every gradient is empty and
+    /// no Jacobian is computed: the values alone, for scoring configurations.
+    pub gradients: bool,
 }
 
 impl Default for ClearanceConfig {
@@ -71,6 +74,7 @@ impl Default for ClearanceConfig {
             probe_spacing: 0.003,
             margin: 0.02,
             table_height: 0.0,
+            gradients: true,
         }
     }
 }
@@ -181,7 +185,7 @@ pub struct ShapeClearance {
     pub on_obstacle: Point3,
     /// Unit normal from the obstacle towards the hand.
     pub normal: Vec3,
-    /// ∂φ/∂δ, length 6 + n.
+    /// ∂φ/∂δ, length 6 + n (empty without [`ClearanceConfig::gradients`]).
     pub gradient: DVector<Real>,
 }
 
@@ -373,7 +377,8 @@ impl HandCollider {
         kin.link_pose(self.shapes[s].link) * self.shapes[s].origin
     }
 
-    /// Turns a witness pair into a clearance with its gradient `nᵀ J_h`.
+    /// Turns a witness pair into a clearance with its gradient `nᵀ J_h` (empty without
+    /// [`ClearanceConfig::gradients`]).
     fn clearance(
         &self,
         model: &HandModel,
@@ -382,9 +387,12 @@ impl HandCollider {
         obstacle: Obstacle,
         w: Witness,
     ) -> ShapeClearance {
-        let jac = kin.point_jacobian(model, self.shapes[s].link, &w.on_hand);
-        let gradient =
-            DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| w.normal.dot(&c)));
+        let gradient = if self.config.gradients {
+            let jac = kin.point_jacobian(model, self.shapes[s].link, &w.on_hand);
+            DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| w.normal.dot(&c)))
+        } else {
+            DVector::zeros(0)
+        };
         ShapeClearance {
             shape: s,
             obstacle,

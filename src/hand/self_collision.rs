@@ -38,7 +38,7 @@ pub struct PairClearance {
     pub on_b: Point3,
     /// Unit normal from `a` towards `b`.
     pub normal: Vec3,
-    /// ∂φ/∂δ, length 6 + n.
+    /// ∂φ/∂δ, length 6 + n (empty without gradients).
     pub gradient: DVector<Real>,
 }
 
@@ -75,7 +75,8 @@ impl SelfCollision {
     }
 
     /// The clearance of every pair whose bounding balls are within `reach` of each other
-    /// (all pairs for `reach = ∞`), with gradients.
+    /// (all pairs for `reach = ∞`), with gradients unless the collider's
+    /// [`super::collision::ClearanceConfig::gradients`] is off.
     pub fn evaluate(
         &self,
         model: &HandModel,
@@ -93,12 +94,16 @@ impl SelfCollision {
                 continue;
             }
             let (distance, on_a, on_b, normal) = distance(collider, a, b, &pa, &pb);
-            let ja = kin.point_jacobian(model, collider.shapes[a].link, &on_a);
-            let jb = kin.point_jacobian(model, collider.shapes[b].link, &on_b);
-            let gradient = DVector::from_iterator(
-                ja.ncols(),
-                (0..ja.ncols()).map(|k| normal.dot(&(jb.column(k) - ja.column(k)))),
-            );
+            let gradient = if collider.config.gradients {
+                let ja = kin.point_jacobian(model, collider.shapes[a].link, &on_a);
+                let jb = kin.point_jacobian(model, collider.shapes[b].link, &on_b);
+                DVector::from_iterator(
+                    ja.ncols(),
+                    (0..ja.ncols()).map(|k| normal.dot(&(jb.column(k) - ja.column(k)))),
+                )
+            } else {
+                DVector::zeros(0)
+            };
             out.push(PairClearance {
                 a,
                 b,

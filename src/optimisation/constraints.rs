@@ -60,6 +60,34 @@ pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Mat
         .unzip()
 }
 
+/// The planner tips' contacts at `kin` with empty (3 × 0) Jacobians, for
+/// [`push_constraints`] with a [`values_only`] collider: the hinge values without gradients.
+pub(crate) fn tip_values(
+    scene: &Scene,
+    kin: &Kinematics,
+) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
+    let model = scene.model;
+    model
+        .planner_fingers
+        .iter()
+        .map(|&t| {
+            let c = kin.fingertip_center(model, t);
+            (
+                tip_contact(&scene.object.sdf, &scene.body_to_world, &c),
+                Matrix3xX::zeros(0),
+            )
+        })
+        .unzip()
+}
+
+/// `collider` without gradients: [`push_constraints`] with it and [`tip_values`] gives the
+/// same hinge values and verdict with empty gradients, without a single Jacobian.
+pub(crate) fn values_only(collider: &HandCollider) -> HandCollider {
+    let mut c = collider.clone();
+    c.config.gradients = false;
+    c
+}
+
 /// Adds the band (when `band`) and clearance hinges; returns whether they all hold.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn push_constraints(
@@ -175,5 +203,63 @@ impl Rows {
             jacobian,
             satisfied,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::object::Object;
+    use crate::geometry::rest_pose::{stable_rest_poses, RestPoseConfig};
+    use crate::hand::HandModel;
+    use crate::math::Vec3;
+    use crate::optimisation::wrist_seeds;
+
+    /// The values-only collider and tips give the same hinge values and verdict as the full
+    /// ones, with every gradient empty, at configurations where hinges are active.
+    #[test]
+    fn values_only_hinges_match_the_full_ones() {
+        let model = HandModel::allegro_right();
+        let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+        let pose = stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default())
+            .unwrap()
+            .remove(0);
+        let scene = Scene::new(&model, &object, pose.body_to_world);
+        let c = scene.com_world;
+        let targets = [
+            c + Vec3::new(0.041, 0.0, 0.0),
+            c + Vec3::new(-0.04, 0.012, 0.01),
+            c + Vec3::new(-0.04, -0.012, -0.01),
+        ];
+        let mut active = 0;
+        for slack in [None, Some(0.001)] {
+            let config = RefineConfig {
+                pad_press_slack: slack,
+                ..RefineConfig::default()
+            };
+            let collider = solver_collider(&scene, &config);
+            let scorer = values_only(&collider);
+            for q in wrist_seeds(&model, &targets) {
+                let kin = Kinematics::new(&model, &q);
+                let (t_full, j_full) = tips(&scene, &kin);
+                let (t_vals, j_vals) = tip_values(&scene, &kin);
+                let (mut full, mut vals) = (Rows::default(), Rows::default());
+                let ok_full = push_constraints(
+                    &scene, &collider, &config, &kin, &t_full, &j_full, true, &mut full,
+                );
+                let ok_vals = push_constraints(
+                    &scene, &scorer, &config, &kin, &t_vals, &j_vals, true, &mut vals,
+                );
+                assert_eq!(ok_full, ok_vals);
+                assert_eq!(full.values, vals.values);
+                assert!(vals.gradients.iter().all(|g| g.is_empty()));
+                assert!(full.gradients.iter().all(|g| g.len() == model.dof()));
+                active += full.values.len();
+            }
+        }
+        assert!(
+            active > 0,
+            "no hinge was active: the comparison tested nothing"
+        );
     }
 }

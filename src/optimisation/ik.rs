@@ -40,7 +40,7 @@
 //! in order: the contact triangle's normal (pointing down), straight down, and the two
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
-use super::constraints::{push_constraints, solver_collider, tips, Rows};
+use super::constraints::{push_constraints, solver_collider, tip_values, tips, values_only, Rows};
 use super::solver::{
     free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
 };
@@ -385,19 +385,15 @@ fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
 /// follow only while none of them has the constraints holding.
 const PHASE2_SEEDS: usize = 5;
 
-/// Σ of the squared band and clearance hinges at `q` (0 when they all hold).
-fn violation(
-    scene: &Scene,
-    collider: &HandCollider,
-    config: &RefineConfig,
-    q: &HandConfig,
-) -> Real {
+/// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
+/// [`values_only`] collider.
+fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &HandConfig) -> Real {
     let kin = Kinematics::new(scene.model, q);
-    let (tcs, jacs) = tips(scene, &kin);
+    let (tcs, jacs) = tip_values(scene, &kin);
     let mut rows = Rows::default();
     push_constraints(
         scene,
-        collider,
+        scorer,
         config,
         &kin,
         &tcs,
@@ -408,20 +404,21 @@ fn violation(
     rows.values.iter().map(|v| v * v).sum()
 }
 
-/// Whether the band and clearance constraints hold at `q`, and the tip position error.
+/// Whether the band and clearance constraints hold at `q`, and the tip position error;
+/// `scorer` is a [`values_only`] collider.
 fn assess(
     scene: &Scene,
-    collider: &HandCollider,
+    scorer: &HandCollider,
     config: &RefineConfig,
     q: &HandConfig,
     targets: &[Point3],
     normals: &[Vec3],
 ) -> (bool, Real) {
     let kin = Kinematics::new(scene.model, q);
-    let (tcs, jacs) = tips(scene, &kin);
+    let (tcs, jacs) = tip_values(scene, &kin);
     let mut rows = Rows::default();
     let band = config.ik_band;
-    let ok = push_constraints(scene, collider, config, &kin, &tcs, &jacs, band, &mut rows);
+    let ok = push_constraints(scene, scorer, config, &kin, &tcs, &jacs, band, &mut rows);
     (ok, position_error(&tcs, targets, normals, band))
 }
 
@@ -440,6 +437,8 @@ pub struct Reach {
     attempts: Vec<SolveStats>,
     /// The solvers' collider and free directions, shared by both phases.
     collider: HandCollider,
+    /// The collider without gradients, for [`violation`] and [`assess`].
+    scorer: HandCollider,
     free: Vec<usize>,
 }
 
@@ -475,6 +474,7 @@ pub fn reach(
         .collect();
     let free = free_directions(model);
     let collider = solver_collider(scene, config);
+    let scorer = values_only(&collider);
     let seeds = wrist_seeds(model, &targets);
     let mut attempts = Vec::with_capacity(seeds.len());
     // Each distinct basin is scored once by its phase-1 cost plus the squared hinge
@@ -498,7 +498,7 @@ pub fn reach(
             .any(|r: &HandConfig| same_basin(&q1, r, config.ik_basin_tolerance))
         {
             reached.push(q1.clone());
-            let score = s1.cost + violation(scene, &collider, config, &q1);
+            let score = s1.cost + violation(scene, &scorer, config, &q1);
             basins.push((score, k, q1));
         }
         attempts.push(s1);
@@ -512,6 +512,7 @@ pub fn reach(
         basins,
         attempts,
         collider,
+        scorer,
         free,
     })
 }
@@ -574,6 +575,7 @@ impl Reach {
             basins,
             mut attempts,
             collider,
+            scorer,
             free,
         } = self;
         let mut best: Option<(HandConfig, usize, bool, Real)> = None;
@@ -618,7 +620,7 @@ impl Reach {
                 let (q2, s2) = solve_full(factor, &q)?;
                 q = q2;
                 stats = stats.then(&s2);
-                verdict = assess(scene, &collider, config, &q, &targets, &normals);
+                verdict = assess(scene, &scorer, config, &q, &targets, &normals);
                 if verdict.0 || (config.ik_targets_required && verdict.1 > tol) {
                     break;
                 }
@@ -628,7 +630,7 @@ impl Reach {
                 // which finds a feasible configuration farther from the targets.
                 let (q3, s3) = solve_full(FALLBACK_WEIGHT_FACTOR, seed)?;
                 stats = stats.then(&s3);
-                let v3 = assess(scene, &collider, config, &q3, &targets, &normals);
+                let v3 = assess(scene, &scorer, config, &q3, &targets, &normals);
                 if v3.0 {
                     q = q3;
                     verdict = v3;
