@@ -46,18 +46,7 @@ impl Rows {
 
 /// The planner tips' contacts and centre Jacobians at `kin`.
 pub(crate) fn tips(scene: &Scene, kin: &Kinematics) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
-    let model = scene.model;
-    model
-        .planner_fingers
-        .iter()
-        .map(|&t| {
-            let c = kin.fingertip_center(model, t);
-            (
-                tip_contact(&scene.object.sdf, &scene.body_to_world, &c),
-                kin.point_jacobian(model, model.fingertips[t].link, &c),
-            )
-        })
-        .unzip()
+    tip_contacts(scene, kin, true)
 }
 
 /// The planner tips' contacts at `kin` with empty (3 × 0) Jacobians, for
@@ -66,15 +55,29 @@ pub(crate) fn tip_values(
     scene: &Scene,
     kin: &Kinematics,
 ) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
+    tip_contacts(scene, kin, false)
+}
+
+/// The planner tips' contacts at `kin`, with their centre Jacobians when `jacobians`.
+fn tip_contacts(
+    scene: &Scene,
+    kin: &Kinematics,
+    jacobians: bool,
+) -> (Vec<TipContact>, Vec<Matrix3xX<Real>>) {
     let model = scene.model;
     model
         .planner_fingers
         .iter()
         .map(|&t| {
             let c = kin.fingertip_center(model, t);
+            let jac = if jacobians {
+                kin.point_jacobian(model, model.fingertips[t].link, &c)
+            } else {
+                Matrix3xX::zeros(0)
+            };
             (
                 tip_contact(&scene.object.sdf, &scene.body_to_world, &c),
-                Matrix3xX::zeros(0),
+                jac,
             )
         })
         .unzip()
