@@ -4,7 +4,7 @@
 //! `cargo bench --bench dataset` (release). The pruning part: built-in shapes, 256
 //! candidates, rest pose 0. The pipeline part runs `gen_dataset::run` on the six real YCB
 //! scans (`$DEXGRASP_ASSETS` or `../shared/assets`; most probable rest pose, 16 IK attempts
-//! per pose, 8 camera views, all threads) and prints certified grasps per second (wall) and
+//! per pose, 16 neighbours per certified attempt, 8 camera views, all threads) and prints certified grasps per second (wall) and
 //! per CPU-second, the time of each stage and the yield of each.
 
 use dexgrasp::dataset::candidates::{sample_candidates, HandSpan};
@@ -115,16 +115,20 @@ fn main() {
     let screened: u64 = r.objects.iter().map(|o| o.ik.screened).sum();
     let attempts: u64 = r.objects.iter().map(|o| o.ik.attempts).sum();
     let ik: u64 = r.objects.iter().map(|o| o.ik.ik_passed).sum();
-    let certified: u64 = r.objects.iter().map(|o| o.ik.certified).sum();
+    let planned_certified: u64 = r.objects.iter().map(|o| o.ik.certified).sum();
+    let neighbours: u64 = r.objects.iter().map(|o| o.ik.neighbours).sum();
+    let neighbours_certified: u64 = r.objects.iter().map(|o| o.ik.neighbours_certified).sum();
+    let certified = planned_certified + neighbours_certified;
     println!(
         "pipeline, six real scans ({threads} threads): planning {:.2} s, IK phase {:.2} s, total {:.2} s wall, {cpu:.2} CPU-s",
         r.plan_seconds, r.unit_seconds, r.seconds
     );
     println!(
-        "yield per stage: screened by IK's reach phase {screened} -> full IK attempts {attempts} ({:.2}) -> IK passed {ik} ({:.2}) -> certified {certified} ({:.2} of attempts)",
+        "yield per stage: screened by IK's reach phase {screened} -> full IK attempts {attempts} ({:.2}) -> IK passed {ik} ({:.2}) -> certified {planned_certified} ({:.2} of attempts) -> neighbours tried {neighbours} -> certified {neighbours_certified} ({:.2}); {certified} certified grasps",
         attempts as f64 / screened.max(1) as f64,
         ik as f64 / attempts.max(1) as f64,
-        certified as f64 / attempts.max(1) as f64
+        planned_certified as f64 / attempts.max(1) as f64,
+        neighbours_certified as f64 / neighbours.max(1) as f64,
     );
     println!(
         "certified grasps/s {:.3} wall (whole run), {:.3} wall (IK phase), {:.3} per CPU-second; IK attempts/s {:.2}",

@@ -98,7 +98,9 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
     let stage = |k: &str| t[k].as_u64().unwrap();
     assert!(stage("enumerated") >= stage("distance") && stage("distance") >= stage("friction"));
     assert!(stage("friction") >= stage("span") && stage("qp_tested") >= stage("qp"));
-    assert!(o["ik"]["certified"].as_u64().unwrap() >= d.grasps.len() as u64);
+    let certified = o["ik"]["certified"].as_u64().unwrap()
+        + o["ik"]["neighbours_certified"].as_u64().unwrap_or(0);
+    assert!(certified >= d.grasps.len() as u64);
 
     // Every grasp re-certifies from its configuration alone, on the rest pose it names.
     let model = HandModel::allegro_right();
@@ -404,4 +406,78 @@ fn screening_gives_the_full_ik_to_one_planned_attempt_in_screen() {
     let r = run(&plain, &dir.path().join("p.mcap"), 2, None);
     let ik = &r.objects[0].ik;
     assert_eq!((ik.screened, ik.attempts), (4, 4));
+}
+
+#[test]
+fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = GenConfig {
+        points: 96,
+        max_grasps_per_pose: None,
+        neighbours: 6,
+        ..tiny()
+    };
+    let one = dir.path().join("one.mcap");
+    let r = run(&config, &one, 1, None);
+    let two = dir.path().join("two.mcap");
+    run(&config, &two, 2, None);
+    let bytes = std::fs::read(&one).unwrap();
+    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 thread vs 2 threads");
+    let s0 = dir.path().join("s0.mcap");
+    let s1 = dir.path().join("s1.mcap");
+    run(&config, &s0, 2, Some(Shard { index: 0, count: 2 }));
+    run(&config, &s1, 1, Some(Shard { index: 1, count: 2 }));
+    let merged = dir.path().join("merged.mcap");
+    gen_dataset::merge(&[s0, s1], &merged).unwrap();
+    assert_eq!(bytes, std::fs::read(&merged).unwrap(), "merged shards");
+
+    let ik = &r.objects[0].ik;
+    assert!(ik.certified > 0 && ik.neighbours > 0, "{ik:?}");
+    assert!(ik.neighbours <= 6 * ik.certified, "{ik:?}");
+    assert!(
+        ik.neighbours_certified > 0,
+        "no neighbour certified: {ik:?}"
+    );
+    let d = read_dataset(&one).unwrap();
+    assert_eq!(
+        d.grasps.len() as u64,
+        ik.certified + ik.neighbours_certified
+    );
+    let mut seen = std::collections::HashSet::new();
+    for g in &d.grasps {
+        assert!(seen.insert(g.assignment), "{:?} twice", g.assignment);
+    }
+    // Each neighbour moves one finger of a grasp before it in the file (its parent).
+    let moved_one = |a: &[usize; 3], b: &[usize; 3]| (0..3).filter(|&f| a[f] != b[f]).count() == 1;
+    let with_parent = d
+        .grasps
+        .iter()
+        .enumerate()
+        .filter(|(i, g)| {
+            d.grasps[..*i]
+                .iter()
+                .any(|p| moved_one(&p.assignment, &g.assignment))
+        })
+        .count() as u64;
+    assert!(
+        with_parent >= ik.neighbours_certified,
+        "{with_parent} {ik:?}"
+    );
+    let o = &d.meta["objects"][0]["ik"];
+    assert_eq!(
+        o["neighbours_certified"].as_u64(),
+        Some(ik.neighbours_certified)
+    );
+    // Neighbour grasps are certified like the others: recomputed from the configuration.
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+    let pose = d.meta["objects"][0]["poses"][0]["pose"].clone();
+    let pose: dexgrasp::grasp::json::PoseRecord = serde_json::from_value(pose).unwrap();
+    let scene = Scene::new(&model, &object, pose.to_iso().unwrap());
+    let cfg = CertifyConfig::for_scene(&scene).with_options(&config.refine.certificate);
+    for g in &d.grasps {
+        let cert = certify(&scene, &g.grasp.to_config(&names).unwrap(), &cfg).unwrap();
+        assert!(cert.certified, "{:?}: {:?}", g.assignment, cert.failures);
+    }
 }

@@ -11,7 +11,7 @@ use dexgrasp::hand::collision::min_clearance;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real};
 use dexgrasp::optimisation::{
-    project_placement, refine, solve_ik, OptimisationError, RefineConfig,
+    project_placement, reach_from, refine, solve_ik, OptimisationError, RefineConfig,
 };
 use dexgrasp::wrench::contact::tip_contact;
 use dexgrasp::wrench::qp::solve_wrench;
@@ -342,4 +342,45 @@ fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
         "{:?}",
         cert.failures
     );
+}
+
+#[test]
+fn a_warm_start_from_a_neighbouring_solution_reaches_a_moved_placement_cheaply() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let config = RefineConfig::default();
+    let cold = solve_ik(
+        &scene,
+        &project_placement(&scene, &ring(&scene, [0.0, 120.0, 240.0])).unwrap(),
+        &config,
+    )
+    .unwrap();
+    assert!(cold.constraints_hold);
+    // The index contact moved by 20° (1.4 cm on the 4 cm ring).
+    let moved = project_placement(&scene, &ring(&scene, [0.0, 140.0, 240.0])).unwrap();
+    let warm = reach_from(&scene, &moved, &config, &cold.config)
+        .unwrap()
+        .finish(&scene, &config)
+        .unwrap();
+    let c = recompute(&scene, &warm.config, &config);
+    assert!(warm.constraints_hold, "{warm:?}");
+    assert!(warm.position_error <= config.ik_position_tolerance);
+    assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0);
+    assert!(held_unchanged(&model, &warm.config));
+    // One seed instead of the wrist seeds: a fraction of a cold solve's evaluations.
+    let from_cold = solve_ik(&scene, &moved, &config).unwrap();
+    assert_eq!(warm.attempts.len(), 1);
+    assert!(
+        2 * warm.evaluations() < from_cold.evaluations(),
+        "warm {} vs cold {}",
+        warm.evaluations(),
+        from_cold.evaluations()
+    );
+    // A seed for another hand is refused.
+    let wrong = HandConfig {
+        joints: vec![0.0; 3],
+        ..cold.config.clone()
+    };
+    assert!(reach_from(&scene, &moved, &config, &wrong).is_err());
 }

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The big training set (issue 12): the six YCB scans in all their rest poses and 240 seeded
-# procedural shapes in all theirs, 8 camera views per pose, at most 320 full IK attempts per
-# pose (each screened from 4). About 110,000 certified grasps; the seed makes the same bytes
-# again, for any thread count and any number of shards.
+# procedural shapes in all theirs, 8 camera views per pose, at most 32 full IK attempts per
+# pose (each screened from 4), and up to 16 neighbours of each certified attempt warm-started
+# from it. Well over 100,000 certified grasps; the seed makes the same bytes again, for any
+# thread count and any number of shards.
 #
 #   data/bigset/run.sh OUT.mcap [N]    # the whole set here: N shard processes one after
 #                                      # another (default 1), then merged into OUT.mcap
@@ -28,7 +29,8 @@ recipe=(
     --objects 003_cracker_box,004_sugar_box,005_tomato_soup_can,006_mustard_bottle,009_gelatin_box,010_potted_meat_can,procedural:240
     --ycb-dir "$ycb"
     --all-rest-poses
-    --max-ik-per-pose 320
+    --max-ik-per-pose 32
+    --neighbours 16
     --screen 4
     --unit-attempts 8
     --views 8

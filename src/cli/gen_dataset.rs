@@ -135,6 +135,13 @@ pub struct RunArgs {
     /// paper: 1].
     #[arg(long, value_name = "S", value_parser = super::positive_int::<usize>)]
     pub screen: Option<usize>,
+    /// Give each certified planned attempt up to K neighbours: its assignment with one finger
+    /// moved to a candidate within 2.5 cm, each tried by an IK warm-started from the
+    /// certified configuration (one seed, no screen) and certified like any other. No
+    /// assignment is tried twice: a neighbour belongs to the first planned attempt it differs
+    /// from in one finger, and is never itself planned. 0 turns them off [default: 16].
+    #[arg(long, value_name = "K")]
+    pub neighbours: Option<usize>,
     /// Worker threads (default: all cores). Does not change the output.
     #[arg(long, value_parser = super::positive_int::<usize>)]
     pub threads: Option<usize>,
@@ -185,6 +192,7 @@ impl From<&RunArgs> for GenConfig {
         }
         c.unit_attempts = a.unit_attempts.unwrap_or(c.unit_attempts);
         c.screen = a.screen.unwrap_or(c.screen);
+        c.neighbours = a.neighbours.unwrap_or(c.neighbours);
         c.refine.certificate = a.certify.options();
         c.prune.mu = a.certify.friction;
         c

@@ -6,6 +6,7 @@
 //! - [`mcap_io`]: [`DatasetWriter`] (chunked, zstd, atomic) and [`read_dataset`] (streamed).
 //! - [`candidates`]: candidate contact points, the network-input cloud, the hand's span.
 //! - [`triples`]: enumeration of all candidate triples and the pruning stages before IK.
+//! - [`neighbours`]: the warm-started neighbours of a certified triple.
 //! - [`units`]: work units, the resume journal, shard files, merge and assembly.
 //!
 //! The generator itself is [`crate::pipeline::gen_dataset`].
@@ -13,6 +14,7 @@
 pub mod candidates;
 pub mod mcap_check;
 pub mod mcap_io;
+pub mod neighbours;
 pub mod records;
 pub mod triples;
 pub mod units;

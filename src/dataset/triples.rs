@@ -145,6 +145,21 @@ pub fn cones_may_balance(inward: &[Vec3; 3], mu: Real) -> bool {
     true
 }
 
+/// Stages 1–3 (module docs) for one assignment `a` (thumb, index, middle candidate indices):
+/// what [`enumerate_triples`] keeps, for a triple made outside the enumeration.
+pub fn assignment_survives(
+    cands: &SurfacePoints,
+    span: &HandSpan,
+    cfg: &PruneConfig,
+    a: [u32; 3],
+) -> bool {
+    let p = a.map(|m| cands.points[m as usize]);
+    let d2 = cfg.min_pair_distance * cfg.min_pair_distance;
+    let far = (0..3).all(|i| (p[i] - p[(i + 1) % 3]).norm_squared() >= d2);
+    far && cones_may_balance(&a.map(|m| -cands.normals[m as usize]), cfg.mu)
+        && span.admits(&p, cfg.tip_depth)
+}
+
 /// Stages 1–3 over all triples of `cands` (module docs): the survivors in lexicographic
 /// order and the counts. Runs on the current rayon pool.
 pub fn enumerate_triples(

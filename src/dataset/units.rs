@@ -62,6 +62,18 @@ pub struct UnitStats {
     pub certified: u64,
     /// Attempts whose refinement returned an error (counted, not fatal).
     pub errors: u64,
+    /// Neighbours of certified attempts given the warm-started IK
+    /// ([`crate::dataset::neighbours`]); not counted in `attempts`. Both neighbour counts
+    /// are left out of records when 0, so runs without neighbours keep their bytes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub neighbours: u64,
+    /// Of those, certified; not counted in `certified`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub neighbours_certified: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl UnitStats {
@@ -72,6 +84,8 @@ impl UnitStats {
         self.ik_passed += o.ik_passed;
         self.certified += o.certified;
         self.errors += o.errors;
+        self.neighbours += o.neighbours;
+        self.neighbours_certified += o.neighbours_certified;
     }
 }
 
@@ -763,7 +777,7 @@ mod tests {
                 attempts: 2,
                 ik_passed: 2,
                 certified: grasps.len() as u64,
-                errors: 0,
+                ..Default::default()
             },
             seconds: 0.5,
             grasps: grasps.iter().map(|g| g.to_string()).collect(),

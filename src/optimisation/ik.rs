@@ -449,6 +449,35 @@ pub fn reach(
     projected: &[SurfacePoint],
     config: &RefineConfig,
 ) -> Result<Reach, OptimisationError> {
+    reach_seeded(scene, projected, config, None)
+}
+
+/// [`reach`] from one given configuration instead of [`wrist_seeds`]: the warm start of a
+/// placement near one already solved (`gen_dataset --neighbours`). Phase 1 moves `seed`'s
+/// tips to the new targets, so [`Reach::finish`] starts from one basin next to the old grasp.
+pub fn reach_from(
+    scene: &Scene,
+    projected: &[SurfacePoint],
+    config: &RefineConfig,
+    seed: &HandConfig,
+) -> Result<Reach, OptimisationError> {
+    if seed.joints.len() != scene.model.joints.len() {
+        return Err(OptimisationError::BadInput(format!(
+            "warm start has {} joints, the hand {}",
+            seed.joints.len(),
+            scene.model.joints.len()
+        )));
+    }
+    reach_seeded(scene, projected, config, Some(seed))
+}
+
+/// [`reach`] from `seed`, or from [`wrist_seeds`] when `None`.
+fn reach_seeded(
+    scene: &Scene,
+    projected: &[SurfacePoint],
+    config: &RefineConfig,
+    seed: Option<&HandConfig>,
+) -> Result<Reach, OptimisationError> {
     config.validate()?;
     let model = scene.model;
     if projected.len() != model.planner_fingers.len() {
@@ -475,7 +504,10 @@ pub fn reach(
     let free = free_directions(model);
     let collider = solver_collider(scene, config);
     let scorer = values_only(&collider);
-    let seeds = wrist_seeds(model, &targets);
+    let seeds = match seed {
+        Some(q) => vec![q.clone()],
+        None => wrist_seeds(model, &targets),
+    };
     let mut attempts = Vec::with_capacity(seeds.len());
     // Each distinct basin is scored once by its phase-1 cost plus the squared hinge
     // violations at its phase-1 result.

@@ -26,7 +26,9 @@ pub mod project;
 pub mod solver;
 
 pub use bilevel::{solve_bilevel, BilevelOutcome};
-pub use ik::{best_by_score, reach, reach_placement, solve_ik, wrist_seeds, IkOutcome, Reach};
+pub use ik::{
+    best_by_score, reach, reach_from, reach_placement, solve_ik, wrist_seeds, IkOutcome, Reach,
+};
 pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};
 

@@ -60,6 +60,12 @@ pub struct GenConfig {
     /// `unit_attempts` with the best reach score; `max_ik_per_pose` then counts full IK
     /// attempts (1: no screening, every planned attempt gets the full IK).
     pub screen: usize,
+    /// Each certified planned attempt gives up to this many neighbouring assignments (one
+    /// finger moved to a nearby candidate, [`crate::dataset::neighbours`]) an IK warm-started
+    /// from its configuration; 0: none. Left out of the configuration record when 0, so
+    /// runs without neighbours keep their record.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub neighbours: usize,
     /// Candidates whose contact patch, widened by this much, has an unstable normal are
     /// dropped before enumeration ([`crate::dataset::candidates::stable_candidates`]),
     /// metres; `None` keeps every candidate.
@@ -74,6 +80,10 @@ pub struct GenConfig {
     pub refine: RefineConfig,
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// A path as the text a user gave (lossy for non-UTF-8 names, which serde would refuse).
 fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok, S::Error> {
     p.as_ref().map(|d| d.display().to_string()).serialize(s)
@@ -82,6 +92,12 @@ fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok
 /// Default [`GenConfig::patch_slack`]: the IK's tangential tolerance, how far a final
 /// contact may slide from its candidate, metres.
 pub const DEFAULT_PATCH_SLACK: Real = 0.002;
+
+/// Default [`GenConfig::neighbours`]: on the six scans (one rest pose, 16 IK attempts each)
+/// 16 neighbours per certified attempt gave 9.4 times the grasps of none (548 against 58)
+/// in 1.3 times the wall time, and 64 gave 597: most attempts have fewer than 16 admissible
+/// neighbours.
+pub const DEFAULT_NEIGHBOURS: usize = 16;
 
 /// The presets of `--preset`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,6 +130,7 @@ impl GenConfig {
             max_ik_per_pose: Some(16),
             unit_attempts: 4,
             screen: 4,
+            neighbours: DEFAULT_NEIGHBOURS,
             patch_slack: Some(DEFAULT_PATCH_SLACK),
             prune: PruneConfig::default(),
             span_samples: 20_000,

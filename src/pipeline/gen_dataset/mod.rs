@@ -31,9 +31,15 @@
 //!      of Eq. (6) ([`solve_bilevel`](crate::optimisation::solve_bilevel));
 //!    - certified from the final configuration alone
 //!      ([`certify`](crate::grasp::certify::certify)), falling back to the IK configuration
-//!      when q* does not certify.
+//!      when q* does not certify;
+//!    - if certified, followed by up to `neighbours` neighbouring assignments (one finger
+//!      moved to a nearby candidate that passes stages 1–4; [`crate::dataset::neighbours`]),
+//!      each solved by IK from the certified configuration alone
+//!      ([`reach_from`](crate::optimisation::reach_from)), then refined and certified in the
+//!      same way. A neighbour belongs to one planned attempt and is never planned itself, so
+//!      no assignment is tried twice, in any unit or shard.
 //!
-//!    Certified grasps are kept as `/grasps` messages.
+//!    Certified grasps are kept as `/grasps` messages, each neighbour after its parent.
 //! 3. **Assembly**: units in order, at most `max_grasps_per_pose` grasps per pose, into one
 //!    MCAP file ([`crate::dataset::units::assemble`]).
 //!

@@ -45,6 +45,10 @@ pub(super) struct PoseWork<'a> {
     /// left out).
     pub views: Vec<CloudRecord>,
     pub attempts: Vec<[u32; 3]>,
+    /// The hand's span, for the neighbours' stage 3.
+    pub span: HandSpan,
+    /// The wrench QPs of stage 4, for the neighbours.
+    pub qps: QpStage,
     /// Wall time of planning this pose, seconds.
     pub seconds: Real,
 }
@@ -256,6 +260,8 @@ fn plan_pose<'a>(
         cloud,
         views,
         attempts,
+        span: span.clone(),
+        qps,
         seconds: start.elapsed().as_secs_f64(),
     })
 }

@@ -102,10 +102,11 @@ pub(super) fn summarise(
     out
 }
 
-/// The per-object table of a report: triples at each stage, IK, certified, grasps, time.
+/// The per-object table of a report: triples at each stage, IK, certified, the neighbours
+/// tried and certified, grasps, time.
 pub fn summary_table(report: &GenReport) -> String {
     let mut s = String::from(
-        "object                 poses     triples    distance    friction        span   qp_tested     qp_pass     closing   screened   ik_tried  ik_passed  certified  grasps    time_s\n",
+        "object                 poses     triples    distance    friction        span   qp_tested     qp_pass     closing   screened   ik_tried  ik_passed  certified  nbr_tried   nbr_cert  grasps    time_s\n",
     );
     let mut total = ObjectSummary {
         name: "total".into(),
@@ -125,7 +126,7 @@ pub fn summary_table(report: &GenReport) -> String {
 
 fn row(o: &ObjectSummary) -> String {
     format!(
-        "{:<22} {:>5} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9.1}\n",
+        "{:<22} {:>5} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9.1}\n",
         o.name,
         o.poses,
         o.prune.enumerated,
@@ -139,6 +140,8 @@ fn row(o: &ObjectSummary) -> String {
         o.ik.attempts,
         o.ik.ik_passed,
         o.ik.certified,
+        o.ik.neighbours,
+        o.ik.neighbours_certified,
         o.grasps,
         o.seconds
     )

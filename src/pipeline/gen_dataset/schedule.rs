@@ -7,7 +7,9 @@
 
 use super::config::{GenConfig, RunOptions};
 use super::plan::PoseWork;
+use crate::dataset::neighbours::Neighbours;
 use crate::dataset::records::{encode_grasp, CloudRecord, DatasetGrasp};
+use crate::dataset::triples::assignment_survives;
 use crate::dataset::units::{
     assemble, unit_is_redundant, write_shard, Journal, Plan, PoseOutcome, Shard, UnitKey,
     UnitResult, UnitStats,
@@ -17,7 +19,13 @@ use crate::grasp::certify::{certify, Certificate, CertifyConfig};
 use crate::grasp::json::GraspRecord;
 use crate::grasp::Scene;
 use crate::hand::HandConfig;
-use crate::optimisation::{best_by_score, reach_placement, solve_bilevel, Reach, RefineConfig};
+use crate::optimisation::{
+    best_by_score, project_placement, reach_from, reach_placement, solve_bilevel, Reach,
+    RefineConfig,
+};
+use crate::wrench::dense::DenseWrenchQp;
+use crate::wrench::qp::WrenchStatus;
+use crate::wrench::{Contact, WrenchSolver};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -47,7 +55,7 @@ pub enum Progress {
     Unit {
         /// Attempts of the unit.
         attempts: u64,
-        /// Grasps it certified.
+        /// Grasps it certified (neighbours included).
         certified: u64,
     },
 }
@@ -281,7 +289,7 @@ pub(super) fn run_units(
                 }
                 progress(Progress::Unit {
                     attempts: r.stats.screened,
-                    certified: r.stats.certified,
+                    certified: r.grasp_count() as u64,
                 });
                 st.run += 1;
                 st.done.insert(key, r);
@@ -386,7 +394,9 @@ fn run_attempt(
 
 /// Runs one unit of `work`: its `screen × unit_attempts` planned attempts screened by
 /// [`crate::optimisation::reach_placement`], the best `unit_attempts` by reach score
-/// ([`best_by_score`]: ties by plan order) given the full IK, in plan order.
+/// ([`best_by_score`]: ties by plan order) given the full IK, in plan order. Each that
+/// certifies is followed by its `config.neighbours` neighbours ([`Neighbours`]), warm-started
+/// from its configuration ([`reach_from`]).
 fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let start = Instant::now();
     let n = config.unit_span();
@@ -395,53 +405,108 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let scene = &*work.scene();
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let mut stats = UnitStats::default();
-    let mut screened = Vec::new();
-    for &a in &work.attempts[lo..hi] {
-        stats.screened += 1;
-        let placement: Vec<_> = a
-            .iter()
+    let placement = |a: [u32; 3]| -> Vec<_> {
+        a.iter()
             .map(|&i| work.candidates.points[i as usize])
-            .collect();
-        match reach_placement(scene, &placement, &config.refine) {
-            Ok(r) => screened.push((a, r)),
+            .collect()
+    };
+    let mut screened = Vec::new();
+    for (index, &a) in work.attempts.iter().enumerate().take(hi).skip(lo) {
+        stats.screened += 1;
+        match reach_placement(scene, &placement(a), &config.refine) {
+            Ok(r) => screened.push((index, a, r)),
             Err(e) => {
                 tracing::debug!("attempt {a:?} on cloud {}: {e}", work.plan.cloud_id);
                 stats.errors += 1;
             }
         }
     }
-    let scores: Vec<_> = screened.iter().map(|(_, r)| r.score()).collect();
+    let scores: Vec<_> = screened.iter().map(|(_, _, r)| r.score()).collect();
     let keep = best_by_score(&scores, config.unit_attempts);
     let mut grasps = Vec::new();
-    for (_, (a, reach)) in screened
+    let mut keep_grasp =
+        |a: [u32; 3], cert: &Certificate, q: &HandConfig, stats: &mut UnitStats| {
+            let g = DatasetGrasp {
+                cloud_id: work.plan.cloud_id,
+                view_clouds: work.plan.view_clouds.clone(),
+                object: work.plan.object.clone(),
+                rest_pose: work.plan.rest_pose,
+                assignment: a.map(|i| i as usize),
+                friction: cert_cfg.wrench.mu,
+                grasp: GraspRecord::from_certificate(scene, q, cert, 0.0),
+            };
+            match encode_grasp(&g, &work.plan.object_block) {
+                Ok(bytes) => grasps.push(String::from_utf8(bytes).expect("JSON is UTF-8")),
+                Err(e) => {
+                    tracing::warn!("certified grasp not encodable: {e}");
+                    stats.errors += 1;
+                }
+            }
+        };
+    // Built at the first certified attempt: most units of a hard pose certify none.
+    let mut neighbours: Option<(Neighbours, DenseWrenchQp)> = None;
+    for (_, (index, a, reach)) in screened
         .into_iter()
         .enumerate()
         .filter(|(k, _)| keep.binary_search(k).is_ok())
     {
         stats.attempts += 1;
-        match run_attempt(scene, a, reach, &config.refine, &cert_cfg, &mut stats) {
+        let q = match run_attempt(scene, a, reach, &config.refine, &cert_cfg, &mut stats) {
             Ok(Some((cert, q))) => {
-                let g = DatasetGrasp {
-                    cloud_id: work.plan.cloud_id,
-                    view_clouds: work.plan.view_clouds.clone(),
-                    object: work.plan.object.clone(),
-                    rest_pose: work.plan.rest_pose,
-                    assignment: a.map(|i| i as usize),
-                    friction: cert_cfg.wrench.mu,
-                    grasp: GraspRecord::from_certificate(scene, &q, &cert, 0.0),
-                };
-                match encode_grasp(&g, &work.plan.object_block) {
-                    Ok(bytes) => grasps.push(String::from_utf8(bytes).expect("JSON is UTF-8")),
-                    Err(e) => {
-                        tracing::warn!("certified grasp not encodable: {e}");
-                        stats.errors += 1;
-                    }
-                }
+                keep_grasp(a, &cert, &q, &mut stats);
+                q
             }
-            Ok(None) => {}
+            Ok(None) => continue,
             Err(e) => {
                 tracing::debug!("attempt {a:?} on cloud {}: {e}", work.plan.cloud_id);
                 stats.errors += 1;
+                continue;
+            }
+        };
+        if config.neighbours == 0 {
+            continue;
+        }
+        let (index_of, qp) = match &mut neighbours {
+            Some(n) => n,
+            None => match DenseWrenchQp::new(3, work.qps.prune) {
+                Ok(qp) => {
+                    neighbours.insert((Neighbours::new(&work.candidates, &work.attempts), qp))
+                }
+                Err(e) => {
+                    tracing::warn!("neighbours of cloud {}: {e}", work.plan.cloud_id);
+                    stats.errors += 1;
+                    continue;
+                }
+            },
+        };
+        let admit = |n: [u32; 3]| {
+            if !assignment_survives(&work.candidates, &work.span, &config.prune, n) {
+                return false;
+            }
+            let cs = n.map(|m| Contact {
+                point: work.candidates.points[m as usize],
+                normal: work.candidates.normals[m as usize],
+            });
+            matches!(qp.solve(&cs, &scene.com_world),
+                Ok(s) if !matches!(s.status, WrenchStatus::SolverFailed(_)) && s.j <= work.qps.j_max)
+        };
+        for nb in index_of.of(index, config.neighbours, admit) {
+            stats.neighbours += 1;
+            let mut scratch = UnitStats::default();
+            let outcome = project_placement(scene, &placement(nb))
+                .and_then(|p| reach_from(scene, &p, &config.refine, &q))
+                .map_err(crate::Error::from)
+                .and_then(|r| run_attempt(scene, nb, r, &config.refine, &cert_cfg, &mut scratch));
+            match outcome {
+                Ok(Some((cert, qn))) => {
+                    stats.neighbours_certified += 1;
+                    keep_grasp(nb, &cert, &qn, &mut stats);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::debug!("neighbour {nb:?} on cloud {}: {e}", work.plan.cloud_id);
+                    stats.errors += 1;
+                }
             }
         }
     }
