@@ -12,7 +12,9 @@
 #
 # A killed run resumes: rerun the same command (each shard keeps its journal beside its file).
 # Environment: DEXGRASP_ASSETS (default ../shared/assets beside the repository) for the YCB
-# scans; GEN_DATASET, the gen_dataset binary (default: built here with cargo, release).
+# scans; GEN_DATASET, the gen_dataset binary (default: built here with cargo, release);
+# BIGSET_MAX_IK and BIGSET_NEIGHBOURS (default 32 and 16), the IK budget: 320 and 0 make the
+# set the shipped model was trained on (data/model/reproduce.sh), made before neighbours.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 assets="${DEXGRASP_ASSETS:-$root/../shared/assets}"
@@ -29,8 +31,8 @@ recipe=(
     --objects 003_cracker_box,004_sugar_box,005_tomato_soup_can,006_mustard_bottle,009_gelatin_box,010_potted_meat_can,procedural:240
     --ycb-dir "$ycb"
     --all-rest-poses
-    --max-ik-per-pose 32
-    --neighbours 16
+    --max-ik-per-pose "${BIGSET_MAX_IK:-32}"
+    --neighbours "${BIGSET_NEIGHBOURS:-16}"
     --screen 4
     --unit-attempts 8
     --views 8

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Reproduces the shipped model in data/model: the big set of data/bigset/run.sh (six YCB scans
-# and 240 procedural shapes, all rest poses, 8 camera views each; 112,805 certified grasps),
+# Reproduces the shipped model in data/model: the big set of data/bigset/run.sh as it was
+# before neighbours (320 full IK attempts per pose, none warm-started: six YCB scans and 240
+# procedural shapes, all rest poses, 8 camera views each; 112,805 certified grasps),
 # then `train --variant shared-cloud` on it. Run from anywhere with ../shared/assets beside the
 # repository (or set DEXGRASP_ASSETS).
 # Measured on the 2-core dev machine: 1 h 12 min for the set (one process, 2.3 GB peak),
@@ -16,7 +17,8 @@ mkdir -p "$work"
 cargo build --release --locked --quiet --bin gen_dataset --bin train --manifest-path "$root/Cargo.toml"
 set_file="${BIGSET:-$work/big.mcap}"
 if [ ! -f "$set_file" ]; then
-    GEN_DATASET="$root/target/release/gen_dataset" "$root/data/bigset/run.sh" "$set_file" "${SHARDS:-1}"
+    BIGSET_MAX_IK=320 BIGSET_NEIGHBOURS=0 GEN_DATASET="$root/target/release/gen_dataset" \
+        "$root/data/bigset/run.sh" "$set_file" "${SHARDS:-1}"
 fi
 "$root/target/release/train" --dataset "$set_file" --out "$work/model" --steps 12000 \
     --variant shared-cloud --lr 0.0005 --val-every 1000 --checkpoint-every 1000 --seed 0

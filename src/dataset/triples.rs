@@ -160,6 +160,24 @@ pub fn assignment_survives(
         && span.admits(&p, cfg.tip_depth)
 }
 
+/// Stage 4's J (Eq. 5 by `qp`) at the candidate contacts of `triple` (any order: J does not
+/// depend on the assignment); infinite when the solver fails.
+pub fn candidate_j(
+    qp: &mut DenseWrenchQp,
+    cands: &SurfacePoints,
+    triple: [u32; 3],
+    com: &Point3,
+) -> Real {
+    let cs = triple.map(|m| Contact {
+        point: cands.points[m as usize],
+        normal: cands.normals[m as usize],
+    });
+    match qp.solve(&cs, com) {
+        Ok(s) if !matches!(s.status, WrenchStatus::SolverFailed(_)) => s.j,
+        _ => Real::INFINITY,
+    }
+}
+
 /// Stages 1–3 over all triples of `cands` (module docs): the survivors in lexicographic
 /// order and the counts. Runs on the current rayon pool.
 pub fn enumerate_triples(
@@ -269,10 +287,6 @@ pub fn select_attempts(
     let cap = cap.unwrap_or(usize::MAX);
     let mut counts = PruneCounts::default();
     let mut tiers: [Vec<[u32; 3]>; 4] = Default::default();
-    let j_of = |qp: &mut DenseWrenchQp, cs: &[Contact; 3]| match qp.solve(cs, com) {
-        Ok(s) if !matches!(s.status, WrenchStatus::SolverFailed(_)) => s.j,
-        _ => Real::INFINITY,
-    };
     'batches: for batch in survivors.chunks(QP_BATCH) {
         let verdicts: Vec<(bool, bool)> = batch
             .par_iter()
@@ -284,14 +298,10 @@ pub fn select_attempts(
                     )
                 },
                 |(loose, tight), s| {
-                    let cs = s.triple.map(|m| Contact {
-                        point: cands.points[m as usize],
-                        normal: cands.normals[m as usize],
-                    });
-                    if j_of(loose, &cs) > qps.j_max {
+                    if candidate_j(loose, cands, s.triple, com) > qps.j_max {
                         return (false, false);
                     }
-                    (true, j_of(tight, &cs) <= qps.certificate_j)
+                    (true, candidate_j(tight, cands, s.triple, com) <= qps.certificate_j)
                 },
             )
             .collect();

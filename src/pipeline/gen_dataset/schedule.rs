@@ -9,7 +9,7 @@ use super::config::{GenConfig, RunOptions};
 use super::plan::PoseWork;
 use crate::dataset::neighbours::Neighbours;
 use crate::dataset::records::{encode_grasp, CloudRecord, DatasetGrasp};
-use crate::dataset::triples::assignment_survives;
+use crate::dataset::triples::{assignment_survives, candidate_j};
 use crate::dataset::units::{
     assemble, unit_is_redundant, write_shard, Journal, Plan, PoseOutcome, Shard, UnitKey,
     UnitResult, UnitStats,
@@ -24,8 +24,6 @@ use crate::optimisation::{
     RefineConfig,
 };
 use crate::wrench::dense::DenseWrenchQp;
-use crate::wrench::qp::WrenchStatus;
-use crate::wrench::{Contact, WrenchSolver};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -479,16 +477,10 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
                 }
             },
         };
+        // Stages 1–4, as for a planned attempt.
         let admit = |n: [u32; 3]| {
-            if !assignment_survives(&work.candidates, &work.span, &config.prune, n) {
-                return false;
-            }
-            let cs = n.map(|m| Contact {
-                point: work.candidates.points[m as usize],
-                normal: work.candidates.normals[m as usize],
-            });
-            matches!(qp.solve(&cs, &scene.com_world),
-                Ok(s) if !matches!(s.status, WrenchStatus::SolverFailed(_)) && s.j <= work.qps.j_max)
+            assignment_survives(&work.candidates, &work.span, &config.prune, n)
+                && candidate_j(qp, &work.candidates, n, &scene.com_world) <= work.qps.j_max
         };
         for nb in index_of.of(index, config.neighbours, admit) {
             stats.neighbours += 1;
