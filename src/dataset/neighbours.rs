@@ -78,6 +78,14 @@ impl<'a> Neighbours<'a> {
         }
     }
 
+    /// The first planned attempt one finger away from `n`, over every finger that may have
+    /// moved.
+    fn parent(&self, n: &[u32; 3]) -> Option<usize> {
+        (0..3)
+            .filter_map(|f| self.first[f].get(&others(n, f)).copied())
+            .min()
+    }
+
     /// Up to `k` neighbours of planned attempt `index` (module docs: order, uniqueness), each
     /// admitted by `admit`.
     pub fn of(
@@ -106,7 +114,7 @@ impl<'a> Neighbours<'a> {
                 }
                 let mut n = a;
                 n[f] = c;
-                if self.set.contains(&n) || self.first[f].get(&others(&n, f)) != Some(&index) {
+                if self.set.contains(&n) || self.parent(&n) != Some(index) {
                     continue;
                 }
                 if admit(n) {
@@ -162,8 +170,15 @@ mod tests {
     #[test]
     fn each_neighbour_has_one_parent_and_is_never_planned() {
         let c = line(30);
-        // Attempts 0 and 1 share index and middle; 2 is a neighbour of 0.
-        let planned = [[0, 10, 20], [3, 10, 20], [1, 10, 20], [5, 15, 25]];
+        // Attempts 0 and 1 share index and middle; 2 is a neighbour of 0; [2, 10, 20] is
+        // one finger from 0 (the thumb) and from 4 (the index).
+        let planned = [
+            [0, 10, 20],
+            [3, 10, 20],
+            [1, 10, 20],
+            [5, 15, 25],
+            [2, 11, 20],
+        ];
         let nb = Neighbours::new(&c, &planned);
         let mut seen = HashSet::new();
         for i in 0..planned.len() {
@@ -177,6 +192,8 @@ mod tests {
         assert!(nb.of(1, 100, |_| true).iter().all(|n| n[0] == 3));
         assert!(nb.of(2, 100, |_| true).iter().all(|n| n[0] == 1));
         assert!(nb.of(0, 100, |_| true).contains(&[2, 10, 20]));
+        // A neighbour one finger from two attempts belongs to the first.
+        assert!(!nb.of(4, 100, |_| true).contains(&[2, 10, 20]));
         // The admit test is honoured.
         assert!(nb.of(3, 100, |n| n[0] == 5).iter().all(|n| n[0] == 5));
     }
