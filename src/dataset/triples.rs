@@ -301,7 +301,10 @@ pub fn select_attempts(
                     if candidate_j(loose, cands, s.triple, com) > qps.j_max {
                         return (false, false);
                     }
-                    (true, candidate_j(tight, cands, s.triple, com) <= qps.certificate_j)
+                    (
+                        true,
+                        candidate_j(tight, cands, s.triple, com) <= qps.certificate_j,
+                    )
                 },
             )
             .collect();
