@@ -94,9 +94,9 @@ fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok
 pub const DEFAULT_PATCH_SLACK: Real = 0.002;
 
 /// Default [`GenConfig::neighbours`]: on the six scans (one rest pose, 16 IK attempts each)
-/// 16 neighbours per certified attempt gave 9.4 times the grasps of none (548 against 58)
-/// in 1.3 times the wall time, and 64 gave 597: most attempts have fewer than 16 admissible
-/// neighbours.
+/// 16 neighbours per certified attempt gave 9.2 times the grasps of none (532 against 58)
+/// in about 1.2 times the wall time; 64 gave under 10 % more: most attempts have fewer than
+/// 16 admissible neighbours.
 pub const DEFAULT_NEIGHBOURS: usize = 16;
 
 /// The presets of `--preset`.
