@@ -49,16 +49,39 @@ fn run(
     gen_dataset::run(config, &HandModel::allegro_right(), &opts, &|_| {}).unwrap()
 }
 
+/// Runs `config` in `dir` with 1 and 2 threads, and as shards 0/2 (1 thread) and 1/2
+/// (2 threads) merged in reverse order, asserting the same bytes each way; the 1-thread
+/// run's report and file, and shard 0's file.
+fn same_bytes_on_threads_and_shards(
+    config: &GenConfig,
+    dir: &Path,
+) -> (gen_dataset::GenReport, PathBuf, PathBuf) {
+    let one = dir.join("one.mcap");
+    let report = run(config, &one, 1, None);
+    let two = dir.join("two.mcap");
+    run(config, &two, 2, None);
+    let bytes = std::fs::read(&one).unwrap();
+    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 thread vs 2 threads");
+    let s0 = dir.join("s0.mcap");
+    let s1 = dir.join("s1.mcap");
+    run(config, &s0, 1, Some(Shard { index: 0, count: 2 }));
+    run(config, &s1, 2, Some(Shard { index: 1, count: 2 }));
+    let merged = dir.join("merged.mcap");
+    gen_dataset::merge(&[s1, s0.clone()], &merged).unwrap();
+    assert_eq!(
+        bytes,
+        std::fs::read(&merged).unwrap(),
+        "merged shards vs one process"
+    );
+    (report, one, s0)
+}
+
 #[test]
 fn same_bytes_for_any_thread_count_and_for_merged_shards() {
     let dir = tempfile::tempdir().unwrap();
     let config = tiny();
-    let one = dir.path().join("one.mcap");
-    let report = run(&config, &one, 1, None);
-    let two = dir.path().join("two.mcap");
-    run(&config, &two, 2, None);
-    let bytes = std::fs::read(&one).unwrap();
-    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 thread vs 2 threads");
+    // Shards 0/2 and 1/2 (in two calls), merged in either order: the same bytes.
+    let (report, one, s0) = same_bytes_on_threads_and_shards(&config, dir.path());
     assert!(
         !journal_dir(&one).exists(),
         "the journal is removed once the file is in place"
@@ -123,19 +146,6 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
         );
         assert!((a - b).abs() <= 1e-12, "J {a} vs {b}");
     }
-
-    // Shards 0/2 and 1/2 (in two calls), merged in either order: the same bytes.
-    let s0 = dir.path().join("s0.mcap");
-    let s1 = dir.path().join("s1.mcap");
-    run(&config, &s0, 1, Some(Shard { index: 0, count: 2 }));
-    run(&config, &s1, 2, Some(Shard { index: 1, count: 2 }));
-    let merged = dir.path().join("merged.mcap");
-    gen_dataset::merge(&[s1.clone(), s0.clone()], &merged).unwrap();
-    assert_eq!(
-        bytes,
-        std::fs::read(&merged).unwrap(),
-        "merged shards vs one process"
-    );
 
     // A missing shard or a shard of another configuration is refused.
     let e = gen_dataset::merge(std::slice::from_ref(&s0), &dir.path().join("m2.mcap"))
@@ -417,19 +427,7 @@ fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_thre
         neighbours: 6,
         ..tiny()
     };
-    let one = dir.path().join("one.mcap");
-    let r = run(&config, &one, 1, None);
-    let two = dir.path().join("two.mcap");
-    run(&config, &two, 2, None);
-    let bytes = std::fs::read(&one).unwrap();
-    assert_eq!(bytes, std::fs::read(&two).unwrap(), "1 thread vs 2 threads");
-    let s0 = dir.path().join("s0.mcap");
-    let s1 = dir.path().join("s1.mcap");
-    run(&config, &s0, 2, Some(Shard { index: 0, count: 2 }));
-    run(&config, &s1, 1, Some(Shard { index: 1, count: 2 }));
-    let merged = dir.path().join("merged.mcap");
-    gen_dataset::merge(&[s0, s1], &merged).unwrap();
-    assert_eq!(bytes, std::fs::read(&merged).unwrap(), "merged shards");
+    let (r, one, _) = same_bytes_on_threads_and_shards(&config, dir.path());
 
     let ik = &r.objects[0].ik;
     assert!(ik.certified > 0 && ik.neighbours > 0, "{ik:?}");

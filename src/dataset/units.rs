@@ -72,8 +72,9 @@ pub struct UnitStats {
     pub neighbours_certified: u64,
 }
 
-fn is_zero(n: &u64) -> bool {
-    *n == 0
+/// Serde's `skip_serializing_if` for counts and options left out of records when 0.
+pub(crate) fn is_zero<T: Default + PartialEq>(n: &T) -> bool {
+    *n == T::default()
 }
 
 impl UnitStats {

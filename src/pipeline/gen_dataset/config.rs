@@ -64,7 +64,7 @@ pub struct GenConfig {
     /// finger moved to a nearby candidate, [`crate::dataset::neighbours`]) an IK warm-started
     /// from its configuration; 0: none. Left out of the configuration record when 0, so
     /// runs without neighbours keep their record.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::dataset::units::is_zero")]
     pub neighbours: usize,
     /// Candidates whose contact patch, widened by this much, has an unstable normal are
     /// dropped before enumeration ([`crate::dataset::candidates::stable_candidates`]),
@@ -78,10 +78,6 @@ pub struct GenConfig {
     pub span_slack: Real,
     /// IK and the bilevel step.
     pub refine: RefineConfig,
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// A path as the text a user gave (lossy for non-UTF-8 names, which serde would refuse).
