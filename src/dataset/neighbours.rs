@@ -6,20 +6,28 @@
 //! certified configuration ([`crate::optimisation::reach_from`]), one seed instead of the
 //! planned attempt's screen of wrist seeds, so it costs a fraction of one.
 //!
+//! # Flood
+//! From a certified planned attempt the neighbours are tried breadth first: each that
+//! certifies has its own neighbours tried in turn, warm-started from *its* configuration,
+//! so the search walks one finger at a time across the connected region of certified
+//! assignments around the planned one, until `k` attempts have been made.
+//!
 //! # Order
-//! By rank, then finger: every finger's nearest candidate (thumb, index, middle), then every
-//! finger's second nearest, and so on, keeping those the caller's test admits (the pruning
-//! stages 1–4, [`super::triples`]) until `k` are found or the radius is exhausted.
+//! Breadth first over certified assignments; around each, by rank, then finger: every
+//! finger's nearest candidate (thumb, index, middle), then every finger's second nearest,
+//! and so on, keeping those the caller's test admits (the pruning stages 1–4,
+//! [`super::triples`]).
 //!
 //! # Uniqueness
 //! A neighbour n is never a planned attempt, and it belongs to one planned attempt only: its
-//! *parent*, the first attempt in plan order that differs from n in one finger. Only the
-//! parent tries n. So no two units, shards or parents make the same assignment, and no unit
-//! needs to know what another found.
+//! *owner*, the planned attempt p nearest to it by Σ_f ‖x(n_f) − x(p_f)‖ (the three contact
+//! positions; ties by plan order). A flood tries only the assignments its planned attempt
+//! owns, and each at most once. So no two units, shards or floods make the same
+//! assignment, and no unit needs to know what another found.
 
 use super::candidates::SurfacePoints;
 use crate::math::Real;
-use std::collections::{HashMap, HashSet};
+use std::collections::{HashSet, VecDeque};
 
 /// How far a neighbour's moved contact may be from the one it replaces, metres: about two
 /// candidate spacings on the scans (256 candidates), so the certified configuration is a
@@ -29,28 +37,17 @@ pub const NEIGHBOUR_RADIUS: Real = 0.025;
 /// The neighbours of a pose's planned attempts (module docs).
 #[derive(Clone, Debug)]
 pub struct Neighbours<'a> {
+    cands: &'a SurfacePoints,
     planned: &'a [[u32; 3]],
     /// Per candidate, the other candidates within [`NEIGHBOUR_RADIUS`], nearest first (ties
     /// by index).
     near: Vec<Vec<u32>>,
-    /// Per finger f, keyed by the other two fingers' candidates: the first planned attempt
-    /// with those.
-    first: [HashMap<(u32, u32), usize>; 3],
     set: HashSet<[u32; 3]>,
-}
-
-/// The candidates of `a` other than finger `f`'s, in finger order.
-fn others(a: &[u32; 3], f: usize) -> (u32, u32) {
-    match f {
-        0 => (a[1], a[2]),
-        1 => (a[0], a[2]),
-        _ => (a[0], a[1]),
-    }
 }
 
 impl<'a> Neighbours<'a> {
     /// The index of `planned` (a pose's attempts, plan order) over `cands`.
-    pub fn new(cands: &SurfacePoints, planned: &'a [[u32; 3]]) -> Self {
+    pub fn new(cands: &'a SurfacePoints, planned: &'a [[u32; 3]]) -> Self {
         let p = &cands.points;
         let r2 = NEIGHBOUR_RADIUS * NEIGHBOUR_RADIUS;
         let near = (0..p.len())
@@ -64,65 +61,87 @@ impl<'a> Neighbours<'a> {
                 by.into_iter().map(|(_, j)| j).collect()
             })
             .collect();
-        let mut first: [HashMap<(u32, u32), usize>; 3] = Default::default();
-        for (k, a) in planned.iter().enumerate() {
-            for (f, map) in first.iter_mut().enumerate() {
-                map.entry(others(a, f)).or_insert(k);
-            }
-        }
         Self {
+            cands,
             planned,
             near,
-            first,
             set: planned.iter().copied().collect(),
         }
     }
 
-    /// The first planned attempt one finger away from `n`, over every finger that may have
-    /// moved.
-    fn parent(&self, n: &[u32; 3]) -> Option<usize> {
+    /// Σ_f ‖x(a_f) − x(b_f)‖, metres.
+    fn distance(&self, a: &[u32; 3], b: &[u32; 3]) -> Real {
+        let p = &self.cands.points;
         (0..3)
-            .filter_map(|f| self.first[f].get(&others(n, f)).copied())
-            .min()
+            .map(|f| (p[a[f] as usize] - p[b[f] as usize]).norm())
+            .sum()
     }
 
-    /// Up to `k` neighbours of planned attempt `index` (module docs: order, uniqueness), each
-    /// admitted by `admit`.
-    pub fn of(
-        &self,
-        index: usize,
-        k: usize,
-        mut admit: impl FnMut([u32; 3]) -> bool,
-    ) -> Vec<[u32; 3]> {
-        let a = self.planned[index];
-        let mut out = Vec::new();
+    /// The planned attempt that owns `n` (module docs, uniqueness).
+    fn owner(&self, n: &[u32; 3]) -> Option<usize> {
+        self.planned
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (self.distance(n, p), k))
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+            .map(|(_, k)| k)
+    }
+
+    /// The one-finger moves of `a` in the module's order.
+    fn moves(&self, a: [u32; 3]) -> impl Iterator<Item = [u32; 3]> + '_ {
         let deepest = a
             .iter()
             .map(|&c| self.near[c as usize].len())
             .max()
             .unwrap_or(0);
-        for rank in 0..deepest {
-            for f in 0..3 {
-                if out.len() >= k {
-                    return out;
-                }
-                let Some(&c) = self.near[a[f] as usize].get(rank) else {
-                    continue;
-                };
+        (0..deepest).flat_map(move |rank| {
+            (0..3).filter_map(move |f| {
+                let &c = self.near[a[f] as usize].get(rank)?;
                 if a.contains(&c) {
-                    continue;
+                    return None;
                 }
                 let mut n = a;
                 n[f] = c;
-                if self.set.contains(&n) || self.parent(&n) != Some(index) {
+                Some(n)
+            })
+        })
+    }
+
+    /// The flood from planned attempt `index`, certified as `root` (module docs): up to `k`
+    /// calls of `attempt(n, from)`, each for an assignment `n` that `index` owns and `admit`
+    /// passes, with `from` the certified result of the assignment it was reached from;
+    /// `attempt` returns `n`'s own result when it certifies. Returns the attempts made.
+    pub fn flood<Q>(
+        &self,
+        index: usize,
+        root: Q,
+        k: usize,
+        mut admit: impl FnMut([u32; 3]) -> bool,
+        mut attempt: impl FnMut([u32; 3], &Q) -> Option<Q>,
+    ) -> usize {
+        let start = self.planned[index];
+        let mut seen = HashSet::from([start]);
+        let mut queue = VecDeque::from([(start, root)]);
+        let mut made = 0;
+        while let Some((a, from)) = queue.pop_front() {
+            for n in self.moves(a) {
+                if made >= k {
+                    return made;
+                }
+                if !seen.insert(n)
+                    || self.set.contains(&n)
+                    || self.owner(&n) != Some(index)
+                    || !admit(n)
+                {
                     continue;
                 }
-                if admit(n) {
-                    out.push(n);
+                made += 1;
+                if let Some(q) = attempt(n, &from) {
+                    queue.push_back((n, q));
                 }
             }
         }
-        out
+        made
     }
 }
 
@@ -141,14 +160,35 @@ mod tests {
         }
     }
 
+    /// The assignments a flood tries, with `certifies` deciding which it expands.
+    fn tried(
+        nb: &Neighbours,
+        index: usize,
+        k: usize,
+        certifies: impl Fn(&[u32; 3]) -> bool,
+    ) -> Vec<[u32; 3]> {
+        let mut got = Vec::new();
+        let made = nb.flood(
+            index,
+            (),
+            k,
+            |_| true,
+            |n, _| {
+                got.push(n);
+                certifies(&n).then_some(())
+            },
+        );
+        assert_eq!(made, got.len());
+        got
+    }
+
     #[test]
     fn neighbours_move_one_finger_nearest_first() {
         let c = line(20);
         let planned = [[0, 10, 19]];
         let nb = Neighbours::new(&c, &planned);
-        let got = nb.of(0, 6, |_| true);
         assert_eq!(
-            got,
+            tried(&nb, 0, 6, |_| false),
             vec![
                 [1, 10, 19],
                 [0, 9, 19],
@@ -158,8 +198,9 @@ mod tests {
                 [0, 10, 17]
             ]
         );
-        // Within the radius only: candidate 0 has 3 others within 2.5 cm.
-        let all = nb.of(0, 100, |_| true);
+        // Nothing certifies, so only one finger moves, within the radius only: candidate 0
+        // has 3 others within 2.5 cm.
+        let all = tried(&nb, 0, 100, |_| false);
         assert_eq!(all.iter().filter(|n| n[1] == 10 && n[2] == 19).count(), 3);
         assert_eq!(all.len(), 3 + 6 + 3);
         assert!(all
@@ -168,10 +209,38 @@ mod tests {
     }
 
     #[test]
-    fn each_neighbour_has_one_parent_and_is_never_planned() {
+    fn a_flood_walks_the_certified_region_one_finger_at_a_time() {
+        let c = line(12);
+        let planned = [[0, 5, 11]];
+        let nb = Neighbours::new(&c, &planned);
+        // Everything certifies: every ordered triple of distinct candidates is reached once.
+        let all = tried(&nb, 0, usize::MAX, |_| true);
+        assert_eq!(all.len(), 12 * 11 * 10 - 1);
+        assert_eq!(all.iter().collect::<HashSet<_>>().len(), all.len());
+        // The budget stops it.
+        assert_eq!(tried(&nb, 0, 40, |_| true), all[..40]);
+        // Only certified assignments are expanded: with the thumb's moves failing, the thumb
+        // never leaves candidate 0.
+        let held = tried(&nb, 0, usize::MAX, |n| n[0] == 0);
+        let mut expanded = vec![planned[0]];
+        for n in &held {
+            assert!(
+                expanded
+                    .iter()
+                    .any(|e| (0..3).filter(|&f| n[f] != e[f]).count() == 1),
+                "{n:?} is not one finger from a certified assignment"
+            );
+            if n[0] == 0 {
+                expanded.push(*n);
+            }
+        }
+        assert!(held.iter().any(|n| n[0] != 0));
+        assert!(held.iter().all(|n| n[0] <= 3));
+    }
+
+    #[test]
+    fn each_assignment_has_one_owner_and_is_never_planned() {
         let c = line(30);
-        // Attempts 0 and 1 share index and middle; 2 is a neighbour of 0; [2, 10, 20] is
-        // one finger from 0 (the thumb) and from 4 (the index).
         let planned = [
             [0, 10, 20],
             [3, 10, 20],
@@ -180,21 +249,33 @@ mod tests {
             [2, 11, 20],
         ];
         let nb = Neighbours::new(&c, &planned);
+        // The owner by brute force: nearest by Σ |x_a − x_b| on the line, ties by order.
+        let owner = |n: &[u32; 3]| {
+            (0..planned.len())
+                .min_by_key(|&k| {
+                    let d: i64 = (0..3)
+                        .map(|f| (n[f] as i64 - planned[k][f] as i64).abs())
+                        .sum();
+                    (d, k)
+                })
+                .unwrap()
+        };
         let mut seen = HashSet::new();
         for i in 0..planned.len() {
-            for n in nb.of(i, 100, |_| true) {
+            let got = tried(&nb, i, 2000, |_| true);
+            assert!(!got.is_empty());
+            for n in got {
                 assert!(!planned.contains(&n), "{n:?} is planned");
-                assert!(seen.insert(n), "{n:?} has two parents");
+                assert!(seen.insert(n), "{n:?} tried twice");
+                assert_eq!(owner(&n), i, "{n:?} tried by {i}");
             }
         }
-        // The thumb moves of attempts 1 and 2 all belong to attempt 0, the first with
-        // (index, middle) = (10, 20).
-        assert!(nb.of(1, 100, |_| true).iter().all(|n| n[0] == 3));
-        assert!(nb.of(2, 100, |_| true).iter().all(|n| n[0] == 1));
-        assert!(nb.of(0, 100, |_| true).contains(&[2, 10, 20]));
-        // A neighbour one finger from two attempts belongs to the first.
-        assert!(!nb.of(4, 100, |_| true).contains(&[2, 10, 20]));
         // The admit test is honoured.
-        assert!(nb.of(3, 100, |n| n[0] == 5).iter().all(|n| n[0] == 5));
+        let mut admitted = Vec::new();
+        nb.flood(3, (), 100, |n| n[0] == 5, |n, _| {
+            admitted.push(n);
+            Some(())
+        });
+        assert!(!admitted.is_empty() && admitted.iter().all(|n| n[0] == 5));
     }
 }

@@ -482,25 +482,27 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
             assignment_survives(&work.candidates, &work.span, &config.prune, n)
                 && candidate_j(qp, &work.candidates, n, &scene.com_world) <= work.qps.j_max
         };
-        for nb in index_of.of(index, config.neighbours, admit) {
+        index_of.flood(index, q, config.neighbours, admit, |nb, from| {
             stats.neighbours += 1;
             let mut scratch = UnitStats::default();
             let outcome = project_placement(scene, &placement(nb))
-                .and_then(|p| reach_from(scene, &p, &config.refine, &q))
+                .and_then(|p| reach_from(scene, &p, &config.refine, from))
                 .map_err(crate::Error::from)
                 .and_then(|r| run_attempt(scene, nb, r, &config.refine, &cert_cfg, &mut scratch));
             match outcome {
                 Ok(Some((cert, qn))) => {
                     stats.neighbours_certified += 1;
                     keep_grasp(nb, &cert, &qn, &mut stats);
+                    Some(qn)
                 }
-                Ok(None) => {}
+                Ok(None) => None,
                 Err(e) => {
                     tracing::debug!("neighbour {nb:?} on cloud {}: {e}", work.plan.cloud_id);
                     stats.errors += 1;
+                    None
                 }
             }
-        }
+        });
     }
     UnitResult {
         cloud_id: work.plan.cloud_id,
