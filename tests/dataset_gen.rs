@@ -189,6 +189,10 @@ fn tiny_args(out: &Path) -> Vec<String> {
         "6",
         "--unit-attempts",
         "1",
+        // Without a flood the cap is reached only after several units: the kill lands
+        // between them.
+        "--neighbours",
+        "0",
         "--threads",
         "1",
         "--out",
@@ -478,4 +482,41 @@ fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_thre
         let cert = certify(&scene, &g.grasp.to_config(&names).unwrap(), &cfg).unwrap();
         assert!(cert.certified, "{:?}: {:?}", g.assignment, cert.failures);
     }
+}
+
+/// With neighbours, a unit stops at the pose's cap: the capped file holds exactly the first
+/// grasps of the uncapped one, and fewer neighbours were tried for them.
+#[test]
+fn a_cap_ends_the_flood_without_changing_the_grasps_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = GenConfig {
+        points: 96,
+        max_grasps_per_pose: None,
+        neighbours: 8,
+        ..tiny()
+    };
+    let full = dir.path().join("full.mcap");
+    let r_full = run(&config, &full, 2, None);
+    let cap = 3;
+    let capped = dir.path().join("capped.mcap");
+    let r_cap = run(
+        &GenConfig {
+            max_grasps_per_pose: Some(cap),
+            ..config
+        },
+        &capped,
+        2,
+        None,
+    );
+    let (full, capped) = (read_dataset(&full).unwrap(), read_dataset(&capped).unwrap());
+    assert!(full.grasps.len() > cap, "{} grasps", full.grasps.len());
+    let assignments = |d: &[dexgrasp::dataset::records::DatasetGrasp]| -> Vec<[usize; 3]> {
+        d.iter().map(|g| g.assignment).collect()
+    };
+    assert_eq!(
+        assignments(&capped.grasps),
+        assignments(&full.grasps[..cap])
+    );
+    let (f, c) = (&r_full.objects[0].ik, &r_cap.objects[0].ik);
+    assert!(c.neighbours < f.neighbours, "capped {c:?}, full {f:?}");
 }

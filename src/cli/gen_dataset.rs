@@ -135,11 +135,13 @@ pub struct RunArgs {
     /// paper: 1].
     #[arg(long, value_name = "S", value_parser = super::positive_int::<usize>)]
     pub screen: Option<usize>,
-    /// Give each certified planned attempt up to K neighbours: its assignment with one finger
-    /// moved to a candidate within 2.5 cm, each tried by an IK warm-started from the
-    /// certified configuration (one seed, no screen) and certified like any other. No
-    /// assignment is tried twice: a neighbour belongs to the first planned attempt it differs
-    /// from in one finger, and is never itself planned. 0 turns them off [default: 16].
+    /// Flood up to K neighbours from each certified planned attempt: an assignment with one
+    /// finger of a certified one moved to a candidate within 2.5 cm, tried by an IK
+    /// warm-started from that certified configuration (one seed, no screen) and certified
+    /// like any other; each that certifies has its own neighbours tried in turn. No
+    /// assignment is tried twice: a neighbour belongs to the planned attempt nearest to it,
+    /// and is never itself planned. A unit stops once it holds --max-grasps-per-pose.
+    /// 0 turns them off [default: 256].
     #[arg(long, value_name = "K")]
     pub neighbours: Option<usize>,
     /// Worker threads (default: all cores). Does not change the output.

@@ -28,6 +28,7 @@
 use super::candidates::SurfacePoints;
 use crate::math::Real;
 use std::collections::{HashSet, VecDeque};
+use std::ops::ControlFlow;
 
 /// How far a neighbour's moved contact may be from the one it replaces, metres: about two
 /// candidate spacings on the scans (256 candidates), so the certified configuration is a
@@ -109,15 +110,16 @@ impl<'a> Neighbours<'a> {
 
     /// The flood from planned attempt `index`, certified as `root` (module docs): up to `k`
     /// calls of `attempt(n, from)`, each for an assignment `n` that `index` owns and `admit`
-    /// passes, with `from` the certified result of the assignment it was reached from;
-    /// `attempt` returns `n`'s own result when it certifies. Returns the attempts made.
+    /// passes, with `from` the certified result of the assignment it was reached from.
+    /// `attempt` continues with `n`'s own result when it certifies (else `None`), or breaks
+    /// to end the flood. Returns the attempts made.
     pub fn flood<Q>(
         &self,
         index: usize,
         root: Q,
         k: usize,
         mut admit: impl FnMut([u32; 3]) -> bool,
-        mut attempt: impl FnMut([u32; 3], &Q) -> Option<Q>,
+        mut attempt: impl FnMut([u32; 3], &Q) -> ControlFlow<(), Option<Q>>,
     ) -> usize {
         let start = self.planned[index];
         let mut seen = HashSet::from([start]);
@@ -136,8 +138,10 @@ impl<'a> Neighbours<'a> {
                     continue;
                 }
                 made += 1;
-                if let Some(q) = attempt(n, &from) {
-                    queue.push_back((n, q));
+                match attempt(n, &from) {
+                    ControlFlow::Continue(Some(q)) => queue.push_back((n, q)),
+                    ControlFlow::Continue(None) => {}
+                    ControlFlow::Break(()) => return made,
                 }
             }
         }
@@ -175,7 +179,7 @@ mod tests {
             |_| true,
             |n, _| {
                 got.push(n);
-                certifies(&n).then_some(())
+                ControlFlow::Continue(certifies(&n).then_some(()))
             },
         );
         assert_eq!(made, got.len());
@@ -272,10 +276,33 @@ mod tests {
         }
         // The admit test is honoured.
         let mut admitted = Vec::new();
-        nb.flood(3, (), 100, |n| n[0] == 5, |n, _| {
-            admitted.push(n);
-            Some(())
-        });
+        nb.flood(
+            3,
+            (),
+            100,
+            |n| n[0] == 5,
+            |n, _| {
+                admitted.push(n);
+                ControlFlow::Continue(Some(()))
+            },
+        );
         assert!(!admitted.is_empty() && admitted.iter().all(|n| n[0] == 5));
+        // A break ends the flood at once.
+        let mut made = Vec::new();
+        let n = nb.flood(
+            0,
+            (),
+            100,
+            |_| true,
+            |a, _| {
+                made.push(a);
+                if made.len() == 3 {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(Some(()))
+                }
+            },
+        );
+        assert_eq!((n, made.len()), (3, 3));
     }
 }

@@ -60,10 +60,11 @@ pub struct GenConfig {
     /// `unit_attempts` with the best reach score; `max_ik_per_pose` then counts full IK
     /// attempts (1: no screening, every planned attempt gets the full IK).
     pub screen: usize,
-    /// Each certified planned attempt gives up to this many neighbouring assignments (one
-    /// finger moved to a nearby candidate, [`crate::dataset::neighbours`]) an IK warm-started
-    /// from its configuration; 0: none. Left out of the configuration record when 0, so
-    /// runs without neighbours keep their record.
+    /// Each certified planned attempt floods up to this many neighbouring assignments (one
+    /// finger moved to a nearby candidate from a certified one, [`crate::dataset::neighbours`]),
+    /// each with an IK warm-started from the configuration it was reached from; 0: none.
+    /// With neighbours, a unit stops once it holds `max_grasps_per_pose`. Left out of the
+    /// configuration record when 0, so runs without neighbours keep their record.
     #[serde(skip_serializing_if = "crate::dataset::units::is_zero")]
     pub neighbours: usize,
     /// Candidates whose contact patch, widened by this much, has an unstable normal are
@@ -89,11 +90,11 @@ fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok
 /// contact may slide from its candidate, metres.
 pub const DEFAULT_PATCH_SLACK: Real = 0.002;
 
-/// Default [`GenConfig::neighbours`]: on the six scans (one rest pose, 16 IK attempts each)
-/// 16 neighbours per certified attempt gave 9.2 times the grasps of none (532 against 58)
-/// in about 1.2 times the wall time; 64 gave under 10 % more: most attempts have fewer than
-/// 16 admissible neighbours.
-pub const DEFAULT_NEIGHBOURS: usize = 16;
+/// Default [`GenConfig::neighbours`]: on the six scans (one rest pose, 16 IK attempts each,
+/// no cap) a flood of 16 attempts per certified planned attempt gave 745 grasps, 64 gave
+/// 2,552 and 256 gave 8,026 (against 58 with none), at 1.6, 1.3 and 1.0 CPU-s per 55
+/// grasps: the fixed costs (planning, the solvers' grids, screens) are shared by more.
+pub const DEFAULT_NEIGHBOURS: usize = 256;
 
 /// The presets of `--preset`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -32,14 +32,16 @@
 //!    - certified from the final configuration alone
 //!      ([`certify`](crate::grasp::certify::certify)), falling back to the IK configuration
 //!      when q* does not certify;
-//!    - if certified, followed by up to `neighbours` neighbouring assignments (one finger
-//!      moved to a nearby candidate that passes stages 1–4; [`crate::dataset::neighbours`]),
-//!      each solved by IK from the certified configuration alone
-//!      ([`reach_from`](crate::optimisation::reach_from)), then refined and certified in the
-//!      same way. A neighbour belongs to one planned attempt and is never planned itself, so
-//!      no assignment is tried twice, in any unit or shard.
+//!    - if certified, followed by a flood of up to `neighbours` neighbouring assignments
+//!      (one finger of a certified assignment moved to a nearby candidate, passing stages
+//!      1–4; [`crate::dataset::neighbours`]), each solved by IK from the configuration it
+//!      was reached from ([`reach_from`](crate::optimisation::reach_from)), then refined and
+//!      certified in the same way. A neighbour belongs to one planned attempt (the nearest)
+//!      and is never planned itself, so no assignment is tried twice, in any unit or shard.
+//!      With neighbours, a unit stops once it holds `max_grasps_per_pose` grasps.
 //!
-//!    Certified grasps are kept as `/grasps` messages, each neighbour after its parent.
+//!    Certified grasps are kept as `/grasps` messages, each neighbour after the grasp it
+//!    was reached from.
 //! 3. **Assembly**: units in order, at most `max_grasps_per_pose` grasps per pose, into one
 //!    MCAP file ([`crate::dataset::units::assemble`]).
 //!

@@ -25,6 +25,7 @@ use crate::optimisation::{
 };
 use crate::wrench::dense::DenseWrenchQp;
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -393,8 +394,9 @@ fn run_attempt(
 /// Runs one unit of `work`: its `screen × unit_attempts` planned attempts screened by
 /// [`crate::optimisation::reach_placement`], the best `unit_attempts` by reach score
 /// ([`best_by_score`]: ties by plan order) given the full IK, in plan order. Each that
-/// certifies is followed by its `config.neighbours` neighbours ([`Neighbours`]), warm-started
-/// from its configuration ([`reach_from`]).
+/// certifies is followed by its flood of up to `config.neighbours` neighbours
+/// ([`Neighbours::flood`]), each warm-started from the configuration it was reached from
+/// ([`reach_from`]).
 fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let start = Instant::now();
     let n = config.unit_span();
@@ -422,25 +424,34 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
     let scores: Vec<_> = screened.iter().map(|(_, _, r)| r.score()).collect();
     let keep = best_by_score(&scores, config.unit_attempts);
     let mut grasps = Vec::new();
-    let mut keep_grasp =
-        |a: [u32; 3], cert: &Certificate, q: &HandConfig, stats: &mut UnitStats| {
-            let g = DatasetGrasp {
-                cloud_id: work.plan.cloud_id,
-                view_clouds: work.plan.view_clouds.clone(),
-                object: work.plan.object.clone(),
-                rest_pose: work.plan.rest_pose,
-                assignment: a.map(|i| i as usize),
-                friction: cert_cfg.wrench.mu,
-                grasp: GraspRecord::from_certificate(scene, q, cert, 0.0),
-            };
-            match encode_grasp(&g, &work.plan.object_block) {
-                Ok(bytes) => grasps.push(String::from_utf8(bytes).expect("JSON is UTF-8")),
-                Err(e) => {
-                    tracing::warn!("certified grasp not encodable: {e}");
-                    stats.errors += 1;
-                }
-            }
+    // Appends the record to `grasps`; returns how many the unit holds.
+    let keep_grasp = |a: [u32; 3],
+                      cert: &Certificate,
+                      q: &HandConfig,
+                      stats: &mut UnitStats,
+                      grasps: &mut Vec<String>| {
+        let g = DatasetGrasp {
+            cloud_id: work.plan.cloud_id,
+            view_clouds: work.plan.view_clouds.clone(),
+            object: work.plan.object.clone(),
+            rest_pose: work.plan.rest_pose,
+            assignment: a.map(|i| i as usize),
+            friction: cert_cfg.wrench.mu,
+            grasp: GraspRecord::from_certificate(scene, q, cert, 0.0),
         };
+        match encode_grasp(&g, &work.plan.object_block) {
+            Ok(bytes) => grasps.push(String::from_utf8(bytes).expect("JSON is UTF-8")),
+            Err(e) => {
+                tracing::warn!("certified grasp not encodable: {e}");
+                stats.errors += 1;
+            }
+        }
+        grasps.len()
+    };
+    // With neighbours, a unit stops once it holds the pose's cap: assembly takes a pose's
+    // grasps in unit order up to the cap, so none after that could be written.
+    let capped =
+        |n: usize| config.neighbours > 0 && config.max_grasps_per_pose.is_some_and(|m| n >= m);
     // Built at the first certified attempt: most units of a hard pose certify none.
     let mut neighbours: Option<(Neighbours, DenseWrenchQp)> = None;
     for (_, (index, a, reach)) in screened
@@ -451,7 +462,9 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
         stats.attempts += 1;
         let q = match run_attempt(scene, a, reach, &config.refine, &cert_cfg, &mut stats) {
             Ok(Some((cert, q))) => {
-                keep_grasp(a, &cert, &q, &mut stats);
+                if capped(keep_grasp(a, &cert, &q, &mut stats, &mut grasps)) {
+                    break;
+                }
                 q
             }
             Ok(None) => continue,
@@ -492,17 +505,22 @@ fn run_unit(work: &PoseWork, unit: u32, config: &GenConfig) -> UnitResult {
             match outcome {
                 Ok(Some((cert, qn))) => {
                     stats.neighbours_certified += 1;
-                    keep_grasp(nb, &cert, &qn, &mut stats);
-                    Some(qn)
+                    if capped(keep_grasp(nb, &cert, &qn, &mut stats, &mut grasps)) {
+                        return ControlFlow::Break(());
+                    }
+                    ControlFlow::Continue(Some(qn))
                 }
-                Ok(None) => None,
+                Ok(None) => ControlFlow::Continue(None),
                 Err(e) => {
                     tracing::debug!("neighbour {nb:?} on cloud {}: {e}", work.plan.cloud_id);
                     stats.errors += 1;
-                    None
+                    ControlFlow::Continue(None)
                 }
             }
         });
+        if capped(grasps.len()) {
+            break;
+        }
     }
     UnitResult {
         cloud_id: work.plan.cloud_id,
