@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The big training set (issue 12): the six YCB scans in all their rest poses and 240 seeded
 # procedural shapes in all theirs, 8 camera views per pose, at most 32 full IK attempts per
-# pose (each screened from 4), and up to 16 neighbours of each certified attempt warm-started
-# from it. Well over 100,000 certified grasps; the seed makes the same bytes again, for any
+# pose (each screened from 4), and a flood of up to 16 neighbours from each certified attempt,
+# each warm-started from the grasp it was reached from: a small flood spends the hour on more
+# planned attempts, so more distinct regions of each pose, rather than on deeper floods. Well over 100,000 certified grasps; the seed makes the same bytes again, for any
 # thread count and any number of shards.
 #
 #   data/bigset/run.sh OUT.mcap [N]    # the whole set here: N shard processes one after
