@@ -4,8 +4,9 @@
 //! `cargo bench --bench dataset` (release). The pruning part: built-in shapes, 256
 //! candidates, rest pose 0. The pipeline part runs `gen_dataset::run` on the six real YCB
 //! scans (`$DEXGRASP_ASSETS` or `../shared/assets`; most probable rest pose, 16 IK attempts
-//! per pose, the default flood of neighbours per certified attempt, 8 camera views, all threads) and prints certified grasps per second (wall) and
-//! per CPU-second, the time of each stage and the yield of each.
+//! per pose, the default flood of neighbours per certified attempt, 8 camera views, all
+//! threads) and prints certified grasps per second (wall) and per CPU-second, the time of
+//! each stage and the yield of each.
 
 use dexgrasp::dataset::candidates::{sample_candidates, HandSpan};
 use dexgrasp::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, QpStage};

@@ -3,8 +3,9 @@
 # procedural shapes in all theirs, 8 camera views per pose, at most 32 full IK attempts per
 # pose (each screened from 4), and a flood of up to 16 neighbours from each certified attempt,
 # each warm-started from the grasp it was reached from: a small flood spends the hour on more
-# planned attempts, so more distinct regions of each pose, rather than on deeper floods. Well over 100,000 certified grasps; the seed makes the same bytes again, for any
-# thread count and any number of shards.
+# planned attempts, so more distinct regions of each pose, rather than on deeper floods.
+# Well over 100,000 certified grasps; the seed makes the same bytes again, for any thread
+# count and any number of shards.
 #
 #   data/bigset/run.sh OUT.mcap [N]    # the whole set here: N shard processes one after
 #                                      # another (default 1), then merged into OUT.mcap

@@ -91,9 +91,10 @@ fn display_path<S: serde::Serializer>(p: &Option<PathBuf>, s: S) -> Result<S::Ok
 pub const DEFAULT_PATCH_SLACK: Real = 0.002;
 
 /// Default [`GenConfig::neighbours`]: on the six scans (one rest pose, 16 IK attempts each,
-/// no cap) a flood of 16 attempts per certified planned attempt gave 745 grasps, 64 gave
-/// 2,552 and 256 gave 8,026 (against 58 with none), at 1.6, 1.3 and 1.0 CPU-s per 55
-/// grasps: the fixed costs (planning, the solvers' grids, screens) are shared by more.
+/// no cap) a flood of 16 attempts per certified planned attempt gave 780 grasps, 64 gave
+/// 2,552 and 256 gave 8,026 (against 58 with none): 14.9, 29.1 and 39.4 certified grasps
+/// per CPU-second against 1.6, as the fixed costs (planning, the solvers' grids, screens)
+/// are shared by more grasps (2026-12-21, one run each).
 pub const DEFAULT_NEIGHBOURS: usize = 256;
 
 /// The presets of `--preset`.
