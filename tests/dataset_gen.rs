@@ -422,15 +422,21 @@ fn screening_gives_the_full_ik_to_one_planned_attempt_in_screen() {
     assert_eq!((ik.screened, ik.attempts), (4, 4));
 }
 
+/// [`tiny`] with 96 candidates, no grasp cap and a flood of up to `neighbours` per certified
+/// planned attempt.
+fn flooding(neighbours: usize) -> GenConfig {
+    GenConfig {
+        points: 96,
+        max_grasps_per_pose: None,
+        neighbours,
+        ..tiny()
+    }
+}
+
 #[test]
 fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_threads() {
     let dir = tempfile::tempdir().unwrap();
-    let config = GenConfig {
-        points: 96,
-        max_grasps_per_pose: None,
-        neighbours: 6,
-        ..tiny()
-    };
+    let config = flooding(6);
     let (r, one, _) = same_bytes_on_threads_and_shards(&config, dir.path());
 
     let ik = &r.objects[0].ik;
@@ -449,7 +455,8 @@ fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_thre
     for g in &d.grasps {
         assert!(seen.insert(g.assignment), "{:?} twice", g.assignment);
     }
-    // Each neighbour moves one finger of a grasp before it in the file (its parent).
+    // Each neighbour moves one finger of a grasp before it in the file (the grasp it was
+    // reached from).
     let moved_one = |a: &[usize; 3], b: &[usize; 3]| (0..3).filter(|&f| a[f] != b[f]).count() == 1;
     let with_parent = d
         .grasps
@@ -489,12 +496,7 @@ fn neighbours_add_distinct_certified_assignments_with_the_same_bytes_on_any_thre
 #[test]
 fn a_cap_ends_the_flood_without_changing_the_grasps_written() {
     let dir = tempfile::tempdir().unwrap();
-    let config = GenConfig {
-        points: 96,
-        max_grasps_per_pose: None,
-        neighbours: 8,
-        ..tiny()
-    };
+    let config = flooding(8);
     let full = dir.path().join("full.mcap");
     let r_full = run(&config, &full, 2, None);
     let cap = 3;
