@@ -391,3 +391,72 @@ fn distal_boxes_and_pads_match_the_menagerie_allegro() {
     );
     assert_eq!(fingertip_pad_cut(&shape(0.045, 0.004), &tip, 0.012), None);
 }
+
+/// The grid-screened exact collider (`Scene::exact_object_collider`) answers every clearance
+/// below the margin exactly as the unscreened one does, and beyond it stays at or beyond the
+/// margin: hands placed at random around the real mustard scan, every shape compared,
+/// boxes and pads near the surface among them.
+#[test]
+fn the_screened_exact_collider_answers_as_the_unscreened_one_below_the_margin() {
+    use dexgrasp::geometry::object::Object;
+    use dexgrasp::grasp::Scene;
+    let ycb = std::env::var_os("DEXGRASP_ASSETS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
+        })
+        .join("ycb/meshes");
+    let object = Object::from_catalogue("006_mustard_bottle", Some(&ycb)).unwrap();
+    let model = HandModel::allegro_right();
+    let scene = Scene::new(&model, &object, Iso3::translation(0.0, 0.0, 0.1));
+    let screened = scene.exact_object_collider();
+    assert!(
+        matches!(screened, std::borrow::Cow::Owned(_)),
+        "the scan has no boundary: it is screened"
+    );
+    let margin = scene.collider.config.margin;
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as Real / (1u64 << 53) as Real
+    };
+    let (mut near_boxes, mut near_pads, mut far) = (0, 0, 0);
+    let com = scene.com_world;
+    for _ in 0..80 {
+        let dir = Vec3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5).normalize();
+        let axis = Vec3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5) * 6.0;
+        let wrist = Iso3::new(com.coords + dir * (0.06 + 0.06 * uniform()), axis);
+        let mut q = HandConfig::neutral(&model, wrist);
+        for (v, jt) in q.joints.iter_mut().zip(&model.joints) {
+            *v = jt.lower + (jt.upper - jt.lower) * uniform();
+        }
+        let kin = Kinematics::new(&model, &q);
+        for s in 0..scene.collider.shapes.len() {
+            let reference =
+                scene
+                    .collider
+                    .object_clearance(&model, &kin, &scene.object_collider, s);
+            let answer = scene.collider.object_clearance(&model, &kin, &screened, s);
+            let (Some(a), Some(b)) = (answer, reference) else {
+                assert!(scene.collider.shapes[s].planner_tip.is_some());
+                continue;
+            };
+            if a.distance < margin || b.distance < margin {
+                assert_eq!(a.distance, b.distance, "shape {s}");
+                assert_eq!(a.on_hand, b.on_hand, "shape {s}");
+                match scene.collider.shapes[s].geometry {
+                    CollisionGeometry::Capsule { .. } => near_pads += 1,
+                    _ => near_boxes += 1,
+                }
+            } else {
+                far += 1;
+            }
+        }
+    }
+    assert!(
+        near_boxes >= 100 && near_pads >= 20 && far >= 100,
+        "the placements must cover near and far shapes ({near_boxes}, {near_pads}, {far})"
+    );
+}

@@ -97,6 +97,9 @@ pub(crate) struct Derived {
     /// cannot be built ([`crate::grasp::Scene::solver_object_collider`]). A lock rather than
     /// a `OnceLock` so that [`Object::release_solver_grid`] can drop it.
     pub(crate) solver_grid: Mutex<Option<Option<Arc<SdfGrid>>>>,
+    /// Whether the mesh has no boundary ([`crate::geometry::topology::is_boundary_free`]), so
+    /// that its signed distance is 1-Lipschitz everywhere.
+    pub(crate) boundary_free: OnceLock<bool>,
 }
 
 impl Derived {

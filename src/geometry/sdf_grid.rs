@@ -17,6 +17,18 @@
 //! f + ‖x − c‖ with c the closest grid point and f the smallest node value on the grid's
 //! boundary (the segment from x to any surface point crosses the boundary). That lower bound
 //! is returned there: far from the object the answer never overstates the clearance.
+//!
+//! # A rigorous lower bound
+//! When the sampled field is 1-Lipschitz (the signed distance of a surface without boundary),
+//! each node value differs from D(x) by at most the node's distance to x, so
+//!
+//! ```text
+//!   D(x) ≥ D̃(x) − e(x),   e(x) = Σ w_a(u) w_b(v) w_c(w) ‖x_{i+a, j+b, k+c} − x‖ ≤ √3·h,
+//! ```
+//!
+//! which [`SdfGrid::lower_bound`] returns (less the node values' `f32` rounding), and the
+//! outside bound beyond the grid. The clearance tests use it to skip exact queries that
+//! cannot change their answer.
 
 use super::field::SdfQuery;
 use super::field::SignedDistanceField;
@@ -180,6 +192,44 @@ impl SdfGrid {
         self.values[(z * self.dims[1] + y) * self.dims[0] + x] as Real
     }
 
+    /// A value never above the sampled field's own D(p) when that field is 1-Lipschitz:
+    /// D̃(p) − e(p) inside the grid, the outside bound beyond it (module docs, "A rigorous
+    /// lower bound").
+    pub fn lower_bound(&self, p: &Point3) -> Real {
+        let (lo, hi) = self.bounds();
+        let c = Point3::from(
+            p.coords
+                .zip_zip_map(&lo.coords, &hi.coords, |x, l, h| x.clamp(l, h)),
+        );
+        let r = (p - c).norm();
+        if r > 0.0 {
+            // The floor is an `f32` node value: its rounding as below.
+            return self.outside_floor - self.outside_floor.abs() * 1e-7 - 1e-9 + r;
+        }
+        let mut cell = [0usize; 3];
+        let mut t = [0.0; 3];
+        for a in 0..3 {
+            let u = (p[a] - self.origin[a]) / self.spacing;
+            let i = (u.floor().max(0.0) as usize).min(self.dims[a] - 2);
+            cell[a] = i;
+            t[a] = (u - i as Real).clamp(0.0, 1.0);
+        }
+        let [x, y, z] = cell;
+        let mut value = 0.0;
+        let mut error = 0.0;
+        let mut largest: Real = 0.0;
+        for (a, b, c) in (0..8).map(|k| (k & 1, (k >> 1) & 1, k >> 2)) {
+            let (da, db, dc) = (t[0] - a as Real, t[1] - b as Real, t[2] - c as Real);
+            let w = (1.0 - da.abs()) * (1.0 - db.abs()) * (1.0 - dc.abs());
+            let node = self.at(x + a, y + b, z + c);
+            value += w * node;
+            error += w * (da * da + db * db + dc * dc).sqrt();
+            largest = largest.max(node.abs());
+        }
+        // f32 keeps 24 bits: each node is within 2⁻²⁴·|D| of the field, plus the sums' rounding.
+        value - error * self.spacing - largest * 1e-7 - 1e-9
+    }
+
     /// D̃ and ∇D̃ at `p` (module docs), with the lower bound outside the grid.
     pub fn value_and_gradient(&self, p: &Point3) -> (Real, Vec3) {
         let (lo, hi) = self.bounds();
@@ -297,6 +347,54 @@ mod tests {
             );
             assert!(q.distance <= ball.query(&p).distance + 1e-9);
             assert!(q.distance >= 0.01 + (p - c).norm() - 1e-6);
+        }
+    }
+
+    /// The lower bound never exceeds the exact field, anywhere (inside the grid, on nodes,
+    /// outside it), and is within √3·h of the interpolant: on a ball and on a box's mesh.
+    #[test]
+    fn the_lower_bound_is_below_the_field_and_within_its_error_bound() {
+        use crate::geometry::primitives::box_mesh;
+        use crate::geometry::sdf::ObjectSdf;
+        let h = 0.0015;
+        let ball = SphereField {
+            center: Point3::new(0.001, -0.002, 0.0),
+            radius: 0.033,
+        };
+        let cube = ObjectSdf::new(&box_mesh("box", [0.02, 0.03, 0.01]));
+        let fields: [(&dyn SignedDistanceField, Real); 2] = [(&ball, 0.035), (&cube, 0.031)];
+        for (field, half) in fields {
+            let (lo, hi) = (
+                Point3::new(-half, -half, -half),
+                Point3::new(half, half, half),
+            );
+            let grid = SdfGrid::build(field, lo, hi, 0.006, h).unwrap();
+            let (glo, ghi) = grid.bounds();
+            let (mut slack_sum, mut inside_count) = (0.0, 0);
+            for k in 0..4000 {
+                let t = k as Real;
+                let p = Point3::new(
+                    0.045 * (0.37 * t).sin(),
+                    0.045 * (0.71 * t + 1.0).cos(),
+                    0.045 * (0.13 * t).sin(),
+                );
+                let exact = field.query(&p).distance;
+                let bound = grid.lower_bound(&p);
+                assert!(bound <= exact, "{p:?}: bound {bound} above {exact}");
+                if (0..3).all(|a| p[a] > glo[a] && p[a] < ghi[a]) {
+                    let interpolant = grid.value_and_gradient(&p).0;
+                    assert!(interpolant - bound <= 3f64.sqrt() * h + 1e-6);
+                    slack_sum += exact - bound;
+                    inside_count += 1;
+                }
+            }
+            // Not vacuous: inside the grid, on average within the error bound's scale.
+            assert!(inside_count > 500, "{inside_count}");
+            let mean = slack_sum / inside_count as Real;
+            assert!(mean < 3f64.sqrt() * h, "{mean}");
+            // On a node the interpolation error vanishes.
+            let node = glo + Vec3::new(7.0, 9.0, 11.0) * h;
+            assert!((grid.lower_bound(&node) - field.query(&node).distance).abs() < 1e-6);
         }
     }
 

@@ -58,6 +58,20 @@ pub fn edge_faces(mesh: &Mesh, weld: &[u32]) -> HashMap<(u32, u32), Vec<(u32, bo
     edges
 }
 
+/// True when every welded edge is traversed as often in one direction as in the other: the
+/// triangles form a 2-cycle with no boundary, so the winding number is an integer off the
+/// surface and the inside is well defined. Looser than
+/// [`TopologyReport::is_watertight_manifold`]: a degenerate sliver or a face folded onto an
+/// edge (a scan's T-junction) makes an edge non-manifold but cancels along it.
+pub fn is_boundary_free(mesh: &Mesh) -> bool {
+    let weld = weld_map(mesh);
+    !mesh.faces.is_empty()
+        && edge_faces(mesh, &weld).values().all(|uses| {
+            let forward = uses.iter().filter(|u| u.1).count();
+            2 * forward == uses.len()
+        })
+}
+
 /// Counts the topology defects of `mesh`.
 pub fn analyze(mesh: &Mesh) -> TopologyReport {
     let weld = weld_map(mesh);
@@ -98,6 +112,26 @@ mod tests {
         let m = tetra();
         assert_eq!(analyze(&m), TopologyReport::default());
         assert!((m.volume() - 1.0 / 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn boundary_free_allows_a_folded_face_but_not_a_hole_or_a_flip() {
+        let m = tetra();
+        assert!(is_boundary_free(&m));
+        // A face folded onto edge 0–1 (vertex 1 repeated) traverses 0→1 and 1→0: cancels.
+        let mut folded = tetra();
+        folded.faces.push([0, 1, 1]);
+        assert!(analyze(&folded).non_manifold_edges > 0);
+        assert!(is_boundary_free(&folded));
+        let mut open = tetra();
+        open.faces.pop();
+        assert!(!is_boundary_free(&open));
+        let mut flipped = tetra();
+        flipped.faces[0].swap(1, 2);
+        assert!(!is_boundary_free(&flipped));
+        let mut empty = tetra();
+        empty.faces.clear();
+        assert!(!is_boundary_free(&empty));
     }
 
     #[test]

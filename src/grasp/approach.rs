@@ -223,6 +223,7 @@ pub fn check_approach(
             .map(|(a, b)| 0.5 * (a + b))
             .collect(),
     };
+    let exact = scene.exact_object_collider();
     for (stage, config, tips_too) in [
         ("pregrasp", &approach.pregrasp, true),
         ("halfway closed", &mid, false),
@@ -236,10 +237,9 @@ pub fn check_approach(
             // The solvers' sampled field is about 50× cheaper and accurate far from the
             // surface; near it the clearance is measured again on the exact field and mesh.
             if c.obstacle == Obstacle::Object && c.distance < NEAR {
-                if let Some(exact) =
-                    scene
-                        .collider
-                        .object_clearance(model, &kin, &scene.object_collider, c.shape)
+                if let Some(exact) = scene
+                    .collider
+                    .object_clearance(model, &kin, &exact, c.shape)
                 {
                     c = exact;
                 }

@@ -496,9 +496,8 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
         distances.push(d);
     }
 
-    let clearances = scene
-        .collider
-        .evaluate(model, &kin, Some(&scene.object_collider), true);
+    let exact = scene.exact_object_collider();
+    let clearances = scene.collider.evaluate(model, &kin, Some(&exact), true);
     let mut min_link_clearance = Real::INFINITY;
     for c in &clearances {
         let shape = &scene.collider.shapes[c.shape];

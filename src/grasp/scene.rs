@@ -5,6 +5,7 @@ use crate::geometry::field::SignedDistanceField;
 use crate::geometry::object::Object;
 use crate::geometry::sample::sample_poisson_disk;
 use crate::geometry::sdf_grid::SdfGrid;
+use crate::geometry::topology::is_boundary_free;
 use crate::hand::collision::{ClearanceConfig, HandCollider, ObjectCollider};
 use crate::hand::self_collision::SelfCollision;
 use crate::hand::HandModel;
@@ -46,6 +47,8 @@ pub struct Scene<'a> {
     /// The solvers' object collider (same samples, the field through an [`SdfGrid`]), built
     /// on first use by [`Scene::solver_object_collider`].
     solver_object: OnceLock<ObjectCollider<'a>>,
+    /// The solvers' grid, held from first use ([`Scene::solver_grid`]).
+    solver_grid: OnceLock<Option<Arc<SdfGrid>>>,
 }
 
 impl<'a> Scene<'a> {
@@ -79,6 +82,7 @@ impl<'a> Scene<'a> {
                 .with_mesh(trimesh),
             object_radius,
             solver_object: OnceLock::new(),
+            solver_grid: OnceLock::new(),
         }
     }
 
@@ -90,30 +94,62 @@ impl<'a> Scene<'a> {
     /// object known only as a point cloud.
     pub fn solver_object_collider(&self) -> &ObjectCollider<'a> {
         self.solver_object.get_or_init(|| {
-            // Body frame, so built once per object and shared by its rest poses. A cloud
-            // surface (no faces) is only defined near its points; sampled on a grid far from
-            // them it misleads the solvers, so they query it exactly.
-            let object = self.object;
-            let grid = object.derived.solver_grid(|| {
-                let mesh = &object.mesh;
-                (!mesh.faces.is_empty())
-                    .then(|| mesh.aabb())
-                    .flatten()
-                    .and_then(|(lo, hi)| {
-                        SdfGrid::build(&object.sdf, lo, hi, SOLVER_GRID_PAD, SOLVER_GRID_SPACING)
+            let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
+            match self.solver_grid() {
+                Some(g) => thinned.with_field(Arc::clone(g) as Arc<dyn SignedDistanceField>),
+                None => thinned,
+            }
+        })
+    }
+
+    /// The solvers' grid of this scene's object, built on first use and then held by the
+    /// scene (so that [`crate::geometry::object::Object::release_solver_grid`] never takes it
+    /// from a scene in use); `None` when it cannot be built.
+    fn solver_grid(&self) -> Option<&Arc<SdfGrid>> {
+        self.solver_grid
+            .get_or_init(|| {
+                // Body frame, so built once per object and shared by its rest poses. A cloud
+                // surface (no faces) is only defined near its points; sampled on a grid far
+                // from them it misleads the solvers, so they query it exactly.
+                let object = self.object;
+                object.derived.solver_grid(|| {
+                    let mesh = &object.mesh;
+                    (!mesh.faces.is_empty())
+                        .then(|| mesh.aabb())
+                        .flatten()
+                        .and_then(|(lo, hi)| {
+                            SdfGrid::build(
+                                &object.sdf,
+                                lo,
+                                hi,
+                                SOLVER_GRID_PAD,
+                                SOLVER_GRID_SPACING,
+                            )
                             .map_err(|e| {
                                 tracing::warn!("solver grid not built, using the exact field: {e}")
                             })
                             .ok()
-                    })
-                    .map(Arc::new)
-            });
-            let thinned = self.object_collider.thinned(SOLVER_SAMPLE_SPACING);
-            match grid {
-                Some(g) => thinned.with_field(g as Arc<dyn SignedDistanceField>),
-                None => thinned,
-            }
-        })
+                        })
+                        .map(Arc::new)
+                })
+            })
+            .as_ref()
+    }
+
+    /// The exact object collider, screened by the solvers' grid of its field
+    /// ([`ObjectCollider::with_screen`]: the same answers below the margin, far fewer exact
+    /// queries) when the mesh has no boundary ([`is_boundary_free`]), so that its signed
+    /// distance is 1-Lipschitz as the screen's bound requires; otherwise, or without a grid
+    /// (a cloud), the exact collider itself. The grid is built here if the solvers have not
+    /// built it yet, so that a certificate never depends on what ran before it.
+    pub fn exact_object_collider(&self) -> std::borrow::Cow<'_, ObjectCollider<'a>> {
+        let boundary_free = *self.object.derived.boundary_free.get_or_init(|| {
+            self.object.sdf.mesh().is_some() && is_boundary_free(&self.object.mesh)
+        });
+        match boundary_free.then(|| self.solver_grid()).flatten() {
+            Some(g) => std::borrow::Cow::Owned(self.object_collider.with_screen(Arc::clone(g))),
+            None => std::borrow::Cow::Borrowed(&self.object_collider),
+        }
     }
 }
 

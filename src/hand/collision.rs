@@ -46,6 +46,7 @@ use super::shape_distance::{box_corners, box_edges};
 pub use super::shape_distance::{box_signed_distance, fingertip_pad_cut, hull_signed_distance};
 use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
+use crate::geometry::sdf_grid::SdfGrid;
 use crate::math::{point_from_glam, Iso3, Point3, Real, Vec3};
 use nalgebra::DVector;
 use std::sync::Arc;
@@ -205,6 +206,9 @@ pub struct ObjectCollider<'a> {
     samples: Arc<PointGrid>,
     /// The object's triangle mesh (body frame) for exact box and hull distances.
     mesh: Option<&'a parry3d_f64::shape::TriMesh>,
+    /// A grid of `field` whose [`SdfGrid::lower_bound`] lets the tests skip queries that
+    /// cannot change their answer ([`ObjectCollider::with_screen`]).
+    screen: Option<Arc<SdfGrid>>,
 }
 
 impl<'a> ObjectCollider<'a> {
@@ -221,7 +225,28 @@ impl<'a> ObjectCollider<'a> {
             body_to_world,
             samples: Arc::new(PointGrid::new(world, 0.01)),
             mesh: None,
+            screen: None,
         }
+    }
+
+    /// The same collider with `grid`, a sampled grid of its own field (body frame), as a
+    /// screen: a probe or pad point whose grid lower bound already reaches the best distance
+    /// so far is not queried on the field, since it could not lower it. The answer below
+    /// `ClearanceConfig::margin` is unchanged, exact queries get fewer; beyond the margin it
+    /// stays a lower bound at least the margin. Sound only when the field is 1-Lipschitz (a
+    /// surface without boundary): [`SdfGrid::lower_bound`].
+    pub fn with_screen(&self, grid: Arc<SdfGrid>) -> ObjectCollider<'a> {
+        Self {
+            screen: Some(grid),
+            ..self.clone()
+        }
+    }
+
+    /// The screen's lower bound of the field at a world point, when there is a screen.
+    #[inline]
+    fn lower_bound_world(&self, p: &Point3) -> Option<Real> {
+        let grid = self.screen.as_ref()?;
+        Some(grid.lower_bound(&self.body_to_world.inverse_transform_point(p)))
     }
 
     /// The same collider with the object's triangle mesh (body frame), so that box and hull
@@ -239,6 +264,7 @@ impl<'a> ObjectCollider<'a> {
             body_to_world: self.body_to_world,
             samples: Arc::clone(&self.samples),
             mesh: None,
+            screen: None,
         }
     }
 
@@ -260,6 +286,7 @@ impl<'a> ObjectCollider<'a> {
             body_to_world: self.body_to_world,
             samples: Arc::new(PointGrid::new(kept, 0.01)),
             mesh: self.mesh,
+            screen: self.screen.clone(),
         }
     }
 
@@ -476,9 +503,9 @@ impl HandCollider {
         }
         let pose = self.shape_pose(kin, s);
         let center = Point3::from(pose.translation.vector);
-        let (d_center, closest, n_center) = object.query_world(&center);
         let half_extents = match shape.geometry {
             CollisionGeometry::Sphere { radius } => {
+                let (d_center, closest, n_center) = object.query_world(&center);
                 let on_hand = center - n_center * radius;
                 return Some(self.clearance(
                     model,
@@ -516,32 +543,36 @@ impl HandCollider {
             _ => half_extents.norm(),
         };
         let margin = self.config.margin;
-        if d_center - bound >= margin {
-            let on_hand = center - n_center * bound;
-            return Some(self.clearance(
-                model,
-                kin,
-                s,
-                Obstacle::Object,
-                Witness {
-                    distance: d_center - bound,
-                    on_hand,
-                    on_obstacle: closest,
-                    normal: n_center,
-                },
-            ));
+        let far = |(d_center, closest, n_center): (Real, Point3, Vec3)| Witness {
+            distance: d_center - bound,
+            on_hand: center - n_center * bound,
+            on_obstacle: closest,
+            normal: n_center,
+        };
+        // With a screen the centre is queried only when its bound says the shape is far.
+        let center_query = match object.lower_bound_world(&center) {
+            Some(lb) if lb - bound < margin => None,
+            _ => Some(object.query_world(&center)),
+        };
+        if let Some(q) = center_query {
+            if q.0 - bound >= margin {
+                return Some(self.clearance(model, kin, s, Obstacle::Object, far(q)));
+            }
         }
 
         let mut best = Witness {
             distance: Real::INFINITY,
             on_hand: center,
-            on_obstacle: closest,
-            normal: n_center,
+            on_obstacle: center_query.map_or(center, |q| q.1),
+            normal: center_query.map_or(Vec3::z(), |q| q.2),
         };
 
         // 1. Box probes against the object's field, walking each edge. D is 1-Lipschitz, so
         //    after a probe at distance d every probe within d − t of it (t the lower of the best
-        //    so far and the margin) is at least t away and cannot improve the answer.
+        //    so far and the margin) is at least t away and cannot improve the answer. A probe
+        //    whose screen bound already reaches t is stepped over the same way on the bound.
+        // The screened probe with the lowest bound, queried if no probe was.
+        let mut lowest_screened: Option<(Real, Point3)> = None;
         for [a, b] in &shape.probe_edges {
             let (a, b) = (pose * a, pose * b);
             let n = ((b - a).norm() / self.config.probe_spacing).ceil().max(1.0) as usize;
@@ -549,18 +580,41 @@ impl HandCollider {
             let mut k = 0;
             while k <= n {
                 let y = a + (b - a) * (k as Real / n as Real);
-                let (d, on_obj, normal) = object.query_world(&y);
-                if d < best.distance {
-                    best = Witness {
-                        distance: d,
-                        on_hand: y,
-                        on_obstacle: on_obj,
-                        normal,
-                    };
-                }
+                let threshold = best.distance.min(margin);
+                let d = match object.lower_bound_world(&y) {
+                    Some(lb) if lb >= threshold => {
+                        if lowest_screened.is_none_or(|(l, _)| lb < l) {
+                            lowest_screened = Some((lb, y));
+                        }
+                        lb
+                    }
+                    _ => {
+                        let (d, on_obj, normal) = object.query_world(&y);
+                        if d < best.distance {
+                            best = Witness {
+                                distance: d,
+                                on_hand: y,
+                                on_obstacle: on_obj,
+                                normal,
+                            };
+                        }
+                        d
+                    }
+                };
                 let threshold = best.distance.min(margin);
                 k += 1 + ((d - threshold).max(0.0) / step).floor() as usize;
             }
+        }
+        if let (Real::INFINITY, Some((_, y))) = (best.distance, lowest_screened) {
+            // Every probe screened at or beyond the margin: the probes' answer is at least the
+            // margin, as it is unscreened; the lowest-bound probe gives it a real witness.
+            let (d, on_obj, normal) = object.query_world(&y);
+            best = Witness {
+                distance: d,
+                on_hand: y,
+                on_obstacle: on_obj,
+                normal,
+            };
         }
 
         // 2. Object surface samples against the analytic box: only those within the best
@@ -643,25 +697,38 @@ fn capsule_witness(
     margin: Real,
 ) -> Witness {
     let center = Point3::from(pose.translation.vector);
-    let (d_center, closest, n_center) = object.query_world(&center);
-    if d_center - h - r >= margin {
-        return Witness {
-            distance: d_center - h - r,
-            on_hand: center - n_center * (h + r),
-            on_obstacle: closest,
-            normal: n_center,
-        };
+    // With a screen the centre is queried only when its bound says the capsule is far.
+    let center_query = match object.lower_bound_world(&center) {
+        Some(lb) if lb - h - r < margin => None,
+        _ => Some(object.query_world(&center)),
+    };
+    if let Some((d_center, closest, n_center)) = center_query {
+        if d_center - h - r >= margin {
+            return Witness {
+                distance: d_center - h - r,
+                on_hand: center - n_center * (h + r),
+                on_obstacle: closest,
+                normal: n_center,
+            };
+        }
     }
     let n = ((2.0 * h) / 1e-3).ceil().max(1.0) as usize;
     let mut best = Witness {
         distance: Real::INFINITY,
         on_hand: center,
-        on_obstacle: closest,
-        normal: n_center,
+        on_obstacle: center_query.map_or(center, |q| q.1),
+        normal: center_query.map_or(Vec3::z(), |q| q.2),
     };
     for k in 0..=n {
         let z = -h + 2.0 * h * (k as Real / n as Real);
         let x = pose * Point3::new(0.0, 0.0, z);
+        // A point whose screen bound cannot beat the best is not queried.
+        if object
+            .lower_bound_world(&x)
+            .is_some_and(|lb| lb - r >= best.distance)
+        {
+            continue;
+        }
         let (d, on_obj, normal) = object.query_world(&x);
         if d - r < best.distance {
             best = Witness {
