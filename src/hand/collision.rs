@@ -29,6 +29,11 @@
 //!   (parry's point projection) at the object's surface samples. Against the table a hull's
 //!   clearance is its lowest vertex's height (exact).
 //!
+//! - **Screen** ([`ObjectCollider::with_screen`]): with a grid of the exact field, a probe or pad
+//!   point is queried only when the grid's rigorous lower bound ([`SdfGrid::lower_bound`]) is
+//!   below the best distance so far (and the margin). Below the margin the answer is the same
+//!   minimum; certification uses it for meshes without boundary.
+//!
 //!   The sampled minimum can miss an overlap thinner than about half the sample spacing;
 //!   `ClearanceConfig` sets both spacings. Beyond `margin` from the object a box is not
 //!   refined: the answer D(centre) − (bounding radius) is then a lower bound that is itself
