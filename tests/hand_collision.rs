@@ -228,12 +228,7 @@ fn clearance_gradients_match_central_differences() {
 #[test]
 fn box_clearance_on_the_real_mustard_scan_matches_parry_mesh_distance() {
     use dexgrasp::geometry::{catalogue, sample::sample_poisson_disk, sdf::ObjectSdf};
-    let ycb = std::env::var_os("DEXGRASP_ASSETS")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
-        })
-        .join("ycb/meshes");
+    let ycb = common::ycb_dir();
     let mesh = catalogue::find("006_mustard_bottle")
         .unwrap()
         .load_scan(&ycb)
@@ -400,12 +395,7 @@ fn distal_boxes_and_pads_match_the_menagerie_allegro() {
 fn the_screened_exact_collider_answers_as_the_unscreened_one_below_the_margin() {
     use dexgrasp::geometry::object::Object;
     use dexgrasp::grasp::Scene;
-    let ycb = std::env::var_os("DEXGRASP_ASSETS")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
-        })
-        .join("ycb/meshes");
+    let ycb = common::ycb_dir();
     let object = Object::from_catalogue("006_mustard_bottle", Some(&ycb)).unwrap();
     let model = HandModel::allegro_right();
     let scene = Scene::new(&model, &object, Iso3::translation(0.0, 0.0, 0.1));

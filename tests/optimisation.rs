@@ -310,14 +310,9 @@ fn ik_without_the_band_is_collision_free_and_near_the_targets() {
 /// certify; three on one side do not (the wrench check fails).
 #[test]
 fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
-    let assets = std::env::var_os("DEXGRASP_ASSETS")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/assets")
-        });
+    let ycb = common::ycb_dir();
     let model = HandModel::allegro_right();
-    let object =
-        Object::from_catalogue("005_tomato_soup_can", Some(&assets.join("ycb/meshes"))).unwrap();
+    let object = Object::from_catalogue("005_tomato_soup_can", Some(&ycb)).unwrap();
     let poses = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap();
     let upright = poses
         .iter()

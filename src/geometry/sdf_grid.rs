@@ -192,19 +192,18 @@ impl SdfGrid {
         self.values[(z * self.dims[1] + y) * self.dims[0] + x] as Real
     }
 
-    /// A value never above the sampled field's own D(p) when that field is 1-Lipschitz:
-    /// D̃(p) − e(p) inside the grid, the outside bound beyond it (module docs, "A rigorous
-    /// lower bound").
-    pub fn lower_bound(&self, p: &Point3) -> Real {
+    /// The cell holding `p` (its lowest node) and `p`'s position in it, each in [0, 1]; or,
+    /// outside the grid, `p` minus its closest grid point (non-zero).
+    #[inline]
+    fn locate(&self, p: &Point3) -> Result<([usize; 3], [Real; 3]), Vec3> {
         let (lo, hi) = self.bounds();
         let c = Point3::from(
             p.coords
                 .zip_zip_map(&lo.coords, &hi.coords, |x, l, h| x.clamp(l, h)),
         );
-        let r = (p - c).norm();
-        if r > 0.0 {
-            // The floor is an `f32` node value: its rounding as below.
-            return self.outside_floor - self.outside_floor.abs() * 1e-7 - 1e-9 + r;
+        let out = p - c;
+        if out.norm() > 0.0 {
+            return Err(out);
         }
         let mut cell = [0usize; 3];
         let mut t = [0.0; 3];
@@ -214,7 +213,20 @@ impl SdfGrid {
             cell[a] = i;
             t[a] = (u - i as Real).clamp(0.0, 1.0);
         }
-        let [x, y, z] = cell;
+        Ok((cell, t))
+    }
+
+    /// A value never above the sampled field's own D(p) when that field is 1-Lipschitz:
+    /// D̃(p) − e(p) inside the grid, the outside bound beyond it (module docs, "A rigorous
+    /// lower bound").
+    pub fn lower_bound(&self, p: &Point3) -> Real {
+        let ([x, y, z], t) = match self.locate(p) {
+            Ok(cell) => cell,
+            // The floor is an `f32` node value: its rounding as below.
+            Err(out) => {
+                return self.outside_floor - self.outside_floor.abs() * 1e-7 - 1e-9 + out.norm()
+            }
+        };
         let mut value = 0.0;
         let mut error = 0.0;
         let mut largest: Real = 0.0;
@@ -232,25 +244,13 @@ impl SdfGrid {
 
     /// D̃ and ∇D̃ at `p` (module docs), with the lower bound outside the grid.
     pub fn value_and_gradient(&self, p: &Point3) -> (Real, Vec3) {
-        let (lo, hi) = self.bounds();
-        let c = Point3::from(
-            p.coords
-                .zip_zip_map(&lo.coords, &hi.coords, |x, l, h| x.clamp(l, h)),
-        );
-        let out = p - c;
-        let r = out.norm();
-        if r > 0.0 {
-            return (self.outside_floor + r, out / r);
-        }
-        let mut cell = [0usize; 3];
-        let mut t = [0.0; 3];
-        for a in 0..3 {
-            let u = (p[a] - self.origin[a]) / self.spacing;
-            let i = (u.floor().max(0.0) as usize).min(self.dims[a] - 2);
-            cell[a] = i;
-            t[a] = (u - i as Real).clamp(0.0, 1.0);
-        }
-        let [x, y, z] = cell;
+        let ([x, y, z], t) = match self.locate(p) {
+            Ok(cell) => cell,
+            Err(out) => {
+                let r = out.norm();
+                return (self.outside_floor + r, out / r);
+            }
+        };
         let v = |a: usize, b: usize, c: usize| self.at(x + a, y + b, z + c);
         let (c000, c100, c010, c110) = (v(0, 0, 0), v(1, 0, 0), v(0, 1, 0), v(1, 1, 0));
         let (c001, c101, c011, c111) = (v(0, 0, 1), v(1, 0, 1), v(0, 1, 1), v(1, 1, 1));
