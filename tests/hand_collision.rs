@@ -401,7 +401,7 @@ fn the_screened_exact_collider_answers_as_the_unscreened_one_below_the_margin() 
     let scene = Scene::new(&model, &object, Iso3::translation(0.0, 0.0, 0.1));
     let screened = scene.exact_object_collider();
     assert!(
-        matches!(screened, std::borrow::Cow::Owned(_)),
+        !std::ptr::eq(screened, &scene.object_collider),
         "the scan has no boundary: it is screened"
     );
     let margin = scene.collider.config.margin;
@@ -428,7 +428,7 @@ fn the_screened_exact_collider_answers_as_the_unscreened_one_below_the_margin() 
                 scene
                     .collider
                     .object_clearance(&model, &kin, &scene.object_collider, s);
-            let answer = scene.collider.object_clearance(&model, &kin, &screened, s);
+            let answer = scene.collider.object_clearance(&model, &kin, screened, s);
             let (Some(a), Some(b)) = (answer, reference) else {
                 assert!(scene.collider.shapes[s].planner_tip.is_some());
                 continue;

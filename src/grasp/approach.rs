@@ -237,10 +237,7 @@ pub fn check_approach(
             // The solvers' sampled field is about 50× cheaper and accurate far from the
             // surface; near it the clearance is measured again on the exact field and mesh.
             if c.obstacle == Obstacle::Object && c.distance < NEAR {
-                if let Some(exact) = scene
-                    .collider
-                    .object_clearance(model, &kin, &exact, c.shape)
-                {
+                if let Some(exact) = scene.collider.object_clearance(model, &kin, exact, c.shape) {
                     c = exact;
                 }
             }

@@ -497,7 +497,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
     }
 
     let exact = scene.exact_object_collider();
-    let clearances = scene.collider.evaluate(model, &kin, Some(&exact), true);
+    let clearances = scene.collider.evaluate(model, &kin, Some(exact), true);
     let mut min_link_clearance = Real::INFINITY;
     for c in &clearances {
         let shape = &scene.collider.shapes[c.shape];

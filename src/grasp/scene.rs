@@ -49,6 +49,9 @@ pub struct Scene<'a> {
     solver_object: OnceLock<ObjectCollider<'a>>,
     /// The solvers' grid, held from first use ([`Scene::solver_grid`]).
     solver_grid: OnceLock<Option<Arc<SdfGrid>>>,
+    /// The screened exact collider, built on first use by [`Scene::exact_object_collider`];
+    /// `None` when the object cannot be screened.
+    screened_object: OnceLock<Option<ObjectCollider<'a>>>,
 }
 
 impl<'a> Scene<'a> {
@@ -83,6 +86,7 @@ impl<'a> Scene<'a> {
             object_radius,
             solver_object: OnceLock::new(),
             solver_grid: OnceLock::new(),
+            screened_object: OnceLock::new(),
         }
     }
 
@@ -142,14 +146,21 @@ impl<'a> Scene<'a> {
     /// distance is 1-Lipschitz as the screen's bound requires; otherwise, or without a grid
     /// (a cloud), the exact collider itself. The grid is built here if the solvers have not
     /// built it yet, so that a certificate never depends on what ran before it.
-    pub fn exact_object_collider(&self) -> std::borrow::Cow<'_, ObjectCollider<'a>> {
-        let boundary_free = *self.object.derived.boundary_free.get_or_init(|| {
-            self.object.sdf.mesh().is_some() && is_boundary_free(&self.object.mesh)
-        });
-        match boundary_free.then(|| self.solver_grid()).flatten() {
-            Some(g) => std::borrow::Cow::Owned(self.object_collider.with_screen(Arc::clone(g))),
-            None => std::borrow::Cow::Borrowed(&self.object_collider),
-        }
+    pub fn exact_object_collider(&self) -> &ObjectCollider<'a> {
+        self.screened_object
+            .get_or_init(|| {
+                let object = self.object;
+                let boundary_free = *object
+                    .derived
+                    .boundary_free
+                    .get_or_init(|| object.sdf.mesh().is_some() && is_boundary_free(&object.mesh));
+                boundary_free
+                    .then(|| self.solver_grid())
+                    .flatten()
+                    .map(|g| self.object_collider.with_screen(Arc::clone(g)))
+            })
+            .as_ref()
+            .unwrap_or(&self.object_collider)
     }
 }
 
