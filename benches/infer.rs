@@ -40,11 +40,12 @@ use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real};
 use dexgrasp::model::Proposer;
 use dexgrasp::pipeline::plan_grasps::{
-    diversity, observed_cloud, plan_sources, CvaeProposer, PlanConfig, PlanReport, Proposers,
-    TaggedProposer,
+    diversity, observed_cloud, plan_sources, CvaeProposer, PlacementProposer, PlanConfig,
+    PlanReport, Proposers, TaggedProposer,
 };
 use dexgrasp::pipeline::proposers::{
-    AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource, ProposerChoice,
+    AnalyticConfig, AnalyticProposer, MixPolicy, PlacementScreen, ProposalSource,
+    ProposerChoice, ScreenedProposer,
 };
 use std::path::PathBuf;
 use std::time::Instant;
@@ -149,10 +150,15 @@ fn print_row(
         .iter()
         .map(|c| {
             format!(
-                "{} {:.3} of {}",
+                "{} {:.3} of {}{}",
                 c.source.name(),
                 per(c.samples, c.certified),
-                c.samples
+                c.samples,
+                if c.drawn != c.samples {
+                    format!(", {} drawn", c.drawn)
+                } else {
+                    String::new()
+                }
             )
         })
         .collect();
@@ -213,6 +219,16 @@ fn rows(
             points: points.clone(),
             normals: normals.clone(),
         };
+        // As `infer`: under `mixed` the CVAE proposes the best of its draws by the screen.
+        let mut screened = None;
+        let cvae: &mut dyn PlacementProposer = match (choice, analytic.as_ref()) {
+            (ProposerChoice::Mixed, Some(a)) => screened.insert(ScreenedProposer::new(
+                &mut cvae,
+                PlacementScreen::new(scene, a.chain().clone()),
+                choice.default_cvae_screen(),
+            )),
+            _ => &mut cvae,
+        };
         let tag = |source, proposer| TaggedProposer { source, proposer };
         let proposers = match (choice, analytic.as_mut()) {
             (ProposerChoice::Analytic, Some(a)) => Proposers {
@@ -220,11 +236,11 @@ fn rows(
                 fallback: None,
             },
             (ProposerChoice::Mixed, Some(a)) => Proposers {
-                primary: tag(ProposalSource::Cvae, &mut cvae),
+                primary: tag(ProposalSource::Cvae, cvae),
                 fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
             },
             _ => Proposers {
-                primary: tag(ProposalSource::Cvae, &mut cvae),
+                primary: tag(ProposalSource::Cvae, cvae),
                 fallback: None,
             },
         };

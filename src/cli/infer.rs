@@ -62,6 +62,13 @@ pub struct InferArgs {
     /// least half analytic).
     #[arg(long, value_enum, default_value_t = ProposerChoice::Mixed)]
     pub proposer: ProposerChoice,
+    /// The CVAE draws N placements for each one it proposes and proposes the best: those
+    /// that pass the analytic chain's tests at their projected contacts (stable pad normals,
+    /// pair distance, friction cones, hand span, wrench QP) first, then the rest by the
+    /// wrench QP's residual. 1: every draw is refined, as in the paper. Default: 4 with
+    /// `--proposer mixed`, 1 with `cvae`.
+    #[arg(long, value_name = "N", value_parser = positive_int::<usize>)]
+    pub cvae_screen: Option<usize>,
     /// N: certified grasps wanted from the model.
     #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]
     pub grasps: usize,
@@ -127,6 +134,9 @@ impl TryFrom<InferArgs> for InferConfig {
                 (None, None) => InferTask::Plan {
                     model: args.model.clone().unwrap_or_else(default_model_dir),
                     proposer: args.proposer,
+                    cvae_screen: args
+                        .cvae_screen
+                        .unwrap_or_else(|| args.proposer.default_cvae_screen()),
                     plan: PlanConfig {
                         grasps: args.grasps,
                         budget_seconds: args.budget_seconds,

@@ -20,10 +20,11 @@ use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
 use crate::pipeline::plan_grasps::{
     self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlanConfig,
-    PlanOutputs, PlanReport, Proposers, TaggedProposer,
+    PlacementProposer, PlanOutputs, PlanReport, Proposers, TaggedProposer,
 };
 use crate::pipeline::proposers::{
-    AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource, ProposerChoice,
+    AnalyticConfig, AnalyticProposer, Chain, MixPolicy, PlacementScreen, ProposalSource,
+    ProposerChoice, ScreenedProposer,
 };
 use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -68,6 +69,9 @@ pub enum InferTask {
         model: PathBuf,
         /// Which sources propose.
         proposer: ProposerChoice,
+        /// The CVAE's draws per placement it proposes, the best by the analytic chain's
+        /// tests ([`ScreenedProposer`]); 1: every draw is refined, as in the paper.
+        cvae_screen: usize,
         /// Budget, seed and optimiser settings.
         plan: PlanConfig,
     },
@@ -214,10 +218,15 @@ pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
         InferTask::Plan {
             model,
             proposer,
+            cvae_screen,
             plan,
         } => {
             let scene = Scene::new(&config.hand, object, body_to_world(config)?);
-            run_plan(&scene, model, *proposer, plan, &config.outputs).map(InferReport::Planned)
+            let sources = Sources {
+                choice: *proposer,
+                cvae_screen: *cvae_screen,
+            };
+            run_plan(&scene, model, sources, plan, &config.outputs).map(InferReport::Planned)
         }
     }
 }
@@ -298,16 +307,24 @@ fn run_refine(
     Ok(report)
 }
 
+/// Which proposers a planning run uses.
+#[derive(Clone, Copy, Debug)]
+struct Sources {
+    choice: ProposerChoice,
+    cvae_screen: usize,
+}
+
 /// The model pipeline: proposes with the chosen sources, keeps N distinct certified grasps,
 /// prints the repeats per grasp, the rejections, the samples and certified grasps per source,
 /// the time per grasp and the diversity.
 fn run_plan(
     scene: &Scene,
     dir: &Path,
-    choice: ProposerChoice,
+    sources: Sources,
     config: &PlanConfig,
     outputs: &PlanOutputs,
 ) -> Result<PlanReport, InferError> {
+    let choice = sources.choice;
     let model = match choice {
         ProposerChoice::Analytic => None,
         ProposerChoice::Cvae | ProposerChoice::Mixed => {
@@ -351,13 +368,41 @@ fn run_plan(
             Some(a)
         }
     };
+    // The screen's chain is the analytic proposer's when there is one (the same span
+    // estimate), else built here.
+    let chain = (sources.cvae_screen > 1 && model.is_some()).then(|| match &analytic {
+        Some(a) => a.chain().clone(),
+        None => Chain::new(
+            scene,
+            &config.refine.certificate,
+            &AnalyticConfig::default(),
+            config.seed,
+        ),
+    });
     let mut cvae = model.as_ref().map(|model| CvaeProposer {
         model,
         points,
         normals,
     });
+    let mut screened = None;
+    let cvae: Option<&mut dyn PlacementProposer> = match (cvae.as_mut(), chain) {
+        (Some(c), Some(chain)) => {
+            println!(
+                "CVAE screen: the best of {} draws per placement by the analytic chain's tests",
+                sources.cvae_screen
+            );
+            let s = screened.insert(ScreenedProposer::new(
+                c,
+                PlacementScreen::new(scene, chain),
+                sources.cvae_screen,
+            ));
+            Some(s)
+        }
+        (Some(c), None) => Some(c),
+        (None, _) => None,
+    };
     let tag = |source, proposer| TaggedProposer { source, proposer };
-    let proposers = match (cvae.as_mut(), analytic.as_mut()) {
+    let proposers = match (cvae, analytic.as_mut()) {
         (Some(c), None) => Proposers {
             primary: tag(ProposalSource::Cvae, c),
             fallback: None,
@@ -414,11 +459,16 @@ fn run_plan(
         .iter()
         .map(|c| {
             format!(
-                "{}: {} samples, {} certified ({:.3} per sample)",
+                "{}: {} samples, {} certified ({:.3} per sample){}",
                 c.source.name(),
                 c.samples,
                 c.certified,
-                c.certified as f64 / c.samples.max(1) as f64
+                c.certified as f64 / c.samples.max(1) as f64,
+                if c.drawn != c.samples {
+                    format!(", {} drawn", c.drawn)
+                } else {
+                    String::new()
+                }
             )
         })
         .collect();

@@ -41,6 +41,12 @@ use std::time::Instant;
 pub trait PlacementProposer {
     /// `count` placements for batch seed `seed`; the same seed gives the same placements.
     fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>>;
+
+    /// Placements drawn so far when the proposer keeps only some of what it draws (a
+    /// [`crate::pipeline::proposers::ScreenedProposer`]); `None` when it proposes all it draws.
+    fn drawn(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// The CVAE as a [`PlacementProposer`]: z ~ N(0, I) decoded for one observed cloud.
@@ -189,6 +195,9 @@ pub struct SourceCounts {
     pub samples: usize,
     /// Of those, certified (duplicates included).
     pub certified: usize,
+    /// Placements it drew, those its screen passed over and those of its last batch not
+    /// taken included; `samples` for a proposer without a screen.
+    pub drawn: usize,
 }
 
 /// Why a placement was rejected, counted over the run.
@@ -233,7 +242,7 @@ pub struct PlanReport {
 impl PlanReport {
     /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
     /// (wall), `rejections` (by kind and by failed constraint), `sources` (per proposer:
-    /// `samples`, `certified`) and per grasp its `source`, `seconds` (refinement time of the
+    /// `samples`, `certified`, and `drawn`: placements drawn, a screen's rejects included) and per grasp its `source`, `seconds` (refinement time of the
     /// samples since the previous accepted grasp, [`PlannedGrasp::seconds`]), `samples` (drawn since then) and `proposal_distance_cm`: the mean
     /// over the fingers of the distance from the proposed position to the final contact.
     pub fn to_json(&self) -> serde_json::Value {
@@ -269,7 +278,11 @@ impl PlanReport {
             .map(|c| {
                 (
                     c.source.name().to_string(),
-                    serde_json::json!({"samples": c.samples, "certified": c.certified}),
+                    serde_json::json!({
+                        "samples": c.samples,
+                        "certified": c.certified,
+                        "drawn": c.drawn,
+                    }),
                 )
             })
             .collect();
@@ -420,12 +433,14 @@ pub fn plan_sources(
         source: proposers.primary.source,
         samples: 0,
         certified: 0,
+        drawn: 0,
     }];
     if let Some((f, _)) = &proposers.fallback {
         sources.push(SourceCounts {
             source: f.source,
             samples: 0,
             certified: 0,
+            drawn: 0,
         });
     }
     let mut fallback_done = false;
@@ -549,6 +564,13 @@ pub fn plan_sources(
             }
             progress(grasps.len(), z_samples);
         }
+    }
+    let drawn = [
+        Some(proposers.primary.proposer.drawn()),
+        proposers.fallback.as_ref().map(|(f, _)| f.proposer.drawn()),
+    ];
+    for (counts, drawn) in sources.iter_mut().zip(drawn.into_iter().flatten()) {
+        counts.drawn = drawn.unwrap_or(counts.samples);
     }
     let budget_exhausted = grasps.len() < config.grasps;
     let missing = config.grasps.saturating_sub(grasps.len());

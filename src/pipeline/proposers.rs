@@ -11,6 +11,13 @@
 //!   `count` of the next `screen × count` by IK's reach score
 //!   ([`crate::optimisation::reach`], forward kinematics only, as `gen_dataset --screen`), in
 //!   their order; once every survivor is used the proposer returns empty batches.
+//! - [`PlacementScreen`] and [`ScreenedProposer`]: the same chain as a test of placements
+//!   made elsewhere. Each batch of `count` is drawn `factor × count` times from another
+//!   proposer (the CVAE, under `mixed`); every draw is projected onto the surface and ranked,
+//!   and the best `count` go on. Draws that pass every stage come first, in the analytic
+//!   chain's tiers (closing at the certificate's friction, then thumb opposing), in draw
+//!   order; the rest follow by the certificate QP's J, lowest first, so a batch is never
+//!   short when few pass.
 //! - [`MixPolicy`]: how `mixed` adds analytic placements to the CVAE's batches when the
 //!   CVAE's share of certified samples stays low.
 //!
@@ -18,11 +25,16 @@
 //! for a mesh.
 
 use crate::dataset::candidates::{stable_candidates, HandSpan, SurfacePoints};
-use crate::dataset::triples::{enumerate_triples, select_attempts, PruneConfig, QpStage, Survivor};
+use crate::dataset::triples::{
+    assignment_survives, candidate_j, enumerate_triples, select_attempts, thumb_opposes,
+    PruneConfig, QpStage, Survivor,
+};
+use crate::geometry::patch::PatchConfig;
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
 use crate::math::{Point3, Real, Vec3};
-use crate::optimisation::{best_by_score, reach_placement, RefineConfig};
+use crate::optimisation::{best_by_score, project_placement, reach_placement, RefineConfig};
+use crate::wrench::dense::DenseWrenchQp;
 use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
 use rand::seq::SliceRandom;
@@ -38,6 +50,21 @@ pub enum ProposalSource {
     /// The analytic pruning chain ([`AnalyticProposer`]).
     Analytic,
 }
+
+impl ProposerChoice {
+    /// The CVAE's draws per proposed placement ([`ScreenedProposer`]) when `infer
+    /// --cvae-screen` is not given: [`DEFAULT_CVAE_SCREEN`] under `mixed`, 1 (the paper's
+    /// sampling) under `cvae`; the analytic proposer has no CVAE.
+    pub fn default_cvae_screen(self) -> usize {
+        match self {
+            ProposerChoice::Mixed => DEFAULT_CVAE_SCREEN,
+            ProposerChoice::Cvae | ProposerChoice::Analytic => 1,
+        }
+    }
+}
+
+/// `mixed`'s CVAE draws this many placements for each one it proposes.
+pub const DEFAULT_CVAE_SCREEN: usize = 4;
 
 impl ProposalSource {
     /// The name written to the report (`"cvae"`, `"analytic"`).
@@ -160,9 +187,65 @@ impl Default for AnalyticConfig {
     }
 }
 
+/// The tests of the analytic chain for one scene: the pad patch whose normal must be stable,
+/// the hand span and stages 1–3, and the wrench QPs of stage 4.
+#[derive(Clone, Debug)]
+pub struct Chain {
+    /// The certificate's patch widened by [`AnalyticConfig::patch_slack`].
+    pub patch: PatchConfig,
+    /// The hand's span (stage 3).
+    pub span: HandSpan,
+    /// Stages 1–4; `mu` at least the certificate's friction.
+    pub prune: PruneConfig,
+    /// Stage 4's QP and the certificate's.
+    pub qps: QpStage,
+}
+
+impl Chain {
+    /// The chain of `gen_dataset` for `scene` with the certificate's friction and patch;
+    /// the span estimate is seeded by `seed`.
+    pub fn new(
+        scene: &Scene,
+        certificate: &CertifyOptions,
+        config: &AnalyticConfig,
+        seed: u64,
+    ) -> Self {
+        let cert = CertifyConfig::for_scene(scene).with_options(certificate);
+        let span = HandSpan::estimate(
+            scene.model,
+            config.span_samples,
+            config.span_slack,
+            crate::seed::indexed_seed(seed, 1),
+        );
+        let prune = PruneConfig {
+            mu: config.prune.mu.max(certificate.friction),
+            ..config.prune
+        };
+        let qps = QpStage {
+            prune: crate::wrench::WrenchConfig {
+                mu: prune.mu,
+                ..crate::wrench::WrenchConfig::dataset(scene.object_radius)
+            },
+            j_max: prune.j_max,
+            certificate: cert.wrench,
+            certificate_j: cert.wrench_tol.max_j,
+        };
+        Self {
+            patch: PatchConfig {
+                radius: cert.patch.radius + config.patch_slack,
+                ..cert.patch
+            },
+            span,
+            prune,
+            qps,
+        }
+    }
+}
+
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
 pub struct AnalyticProposer<'s, 'a> {
     scene: &'s Scene<'a>,
+    chain: Chain,
     screen: usize,
     refine: RefineConfig,
     screened: usize,
@@ -193,40 +276,23 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             config.table_margin,
             crate::seed::indexed_seed(seed, 0),
         );
-        let cert = CertifyConfig::for_scene(scene).with_options(certificate);
+        let chain = Chain::new(scene, certificate, config, seed);
         // As in gen_dataset: no candidate where a pad would sit on an edge or a rim.
         let (candidates, _) = stable_candidates(
             &candidates,
             &scene.object.sdf,
             &scene.body_to_world,
-            &cert.patch,
-            config.patch_slack,
+            &chain.patch,
+            0.0,
         );
-        let span = HandSpan::estimate(
-            scene.model,
-            config.span_samples,
-            config.span_slack,
-            crate::seed::indexed_seed(seed, 1),
-        );
-        let prune = PruneConfig {
-            mu: config.prune.mu.max(certificate.friction),
-            ..config.prune
-        };
-        let (mut survivors, _) = enumerate_triples(&candidates, &span, &prune);
+        let (mut survivors, _) = enumerate_triples(&candidates, &chain.span, &chain.prune);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
         )));
-        let qps = QpStage {
-            prune: crate::wrench::WrenchConfig {
-                mu: prune.mu,
-                ..crate::wrench::WrenchConfig::dataset(scene.object_radius)
-            },
-            j_max: prune.j_max,
-            certificate: cert.wrench,
-            certificate_j: cert.wrench_tol.max_j,
-        };
+        let qps = chain.qps;
         Ok(Self {
             scene,
+            chain,
             screen: config.screen.max(1),
             refine: config.refine,
             screened: 0,
@@ -237,6 +303,11 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             com: scene.com_world,
             qps,
         })
+    }
+
+    /// The chain's tests and settings, for a [`PlacementScreen`] of the same scene.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
     }
 
     /// The candidates picked from the cloud.
@@ -298,6 +369,174 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
             .into_iter()
             .map(|k| drawn[k].map(|m| self.candidates.points[m as usize]))
             .collect())
+    }
+}
+
+/// Where a placement made elsewhere stands in the analytic chain ([`PlacementScreen::rank`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScreenRank {
+    /// 0–3 when every stage passes: 2·(not closing at the certificate's friction) + (thumb
+    /// not opposing), as [`select_attempts`] orders its tiers; 4 when a stage fails.
+    pub tier: u8,
+    /// The certificate QP's J at the projected contacts (Eq. 5), N²; infinite when the
+    /// placement cannot be projected or the QP fails.
+    pub j: Real,
+}
+
+impl ScreenRank {
+    /// Whether every stage passed.
+    pub fn passed(&self) -> bool {
+        self.tier < 4
+    }
+}
+
+/// The analytic chain as a test of placements proposed elsewhere (module docs).
+pub struct PlacementScreen<'s, 'a> {
+    scene: &'s Scene<'a>,
+    chain: Chain,
+}
+
+impl<'s, 'a> PlacementScreen<'s, 'a> {
+    /// The screen of `scene` with `chain`'s tests ([`Chain::new`]).
+    pub fn new(scene: &'s Scene<'a>, chain: Chain) -> Self {
+        Self { scene, chain }
+    }
+
+    /// The stage-4 QPs (loose, certificate), one pair per thread.
+    fn qps(&self) -> crate::Result<(DenseWrenchQp, DenseWrenchQp)> {
+        Ok((
+            DenseWrenchQp::new(3, self.chain.qps.prune)?,
+            DenseWrenchQp::new(3, self.chain.qps.certificate)?,
+        ))
+    }
+
+    /// `placement` (world frame, thumb, index, middle) projected onto the surface and tested
+    /// as `gen_dataset` tests a candidate triple: every pad's patch normal stable, pair
+    /// distance, friction cones and span for this assignment (stages 1–3), and the wrench QP
+    /// at the patch normals (stage 4).
+    fn rank(
+        &self,
+        (loose, tight): &mut (DenseWrenchQp, DenseWrenchQp),
+        placement: &[Point3; 3],
+    ) -> ScreenRank {
+        let failed = ScreenRank {
+            tier: 4,
+            j: Real::INFINITY,
+        };
+        let Ok(projected) = project_placement(self.scene, placement) else {
+            return failed;
+        };
+        let surface = SurfacePoints {
+            points: projected.iter().map(|s| s.point).collect(),
+            normals: projected.iter().map(|s| s.normal).collect(),
+        };
+        let (stable, dropped) = stable_candidates(
+            &surface,
+            &self.scene.object.sdf,
+            &self.scene.body_to_world,
+            &self.chain.patch,
+            0.0,
+        );
+        // The patch normals where they are defined: the normals the certificate's QP uses.
+        let cands = if dropped == 0 { stable } else { surface };
+        let com = self.scene.com_world;
+        let j = candidate_j(tight, &cands, [0, 1, 2], &com);
+        let passed = dropped == 0
+            && assignment_survives(&cands, &self.chain.span, &self.chain.prune, [0, 1, 2])
+            && candidate_j(loose, &cands, [0, 1, 2], &com) <= self.chain.qps.j_max;
+        if !passed {
+            return ScreenRank { tier: 4, j };
+        }
+        let closing = j <= self.chain.qps.certificate_j;
+        let normals = [cands.normals[0], cands.normals[1], cands.normals[2]];
+        ScreenRank {
+            tier: 2 * u8::from(!closing) + u8::from(!thumb_opposes(&normals)),
+            j,
+        }
+    }
+
+    /// The rank of every placement, computed in parallel (the same for any thread count).
+    pub fn ranks(&self, placements: &[[Point3; 3]]) -> crate::Result<Vec<ScreenRank>> {
+        use rayon::prelude::*;
+        self.qps()?;
+        Ok(placements
+            .par_iter()
+            .map_init(
+                || self.qps().expect("validated above"),
+                |qps, p| self.rank(qps, p),
+            )
+            .collect())
+    }
+}
+
+/// The indices of the best `count` of `ranks`, best first: the passing ones by (tier, index),
+/// then the others by (J, index).
+pub fn screen_order(ranks: &[ScreenRank], count: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..ranks.len()).collect();
+    let key = |k: usize| {
+        let r = ranks[k];
+        let j = if r.passed() { 0.0 } else { r.j };
+        (r.tier, j, k)
+    };
+    order.sort_by(|&a, &b| {
+        let (ta, ja, ka) = key(a);
+        let (tb, jb, kb) = key(b);
+        ta.cmp(&tb).then(ja.total_cmp(&jb)).then(ka.cmp(&kb))
+    });
+    order.truncate(count);
+    order
+}
+
+/// A proposer whose every batch is the best of `factor` times as many placements of
+/// `inner`, by a [`PlacementScreen`] (module docs).
+pub struct ScreenedProposer<'p, 's, 'a> {
+    inner: &'p mut dyn PlacementProposer,
+    screen: PlacementScreen<'s, 'a>,
+    factor: usize,
+    drawn: usize,
+    passed: usize,
+}
+
+impl<'p, 's, 'a> ScreenedProposer<'p, 's, 'a> {
+    /// Draws `factor` (at least 1) placements of `inner` for each one proposed.
+    pub fn new(
+        inner: &'p mut dyn PlacementProposer,
+        screen: PlacementScreen<'s, 'a>,
+        factor: usize,
+    ) -> Self {
+        Self {
+            inner,
+            screen,
+            factor: factor.max(1),
+            drawn: 0,
+            passed: 0,
+        }
+    }
+
+    /// Placements drawn from `inner` that passed every stage.
+    pub fn passed(&self) -> usize {
+        self.passed
+    }
+}
+
+impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
+    /// `factor × count` placements of `inner` for batch seed `seed`, the best `count` by
+    /// [`screen_order`], best first.
+    fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
+        let raw = self
+            .inner
+            .propose(count.saturating_mul(self.factor), seed)?;
+        self.drawn += raw.len();
+        let ranks = self.screen.ranks(&raw)?;
+        self.passed += ranks.iter().filter(|r| r.passed()).count();
+        Ok(screen_order(&ranks, count)
+            .into_iter()
+            .map(|k| raw[k])
+            .collect())
+    }
+
+    fn drawn(&self) -> Option<usize> {
+        Some(self.drawn)
     }
 }
 
