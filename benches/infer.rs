@@ -44,8 +44,8 @@ use dexgrasp::pipeline::plan_grasps::{
     PlanReport, Proposers, TaggedProposer,
 };
 use dexgrasp::pipeline::proposers::{
-    AnalyticConfig, AnalyticProposer, MixPolicy, PlacementScreen, ProposalSource,
-    ProposerChoice, ScreenedProposer,
+    AnalyticConfig, AnalyticProposer, MixPolicy, PlacementScreen, ProposalSource, ProposerChoice,
+    ScreenedProposer,
 };
 use std::path::PathBuf;
 use std::time::Instant;

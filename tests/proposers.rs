@@ -286,6 +286,11 @@ fn infer_proposer_cvae_uses_the_model_alone() {
     let sources: Vec<&String> = j["sources"].as_object().unwrap().keys().collect();
     assert_eq!(sources, ["cvae"]);
     assert_eq!(j["sources"]["cvae"]["samples"], j["samples"]);
+    assert_eq!(
+        j["sources"]["cvae"]["drawn"], j["samples"],
+        "no screen under cvae"
+    );
+    assert!(!stdout.contains("CVAE screen"), "{stdout}");
     assert_eq!(j["per_grasp"][0]["source"], "cvae");
 }
 
@@ -324,4 +329,127 @@ fn the_reach_screen_keeps_the_best_placements_of_each_draw() {
     best.sort_unstable();
     let expected: Vec<[Point3; 3]> = best.iter().map(|&k| draw[k]).collect();
     assert_eq!(kept, expected);
+}
+
+/// The soup can standing upright: the rest pose that puts its top highest.
+fn standing_can() -> (Object, dexgrasp::math::Iso3) {
+    let can = Object::from_catalogue("005_tomato_soup_can", Some(&common::ycb_dir())).unwrap();
+    let poses = stable_rest_poses(&can.mesh, &can.com, &Default::default()).unwrap();
+    let top = |p: &dexgrasp::math::Iso3| can.mesh.transformed(p).aabb().unwrap().1.z;
+    let pose = poses
+        .iter()
+        .map(|p| p.body_to_world)
+        .max_by(|a, b| top(a).total_cmp(&top(b)))
+        .unwrap();
+    (can, pose)
+}
+
+/// A fixed list of placements, `factor × count` of them asked for at a time.
+struct Fixed(Vec<[Point3; 3]>);
+
+impl PlacementProposer for Fixed {
+    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        Ok(self.0.iter().cycle().take(count).copied().collect())
+    }
+}
+
+#[test]
+fn the_placement_screen_passes_a_side_grasp_and_ranks_rim_top_and_nan_placements_after_it() {
+    use dexgrasp::pipeline::proposers::{screen_order, Chain, PlacementScreen, ScreenedProposer};
+    let hand = HandModel::allegro_right();
+    let (can, pose) = standing_can();
+    let scene = Scene::new(&hand, &can, pose);
+    let (lo, hi) = can.mesh.transformed(&pose).aabb().unwrap();
+    let c = Point3::from((lo.coords + hi.coords) / 2.0);
+    let r = (hi.x - lo.x) / 2.0;
+    assert!(
+        r > 0.03 && r < 0.036 && hi.z > 0.09,
+        "the can stands: r {r}, top {}",
+        hi.z
+    );
+    let side = |deg: Real| {
+        let t = deg.to_radians();
+        Point3::new(c.x + r * t.cos(), c.y + r * t.sin(), c.z)
+    };
+    // Thumb opposite the two fingers on the side at mid height: every stage passes.
+    let good = [side(0.0), side(150.0), side(210.0)];
+    // All three on the lid: the friction cones point the same way (stage 2).
+    let lid = |dx: Real, dy: Real| Point3::new(c.x + dx, c.y + dy, hi.z);
+    let top = [lid(0.012, 0.0), lid(-0.008, 0.009), lid(-0.008, -0.009)];
+    // The thumb on the lid's rim: its patch straddles lid and side (an unstable normal).
+    let rim = [Point3::new(c.x + r, c.y, hi.z), side(150.0), side(210.0)];
+    let nan = [Point3::new(Real::NAN, 0.0, 0.0); 3];
+    let chain = Chain::new(
+        &scene,
+        &CertifyOptions::default(),
+        &AnalyticConfig::default(),
+        0,
+    );
+    let screen = PlacementScreen::new(&scene, chain.clone());
+    let ranks = screen.ranks(&[top, good, rim, nan]).unwrap();
+    assert_eq!(ranks[1].tier, 0, "closing, thumb opposing: {:?}", ranks[1]);
+    assert!(ranks[1].j <= chain.qps.certificate_j);
+    for k in [0, 2, 3] {
+        assert!(!ranks[k].passed(), "{k}: {:?}", ranks[k]);
+    }
+    assert!(
+        ranks[0].j > chain.qps.certificate_j,
+        "the lid alone cannot hold the can"
+    );
+    assert!(ranks[0].j.is_finite() && ranks[3].j.is_infinite());
+    // The passing draw first, then the failures by J, the unprojectable last.
+    let order = screen_order(&ranks, 4);
+    assert_eq!(order[0], 1);
+    assert_eq!(order[3], 3);
+    let (a, b) = (order[1], order[2]);
+    assert!(ranks[a].j <= ranks[b].j, "{order:?} {ranks:?}");
+    assert_eq!(screen_order(&ranks, 2).len(), 2);
+    // As a proposer: two draws per placement, the best kept, every draw counted.
+    let mut inner = Fixed(vec![top, good, rim, nan]);
+    let mut screened = ScreenedProposer::new(&mut inner, screen, 2);
+    let kept = screened.propose(2, 0).unwrap();
+    assert_eq!(kept.len(), 2);
+    assert_eq!(kept[0], good);
+    assert_eq!(screened.drawn(), Some(4));
+    assert_eq!(screened.passed(), 1);
+}
+
+#[test]
+fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
+    let (stdout, j) = infer_with_report(&[
+        "--object",
+        "005_tomato_soup_can",
+        "--grasps",
+        "2",
+        "--seed",
+        "1",
+    ]);
+    assert!(
+        stdout.contains("CVAE screen: the best of 4 draws"),
+        "{stdout}"
+    );
+    let cvae = &j["sources"]["cvae"];
+    let (samples, drawn) = (
+        cvae["samples"].as_u64().unwrap(),
+        cvae["drawn"].as_u64().unwrap(),
+    );
+    // Each batch asks for a whole number of placements, four draws each.
+    assert!(
+        samples >= 2 && drawn >= 4 * samples && drawn % 4 == 0,
+        "{cvae}"
+    );
+    let (_, j1) = infer_with_report(&[
+        "--object",
+        "005_tomato_soup_can",
+        "--grasps",
+        "2",
+        "--seed",
+        "1",
+        "--cvae-screen",
+        "1",
+    ]);
+    assert_eq!(
+        j1["sources"]["cvae"]["drawn"],
+        j1["sources"]["cvae"]["samples"]
+    );
 }

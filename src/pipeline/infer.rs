@@ -19,8 +19,8 @@ use crate::model::config::DEFAULT_OBSERVED_POINTS;
 use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
 use crate::pipeline::plan_grasps::{
-    self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlanConfig,
-    PlacementProposer, PlanOutputs, PlanReport, Proposers, TaggedProposer,
+    self, diversity, observed_cloud, write_outputs, write_views, CvaeProposer, PlacementProposer,
+    PlanConfig, PlanOutputs, PlanReport, Proposers, TaggedProposer,
 };
 use crate::pipeline::proposers::{
     AnalyticConfig, AnalyticProposer, Chain, MixPolicy, PlacementScreen, ProposalSource,
