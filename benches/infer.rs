@@ -17,8 +17,9 @@
 //! per sample, per proposer, over all its samples.
 //!
 //! Each object runs three times: `cvae` (the paper's pipeline, the row above), `mixed`
-//! (`infer`'s default: analytic placements join when the CVAE certifies little; certified
-//! per sample per source) and `analytic` alone (the dataset's pruning chain on the observed
+//! (`infer`'s default: the CVAE screened by the analytic chain, the best of 4 draws per
+//! placement, and analytic placements joining when it certifies little; certified per sample
+//! per source, and the CVAE's draws) and `analytic` alone (the dataset's pruning chain on the observed
 //! cloud; its set-up is the proposer's construction).
 //!
 //! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose

@@ -57,7 +57,7 @@ pub struct InferArgs {
     /// Where placements come from: `cvae` the model alone (the paper, with --no-bilevel and
     /// --no-ik its ablations); `analytic` the dataset generator's pruning chain (distance,
     /// friction cones, hand span, wrench QP) on the observed cloud, no model needed; `mixed`
-    /// the model first; after its first batch, while fewer than 50 % of the model's samples
+    /// the model first, screened by that chain (`--cvae-screen`); after its first batch, while fewer than 50 % of the model's samples
     /// certify, each batch is split between the two by their certified shares so far (at
     /// least half analytic).
     #[arg(long, value_enum, default_value_t = ProposerChoice::Mixed)]
