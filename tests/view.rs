@@ -397,3 +397,45 @@ fn observed_normals_turning_across_a_patch_are_measured_exactly() {
         .normal_spread(&Point3::new(0.5, 0.0, 0.0), &Vec3::z(), r)
         .is_nan());
 }
+
+#[test]
+fn the_proposers_view_checks_keep_seen_contacts_and_drop_hidden_ones() {
+    use dexgrasp::pipeline::proposers::Chain;
+    let f = view_of("005_tomato_soup_can", 90.0);
+    let view = f.shadow_object("005_tomato_soup_can");
+    let hand = HandModel::allegro_right();
+    let scene = Scene::new(&hand, &view, Iso3::identity());
+    let chain = Chain::new(
+        &scene,
+        &CertifyOptions::default(),
+        &AnalyticConfig::default(),
+        0,
+    );
+    let observed = view.observed.as_ref().unwrap();
+    let (lo, hi) = f.world.aabb().unwrap();
+    let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+    let toward = Vec3::new(f.eye.x - centre.x, f.eye.y - centre.y, 0.0).normalize();
+    // The observed point nearest the side facing the camera, with its own normal: seen.
+    let half = 0.5 * (hi - lo).dot(&toward.abs());
+    let front = centre + toward * half;
+    let k = (0..observed.points.len())
+        .min_by(|&a, &b| {
+            let d = |i: usize| (observed.points[i] - front).norm();
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let (p, n) = (observed.points[k], observed.normals[k]);
+    assert!((p - front).norm() < 0.005, "{p:?} {front:?}");
+    assert!(chain.observed_ok(&scene, &p, &n));
+    // The same point with a normal 30° off the observed ones: the spread check fails.
+    let axis = n.cross(&Vec3::z()).normalize();
+    let tilted =
+        nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 0.52) * n;
+    assert!(!chain.observed_ok(&scene, &p, &tilted));
+    // The far side of the can, hidden from the camera: no observed point near it.
+    let back = centre - toward * half;
+    assert!(!chain.observed_ok(&scene, &back, &-toward));
+    // An object seen whole has no view checks.
+    let whole = Scene::new(&hand, &f.object, f.pose);
+    assert!(chain.observed_ok(&whole, &back, &-toward));
+}

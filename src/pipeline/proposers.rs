@@ -3,7 +3,8 @@
 //!
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
 //!   by farthest-point sampling (seeded start, points within the table margin left out), those
-//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim), then
+//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim; on a single
+//!   view also those the certificate's view checks would fail, [`Chain::observed_ok`]), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
@@ -193,6 +194,9 @@ impl Default for AnalyticConfig {
 pub struct Chain {
     /// The certificate's patch widened by [`AnalyticConfig::patch_slack`].
     pub patch: PatchConfig,
+    /// The certificate's patch itself: on a single view, the observed normals within its
+    /// radius must turn at most its `max_variation` from a contact's normal.
+    pub contact_patch: PatchConfig,
     /// The hand's span (stage 3).
     pub span: HandSpan,
     /// Stages 1–4; `mu` at least the certificate's friction.
@@ -235,10 +239,27 @@ impl Chain {
                 radius: cert.patch.radius + config.patch_slack,
                 ..cert.patch
             },
+            contact_patch: cert.patch,
             span,
             prune,
             qps,
         }
+    }
+}
+
+impl Chain {
+    /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
+    /// two view checks at a contact (world frame): within the view's tolerance of an
+    /// observed point, and the observed normals about it steady around `normal`; always true
+    /// for an object seen whole.
+    pub fn observed_ok(&self, scene: &Scene, point: &Point3, normal: &Vec3) -> bool {
+        let Some(view) = &scene.object.observed else {
+            return true;
+        };
+        let local = scene.body_to_world.inverse_transform_point(point);
+        let n = scene.body_to_world.inverse_transform_vector(normal);
+        let spread = view.normal_spread(&local, &n, self.contact_patch.radius);
+        view.distance(&local) <= view.tolerance && spread <= self.contact_patch.max_variation
     }
 }
 
@@ -285,6 +306,14 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             &chain.patch,
             0.0,
         );
+        // On a view, also no candidate the certificate's view checks would fail.
+        let keep: Vec<usize> = (0..candidates.len())
+            .filter(|&k| chain.observed_ok(scene, &candidates.points[k], &candidates.normals[k]))
+            .collect();
+        let candidates = SurfacePoints {
+            points: keep.iter().map(|&k| candidates.points[k]).collect(),
+            normals: keep.iter().map(|&k| candidates.normals[k]).collect(),
+        };
         let (mut survivors, _) = enumerate_triples(&candidates, &chain.span, &chain.prune);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
@@ -411,7 +440,8 @@ impl<'s, 'a> PlacementScreen<'s, 'a> {
     }
 
     /// `placement` (world frame, thumb, index, middle) projected onto the surface and tested
-    /// as `gen_dataset` tests a candidate triple: every pad's patch normal stable, pair
+    /// as `gen_dataset` tests a candidate triple: every pad's patch normal stable (on a single
+    /// view also every contact observed, [`Chain::observed_ok`]), pair
     /// distance, friction cones and span for this assignment (stages 1–3), and the wrench QP
     /// at the patch normals (stage 4).
     fn rank(
@@ -441,7 +471,12 @@ impl<'s, 'a> PlacementScreen<'s, 'a> {
         let cands = if dropped == 0 { stable } else { surface };
         let com = self.scene.com_world;
         let j = candidate_j(tight, &cands, [0, 1, 2], &com);
+        let seen = (0..3).all(|k| {
+            self.chain
+                .observed_ok(self.scene, &cands.points[k], &cands.normals[k])
+        });
         let passed = dropped == 0
+            && seen
             && assignment_survives(&cands, &self.chain.span, &self.chain.prune, [0, 1, 2])
             && candidate_j(loose, &cands, [0, 1, 2], &com) <= self.chain.qps.j_max;
         if !passed {
