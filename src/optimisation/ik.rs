@@ -697,7 +697,7 @@ impl Reach {
             if better {
                 best = Some((q, k, ok, err));
             }
-            if (success || (ok && config.ik_accept_feasible)) && config.ik_first_success {
+            if success && config.ik_first_success {
                 break;
             }
         }

@@ -111,12 +111,6 @@ pub struct RefineConfig {
     pub clearance_weight: Real,
     /// Stop trying wrist seeds once one gives an IK solution whose constraints hold.
     pub ik_first_success: bool,
-    /// With `ik_first_success`, stop at the first seed whose constraints hold even when its
-    /// tips miss their targets by more than `ik_position_tolerance`, instead of trying the
-    /// other basins for a closer one. For a planner that judges a grasp by its certificate
-    /// alone (`infer`); `gen_dataset` keeps it off, since its attempts must reach their
-    /// targets.
-    pub ik_accept_feasible: bool,
     /// IK is of use only when it reaches its targets (`gen_dataset` keeps an attempt only
     /// then): a seed's phase 2 stops once its tips are farther than `ik_position_tolerance`
     /// from their targets (a lower position weight only moves them farther), and the
@@ -149,7 +143,6 @@ impl Default for RefineConfig {
             band_weight: 1000.0,
             clearance_weight: 1000.0,
             ik_first_success: true,
-            ik_accept_feasible: false,
             ik_targets_required: false,
             ik_band: true,
             solver: LevenbergMarquardt::default(),
