@@ -453,3 +453,52 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
         j1["sources"]["cvae"]["samples"]
     );
 }
+
+#[test]
+fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
+    use dexgrasp::geometry::procedural::procedural_shape;
+    use dexgrasp::pipeline::proposers::MIN_SURVIVORS;
+    let hand = HandModel::allegro_right();
+    // procedural_0242 under seed 0: a cone 3.2 cm across and 4.4 cm long, lying on its side.
+    let cone = procedural_shape(0, 242).to_object();
+    let rest = &stable_rest_poses(&cone.mesh, &cone.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &cone, rest.body_to_world);
+    let mut a = analytic(&scene);
+    let d = a.chain().prune.min_pair_distance;
+    assert!(d < 0.03 && d >= 0.012, "relaxed to {d}");
+    assert!(a.survivors() >= MIN_SURVIVORS, "{} triples", a.survivors());
+    // At the dataset's 3 cm no triple passes; the relaxed chain proposes, and some certify.
+    let strict = dexgrasp::dataset::triples::PruneConfig {
+        min_pair_distance: 0.03,
+        ..a.chain().prune
+    };
+    let (none, _) =
+        dexgrasp::dataset::triples::enumerate_triples(a.candidates(), &a.chain().span, &strict);
+    assert!(none.is_empty(), "{} triples at 3 cm", none.len());
+    let placements = a.propose(8, 0).unwrap();
+    assert!(!placements.is_empty());
+    let box_scene_object = sugar_box();
+    let rest = &stable_rest_poses(
+        &box_scene_object.mesh,
+        &box_scene_object.com,
+        &Default::default(),
+    )
+    .unwrap()[0];
+    let box_scene = Scene::new(&hand, &box_scene_object, rest.body_to_world);
+    assert_eq!(analytic(&box_scene).chain().prune.min_pair_distance, 0.03);
+    let config = PlanConfig {
+        grasps: 2,
+        budget_seconds: 30.0,
+        ..PlanConfig::default()
+    };
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: ProposalSource::Analytic,
+            proposer: &mut a,
+        },
+        fallback: None,
+    };
+    let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+    assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
+    check_report(&scene, &report);
+}

@@ -361,9 +361,10 @@ fn run_plan(
                 config.seed,
             )?;
             println!(
-                "analytic proposer: {} candidates, {} triples past distance, friction and span",
+                "analytic proposer: {} candidates, {} triples past distance ({:.1} mm), friction and span",
                 a.candidates().len(),
-                a.survivors()
+                a.survivors(),
+                1e3 * a.chain().prune.min_pair_distance
             );
             Some(a)
         }

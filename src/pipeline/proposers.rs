@@ -6,7 +6,8 @@
 //!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim; on a single
 //!   view also those the certificate's view checks would fail, [`Chain::observed_ok`]), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
-//!   cones, hand span) are shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
+//!   cones, hand span; the pair distance relaxed on small objects, [`MIN_SURVIVORS`]) are
+//!   shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
 //!   time, only when the placements already selected run out. Each batch of `count` is the best
 //!   `count` of the next `screen × count` by IK's reach score
@@ -263,6 +264,41 @@ impl Chain {
     }
 }
 
+/// The analytic proposer relaxes its pair distance while fewer triples than this pass
+/// stages 1–3.
+pub const MIN_SURVIVORS: usize = 5000;
+
+/// Each relaxation multiplies the pair distance by this.
+const PAIR_DISTANCE_STEP: Real = 0.75;
+
+/// Stages 1–3 over `cands`. While fewer than [`MIN_SURVIVORS`] triples pass, the pair
+/// distance of stage 1 (`gen_dataset`'s 3 cm) is lowered by [`PAIR_DISTANCE_STEP`], down to
+/// the smallest planner tip radius: on an object a few centimetres across, no three contacts
+/// are 3 cm apart, yet grasps certify with contacts 1.4–2.8 cm apart (a 3.2 × 4.4 cm cone).
+/// `chain.prune` keeps the distance used, for a [`PlacementScreen`] of the same scene.
+fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> Vec<Survivor> {
+    let model = scene.model;
+    let floor = model
+        .planner_fingers
+        .iter()
+        .map(|&t| model.fingertips[t].radius)
+        .fold(Real::INFINITY, Real::min);
+    loop {
+        let (survivors, _) = enumerate_triples(cands, &chain.span, &chain.prune);
+        let next = chain.prune.min_pair_distance * PAIR_DISTANCE_STEP;
+        if survivors.len() >= MIN_SURVIVORS || next < floor || next.is_nan() {
+            return survivors;
+        }
+        tracing::debug!(
+            "{} triples past stages 1-3 at a pair distance of {:.1} mm; trying {:.1} mm",
+            survivors.len(),
+            1e3 * chain.prune.min_pair_distance,
+            1e3 * next
+        );
+        chain.prune.min_pair_distance = next;
+    }
+}
+
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
 pub struct AnalyticProposer<'s, 'a> {
     scene: &'s Scene<'a>,
@@ -314,7 +350,8 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             points: keep.iter().map(|&k| candidates.points[k]).collect(),
             normals: keep.iter().map(|&k| candidates.normals[k]).collect(),
         };
-        let (mut survivors, _) = enumerate_triples(&candidates, &chain.span, &chain.prune);
+        let mut chain = chain;
+        let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
         )));
