@@ -465,7 +465,7 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     let scene = Scene::new(&hand, &cone, rest.body_to_world);
     let mut a = analytic(&scene);
     let d = a.chain().prune.min_pair_distance;
-    assert!(d < 0.03 && d >= 0.012, "relaxed to {d}");
+    assert!((0.012..0.03).contains(&d), "relaxed to {d}");
     assert!(a.survivors() >= MIN_SURVIVORS, "{} triples", a.survivors());
     // At the dataset's 3 cm no triple passes; the relaxed chain proposes, and some certify.
     let strict = dexgrasp::dataset::triples::PruneConfig {
