@@ -3,8 +3,7 @@
 //!
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
 //!   by farthest-point sampling (seeded start, points within the table margin left out), those
-//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim; on a single
-//!   view also those the certificate's view checks would fail, [`Chain::observed_ok`]), then
+//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span; the pair distance relaxed on small objects, [`MIN_SURVIVORS`]) are
 //!   shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
@@ -342,14 +341,6 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             &chain.patch,
             0.0,
         );
-        // On a view, also no candidate the certificate's view checks would fail.
-        let keep: Vec<usize> = (0..candidates.len())
-            .filter(|&k| chain.observed_ok(scene, &candidates.points[k], &candidates.normals[k]))
-            .collect();
-        let candidates = SurfacePoints {
-            points: keep.iter().map(|&k| candidates.points[k]).collect(),
-            normals: keep.iter().map(|&k| candidates.normals[k]).collect(),
-        };
         let mut chain = chain;
         let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
