@@ -245,9 +245,7 @@ impl Chain {
             qps,
         }
     }
-}
 
-impl Chain {
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
     /// two view checks at a contact (world frame): within the view's tolerance of an
     /// observed point, and the observed normals about it steady around `normal`; always true
@@ -309,8 +307,6 @@ pub struct AnalyticProposer<'s, 'a> {
     survivors: Vec<Survivor>,
     next_survivor: usize,
     queue: VecDeque<[u32; 3]>,
-    com: Point3,
-    qps: QpStage,
 }
 
 impl<'s, 'a> AnalyticProposer<'s, 'a> {
@@ -332,7 +328,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             config.table_margin,
             crate::seed::indexed_seed(seed, 0),
         );
-        let chain = Chain::new(scene, certificate, config, seed);
+        let mut chain = Chain::new(scene, certificate, config, seed);
         // As in gen_dataset: no candidate where a pad would sit on an edge or a rim.
         let (candidates, _) = stable_candidates(
             &candidates,
@@ -341,12 +337,10 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             &chain.patch,
             0.0,
         );
-        let mut chain = chain;
         let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
         )));
-        let qps = chain.qps;
         Ok(Self {
             scene,
             chain,
@@ -357,8 +351,6 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             survivors,
             next_survivor: 0,
             queue: VecDeque::new(),
-            com: scene.com_world,
-            qps,
         })
     }
 
@@ -405,8 +397,8 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
             let (attempts, _) = select_attempts(
                 &self.survivors[self.next_survivor..end],
                 &self.candidates,
-                &self.com,
-                &self.qps,
+                &self.scene.com_world,
+                &self.chain.qps,
                 None,
             )?;
             self.next_survivor = end;
