@@ -97,14 +97,7 @@ fn analytic_placements_certify_on_the_sugar_box() {
         max_samples: 64,
         ..PlanConfig::default()
     };
-    let proposers = Proposers {
-        primary: TaggedProposer {
-            source: ProposalSource::Analytic,
-            proposer: &mut proposer,
-        },
-        fallback: None,
-    };
-    let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+    let report = common::analytic_run(&scene, &mut proposer, &config);
     assert_eq!(report.grasps.len(), 3, "{:?}", report.rejections);
     assert!(report.grasps.iter().all(|g| !g.spare));
     assert!(report
@@ -206,19 +199,7 @@ fn an_exhausted_analytic_proposer_ends_the_run() {
         grasps: 1000,
         ..PlanConfig::default()
     };
-    let report = plan_sources(
-        &scene,
-        Proposers {
-            primary: TaggedProposer {
-                source: ProposalSource::Analytic,
-                proposer: &mut fresh,
-            },
-            fallback: None,
-        },
-        &plan_config,
-        |_, _| {},
-    )
-    .unwrap();
+    let report = common::analytic_run(&scene, &mut fresh, &plan_config);
     assert_eq!(report.z_samples, all.len());
     assert!(report.budget_exhausted);
 }
@@ -477,28 +458,16 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     assert!(none.is_empty(), "{} triples at 3 cm", none.len());
     let placements = a.propose(8, 0).unwrap();
     assert!(!placements.is_empty());
-    let box_scene_object = sugar_box();
-    let rest = &stable_rest_poses(
-        &box_scene_object.mesh,
-        &box_scene_object.com,
-        &Default::default(),
-    )
-    .unwrap()[0];
-    let box_scene = Scene::new(&hand, &box_scene_object, rest.body_to_world);
+    let sugar = sugar_box();
+    let rest = &stable_rest_poses(&sugar.mesh, &sugar.com, &Default::default()).unwrap()[0];
+    let box_scene = Scene::new(&hand, &sugar, rest.body_to_world);
     assert_eq!(analytic(&box_scene).chain().prune.min_pair_distance, 0.03);
     let config = PlanConfig {
         grasps: 2,
         budget_seconds: 30.0,
         ..PlanConfig::default()
     };
-    let proposers = Proposers {
-        primary: TaggedProposer {
-            source: ProposalSource::Analytic,
-            proposer: &mut a,
-        },
-        fallback: None,
-    };
-    let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+    let report = common::analytic_run(&scene, &mut a, &config);
     assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
     check_report(&scene, &report);
 }

@@ -19,10 +19,8 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::collision::Obstacle;
 use dexgrasp::hand::{HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
-use dexgrasp::pipeline::plan_grasps::{
-    observed_cloud, plan_sources, PlanConfig, Proposers, TaggedProposer,
-};
-use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer, ProposalSource};
+use dexgrasp::pipeline::plan_grasps::{observed_cloud, PlanConfig};
+use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer};
 use std::time::Instant;
 
 /// One real scan in its most probable rest pose and the view one camera has of it.
@@ -251,14 +249,7 @@ fn grasps_certified_on_a_view_hold_on_the_true_mesh() {
             max_samples: 48,
             ..PlanConfig::default()
         };
-        let proposers = Proposers {
-            primary: TaggedProposer {
-                source: ProposalSource::Analytic,
-                proposer: &mut proposer,
-            },
-            fallback: None,
-        };
-        let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+        let report = common::analytic_run(&scene, &mut proposer, &config);
         eprintln!(
             "{name}: {} certified of {} samples, {} grasps; rejections {:?}",
             report.certified,

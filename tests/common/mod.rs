@@ -225,3 +225,20 @@ pub fn refined_ring(
     let out = refine(&scene, &ring, &RefineConfig::default(), true).unwrap();
     out.config().clone()
 }
+
+/// A planning run with the analytic proposer `proposer` as its only source.
+pub fn analytic_run(
+    scene: &dexgrasp::grasp::Scene,
+    proposer: &mut dexgrasp::pipeline::proposers::AnalyticProposer,
+    config: &dexgrasp::pipeline::plan_grasps::PlanConfig,
+) -> dexgrasp::pipeline::plan_grasps::PlanReport {
+    use dexgrasp::pipeline::plan_grasps::{plan_sources, Proposers, TaggedProposer};
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: dexgrasp::pipeline::proposers::ProposalSource::Analytic,
+            proposer,
+        },
+        fallback: None,
+    };
+    plan_sources(scene, proposers, config, |_, _| {}).unwrap()
+}
