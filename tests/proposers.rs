@@ -178,7 +178,7 @@ fn mixed_brings_in_analytic_placements_when_the_primary_certifies_nothing() {
 
 #[test]
 fn an_exhausted_analytic_proposer_ends_the_run() {
-    // Six candidates leave a dozen triples: the run stops when they are used up.
+    // Six candidates, never more, leave a dozen triples: the run stops when they are used up.
     let hand = HandModel::allegro_right();
     let object = sugar_box();
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
@@ -186,6 +186,7 @@ fn an_exhausted_analytic_proposer_ends_the_run() {
     let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
     let config = AnalyticConfig {
         points: 6,
+        max_points: 6,
         ..AnalyticConfig::default()
     };
     let mut proposer =
@@ -469,5 +470,104 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     };
     let report = common::analytic_run(&scene, &mut a, &config);
     assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
+    check_report(&scene, &report);
+}
+
+/// procedural_0242 under seed 0 in its likeliest rest pose: a cone 3.2 cm across and 4.4 cm
+/// long, lying on its side.
+fn lying_cone() -> (Object, dexgrasp::math::Iso3) {
+    let cone = dexgrasp::geometry::procedural::procedural_shape(0, 242).to_object();
+    let pose =
+        stable_rest_poses(&cone.mesh, &cone.com, &Default::default()).unwrap()[0].body_to_world;
+    (cone, pose)
+}
+
+#[test]
+fn the_analytic_proposer_doubles_its_candidates_when_its_triples_run_out() {
+    let hand = HandModel::allegro_right();
+    let (cone, pose) = lying_cone();
+    let scene = Scene::new(&hand, &cone, pose);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let make = |max_points: usize| {
+        let config = AnalyticConfig {
+            max_points,
+            ..AnalyticConfig::default()
+        };
+        AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap()
+    };
+    let drain = |p: &mut AnalyticProposer| {
+        let mut all = Vec::new();
+        loop {
+            let batch = p.propose(16, 0).unwrap();
+            if batch.is_empty() || all.len() > 400 {
+                return all;
+            }
+            all.extend(batch);
+        }
+    };
+    // Without more points the chain runs out after a few dozen placements.
+    let mut fixed = make(256);
+    let few = drain(&mut fixed);
+    assert!(!few.is_empty() && few.len() < 100, "{}", few.len());
+    let mut growing = make(1024);
+    let first = growing.candidates().clone();
+    let many = drain(&mut growing);
+    assert!(
+        many.len() > 2 * few.len(),
+        "{} against {}",
+        many.len(),
+        few.len()
+    );
+    // The first candidates are kept, in order, and more join; no placement comes twice.
+    let now = growing.candidates();
+    assert!(now.len() > first.len());
+    assert_eq!(now.points[..first.len()], first.points[..]);
+    let key = |p: &[Point3; 3]| p.map(|x| [x.x, x.y, x.z].map(Real::to_bits));
+    let mut keys: Vec<_> = many.iter().map(key).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    assert_eq!(keys.len(), many.len());
+    // Until the first triples run short, both propose the same.
+    assert_eq!(many[..16], few[..16]);
+}
+
+#[test]
+fn a_run_that_keeps_finding_the_same_grasps_stops_and_fills_up() {
+    let hand = HandModel::allegro_right();
+    let (cone, pose) = lying_cone();
+    let scene = Scene::new(&hand, &cone, pose);
+    let config = PlanConfig {
+        grasps: 10,
+        max_duplicate_run: 12,
+        budget_seconds: 120.0,
+        ..PlanConfig::default()
+    };
+    let report = common::analytic_run(&scene, &mut analytic(&scene), &config);
+    assert!(report.saturated && report.budget_exhausted);
+    assert_eq!(report.to_json()["saturated"], true);
+    assert_eq!(report.grasps.len(), 10);
+    let distinct = report.grasps.iter().filter(|g| !g.spare).count();
+    assert!((1..10).contains(&distinct), "{distinct} distinct");
+    // The spares follow the distinct grasps and each lies within 1 cm of one of them.
+    for (k, g) in report.grasps.iter().enumerate() {
+        assert_eq!(g.spare, k >= distinct);
+    }
+    let contacts = |g: &dexgrasp::pipeline::plan_grasps::PlannedGrasp| -> Vec<Point3> {
+        g.record
+            .contacts
+            .iter()
+            .map(|c| Point3::from(c.point))
+            .collect()
+    };
+    for s in &report.grasps[distinct..] {
+        let near = report.grasps[..distinct].iter().any(|g| {
+            dexgrasp::grasp::diversity::placement_distance(&contacts(g), &contacts(s))
+                <= config.min_separation
+        });
+        assert!(near);
+    }
+    // The last 12 certified samples were all near duplicates.
+    assert!(report.rejections.duplicate >= 12);
+    assert!(report.z_samples < config.max_samples);
     check_report(&scene, &report);
 }

@@ -81,6 +81,11 @@ pub struct InferArgs {
     /// Stop proposing after this many latent samples.
     #[arg(long, default_value_t = 2000, value_parser = positive_int::<usize>)]
     pub max_samples: usize,
+    /// Stop once N certified grasps in a row were near an earlier one (within 1 cm, the
+    /// root of the summed squared contact distances) and fill up with those: on a small object
+    /// the proposers keep finding the same few grasps. 0: search until the budget ends.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub max_duplicate_run: usize,
     /// Write a Foxglove scene (MCAP, one frame per grasp) here.
     #[arg(long, value_name = "FILE")]
     pub mcap: Option<PathBuf>,
@@ -141,6 +146,7 @@ impl TryFrom<InferArgs> for InferConfig {
                         grasps: args.grasps,
                         budget_seconds: args.budget_seconds,
                         max_samples: args.max_samples,
+                        max_duplicate_run: args.max_duplicate_run,
                         seed: args.seed,
                         bilevel,
                         refine,

@@ -185,6 +185,18 @@ pub fn enumerate_triples(
     span: &HandSpan,
     cfg: &PruneConfig,
 ) -> (Vec<Survivor>, PruneCounts) {
+    enumerate_new_triples(cands, span, cfg, 0)
+}
+
+/// [`enumerate_triples`] over the triples of `cands` that hold at least one candidate of
+/// index `first_new` or more: after candidates are appended to a set already enumerated,
+/// only the triples not seen before (with `first_new` the old length).
+pub fn enumerate_new_triples(
+    cands: &SurfacePoints,
+    span: &HandSpan,
+    cfg: &PruneConfig,
+    first_new: usize,
+) -> (Vec<Survivor>, PruneCounts) {
     let n = cands.len();
     let d2 = cfg.min_pair_distance * cfg.min_pair_distance;
     let p = &cands.points;
@@ -196,7 +208,8 @@ pub fn enumerate_triples(
             let mut c = PruneCounts::default();
             for j in i + 1..n {
                 let far_ij = (p[i] - p[j]).norm_squared() >= d2;
-                for k in j + 1..n {
+                // Triples are ascending, so the last index is the largest.
+                for k in (j + 1).max(first_new)..n {
                     c.enumerated += 1;
                     if !(far_ij
                         && (p[i] - p[k]).norm_squared() >= d2
@@ -339,6 +352,51 @@ mod tests {
 
     fn unit(x: Real, y: Real, z: Real) -> Vec3 {
         Vec3::new(x, y, z).normalize()
+    }
+
+    #[test]
+    fn the_new_triples_of_appended_candidates_are_those_not_enumerated_before() {
+        // 40 points on a 4 cm sphere; the first 25, then all 40.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut all = SurfacePoints {
+            points: Vec::new(),
+            normals: Vec::new(),
+        };
+        for _ in 0..40 {
+            let n = unit(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            all.points.push(Point3::from(n * 0.04));
+            all.normals.push(n);
+        }
+        let first = SurfacePoints {
+            points: all.points[..25].to_vec(),
+            normals: all.normals[..25].to_vec(),
+        };
+        // A span that admits some pairs and not others, so stage 3 drops triples too.
+        let span = HandSpan {
+            max: vec![
+                vec![0.0, 0.06, 0.07],
+                vec![0.06, 0.0, 0.05],
+                vec![0.07, 0.05, 0.0],
+            ],
+        };
+        let cfg = PruneConfig::default();
+        let key = |s: &Survivor| (s.triple, s.assignments);
+        let (whole, counts) = enumerate_triples(&all, &span, &cfg);
+        let (old, _) = enumerate_triples(&first, &span, &cfg);
+        let (new, new_counts) = enumerate_new_triples(&all, &span, &cfg, 25);
+        assert!(!old.is_empty() && !new.is_empty() && whole.len() < counts.enumerated as usize);
+        assert!(new.iter().all(|s| s.triple[2] >= 25));
+        assert_eq!(new_counts.enumerated, 9880 - 2300, "C(40,3) - C(25,3)");
+        let mut union: Vec<_> = old.iter().chain(&new).map(key).collect();
+        union.sort_unstable();
+        let mut expected: Vec<_> = whole.iter().map(key).collect();
+        expected.sort_unstable();
+        assert_eq!(union, expected);
     }
 
     #[test]

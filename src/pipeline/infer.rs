@@ -488,7 +488,16 @@ fn run_plan(
         );
     }
     let ran_out = report.z_samples < config.max_samples && report.seconds < config.budget_seconds;
-    if report.budget_exhausted && ran_out {
+    if report.budget_exhausted && report.saturated {
+        println!(
+            "{} certified grasps in a row were near an earlier one, so the run stopped with {} \
+             distinct grasps of {} and filled up with the nearest (the object admits few \
+             distinct grasps here; --max-duplicate-run 0 keeps looking)",
+            config.max_duplicate_run,
+            report.grasps.iter().filter(|g| !g.spare).count(),
+            config.grasps
+        );
+    } else if report.budget_exhausted && ran_out {
         println!(
             "the proposers ran out of placements with {} of {} grasps (try --proposer mixed or \
              another --seed)",

@@ -142,6 +142,10 @@ pub struct PlanConfig {
     /// Two grasps are distinct when their contact placements differ by more than this, metres
     /// ([`placement_distance`]: the root of the summed squared distances, finger by finger).
     pub min_separation: Real,
+    /// Stop once this many certified grasps in a row were within `min_separation` of an
+    /// accepted one, and fill up with them: the proposers then keep finding the same few
+    /// grasps (a small object admits few distinct ones). 0: never.
+    pub max_duplicate_run: usize,
     /// Optimiser settings.
     pub refine: RefineConfig,
 }
@@ -156,6 +160,7 @@ impl Default for PlanConfig {
             seed: 0,
             bilevel: true,
             min_separation: 0.01,
+            max_duplicate_run: 64,
             refine: RefineConfig::default(),
         }
     }
@@ -234,6 +239,9 @@ pub struct PlanReport {
     /// True when the time or sample budget, or the proposers running out, ended the run
     /// before N grasps.
     pub budget_exhausted: bool,
+    /// True when [`PlanConfig::max_duplicate_run`] certified grasps in a row were near
+    /// duplicates and ended the run.
+    pub saturated: bool,
     /// Samples and certified grasps per source (primary first); they add up to `z_samples`
     /// and `certified`.
     pub sources: Vec<SourceCounts>,
@@ -241,7 +249,8 @@ pub struct PlanReport {
 
 impl PlanReport {
     /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
-    /// (wall), `rejections` (by kind and by failed constraint), `sources` (per proposer:
+    /// (wall), `budget_exhausted` and `saturated` (fewer than N distinct grasps, and why),
+    /// `rejections` (by kind and by failed constraint), `sources` (per proposer:
     /// `samples`, `certified`, and `drawn`: placements drawn, a screen's rejects included) and per grasp its `source`, `seconds` (refinement time of the
     /// samples since the previous accepted grasp, [`PlannedGrasp::seconds`]), `samples` (drawn since then) and `proposal_distance_cm`: the mean
     /// over the fingers of the distance from the proposed position to the final contact.
@@ -293,6 +302,7 @@ impl PlanReport {
             "certified": self.certified,
             "seconds": self.seconds,
             "budget_exhausted": self.budget_exhausted,
+            "saturated": self.saturated,
             "rejections": {
                 "errors": r.errors,
                 "ik": r.ik,
@@ -454,6 +464,7 @@ pub fn plan_sources(
     let (mut z_run, mut ik_run, mut bl_run) = (0usize, 0usize, 0usize);
     let mut effort_run: Real = 0.0;
     let mut batch_index = 0u64;
+    let (mut duplicate_run, mut saturated) = (0usize, false);
     let out_of_budget = |z: usize| {
         z >= config.max_samples || start.elapsed().as_secs_f64() >= config.budget_seconds
     };
@@ -557,7 +568,14 @@ pub fn plan_sources(
             if duplicate {
                 rejections.duplicate += 1;
                 spares.push(planned);
+                duplicate_run += 1;
+                if config.max_duplicate_run > 0 && duplicate_run >= config.max_duplicate_run {
+                    saturated = true;
+                    progress(grasps.len(), z_samples);
+                    break 'outer;
+                }
             } else {
+                duplicate_run = 0;
                 grasps.push(planned);
                 (z_run, ik_run, bl_run) = (0, 0, 0);
                 effort_run = 0.0;
@@ -583,6 +601,7 @@ pub fn plan_sources(
         certificate: config.refine.certificate,
         seconds: start.elapsed().as_secs_f64(),
         budget_exhausted,
+        saturated,
         sources,
     })
 }

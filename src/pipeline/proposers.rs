@@ -11,7 +11,12 @@
 //!   time, only when the placements already selected run out. Each batch of `count` is the best
 //!   `count` of the next `screen × count` by IK's reach score
 //!   ([`crate::optimisation::reach`], forward kinematics only, as `gen_dataset --screen`), in
-//!   their order; once every survivor is used the proposer returns empty batches.
+//!   their order. Once every survivor is used the candidates double (the same farthest-point
+//!   sampling asked for twice as many, whose first ones are those already held, up to
+//!   `max_points`) and the triples holding a new candidate join; on a small object, whose
+//!   first triples give a few dozen placements, this keeps the chain going. When the cloud has
+//!   no more to give, the placements the reach screen passed over follow, best first, and
+//!   then the proposer returns empty batches.
 //! - [`PlacementScreen`] and [`ScreenedProposer`]: the same chain as a test of placements
 //!   made elsewhere. Each batch of `count` is drawn `factor × count` times from another
 //!   proposer (the CVAE, under `mixed`); every draw is projected onto the surface and ranked,
@@ -27,8 +32,8 @@
 
 use crate::dataset::candidates::{stable_candidates, HandSpan, SurfacePoints};
 use crate::dataset::triples::{
-    assignment_survives, candidate_j, enumerate_triples, select_attempts, thumb_opposes,
-    PruneConfig, QpStage, Survivor,
+    assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
+    thumb_opposes, PruneConfig, QpStage, Survivor,
 };
 use crate::geometry::patch::PatchConfig;
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
@@ -154,6 +159,9 @@ pub const QP_CHUNK: usize = 1024;
 pub struct AnalyticConfig {
     /// Candidates picked from the cloud (`gen_dataset --points`).
     pub points: usize,
+    /// Once every triple is used, the farthest points asked of the cloud double, up to this
+    /// many (no more than `points`: never).
+    pub max_points: usize,
     /// Cloud points lower than this above the table are no candidates, metres.
     pub table_margin: Real,
     /// Joint samples of the hand-span estimate.
@@ -177,6 +185,7 @@ impl Default for AnalyticConfig {
     fn default() -> Self {
         Self {
             points: 256,
+            max_points: 1024,
             table_margin: 0.015,
             span_samples: 20_000,
             span_slack: 0.005,
@@ -303,10 +312,19 @@ pub struct AnalyticProposer<'s, 'a> {
     screen: usize,
     refine: RefineConfig,
     screened: usize,
+    /// The observed cloud, for more candidates.
+    cloud: SurfacePoints,
+    /// Farthest points asked of the cloud for `candidates`, and at most.
+    picked: usize,
+    max_points: usize,
+    table_margin: Real,
+    seed: u64,
     candidates: SurfacePoints,
     survivors: Vec<Survivor>,
     next_survivor: usize,
     queue: VecDeque<[u32; 3]>,
+    /// Placements the reach screen passed over, with their scores, in the order scored.
+    reserve: Vec<(Real, [u32; 3])>,
 }
 
 impl<'s, 'a> AnalyticProposer<'s, 'a> {
@@ -321,21 +339,19 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
         config: &AnalyticConfig,
         seed: u64,
     ) -> crate::Result<Self> {
-        let candidates = farthest_points(
-            points,
-            normals,
+        let n = points.len().min(normals.len());
+        let cloud = SurfacePoints {
+            points: points[..n].to_vec(),
+            normals: normals[..n].to_vec(),
+        };
+        let mut chain = Chain::new(scene, certificate, config, seed);
+        let candidates = stable_farthest(
+            scene,
+            &cloud,
             config.points,
             config.table_margin,
-            crate::seed::indexed_seed(seed, 0),
-        );
-        let mut chain = Chain::new(scene, certificate, config, seed);
-        // As in gen_dataset: no candidate where a pad would sit on an edge or a rim.
-        let (candidates, _) = stable_candidates(
-            &candidates,
-            &scene.object.sdf,
-            &scene.body_to_world,
+            seed,
             &chain.patch,
-            0.0,
         );
         let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
@@ -347,11 +363,54 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             screen: config.screen.max(1),
             refine: config.refine,
             screened: 0,
+            cloud,
+            picked: config.points,
+            max_points: config.max_points,
+            table_margin: config.table_margin,
+            seed,
             candidates,
             survivors,
             next_survivor: 0,
             queue: VecDeque::new(),
+            reserve: Vec::new(),
         })
+    }
+
+    /// Once every survivor is used: twice the farthest points of the cloud (up to
+    /// [`AnalyticConfig::max_points`]), whose first ones are the candidates already held (farthest-point
+    /// sampling from the same start is greedy, and the stability filter keeps order), and the
+    /// survivors of stages 1–3 among the triples holding a new candidate, shuffled, at the
+    /// pair distance already chosen. False when the cloud has no more points to give.
+    fn densify(&mut self) -> bool {
+        let asked = (2 * self.picked).min(self.max_points);
+        if asked <= self.picked || self.picked >= self.cloud.len() {
+            return false;
+        }
+        self.picked = asked;
+        let denser = stable_farthest(
+            self.scene,
+            &self.cloud,
+            asked,
+            self.table_margin,
+            self.seed,
+            &self.chain.patch,
+        );
+        let old = self.candidates.len();
+        debug_assert!(denser.len() >= old && denser.points[..old] == self.candidates.points[..]);
+        let (mut fresh, _) =
+            enumerate_new_triples(&denser, &self.chain.span, &self.chain.prune, old);
+        fresh.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
+            crate::seed::indexed_seed(self.seed, 3),
+            asked as u64,
+        )));
+        tracing::debug!(
+            "analytic proposer: {} candidates, {} more triples past stages 1-3",
+            denser.len(),
+            fresh.len()
+        );
+        self.candidates = denser;
+        self.survivors.extend(fresh);
+        true
     }
 
     /// The chain's tests and settings, for a [`PlacementScreen`] of the same scene.
@@ -392,31 +451,53 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
     /// the best reach score, in their order; fewer, down to none, once every survivor is used.
     fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
         let want = count.saturating_mul(self.screen);
-        while self.queue.len() < want && self.next_survivor < self.survivors.len() {
-            let end = (self.next_survivor + QP_CHUNK).min(self.survivors.len());
-            let (attempts, _) = select_attempts(
-                &self.survivors[self.next_survivor..end],
-                &self.candidates,
-                &self.scene.com_world,
-                &self.chain.qps,
-                None,
-            )?;
-            self.next_survivor = end;
-            self.queue.extend(attempts);
+        loop {
+            while self.queue.len() < want && self.next_survivor < self.survivors.len() {
+                let end = (self.next_survivor + QP_CHUNK).min(self.survivors.len());
+                let (attempts, _) = select_attempts(
+                    &self.survivors[self.next_survivor..end],
+                    &self.candidates,
+                    &self.scene.com_world,
+                    &self.chain.qps,
+                    None,
+                )?;
+                self.next_survivor = end;
+                self.queue.extend(attempts);
+            }
+            if self.queue.len() >= want || !self.densify() {
+                break;
+            }
         }
         let n = want.min(self.queue.len());
         let drawn: Vec<[u32; 3]> = self.queue.drain(..n).collect();
-        let mut picked: Vec<usize> = (0..drawn.len()).collect();
+        let mut out: Vec<[u32; 3]> = drawn.clone();
         if self.screen > 1 && drawn.len() > count {
             // Scored in parallel, ranked by (score, order): the same for any thread count.
             use rayon::prelude::*;
             let scores: Vec<Real> = drawn.par_iter().map(|a| self.reach_score(a)).collect();
             self.screened += drawn.len();
-            picked = best_by_score(&scores, count);
+            let picked = best_by_score(&scores, count);
+            let mut passed_over = vec![true; drawn.len()];
+            for &k in &picked {
+                passed_over[k] = false;
+            }
+            self.reserve.extend(
+                (0..drawn.len())
+                    .filter(|&k| passed_over[k] && scores[k].is_finite())
+                    .map(|k| (scores[k], drawn[k])),
+            );
+            out = picked.into_iter().map(|k| drawn[k]).collect();
         }
-        Ok(picked
+        if out.len() < count && !self.reserve.is_empty() {
+            // Every triple is used: the screen's passed-over placements, best score first
+            // (a stable sort, so ties keep the order scored).
+            self.reserve.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let take = (count - out.len()).min(self.reserve.len());
+            out.extend(self.reserve.drain(..take).map(|(_, a)| a));
+        }
+        Ok(out
             .into_iter()
-            .map(|k| drawn[k].map(|m| self.candidates.points[m as usize]))
+            .map(|a| a.map(|m| self.candidates.points[m as usize]))
             .collect())
     }
 }
@@ -593,6 +674,27 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
     fn drawn(&self) -> Option<usize> {
         Some(self.drawn)
     }
+}
+
+/// The analytic proposer's candidates: the [`farthest_points`] of `cloud` (start seeded by
+/// `seed`) whose `patch` is stable ([`stable_candidates`]: as in gen_dataset, no candidate
+/// where a pad would sit on an edge or a rim), in their order.
+fn stable_farthest(
+    scene: &Scene,
+    cloud: &SurfacePoints,
+    n: usize,
+    table_margin: Real,
+    seed: u64,
+    patch: &PatchConfig,
+) -> SurfacePoints {
+    let picked = farthest_points(
+        &cloud.points,
+        &cloud.normals,
+        n,
+        table_margin,
+        crate::seed::indexed_seed(seed, 0),
+    );
+    stable_candidates(&picked, &scene.object.sdf, &scene.body_to_world, patch, 0.0).0
 }
 
 /// Up to `n` points of `points` at least `table_margin` above the table, picked by farthest
