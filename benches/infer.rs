@@ -45,7 +45,7 @@ use dexgrasp::pipeline::plan_grasps::{
     PlanReport, Proposers, TaggedProposer,
 };
 use dexgrasp::pipeline::proposers::{
-    AnalyticConfig, AnalyticProposer, MixPolicy, PlacementScreen, ProposalSource, ProposerChoice,
+    AnalyticConfig, AnalyticProposer, PlacementScreen, ProposalSource, ProposerChoice,
     ScreenedProposer,
 };
 use std::path::PathBuf;
@@ -236,10 +236,7 @@ fn rows(
                 primary: tag(ProposalSource::Analytic, a),
                 fallback: None,
             },
-            (ProposerChoice::Mixed, Some(a)) => Proposers {
-                primary: tag(ProposalSource::Cvae, cvae),
-                fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
-            },
+            (ProposerChoice::Mixed, Some(a)) => Proposers::mixed(scene, cvae, a),
             _ => Proposers {
                 primary: tag(ProposalSource::Cvae, cvae),
                 fallback: None,

@@ -571,3 +571,48 @@ fn a_run_that_keeps_finding_the_same_grasps_stops_and_fills_up() {
     assert!(report.z_samples < config.max_samples);
     check_report(&scene, &report);
 }
+
+/// A primary that has nothing to propose.
+struct Dry;
+
+impl PlacementProposer for Dry {
+    fn propose(&mut self, _count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        Ok(Vec::new())
+    }
+}
+
+#[test]
+fn a_primary_that_runs_dry_leaves_the_batch_to_the_fallback() {
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    let mut dry = Dry;
+    let mut fallback = analytic(&scene);
+    let proposers = Proposers {
+        primary: TaggedProposer {
+            source: ProposalSource::Cvae,
+            proposer: &mut dry,
+        },
+        fallback: Some((
+            TaggedProposer {
+                source: ProposalSource::Analytic,
+                proposer: &mut fallback,
+            },
+            MixPolicy::default(),
+        )),
+    };
+    let config = PlanConfig {
+        grasps: 2,
+        ..PlanConfig::default()
+    };
+    let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+    assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
+    assert_eq!(report.sources[0].samples, 0);
+    assert_eq!(report.sources[1].samples, report.z_samples);
+    assert!(report
+        .grasps
+        .iter()
+        .all(|g| g.source == ProposalSource::Analytic));
+    check_report(&scene, &report);
+}

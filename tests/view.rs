@@ -430,3 +430,58 @@ fn the_proposers_view_checks_keep_seen_contacts_and_drop_hidden_ones() {
     let whole = Scene::new(&hand, &f.object, f.pose);
     assert!(chain.observed_ok(&whole, &back, &-toward));
 }
+
+/// Counts the placements asked of it; every one is NaN (never certifies).
+struct Counting(usize);
+
+impl dexgrasp::pipeline::plan_grasps::PlacementProposer for Counting {
+    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        self.0 += count;
+        Ok(vec![[Point3::new(Real::NAN, 0.0, 0.0); 3]; count])
+    }
+}
+
+#[test]
+fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_object() {
+    use dexgrasp::pipeline::plan_grasps::{plan_sources, Proposers};
+    use dexgrasp::pipeline::proposers::ProposalSource;
+    let hand = HandModel::allegro_right();
+    let name = "005_tomato_soup_can";
+    let f = view_of(name, 90.0);
+    let view = f.shadow_object(name);
+    let on_view = Scene::new(&hand, &view, Iso3::identity());
+    let whole = Scene::new(&hand, &f.object, f.pose);
+    let (mut a, mut b) = (Counting(0), Counting(0));
+    assert_eq!(
+        Proposers::mixed(&whole, &mut a, &mut b).primary.source,
+        ProposalSource::Cvae
+    );
+    let (points, normals) = observed_cloud(&on_view, 2048, 0).unwrap();
+    let mut analytic = AnalyticProposer::new(
+        &on_view,
+        &points,
+        &normals,
+        &CertifyOptions::default(),
+        &AnalyticConfig::default(),
+        0,
+    )
+    .unwrap();
+    let mut cvae = Counting(0);
+    let proposers = Proposers::mixed(&on_view, &mut cvae, &mut analytic);
+    assert_eq!(proposers.primary.source, ProposalSource::Analytic);
+    let config = PlanConfig {
+        grasps: 2,
+        max_samples: 48,
+        ..PlanConfig::default()
+    };
+    let report = plan_sources(&on_view, proposers, &config, |_, _| {}).unwrap();
+    // The chain has placements to spare, so the CVAE is never asked.
+    assert_eq!(report.sources[0].source, ProposalSource::Analytic);
+    assert!(!report.grasps.is_empty(), "{:?}", report.rejections);
+    assert!(report
+        .grasps
+        .iter()
+        .all(|g| g.source == ProposalSource::Analytic));
+    assert_eq!((report.sources[1].samples, cvae.0), (0, 0));
+    assert!(analytic.survivors() > report.z_samples);
+}

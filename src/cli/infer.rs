@@ -59,7 +59,8 @@ pub struct InferArgs {
     /// friction cones, hand span, wrench QP) on the observed cloud, no model needed; `mixed`
     /// the model first, screened by that chain (`--cvae-screen`); after its first batch, while fewer than 50 % of the model's samples
     /// certify, each batch is split between the two by their certified shares so far (at
-    /// least half analytic).
+    /// least half analytic). On a single camera view `mixed` leads with the chain and the
+    /// model proposes only when the chain runs dry (it certifies almost nothing on views).
     #[arg(long, value_enum, default_value_t = ProposerChoice::Mixed)]
     pub proposer: ProposerChoice,
     /// The CVAE draws N placements for each one it proposes and proposes the best: those

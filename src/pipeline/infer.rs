@@ -23,8 +23,8 @@ use crate::pipeline::plan_grasps::{
     PlanConfig, PlanOutputs, PlanReport, Proposers, TaggedProposer,
 };
 use crate::pipeline::proposers::{
-    AnalyticConfig, AnalyticProposer, Chain, MixPolicy, PlacementScreen, ProposalSource,
-    ProposerChoice, ScreenedProposer,
+    AnalyticConfig, AnalyticProposer, Chain, PlacementScreen, ProposalSource, ProposerChoice,
+    ScreenedProposer,
 };
 use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -408,10 +408,7 @@ fn run_plan(
             primary: tag(ProposalSource::Cvae, c),
             fallback: None,
         },
-        (Some(c), Some(a)) => Proposers {
-            primary: tag(ProposalSource::Cvae, c),
-            fallback: Some((tag(ProposalSource::Analytic, a), MixPolicy::default())),
-        },
+        (Some(c), Some(a)) => Proposers::mixed(scene, c, a),
         (None, Some(a)) => Proposers {
             primary: tag(ProposalSource::Analytic, a),
             fallback: None,

@@ -84,6 +84,42 @@ pub struct Proposers<'a> {
     pub fallback: Option<(TaggedProposer<'a>, MixPolicy)>,
 }
 
+impl<'a> Proposers<'a> {
+    /// `infer --proposer mixed`: the CVAE leads and the analytic chain joins by
+    /// [`MixPolicy::default`]; on a single camera view
+    /// ([`crate::geometry::object::Object::observed`]) the analytic chain leads and the CVAE
+    /// proposes only when the chain runs dry (a policy threshold of 0). On views the CVAE
+    /// certified 1 of 1,937 samples over twelve views of three real scans, the analytic chain
+    /// 0.03–0.32 of its own: any share given to the CVAE there is spent for nothing.
+    pub fn mixed(
+        scene: &Scene,
+        cvae: &'a mut dyn PlacementProposer,
+        analytic: &'a mut dyn PlacementProposer,
+    ) -> Self {
+        let cvae = TaggedProposer {
+            source: ProposalSource::Cvae,
+            proposer: cvae,
+        };
+        let analytic = TaggedProposer {
+            source: ProposalSource::Analytic,
+            proposer: analytic,
+        };
+        let (primary, fallback, policy) = if scene.object.observed.is_some() {
+            let when_dry = MixPolicy {
+                threshold: 0.0,
+                ..MixPolicy::default()
+            };
+            (analytic, cvae, when_dry)
+        } else {
+            (cvae, analytic, MixPolicy::default())
+        };
+        Self {
+            primary,
+            fallback: Some((fallback, policy)),
+        }
+    }
+}
+
 pub use crate::geometry::camera::TABLE_MARGIN;
 
 /// The cloud the network observes, world frame: for a mesh its complete cloud of `n` points
@@ -430,8 +466,9 @@ pub fn plan(
 
 /// [`plan`] with several sources: each batch takes [`MixPolicy::fallback_count`] placements
 /// from the fallback (judged on the primary's outcomes so far, in order) and the rest from
-/// the primary, primary first. A fallback that returns fewer than asked is not asked again;
-/// the run ends (as out of budget) when a batch comes back empty.
+/// the primary, primary first; when the primary returns fewer than asked, the fallback is
+/// asked for the rest. A fallback that returns fewer than asked is not asked again; the run
+/// ends (as out of budget) when a batch comes back empty.
 pub fn plan_sources(
     scene: &Scene,
     mut proposers: Proposers,
@@ -484,8 +521,21 @@ pub fn plan_sources(
         batch_index += 1;
         let mut batch: Vec<([Point3; 3], usize)> = Vec::with_capacity(n);
         if n > extra.len() {
-            let main = proposers.primary.proposer.propose(n - extra.len(), seed)?;
+            let want = n - extra.len();
+            let main = proposers.primary.proposer.propose(want, seed)?;
+            let short = want.saturating_sub(main.len());
             batch.extend(main.into_iter().map(|p| (p, 0)));
+            // A primary that runs dry: the fallback covers the rest of the batch.
+            if let Some((f, _)) = proposers.fallback.as_mut().filter(|_| short > 0) {
+                if !fallback_done {
+                    let mut more = f
+                        .proposer
+                        .propose(short, crate::seed::indexed_seed(seed, 2))?;
+                    more.truncate(short);
+                    fallback_done = more.len() < short;
+                    extra.extend(more);
+                }
+            }
         }
         batch.extend(extra.into_iter().map(|p| (p, 1)));
         if batch.is_empty() {
