@@ -325,6 +325,8 @@ pub struct AnalyticProposer<'s, 'a> {
     queue: VecDeque<[u32; 3]>,
     /// Placements the reach screen passed over, with their scores, in the order scored.
     reserve: Vec<(Real, [u32; 3])>,
+    /// Triples that passed the wrench QP since the candidates last doubled.
+    qp_passed: usize,
 }
 
 impl<'s, 'a> AnalyticProposer<'s, 'a> {
@@ -373,6 +375,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             next_survivor: 0,
             queue: VecDeque::new(),
             reserve: Vec::new(),
+            qp_passed: 0,
         })
     }
 
@@ -380,12 +383,16 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
     /// [`AnalyticConfig::max_points`]), whose first ones are the candidates already held (farthest-point
     /// sampling from the same start is greedy, and the stability filter keeps order), and the
     /// survivors of stages 1–3 among the triples holding a new candidate, shuffled, at the
-    /// pair distance already chosen. False when the cloud has no more points to give.
+    /// pair distance already chosen. False when the cloud has no more points to give, or
+    /// when no triple of the candidates held passed the wrench QP: finer samples of the same
+    /// surface seldom do better (a box seen from one side), and their QPs would spend the
+    /// budget.
     fn densify(&mut self) -> bool {
         let asked = (2 * self.picked).min(self.max_points);
-        if asked <= self.picked || self.picked >= self.cloud.len() {
+        if asked <= self.picked || self.picked >= self.cloud.len() || self.qp_passed == 0 {
             return false;
         }
+        self.qp_passed = 0;
         self.picked = asked;
         let denser = stable_farthest(
             self.scene,
@@ -462,6 +469,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
                     None,
                 )?;
                 self.next_survivor = end;
+                self.qp_passed += attempts.len();
                 self.queue.extend(attempts);
             }
             if self.queue.len() >= want || !self.densify() {
