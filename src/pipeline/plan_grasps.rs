@@ -89,7 +89,7 @@ impl<'a> Proposers<'a> {
     /// [`MixPolicy::default`]; on a single camera view
     /// ([`crate::geometry::object::Object::observed`]) the analytic chain leads and the CVAE
     /// proposes only when the chain runs dry (a policy threshold of 0). On views the CVAE
-    /// certified 1 of 1,937 samples over twelve views of three real scans, the analytic chain
+    /// certified 1 of 1,974 samples over twelve views of three real scans, the analytic chain
     /// 0.03–0.32 of its own: any share given to the CVAE there is spent for nothing.
     pub fn mixed(
         scene: &Scene,
