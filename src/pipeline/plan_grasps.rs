@@ -90,7 +90,7 @@ impl<'a> Proposers<'a> {
     /// ([`crate::geometry::object::Object::observed`]) the analytic chain leads and the CVAE
     /// proposes only when the chain runs dry (a policy threshold of 0). On views the CVAE
     /// certified 1 of 1,974 samples over twelve views of three real scans, the analytic chain
-    /// 0.03–0.32 of its own: any share given to the CVAE there is spent for nothing.
+    /// 0 to 0.32 of its own: any share given to the CVAE there is spent for nothing.
     pub fn mixed(
         scene: &Scene,
         cvae: &'a mut dyn PlacementProposer,
