@@ -18,30 +18,8 @@ use dexgrasp::pipeline::plan_grasps::{
 use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer, MixPolicy, ProposalSource};
 use std::process::Command;
 
-/// A primary that never certifies: every placement is NaN.
-struct Hopeless;
-
-impl PlacementProposer for Hopeless {
-    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
-        Ok(vec![[Point3::new(Real::NAN, 0.0, 0.0); 3]; count])
-    }
-}
-
 fn sugar_box() -> Object {
     Object::from_catalogue("004_sugar_box", Some(&common::ycb_dir())).unwrap()
-}
-
-fn analytic<'s, 'a>(scene: &'s Scene<'a>) -> AnalyticProposer<'s, 'a> {
-    let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
-    AnalyticProposer::new(
-        scene,
-        &points,
-        &normals,
-        &CertifyOptions::default(),
-        &AnalyticConfig::default(),
-        0,
-    )
-    .unwrap()
 }
 
 /// Every grasp re-certifies from its record; the per-source counts add up to the totals and
@@ -66,8 +44,8 @@ fn check_report(scene: &Scene, report: &PlanReport) {
 }
 
 fn mixed_run(scene: &Scene, config: &PlanConfig) -> PlanReport {
-    let mut hopeless = Hopeless;
-    let mut fallback = analytic(scene);
+    let mut hopeless = common::Hopeless(0);
+    let mut fallback = common::default_analytic(scene);
     let proposers = Proposers {
         primary: TaggedProposer {
             source: ProposalSource::Cvae,
@@ -90,7 +68,7 @@ fn analytic_placements_certify_on_the_sugar_box() {
     let object = sugar_box();
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
     let scene = Scene::new(&hand, &object, rest.body_to_world);
-    let mut proposer = analytic(&scene);
+    let mut proposer = common::default_analytic(&scene);
     assert!(proposer.survivors() > 1000, "{}", proposer.survivors());
     let config = PlanConfig {
         grasps: 3,
@@ -438,14 +416,11 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
 
 #[test]
 fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
-    use dexgrasp::geometry::procedural::procedural_shape;
     use dexgrasp::pipeline::proposers::MIN_SURVIVORS;
     let hand = HandModel::allegro_right();
-    // procedural_0242 under seed 0: a cone 3.2 cm across and 4.4 cm long, lying on its side.
-    let cone = procedural_shape(0, 242).to_object();
-    let rest = &stable_rest_poses(&cone.mesh, &cone.com, &Default::default()).unwrap()[0];
-    let scene = Scene::new(&hand, &cone, rest.body_to_world);
-    let mut a = analytic(&scene);
+    let (cone, pose) = lying_cone();
+    let scene = Scene::new(&hand, &cone, pose);
+    let mut a = common::default_analytic(&scene);
     let d = a.chain().prune.min_pair_distance;
     assert!((0.012..0.03).contains(&d), "relaxed to {d}");
     assert!(a.survivors() >= MIN_SURVIVORS, "{} triples", a.survivors());
@@ -462,7 +437,13 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     let sugar = sugar_box();
     let rest = &stable_rest_poses(&sugar.mesh, &sugar.com, &Default::default()).unwrap()[0];
     let box_scene = Scene::new(&hand, &sugar, rest.body_to_world);
-    assert_eq!(analytic(&box_scene).chain().prune.min_pair_distance, 0.03);
+    assert_eq!(
+        common::default_analytic(&box_scene)
+            .chain()
+            .prune
+            .min_pair_distance,
+        0.03
+    );
     let config = PlanConfig {
         grasps: 2,
         budget_seconds: 30.0,
@@ -542,7 +523,7 @@ fn a_run_that_keeps_finding_the_same_grasps_stops_and_fills_up() {
         budget_seconds: 120.0,
         ..PlanConfig::default()
     };
-    let report = common::analytic_run(&scene, &mut analytic(&scene), &config);
+    let report = common::analytic_run(&scene, &mut common::default_analytic(&scene), &config);
     assert!(report.saturated && report.budget_exhausted);
     assert_eq!(report.to_json()["saturated"], true);
     assert_eq!(report.grasps.len(), 10);
@@ -588,7 +569,7 @@ fn a_primary_that_runs_dry_leaves_the_batch_to_the_fallback() {
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
     let scene = Scene::new(&hand, &object, rest.body_to_world);
     let mut dry = Dry;
-    let mut fallback = analytic(&scene);
+    let mut fallback = common::default_analytic(&scene);
     let proposers = Proposers {
         primary: TaggedProposer {
             source: ProposalSource::Cvae,

@@ -19,8 +19,8 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::collision::Obstacle;
 use dexgrasp::hand::{HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
-use dexgrasp::pipeline::plan_grasps::{observed_cloud, PlanConfig};
-use dexgrasp::pipeline::proposers::{AnalyticConfig, AnalyticProposer};
+use dexgrasp::pipeline::plan_grasps::PlanConfig;
+use dexgrasp::pipeline::proposers::AnalyticConfig;
 use std::time::Instant;
 
 /// One real scan in its most probable rest pose and the view one camera has of it.
@@ -234,16 +234,7 @@ fn grasps_certified_on_a_view_hold_on_the_true_mesh() {
         let f = view_of(name, az);
         let view = f.shadow_object(name);
         let scene = Scene::new(&hand, &view, Iso3::identity());
-        let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
-        let mut proposer = AnalyticProposer::new(
-            &scene,
-            &points,
-            &normals,
-            &CertifyOptions::default(),
-            &AnalyticConfig::default(),
-            0,
-        )
-        .unwrap();
+        let mut proposer = common::default_analytic(&scene);
         let config = PlanConfig {
             grasps: 3,
             max_samples: 48,
@@ -431,16 +422,6 @@ fn the_proposers_view_checks_keep_seen_contacts_and_drop_hidden_ones() {
     assert!(chain.observed_ok(&whole, &back, &-toward));
 }
 
-/// Counts the placements asked of it; every one is NaN (never certifies).
-struct Counting(usize);
-
-impl dexgrasp::pipeline::plan_grasps::PlacementProposer for Counting {
-    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
-        self.0 += count;
-        Ok(vec![[Point3::new(Real::NAN, 0.0, 0.0); 3]; count])
-    }
-}
-
 #[test]
 fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_object() {
     use dexgrasp::pipeline::plan_grasps::{plan_sources, Proposers};
@@ -451,22 +432,13 @@ fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_ob
     let view = f.shadow_object(name);
     let on_view = Scene::new(&hand, &view, Iso3::identity());
     let whole = Scene::new(&hand, &f.object, f.pose);
-    let (mut a, mut b) = (Counting(0), Counting(0));
+    let (mut a, mut b) = (common::Hopeless(0), common::Hopeless(0));
     assert_eq!(
         Proposers::mixed(&whole, &mut a, &mut b).primary.source,
         ProposalSource::Cvae
     );
-    let (points, normals) = observed_cloud(&on_view, 2048, 0).unwrap();
-    let mut analytic = AnalyticProposer::new(
-        &on_view,
-        &points,
-        &normals,
-        &CertifyOptions::default(),
-        &AnalyticConfig::default(),
-        0,
-    )
-    .unwrap();
-    let mut cvae = Counting(0);
+    let mut analytic = common::default_analytic(&on_view);
+    let mut cvae = common::Hopeless(0);
     let proposers = Proposers::mixed(&on_view, &mut cvae, &mut analytic);
     assert_eq!(proposers.primary.source, ProposalSource::Analytic);
     let config = PlanConfig {

@@ -509,14 +509,10 @@ pub fn plan_sources(
         let seed = crate::seed::indexed_seed(config.seed, batch_index);
         let n = config.batch.max(1);
         let mut extra = Vec::new();
-        if let Some((f, policy)) = proposers.fallback.as_mut().filter(|_| !fallback_done) {
+        if let Some((f, policy)) = proposers.fallback.as_mut() {
             let tally = |s: &SourceCounts| (s.samples, s.certified);
             let k = policy.fallback_count(batch_index, n, tally(&sources[0]), tally(&sources[1]));
-            if k > 0 {
-                extra = f.proposer.propose(k, crate::seed::indexed_seed(seed, 1))?;
-                extra.truncate(k);
-                fallback_done = extra.len() < k;
-            }
+            extra = from_fallback(f, k, crate::seed::indexed_seed(seed, 1), &mut fallback_done)?;
         }
         batch_index += 1;
         let mut batch: Vec<([Point3; 3], usize)> = Vec::with_capacity(n);
@@ -526,15 +522,9 @@ pub fn plan_sources(
             let short = want.saturating_sub(main.len());
             batch.extend(main.into_iter().map(|p| (p, 0)));
             // A primary that runs dry: the fallback covers the rest of the batch.
-            if let Some((f, _)) = proposers.fallback.as_mut().filter(|_| short > 0) {
-                if !fallback_done {
-                    let mut more = f
-                        .proposer
-                        .propose(short, crate::seed::indexed_seed(seed, 2))?;
-                    more.truncate(short);
-                    fallback_done = more.len() < short;
-                    extra.extend(more);
-                }
+            if let Some((f, _)) = proposers.fallback.as_mut() {
+                let seed = crate::seed::indexed_seed(seed, 2);
+                extra.extend(from_fallback(f, short, seed, &mut fallback_done)?);
             }
         }
         batch.extend(extra.into_iter().map(|p| (p, 1)));
@@ -654,6 +644,23 @@ pub fn plan_sources(
         saturated,
         sources,
     })
+}
+
+/// Up to `k` placements from the fallback `f`, none once it has run dry; a fallback that
+/// returns fewer than asked has run dry.
+fn from_fallback(
+    f: &mut TaggedProposer,
+    k: usize,
+    seed: u64,
+    dry: &mut bool,
+) -> crate::Result<Vec<[Point3; 3]>> {
+    if k == 0 || *dry {
+        return Ok(Vec::new());
+    }
+    let mut got = f.proposer.propose(k, seed)?;
+    got.truncate(k);
+    *dry = got.len() < k;
+    Ok(got)
 }
 
 /// How diverse a set of grasps is.

@@ -478,8 +478,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
         }
         let n = want.min(self.queue.len());
         let drawn: Vec<[u32; 3]> = self.queue.drain(..n).collect();
-        let mut out: Vec<[u32; 3]> = drawn.clone();
-        if self.screen > 1 && drawn.len() > count {
+        let mut out = if self.screen > 1 && drawn.len() > count {
             // Scored in parallel, ranked by (score, order): the same for any thread count.
             use rayon::prelude::*;
             let scores: Vec<Real> = drawn.par_iter().map(|a| self.reach_score(a)).collect();
@@ -494,8 +493,10 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
                     .filter(|&k| passed_over[k] && scores[k].is_finite())
                     .map(|k| (scores[k], drawn[k])),
             );
-            out = picked.into_iter().map(|k| drawn[k]).collect();
-        }
+            picked.into_iter().map(|k| drawn[k]).collect()
+        } else {
+            drawn
+        };
         if out.len() < count && !self.reserve.is_empty() {
             // Every triple is used: the screen's passed-over placements, best score first
             // (a stable sort, so ties keep the order scored).

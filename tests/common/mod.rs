@@ -227,6 +227,34 @@ pub fn refined_ring(
 }
 
 /// A planning run with the analytic proposer `proposer` as its only source.
+/// The analytic proposer of `scene` with the default settings, on its observed cloud of 2048
+/// points (seed 0), as `infer --proposer analytic` builds it.
+pub fn default_analytic<'s, 'a>(
+    scene: &'s dexgrasp::grasp::Scene<'a>,
+) -> dexgrasp::pipeline::proposers::AnalyticProposer<'s, 'a> {
+    let (points, normals) =
+        dexgrasp::pipeline::plan_grasps::observed_cloud(scene, 2048, 0).unwrap();
+    dexgrasp::pipeline::proposers::AnalyticProposer::new(
+        scene,
+        &points,
+        &normals,
+        &Default::default(),
+        &Default::default(),
+        0,
+    )
+    .unwrap()
+}
+
+/// A proposer that never certifies: every placement is NaN. Counts the placements asked of it.
+pub struct Hopeless(pub usize);
+
+impl dexgrasp::pipeline::plan_grasps::PlacementProposer for Hopeless {
+    fn propose(&mut self, count: usize, _seed: u64) -> dexgrasp::Result<Vec<[Point3; 3]>> {
+        self.0 += count;
+        Ok(vec![[Point3::new(Real::NAN, 0.0, 0.0); 3]; count])
+    }
+}
+
 pub fn analytic_run(
     scene: &dexgrasp::grasp::Scene,
     proposer: &mut dexgrasp::pipeline::proposers::AnalyticProposer,
