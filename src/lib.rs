@@ -29,6 +29,7 @@
 //! | [`pipeline`] | the binaries' jobs: config in, report out |
 //! | [`cli`] | argument groups of the binaries and their conversion to pipeline configs |
 //! | [`seed`] | independent, reproducible random streams |
+//! | [`parallel`] | an ordered parallel map that stops when the caller has enough |
 //! | [`atomic_file`] | outputs written to a temporary file, then renamed |
 //! | [`math`] | scalar and vector aliases, nalgebra ↔ glam at the parry boundary |
 //! | [`error`] | the crate error that module errors fold into |
@@ -48,6 +49,7 @@ pub mod hand;
 pub mod math;
 pub mod model;
 pub mod optimisation;
+pub mod parallel;
 pub mod pipeline;
 pub mod seed;
 pub mod viz;

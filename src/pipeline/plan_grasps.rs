@@ -30,10 +30,12 @@ use crate::hand::HandConfig;
 use crate::math::{least_aligned_axis, Point3, Real, Vec3};
 use crate::model::Proposer;
 use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use crate::parallel::ordered_until;
 use crate::pipeline::proposers::{MixPolicy, ProposalSource};
 use crate::viz::foxglove::write_scene;
 use crate::viz::render::{render_grasp_png, RenderOptions};
 use crate::viz::scene::GraspFrame;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -505,7 +507,7 @@ pub fn plan_sources(
     let out_of_budget = |z: usize| {
         z >= config.max_samples || start.elapsed().as_secs_f64() >= config.budget_seconds
     };
-    'outer: while grasps.len() < config.grasps && !out_of_budget(z_samples) {
+    while grasps.len() < config.grasps && !out_of_budget(z_samples) {
         let seed = crate::seed::indexed_seed(config.seed, batch_index);
         let n = config.batch.max(1);
         let mut extra = Vec::new();
@@ -533,22 +535,18 @@ pub fn plan_sources(
         }
         batch.truncate(config.max_samples - z_samples);
         // Each placement is refined and certified on its own, so a batch runs in parallel;
-        // the outcomes are then taken in proposal order, as one thread would, so the result
-        // does not depend on the thread count.
-        let outcomes: Vec<(Refined, Real)> = {
-            use rayon::prelude::*;
-            batch
-                .par_iter()
-                .map(|(placement, _)| {
-                    let t = Instant::now();
-                    let r = refine_one(scene, placement, config, &cert_cfg);
-                    (r, t.elapsed().as_secs_f64())
-                })
-                .collect()
+        // the outcomes are taken in proposal order, as one thread would, so the result does
+        // not depend on the thread count, and the placements left once the run has what it
+        // needs are not refined ([`ordered_until`]).
+        let refine = |(placement, _): &([Point3; 3], usize)| {
+            let t = Instant::now();
+            let r = refine_one(scene, placement, config, &cert_cfg);
+            (r, t.elapsed().as_secs_f64())
         };
-        for ((placement, from), (outcome, sample_seconds)) in batch.iter().zip(outcomes) {
+        let flow = ordered_until(&batch, refine, |k, (outcome, sample_seconds)| {
+            let (placement, from) = &batch[k];
             if grasps.len() >= config.grasps || out_of_budget(z_samples) {
-                break 'outer;
+                return ControlFlow::Break(());
             }
             z_samples += 1;
             effort_run += sample_seconds;
@@ -559,7 +557,7 @@ pub fn plan_sources(
                 Refined::Error => {
                     rejections.errors += 1;
                     progress(grasps.len(), z_samples);
-                    continue;
+                    return ControlFlow::Continue(());
                 }
                 Refined::IkFailed(cert) => {
                     rejections.ik += 1;
@@ -567,13 +565,13 @@ pub fn plan_sources(
                         rejections.by_check.add(&cert);
                     }
                     progress(grasps.len(), z_samples);
-                    continue;
+                    return ControlFlow::Continue(());
                 }
                 Refined::BilevelError => {
                     bl_run += 1;
                     rejections.errors += 1;
                     progress(grasps.len(), z_samples);
-                    continue;
+                    return ControlFlow::Continue(());
                 }
                 Refined::Finished { q, cert, seconds } => {
                     bl_run += usize::from(config.bilevel);
@@ -585,7 +583,7 @@ pub fn plan_sources(
                 rejections.by_check.add(&cert);
                 tracing::debug!("sample {z_samples} rejected: {}", cert.failure_summary());
                 progress(grasps.len(), z_samples);
-                continue;
+                return ControlFlow::Continue(());
             }
             certified += 1;
             sources[*from].certified += 1;
@@ -612,7 +610,7 @@ pub fn plan_sources(
                 if config.max_duplicate_run > 0 && duplicate_run >= config.max_duplicate_run {
                     saturated = true;
                     progress(grasps.len(), z_samples);
-                    break 'outer;
+                    return ControlFlow::Break(());
                 }
             } else {
                 duplicate_run = 0;
@@ -621,6 +619,13 @@ pub fn plan_sources(
                 effort_run = 0.0;
             }
             progress(grasps.len(), z_samples);
+            if grasps.len() >= config.grasps {
+                return ControlFlow::Break(());
+            }
+            ControlFlow::Continue(())
+        });
+        if flow.is_break() {
+            break;
         }
     }
     let drawn = [
