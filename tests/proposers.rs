@@ -464,6 +464,30 @@ fn lying_cone() -> (Object, dexgrasp::math::Iso3) {
 }
 
 #[test]
+fn the_analytic_proposer_starts_no_wrench_qp_past_the_run_deadline_and_loses_nothing() {
+    let hand = HandModel::allegro_right();
+    let (cone, pose) = lying_cone();
+    let scene = Scene::new(&hand, &cone, pose);
+    let mut late = common::default_analytic(&scene);
+    let now = std::time::Instant::now();
+    late.set_deadline(now);
+    assert!(late.propose(16, 0).unwrap().is_empty());
+    // Nor did the candidates double for want of passing triples.
+    let mut fresh = common::default_analytic(&scene);
+    assert_eq!(late.candidates().points, fresh.candidates().points);
+    // A later deadline: the proposer goes on where it stood, as if never stopped.
+    late.set_deadline(now + std::time::Duration::from_secs(3600));
+    for seed in 0..3 {
+        let (a, b) = (
+            late.propose(16, seed).unwrap(),
+            fresh.propose(16, seed).unwrap(),
+        );
+        assert!(!a.is_empty());
+        assert_eq!(a, b, "batch {seed}");
+    }
+}
+
+#[test]
 fn the_analytic_proposer_doubles_its_candidates_when_its_triples_run_out() {
     let hand = HandModel::allegro_right();
     let (cone, pose) = lying_cone();

@@ -37,7 +37,7 @@ use crate::viz::render::{render_grasp_png, RenderOptions};
 use crate::viz::scene::GraspFrame;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A source of finger placements (world frame, order thumb, index, middle).
 pub trait PlacementProposer {
@@ -49,6 +49,10 @@ pub trait PlacementProposer {
     fn drawn(&self) -> Option<usize> {
         None
     }
+
+    /// When the run's budget ends: [`plan_sources`] tells each proposer once, before its first
+    /// batch. A proposer whose batch can take long returns what it has by then.
+    fn set_deadline(&mut self, _deadline: Instant) {}
 }
 
 /// The CVAE as a [`PlacementProposer`]: z ~ N(0, I) decoded for one observed cloud.
@@ -495,6 +499,14 @@ pub fn plan_sources(
     let mut fallback_done = false;
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let start = Instant::now();
+    if let Some(deadline) = start.checked_add(Duration::from_secs_f64(
+        config.budget_seconds.clamp(0.0, 1e9),
+    )) {
+        proposers.primary.proposer.set_deadline(deadline);
+        if let Some((f, _)) = proposers.fallback.as_mut() {
+            f.proposer.set_deadline(deadline);
+        }
+    }
     let mut grasps: Vec<PlannedGrasp> = Vec::new();
     let mut spares: Vec<PlannedGrasp> = Vec::new();
     let mut rejections = Rejections::default();

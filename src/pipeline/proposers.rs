@@ -47,6 +47,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
+use std::time::Instant;
 
 /// Which source proposed a placement.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -327,6 +328,9 @@ pub struct AnalyticProposer<'s, 'a> {
     reserve: Vec<(Real, [u32; 3])>,
     /// Triples that passed the wrench QP since the candidates last doubled.
     qp_passed: usize,
+    /// The run's end ([`PlacementProposer::set_deadline`]): no QP chunk or doubling starts
+    /// after it.
+    deadline: Option<Instant>,
 }
 
 impl<'s, 'a> AnalyticProposer<'s, 'a> {
@@ -376,6 +380,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             queue: VecDeque::new(),
             reserve: Vec::new(),
             qp_passed: 0,
+            deadline: None,
         })
     }
 
@@ -458,8 +463,12 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
     /// the best reach score, in their order; fewer, down to none, once every survivor is used.
     fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
         let want = count.saturating_mul(self.screen);
+        let late = |deadline: Option<Instant>| deadline.is_some_and(|d| Instant::now() >= d);
         loop {
-            while self.queue.len() < want && self.next_survivor < self.survivors.len() {
+            while self.queue.len() < want
+                && self.next_survivor < self.survivors.len()
+                && !late(self.deadline)
+            {
                 let end = (self.next_survivor + QP_CHUNK).min(self.survivors.len());
                 let (attempts, _) = select_attempts(
                     &self.survivors[self.next_survivor..end],
@@ -472,7 +481,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
                 self.qp_passed += attempts.len();
                 self.queue.extend(attempts);
             }
-            if self.queue.len() >= want || !self.densify() {
+            if self.queue.len() >= want || late(self.deadline) || !self.densify() {
                 break;
             }
         }
@@ -508,6 +517,10 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
             .into_iter()
             .map(|a| a.map(|m| self.candidates.points[m as usize]))
             .collect())
+    }
+
+    fn set_deadline(&mut self, deadline: Instant) {
+        self.deadline = Some(deadline);
     }
 }
 
@@ -682,6 +695,10 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
 
     fn drawn(&self) -> Option<usize> {
         Some(self.drawn)
+    }
+
+    fn set_deadline(&mut self, deadline: Instant) {
+        self.inner.set_deadline(deadline);
     }
 }
 
