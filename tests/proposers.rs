@@ -488,6 +488,32 @@ fn the_analytic_proposer_starts_no_wrench_qp_past_the_run_deadline_and_loses_not
 }
 
 #[test]
+fn a_budget_no_clock_reaches_leaves_the_sample_cap_to_end_the_run() {
+    let hand = HandModel::allegro_right();
+    let object = sugar_box();
+    let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &object, rest.body_to_world);
+    for budget in [Real::NAN, Real::INFINITY, 1e30] {
+        let mut hopeless = common::Hopeless(0);
+        let proposers = Proposers {
+            primary: TaggedProposer {
+                source: ProposalSource::Cvae,
+                proposer: &mut hopeless,
+            },
+            fallback: None,
+        };
+        let config = PlanConfig {
+            budget_seconds: budget,
+            max_samples: 20,
+            ..PlanConfig::default()
+        };
+        let report = plan_sources(&scene, proposers, &config, |_, _| {}).unwrap();
+        assert_eq!(report.z_samples, 20, "budget {budget}");
+        assert!(report.grasps.is_empty());
+    }
+}
+
+#[test]
 fn the_analytic_proposer_doubles_its_candidates_when_its_triples_run_out() {
     let hand = HandModel::allegro_right();
     let (cone, pose) = lying_cone();

@@ -499,9 +499,15 @@ pub fn plan_sources(
     let mut fallback_done = false;
     let cert_cfg = CertifyConfig::for_scene(scene).with_options(&config.refine.certificate);
     let start = Instant::now();
-    if let Some(deadline) = start.checked_add(Duration::from_secs_f64(
-        config.budget_seconds.clamp(0.0, 1e9),
-    )) {
+    // The budget's end, once: none for a budget no clock reaches (∞, NaN, past `Instant`'s range).
+    let deadline = if config.budget_seconds <= 0.0 {
+        Some(start)
+    } else {
+        Duration::try_from_secs_f64(config.budget_seconds)
+            .ok()
+            .and_then(|d| start.checked_add(d))
+    };
+    if let Some(deadline) = deadline {
         proposers.primary.proposer.set_deadline(deadline);
         if let Some((f, _)) = proposers.fallback.as_mut() {
             f.proposer.set_deadline(deadline);
@@ -516,9 +522,8 @@ pub fn plan_sources(
     let mut effort_run: Real = 0.0;
     let mut batch_index = 0u64;
     let (mut duplicate_run, mut saturated) = (0usize, false);
-    let out_of_budget = |z: usize| {
-        z >= config.max_samples || start.elapsed().as_secs_f64() >= config.budget_seconds
-    };
+    let out_of_budget =
+        |z: usize| z >= config.max_samples || deadline.is_some_and(|d| Instant::now() >= d);
     while grasps.len() < config.grasps && !out_of_budget(z_samples) {
         let seed = crate::seed::indexed_seed(config.seed, batch_index);
         let n = config.batch.max(1);
@@ -557,7 +562,7 @@ pub fn plan_sources(
         };
         let flow = ordered_until(&batch, refine, |k, (outcome, sample_seconds)| {
             let (placement, from) = &batch[k];
-            if grasps.len() >= config.grasps || out_of_budget(z_samples) {
+            if out_of_budget(z_samples) {
                 return ControlFlow::Break(());
             }
             z_samples += 1;
