@@ -17,8 +17,10 @@
 //!    limits through the solver's clamping.
 //! 2. *Full*: from phase 1, the tangential tip residuals w_p·bₖᵀ(Kᵢ − tᵢ) (bₖ ⊥ n̂ᵢ; the
 //!    band governs the normal part) with the band and clearance hinges of `constraints`. If
-//!    the hinges cannot all hold, w_p is lowered step by step (warm-started); if they still
-//!    fail, a weak-w_p solve from the raw seed is the fallback.
+//!    the hinges cannot all hold, w_p is lowered step by step (warm-started). Phase 2 runs on
+//!    the best-scored basins ([`PHASE2_SEEDS`]) until one succeeds; only if none of them has
+//!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
+//!    until one holds.
 //!
 //! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
 //! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
@@ -381,8 +383,11 @@ fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
     Some(Iso3::from_parts(Translation3::from(p), rotation))
 }
 
-/// Seeds (distinct phase-1 basins, best score first) that get phase 2 and the fallback; more
-/// follow only while none of them has the constraints holding.
+/// Seeds (distinct phase-1 basins, best score first) that get phase 2 and, when none of
+/// them has the constraints holding, the fallback. Before, each seed's fallback ran as soon as
+/// its own continuation failed, and more seeds followed while none held: on 384 screened
+/// placements of the six real scans those fallbacks certified no grasp that the deferred
+/// ones miss, and took a third of phase 2's time on the lying cracker box.
 const PHASE2_SEEDS: usize = 5;
 
 /// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
@@ -628,21 +633,64 @@ impl Reach {
         } = self;
         let mut best: Option<(HandConfig, usize, bool, Real)> = None;
         let tol = config.ik_position_tolerance;
-        for (rank, (_, k, q1)) in basins.into_iter().enumerate() {
-            // After the best-scored few, more basins only while none has the constraints holding.
-            if rank >= PHASE2_SEEDS && best.as_ref().is_some_and(|b| b.2) {
-                break;
-            }
-            let seed = &seeds[k];
-            let reach = IkProblem {
-                scene,
-                config,
-                targets: &targets,
-                collider: &collider,
-                knuckles: &knuckles,
-                normals: &normals,
-                phase: Phase::Reach,
+        let reach = IkProblem {
+            scene,
+            config,
+            targets: &targets,
+            collider: &collider,
+            knuckles: &knuckles,
+            normals: &normals,
+            phase: Phase::Reach,
+        };
+        // The full problem (hinges included) at a scaled position weight, solved from `from`.
+        let solve_full = |factor: Real, from: &HandConfig| {
+            let scaled = RefineConfig {
+                ik_position_weight: config.ik_position_weight * factor,
+                ..*config
             };
+            let mut full = IkProblem {
+                config: &scaled,
+                phase: Phase::Full,
+                ..reach
+            };
+            config.solver.solve(model, &mut full, from, &free)
+        };
+        // Fallback: the hinges from a raw seed under the weakest position weight, which finds
+        // a feasible configuration farther from the targets; seeds in rank order until one
+        // holds (it becomes the best: nothing before it held).
+        let fallback = |seeds_in_rank: &[usize],
+                        attempts: &mut Vec<SolveStats>,
+                        best: &mut Option<(HandConfig, usize, bool, Real)>|
+         -> Result<(), OptimisationError> {
+            for &k in seeds_in_rank {
+                let (q3, s3) = solve_full(FALLBACK_WEIGHT_FACTOR, &seeds[k])?;
+                attempts[k] = attempts[k].then(&s3);
+                let (ok, err) = assess(scene, &scorer, config, &q3, &targets, &normals);
+                if ok {
+                    *best = Some((q3, k, ok, err));
+                    break;
+                }
+            }
+            Ok(())
+        };
+        let holds =
+            |best: &Option<(HandConfig, usize, bool, Real)>| best.as_ref().is_some_and(|b| b.2);
+        let use_fallback = !config.ik_targets_required;
+        // Seeds whose continuation ran, in rank order; those before `fallen` had their fallback.
+        let mut tried = Vec::with_capacity(PHASE2_SEEDS);
+        let mut fallen = 0;
+        for (rank, (_, k, q1)) in basins.into_iter().enumerate() {
+            // After the best-scored few, the fallbacks, then more basins only while nothing holds.
+            if rank >= PHASE2_SEEDS {
+                if use_fallback && !holds(&best) {
+                    fallback(&tried[fallen..], &mut attempts, &mut best)?;
+                    fallen = tried.len();
+                }
+                if holds(&best) {
+                    break;
+                }
+            }
+            tried.push(k);
             // Phase 2: the band and clearance hinges join; where they conflict with the targets
             // the position weight is lowered step by step (warm-started), so the first success
             // is the closest the continuation finds.
@@ -651,19 +699,6 @@ impl Reach {
             // (constraints hold, position error) of `q`, kept in step with it; the loop below
             // runs at least once (the factor list is a non-empty constant).
             let mut verdict = (false, Real::INFINITY);
-            // The full problem (hinges included) at a scaled position weight, solved from `from`.
-            let solve_full = |factor: Real, from: &HandConfig| {
-                let scaled = RefineConfig {
-                    ik_position_weight: config.ik_position_weight * factor,
-                    ..*config
-                };
-                let mut full = IkProblem {
-                    config: &scaled,
-                    phase: Phase::Full,
-                    ..reach
-                };
-                config.solver.solve(model, &mut full, from, &free)
-            };
             for factor in PHASE2_WEIGHT_FACTORS {
                 let (q2, s2) = solve_full(factor, &q)?;
                 q = q2;
@@ -671,17 +706,6 @@ impl Reach {
                 verdict = assess(scene, &scorer, config, &q, &targets, &normals);
                 if verdict.0 || (config.ik_targets_required && verdict.1 > tol) {
                     break;
-                }
-            }
-            if !verdict.0 && !config.ik_targets_required {
-                // Fallback: the hinges from the raw seed under the weakest position weight,
-                // which finds a feasible configuration farther from the targets.
-                let (q3, s3) = solve_full(FALLBACK_WEIGHT_FACTOR, seed)?;
-                stats = stats.then(&s3);
-                let v3 = assess(scene, &scorer, config, &q3, &targets, &normals);
-                if v3.0 {
-                    q = q3;
-                    verdict = v3;
                 }
             }
             attempts[k] = stats;
@@ -700,6 +724,9 @@ impl Reach {
             if success && config.ik_first_success {
                 break;
             }
+        }
+        if use_fallback && !holds(&best) {
+            fallback(&tried[fallen..], &mut attempts, &mut best)?;
         }
         let (config_q, seed, constraints_hold, position_error) = best.ok_or_else(|| {
             OptimisationError::BadInput("no wrist seed for this placement".into())
