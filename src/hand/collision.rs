@@ -633,16 +633,25 @@ impl HandCollider {
                     + Vec3::repeat(inflate)
             }
         };
-        object
-            .samples
-            .for_each_near(&(center - world_half), &(center + world_half), |_, x| {
+        // d ≥ the largest per-axis excess (a hull: the distance beyond its bounding sphere),
+        // which is 1-Lipschitz in the sample's position.
+        let excess = |local: &Point3| match hull {
+            Some(_) => local.coords.norm() - bound,
+            None => (local.coords.abs() - half_extents).max(),
+        };
+        object.samples.for_each_near_pruned(
+            &(center - world_half),
+            &(center + world_half),
+            &mut best,
+            // A cell all of whose samples have an excess at or above the best is skipped, as
+            // each of them would be below; the slack covers the bound's own rounding.
+            |best, centre, radius| {
+                excess(&pose.inverse_transform_point(centre)) - radius - 1e-12 < best.distance
+            },
+            |best, _, x| {
                 let local = pose.inverse_transform_point(x);
-                // d ≥ the largest per-axis excess: such a sample cannot improve the best.
-                let excess = match hull {
-                    Some(_) => local.coords.norm() - bound,
-                    None => (local.coords.abs() - half_extents).max(),
-                };
-                if excess >= best.distance {
+                // Such a sample cannot improve the best.
+                if excess(&local) >= best.distance {
                     return;
                 }
                 let (d, on_box, n_local) = match hull {
@@ -650,14 +659,15 @@ impl HandCollider {
                     None => box_signed_distance(&half_extents, &local),
                 };
                 if d < best.distance {
-                    best = Witness {
+                    *best = Witness {
                         distance: d,
                         on_hand: pose * on_box,
                         on_obstacle: *x,
                         normal: -(pose.rotation * n_local),
                     };
                 }
-            });
+            },
+        );
         // Only near contact is the sampling error (about a millimetre) worth parry's exact
         // query, which visits every triangle within reach.
         if best.distance < EXACT_REACH {
