@@ -102,20 +102,29 @@ impl PointGrid {
         (k * self.dims[1] + j) * self.dims[0] + i
     }
 
-    /// Calls `f(index, point)` for every point in cells overlapping the box `[lo, hi]` (a
-    /// superset of the points inside it).
-    pub fn for_each_near(&self, lo: &Point3, hi: &Point3, mut f: impl FnMut(usize, &Point3)) {
+    /// The lowest and highest cell coordinates of the cells overlapping the box `[lo, hi]`;
+    /// `None` when no point can lie in it.
+    fn cell_range(&self, lo: &Point3, hi: &Point3) -> Option<([usize; 3], [usize; 3])> {
         if self.points.is_empty() {
-            return;
+            return None;
         }
         for a in 0..3 {
             let top = self.origin[a] + self.cell * self.dims[a] as Real;
             if hi[a] < self.origin[a] || lo[a] > top {
-                return;
+                return None;
             }
         }
         let l = [0, 1, 2].map(|a| self.coord(lo[a], a));
         let h = [0, 1, 2].map(|a| self.coord(hi[a], a));
+        Some((l, h))
+    }
+
+    /// Calls `f(index, point)` for every point in cells overlapping the box `[lo, hi]` (a
+    /// superset of the points inside it).
+    pub fn for_each_near(&self, lo: &Point3, hi: &Point3, mut f: impl FnMut(usize, &Point3)) {
+        let Some((l, h)) = self.cell_range(lo, hi) else {
+            return;
+        };
         for k in l[2]..=h[2] {
             for j in l[1]..=h[1] {
                 let row = (k * self.dims[1] + j) * self.dims[0];
@@ -140,17 +149,9 @@ impl PointGrid {
         keep: impl Fn(&S, &Point3, Real) -> bool,
         mut f: impl FnMut(&mut S, usize, &Point3),
     ) {
-        if self.points.is_empty() {
+        let Some((l, h)) = self.cell_range(lo, hi) else {
             return;
-        }
-        for a in 0..3 {
-            let top = self.origin[a] + self.cell * self.dims[a] as Real;
-            if hi[a] < self.origin[a] || lo[a] > top {
-                return;
-            }
-        }
-        let l = [0, 1, 2].map(|a| self.coord(lo[a], a));
-        let h = [0, 1, 2].map(|a| self.coord(hi[a], a));
+        };
         for k in l[2]..=h[2] {
             for j in l[1]..=h[1] {
                 let row = (k * self.dims[1] + j) * self.dims[0];
