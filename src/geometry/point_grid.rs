@@ -122,18 +122,7 @@ impl PointGrid {
     /// Calls `f(index, point)` for every point in cells overlapping the box `[lo, hi]` (a
     /// superset of the points inside it).
     pub fn for_each_near(&self, lo: &Point3, hi: &Point3, mut f: impl FnMut(usize, &Point3)) {
-        let Some((l, h)) = self.cell_range(lo, hi) else {
-            return;
-        };
-        for k in l[2]..=h[2] {
-            for j in l[1]..=h[1] {
-                let row = (k * self.dims[1] + j) * self.dims[0];
-                let (s, e) = (self.cell_start[row + l[0]], self.cell_start[row + h[0] + 1]);
-                for &i in &self.order[s as usize..e as usize] {
-                    f(i as usize, &self.points[i as usize]);
-                }
-            }
-        }
+        self.for_each_near_pruned(lo, hi, &mut (), |_, _, _| true, |_, i, p| f(i, p));
     }
 
     /// [`PointGrid::for_each_near`], cell by cell in the same order, with a test first:

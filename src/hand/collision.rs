@@ -644,7 +644,8 @@ impl HandCollider {
             &(center + world_half),
             &mut best,
             // A cell all of whose samples have an excess at or above the best is skipped, as
-            // each of them would be below; the slack covers the bound's own rounding.
+            // the per-sample test below would skip each of them; the slack covers the
+            // bound's own rounding.
             |best, centre, radius| {
                 excess(&pose.inverse_transform_point(centre)) - radius - 1e-12 < best.distance
             },
