@@ -76,7 +76,14 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
     let batch = build_batch(data, &groups, &config, &mut rng);
     let group_ms = 1e3 * t_group.elapsed().as_secs_f64();
     // Warm-up (allocator, thread pool).
-    (net, _) = train::train_step(net, &mut optim, &config, &batch, &device);
+    (net, _) = train::train_step(
+        net,
+        &mut optim,
+        &config,
+        config.learning_rate,
+        &batch,
+        &device,
+    );
     let t0 = Instant::now();
     let mut build = 0.0;
     let mut last = 0.0;
@@ -84,7 +91,14 @@ fn bench_training(variant: Variant, data: &TrainData, steps: usize) {
         let tb = Instant::now();
         let batch = build_batch(data, &groups, &config, &mut rng);
         build += tb.elapsed().as_secs_f64();
-        let (n, l) = train::train_step(net, &mut optim, &config, &batch, &device);
+        let (n, l) = train::train_step(
+            net,
+            &mut optim,
+            &config,
+            config.learning_rate,
+            &batch,
+            &device,
+        );
         net = n;
         last = l.total;
     }

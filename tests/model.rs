@@ -258,7 +258,8 @@ fn split_step_gradient_equals_the_whole_batch_gradient() {
 
     let device = cpu_device().autodiff();
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
-        let cfg = tiny_config(variant, 1);
+        let mut cfg = tiny_config(variant, 1);
+        cfg.kl_weight = 0.5;
         let data = sphere_data(5, 4, 300, 9);
         // Unequal clouds: the sub-batches get different row counts and weights.
         let groups = [
@@ -277,8 +278,18 @@ fn split_step_gradient_equals_the_whole_batch_gradient() {
         let l = loss(
             &net.forward(&cfg.cvae, &t, false),
             t.grasps.clone().unwrap(),
+            cfg.kl_weight,
         );
         let total = l.total.clone().into_scalar::<f32>() as f64;
+        // The step weighs the KL term by the config's α, not the original code's constant.
+        let weighed = 10.0 * terms.recon + cfg.kl_weight as f64 * terms.kl;
+        assert!(
+            (terms.total - weighed).abs() < 1e-5 * weighed.abs().max(1.0),
+            "{variant:?}: {} against 10 · {} + α · {}",
+            terms.total,
+            terms.recon,
+            terms.kl
+        );
         let whole = GradientsParams::from_grads(l.total.backward(), &net);
 
         assert!(

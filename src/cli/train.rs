@@ -1,6 +1,7 @@
 //! The `train` binary's arguments and their translation into a [`TrainJob`].
 
-use crate::model::training::{Duration, TrainConfig, TrainError, TrainJob};
+use crate::model::cvae::KL_WEIGHT;
+use crate::model::training::{Duration, LrSchedule, TrainConfig, TrainError, TrainJob};
 use crate::model::{CvaeConfig, Variant};
 use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
@@ -8,7 +9,7 @@ use std::path::PathBuf;
 /// Train the PointNet++ conditional VAE that proposes thumb, index and middle fingertip
 /// contacts from an object point cloud (paper §3.3.2), on datasets written by gen_dataset.
 ///
-/// Loss: 10 · L1 reconstruction + 0.01 · KL (Eq. 3), Adam. Each step's clouds are subsampled
+/// Loss: 10 · L1 reconstruction + α · KL (Eq. 3; α = --kl-weight, 0.01 by default), Adam. Each step's clouds are subsampled
 /// to --points points, centred, turned by a random yaw and shifted by up to --max-shift
 /// (the grasp with them). Writes to --out: the model (weights.bpk + config.json, for
 /// `infer --model DIR`), loss.csv and loss.png, and checkpoint/ for --resume. The last line
@@ -54,9 +55,18 @@ pub struct TrainArgs {
     /// shared-cloud only: grasps per cloud instance within a batch (must divide --batch).
     #[arg(long, default_value_t = 8, value_parser = super::positive_int::<usize>)]
     pub grasps_per_cloud: usize,
-    /// Adam learning rate.
+    /// Adam learning rate (the peak rate under --lr-schedule cosine).
     #[arg(long, default_value_t = 2e-4, value_parser = super::positive_real)]
     pub lr: f64,
+    /// Learning-rate schedule: constant (the original code), or cosine annealing from --lr at
+    /// the first step to 1 % of it at the last (--steps/--epochs set the length).
+    #[arg(long, value_enum, default_value_t = LrSchedule::Constant)]
+    pub lr_schedule: LrSchedule,
+    /// α, the weight of the KL term in Eq. (3) against 10 · L1 in metres: a nat of latent
+    /// information is worth α / 10 m of mean coordinate error. Smaller α lets z carry more of
+    /// the grasp (lower reconstruction error, a looser fit of the prior).
+    #[arg(long, default_value_t = KL_WEIGHT, value_parser = non_negative_f32)]
+    pub kl_weight: f32,
     /// Points fed to the network per cloud.
     #[arg(long, default_value_t = 1024, value_parser = super::positive_int::<usize>)]
     pub points: usize,
@@ -121,6 +131,8 @@ impl TryFrom<TrainArgs> for TrainJob {
             batch: args.batch,
             grasps_per_cloud: args.grasps_per_cloud,
             learning_rate: args.lr,
+            lr_schedule: args.lr_schedule,
+            kl_weight: args.kl_weight,
             duration: match (args.epochs, args.steps) {
                 (_, Some(s)) => Duration::Steps(s),
                 (Some(e), None) => Duration::Epochs(e),

@@ -9,7 +9,8 @@ use rand::Rng;
 
 /// Weight of the L1 reconstruction term in Eq. (3) (the original code's value).
 pub const RECON_WEIGHT: f32 = 10.0;
-/// Weight `α` of the KL term in Eq. (3) (the original code's value).
+/// Weight `α` of the KL term in Eq. (3) (the original code's value; `train --kl-weight`
+/// overrides it).
 pub const KL_WEIGHT: f32 = 0.01;
 
 /// The CVAE network. Which parts exist depends on [`Variant`]:
@@ -149,7 +150,7 @@ impl CvaeNet {
 /// The two terms of Eq. (3) for a batch, and their weighted sum.
 #[derive(Debug, Clone)]
 pub struct Loss {
-    /// `10 · L_rec + 0.01 · D_KL`, a scalar tensor `[1]`.
+    /// `10 · L_rec + α · D_KL`, a scalar tensor `[1]`.
     pub total: Tensor<1>,
     /// `L_rec`: mean absolute coordinate error, metres.
     pub recon: Tensor<1>,
@@ -157,16 +158,18 @@ pub struct Loss {
     pub kl: Tensor<1>,
 }
 
-/// Eq. (3): `L = 10 · L_rec(P, P̄) + 0.01 · D_KL(E(z | P̄, Ô) ‖ N(0, I))`.
+/// Eq. (3): `L = 10 · L_rec(P, P̄) + α · D_KL(E(z | P̄, Ô) ‖ N(0, I))`, `α = kl_weight`
+/// ([`KL_WEIGHT`] in the original code).
 ///
 /// # Math
 /// `L_rec = mean |P − P̄|` over the batch and the 9 coordinates (the element-wise L1 norm,
 /// averaged as the original code does); for a diagonal Gaussian posterior `N(μ, diag σ²)`,
-/// `D_KL = −½ Σ_j (1 + log σ_j² − μ_j² − σ_j²)`, averaged over the batch.
-pub fn loss(forward: &Forward, target: Tensor<2>) -> Loss {
+/// `D_KL = −½ Σ_j (1 + log σ_j² − μ_j² − σ_j²)`, averaged over the batch. `L_rec` is in
+/// metres, so `α` prices a nat of latent information at `α / 10` metres of mean error.
+pub fn loss(forward: &Forward, target: Tensor<2>, kl_weight: f32) -> Loss {
     let recon = (forward.prediction.clone() - target).abs().mean();
     let kl = kl_divergence(forward.mu.clone(), forward.logvar.clone());
-    let total = recon.clone().mul_scalar(RECON_WEIGHT) + kl.clone().mul_scalar(KL_WEIGHT);
+    let total = recon.clone().mul_scalar(RECON_WEIGHT) + kl.clone().mul_scalar(kl_weight);
     Loss { total, recon, kl }
 }
 

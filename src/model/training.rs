@@ -13,7 +13,7 @@
 use super::checkpoint::{
     checkpoint_dir, io_err, read_checkpoint, write_checkpoint, CheckpointState, CHECKPOINT_FORMAT,
 };
-use super::cvae::{fingertip_distance_sum, loss, CvaeNet};
+use super::cvae::{fingertip_distance_sum, loss, CvaeNet, KL_WEIGHT};
 use super::data::{build_batch, split, validation_batches, Batch, Plan, TrainData};
 use super::store::{save_model, write_atomic, ModelFile, FORMAT};
 use super::{validate_cloud, CvaeConfig, ModelError, Variant};
@@ -24,6 +24,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -47,8 +48,14 @@ pub struct TrainConfig {
     /// SharedCloud only: grasps that share one cloud instance (one augmentation, one
     /// PointNet++ pass) within a batch.
     pub grasps_per_cloud: usize,
-    /// Adam learning rate (paper's code: 2e-4).
+    /// Adam learning rate (paper's code: 2e-4); the peak rate under [`LrSchedule::Cosine`].
     pub learning_rate: f64,
+    /// How the learning rate changes over the run.
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
+    /// `α`, the weight of Eq. (3)'s KL term (paper's code: [`KL_WEIGHT`]).
+    #[serde(default = "default_kl_weight")]
+    pub kl_weight: f32,
     /// Adam's other constants.
     #[serde(default)]
     pub adam: AdamConfig,
@@ -77,6 +84,8 @@ impl Default for TrainConfig {
             batch: 32,
             grasps_per_cloud: 8,
             learning_rate: 2e-4,
+            lr_schedule: LrSchedule::Constant,
+            kl_weight: KL_WEIGHT,
             adam: AdamConfig::default(),
             duration: Duration::Epochs(10),
             seed: 0,
@@ -86,6 +95,46 @@ impl Default for TrainConfig {
             max_shift: 0.05,
             val_every: 100,
             checkpoint_every: 500,
+        }
+    }
+}
+
+fn default_kl_weight() -> f32 {
+    KL_WEIGHT
+}
+
+/// The learning rate as a function of the step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// The same rate at every step (the original code).
+    #[default]
+    Constant,
+    /// Cosine annealing from the rate at the first step to [`COSINE_FLOOR`] of it at the last.
+    Cosine,
+}
+
+/// The fraction of the peak rate that [`LrSchedule::Cosine`] ends at.
+pub const COSINE_FLOOR: f64 = 0.01;
+
+impl LrSchedule {
+    /// The rate of step `step` (0-based) of `total`, for the peak rate `peak`.
+    ///
+    /// # Math
+    /// Cosine: `η_t = η (f + (1 − f) · ½ (1 + cos(π t / (T − 1))))`, `f` = [`COSINE_FLOOR`], so
+    /// `η_0 = η` and `η_{T−1} = f η`. Past `T − 1` (a resumed run whose total shrank) it stays
+    /// at `f η`.
+    pub fn rate(self, peak: f64, step: u64, total: u64) -> f64 {
+        match self {
+            Self::Constant => peak,
+            Self::Cosine => {
+                let t = if total <= 1 {
+                    0.0
+                } else {
+                    (step as f64 / (total - 1) as f64).min(1.0)
+                };
+                peak * (COSINE_FLOOR + (1.0 - COSINE_FLOOR) * 0.5 * (1.0 + (PI * t).cos()))
+            }
         }
     }
 }
@@ -260,6 +309,9 @@ fn check(data: &TrainData, config: &TrainConfig) -> Result<(), TrainError> {
     if !(config.learning_rate.is_finite() && config.learning_rate > 0.0) {
         return bad("--lr must be a positive number".into());
     }
+    if !(config.kl_weight.is_finite() && config.kl_weight >= 0.0) {
+        return bad("--kl-weight must be a finite number ≥ 0".into());
+    }
     let a = &config.adam;
     if !((0.0..1.0).contains(&a.beta_1)
         && (0.0..1.0).contains(&a.beta_2)
@@ -335,7 +387,7 @@ pub fn adam(config: &TrainConfig) -> ModuleOptimizer {
 /// The terms of Eq. (3) for one step, as numbers.
 #[derive(Debug, Clone, Copy)]
 pub struct StepLoss {
-    /// `10 · L_rec + 0.01 · D_KL`.
+    /// `10 · L_rec + α · D_KL`.
     pub total: f64,
     /// `L_rec`, metres.
     pub recon: f64,
@@ -362,17 +414,18 @@ fn replica(net: &CvaeNet) -> CvaeNet {
     net.clone().map(&mut Detach)
 }
 
-/// One optimiser step on `batch`: forward (`z = μ + σ ε`), Eq. (3), backward, Adam.
-/// `device` must be an autodiff device holding `net`.
+/// One optimiser step on `batch`: forward (`z = μ + σ ε`), Eq. (3), backward, Adam at rate
+/// `learning_rate`. `device` must be an autodiff device holding `net`.
 pub fn train_step(
     net: CvaeNet,
     optim: &mut ModuleOptimizer,
     config: &TrainConfig,
+    learning_rate: f64,
     batch: &Batch,
     device: &Device,
 ) -> (CvaeNet, StepLoss) {
     let (grads, out) = step_gradients(&net, config, batch, device);
-    (optim.step(config.learning_rate, net, grads), out)
+    (optim.step(learning_rate, net, grads), out)
 }
 
 /// The gradient of Eq. (3) on `batch` and the loss terms, computed on [`STEP_REPLICAS`]
@@ -397,7 +450,11 @@ pub fn step_gradients(
             let net = replica(net);
             let t = part.to_tensors(&config.cvae, device);
             let fwd = net.forward(&config.cvae, &t, false);
-            let l = loss(&fwd, t.grasps.clone().expect("training grasps"));
+            let l = loss(
+                &fwd,
+                t.grasps.clone().expect("training grasps"),
+                config.kl_weight,
+            );
             let w = part.len() as f64 / n;
             let grads = GradientsParams::from_grads(l.total.clone().mul_scalar(w).backward(), &net);
             let terms = [l.total, l.recon, l.kl].map(|v| w * v.into_scalar::<f32>() as f64);
@@ -517,7 +574,8 @@ pub fn run(
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         rng.set_stream(step.wrapping_mul(2) + 2);
         let batch = build_batch(data, groups, config, &mut rng);
-        let (next, l) = train_step(net, &mut optim, config, &batch, &device);
+        let rate = config.lr_schedule.rate(config.learning_rate, step, total);
+        let (next, l) = train_step(net, &mut optim, config, rate, &batch, &device);
         net = next;
         last_loss = l.total;
         acc_loss += l.total;
@@ -600,4 +658,35 @@ fn loss_png(history: &[LogRow]) -> Vec<u8> {
         .map(|r| (r.step as f64, r.val_recon_cm))
         .collect();
     crate::viz::plot::loss_png(&loss, &val)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cosine_rate_starts_at_the_peak_halves_midway_and_ends_at_the_floor() {
+        let (peak, total) = (5e-4, 1001);
+        let s = LrSchedule::Cosine;
+        assert_eq!(s.rate(peak, 0, total), peak);
+        let mid = peak * (COSINE_FLOOR + (1.0 - COSINE_FLOOR) * 0.5);
+        assert!((s.rate(peak, 500, total) - mid).abs() < 1e-15);
+        assert!((s.rate(peak, 1000, total) - COSINE_FLOOR * peak).abs() < 1e-15);
+        assert!((s.rate(peak, 5000, total) - COSINE_FLOOR * peak).abs() < 1e-15);
+        let rates: Vec<f64> = (0..total).map(|t| s.rate(peak, t, total)).collect();
+        assert!(rates.windows(2).all(|w| w[1] <= w[0]), "not decreasing");
+        assert_eq!(s.rate(peak, 0, 1), peak);
+        assert!((0..total).all(|t| LrSchedule::Constant.rate(peak, t, total) == peak));
+    }
+
+    #[test]
+    fn a_config_written_before_the_schedule_and_alpha_existed_reads_as_the_original_code() {
+        let mut old = serde_json::to_value(TrainConfig::default()).unwrap();
+        let map = old.as_object_mut().unwrap();
+        assert!(map.remove("lr_schedule").is_some() && map.remove("kl_weight").is_some());
+        let back: TrainConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back.lr_schedule, LrSchedule::Constant);
+        assert_eq!(back.kl_weight, KL_WEIGHT);
+        assert_eq!(back, TrainConfig::default());
+    }
 }
