@@ -22,6 +22,9 @@
 //! per source, and the CVAE's draws) and `analytic` alone (the dataset's pruning chain on the observed
 //! cloud; its set-up is the proposer's construction).
 //!
+//! The model is the shipped one in `data/model`, or the folder `$DEXGRASP_MODEL` names (a
+//! `train --out` folder), to compare a new model with it.
+//!
 //! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose
 //! seen by one camera drawn from gen_dataset's view distribution (seed = the object's index),
 //! planned on that single view (`Object::from_view`: the hand kept out of the hidden space,
@@ -300,11 +303,13 @@ fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
 
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
-    let model = Proposer::load(&PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/data/model"
-    )))
-    .expect("the shipped model in data/model");
+    let model_dir = std::env::var_os("DEXGRASP_MODEL").map_or_else(
+        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/data/model")),
+        PathBuf::from,
+    );
+    let model = Proposer::load(&model_dir)
+        .unwrap_or_else(|e| panic!("the model in {}: {e}", model_dir.display()));
+    println!("model: {}", model_dir.display());
     let hand = HandModel::allegro_right();
     let ycb = ycb_dir();
     let mut objects: Vec<(String, Object)> = catalogue()

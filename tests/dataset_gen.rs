@@ -152,6 +152,13 @@ fn same_bytes_for_any_thread_count_and_for_merged_shards() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("shard 1/2 is missing"), "{e}");
+    // Read as a dataset (e.g. by `train`), a shard is refused with the merge to run, rather
+    // than looking empty: its grasps are in per-unit messages.
+    let e = read_dataset(&s0).unwrap_err().to_string();
+    assert!(
+        e.contains("s0.mcap") && e.contains("gen_dataset merge"),
+        "{e}"
+    );
     let other = dir.path().join("other.mcap");
     run(
         &GenConfig {

@@ -326,7 +326,18 @@ fn read_checked(reader: impl std::io::Read, path: &Path) -> Result<Dataset, Data
                 if meta.is_some() {
                     return Err(invalid("more than one /meta message".into()));
                 }
-                meta = Some(decode_meta(&message.data).map_err(record("/meta".into()))?);
+                let m = decode_meta(&message.data).map_err(record("/meta".into()))?;
+                // A shard keeps its grasps in per-unit messages; read as a dataset it would
+                // look empty.
+                if m["schema"] == super::units::SHARD_SCHEMA {
+                    return Err(invalid(
+                        "this is one shard of a `gen_dataset --shard K/N` run, not a dataset: \
+                         combine all N shard files with `gen_dataset merge --out FILE SHARD...` \
+                         and give FILE"
+                            .into(),
+                    ));
+                }
+                meta = Some(m);
             }
             CLOUDS_TOPIC => {
                 let c = decode_cloud(&message.data)
