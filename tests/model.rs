@@ -9,7 +9,7 @@ use dexgrasp::model::cvae::kl_divergence;
 use dexgrasp::model::data::{build_batch, TrainCloud, TrainData, TrainGrasp};
 use dexgrasp::model::sampling::{ball_query, farthest_point_sample};
 use dexgrasp::model::store::{ModelFile, FORMAT};
-use dexgrasp::model::training::{self as train, Duration, TrainConfig};
+use dexgrasp::model::training::{self as train, Duration, LrSchedule, TrainConfig};
 use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, ModelError, Proposer, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -382,12 +382,30 @@ fn resumed_run_equals_uninterrupted_run() {
     assert_eq!(pa, pb);
 
     // A different config cannot resume this checkpoint.
-    let other = TrainConfig { batch: 4, ..config };
+    let other = TrainConfig {
+        batch: 4,
+        ..config.clone()
+    };
     let err = train::run(&data, &other, parts.path(), true, &cpu_device(), |_| {}).unwrap_err();
     assert!(
         err.to_string().contains("different training config"),
         "{err}"
     );
+
+    // Under the cosine schedule every step's rate depends on the run's length: a checkpoint of
+    // a 5-step run cannot grow into a 10-step one.
+    let cosine = tempfile::tempdir().unwrap();
+    let short = TrainConfig {
+        lr_schedule: LrSchedule::Cosine,
+        ..first
+    };
+    train::run(&data, &short, cosine.path(), false, &cpu_device(), |_| {}).unwrap();
+    let long = TrainConfig {
+        lr_schedule: LrSchedule::Cosine,
+        ..config
+    };
+    let err = train::run(&data, &long, cosine.path(), true, &cpu_device(), |_| {}).unwrap_err();
+    assert!(err.to_string().contains("--lr-schedule cosine"), "{err}");
 }
 
 #[test]

@@ -9,9 +9,9 @@ use std::path::PathBuf;
 /// Train the PointNet++ conditional VAE that proposes thumb, index and middle fingertip
 /// contacts from an object point cloud (paper §3.3.2), on datasets written by gen_dataset.
 ///
-/// Loss: 10 · L1 reconstruction + α · KL (Eq. 3; α = --kl-weight, 0.01 by default), Adam. Each step's clouds are subsampled
-/// to --points points, centred, turned by a random yaw and shifted by up to --max-shift
-/// (the grasp with them). Writes to --out: the model (weights.bpk + config.json, for
+/// Loss: 10 · L1 reconstruction + α · KL (Eq. 3; α = --kl-weight, 0.01 by default), Adam.
+/// Each step's clouds are subsampled to --points points, centred, turned by a random yaw and
+/// shifted by up to --max-shift (the grasp with them). Writes to --out: the model (weights.bpk + config.json, for
 /// `infer --model DIR`), loss.csv and loss.png, and checkpoint/ for --resume. The last line
 /// printed is `val_recon_cm: X`, the held-out mean fingertip distance in cm (z = μ).
 #[derive(Parser, Debug)]
@@ -35,7 +35,8 @@ pub struct TrainArgs {
     /// Random seed (split, weights, batches, augmentation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Resume from the checkpoint in --out (same arguments; --epochs/--steps may grow).
+    /// Resume from the checkpoint in --out (same arguments; --epochs/--steps may grow, except
+    /// under --lr-schedule cosine).
     #[arg(long)]
     pub resume: bool,
     /// Hold out every grasp of this object for validation, to test generalisation to an

@@ -532,6 +532,14 @@ pub fn run(
             same.duration = config.duration;
             same.val_every = config.val_every;
             same.checkpoint_every = config.checkpoint_every;
+            // The cosine rate of every step depends on the run's length, so a resumed run
+            // of another length would not take the steps an uninterrupted one takes.
+            if config.lr_schedule == LrSchedule::Cosine && state.config.duration != config.duration
+            {
+                return Err(mismatch(
+                    "length (--steps / --epochs), which --lr-schedule cosine spreads its rate over",
+                ));
+            }
             if same.cvae != config.cvae {
                 return Err(mismatch("model config (--variant or size)"));
             }
