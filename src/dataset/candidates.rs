@@ -101,6 +101,50 @@ pub fn stable_candidates(
     (kept, dropped)
 }
 
+/// Whether a tip centred `offset` out along the outward normal at `point` (world) touches
+/// the surface where a pad can rest. With p′ and n̂ the surface point closest to `point` and
+/// its normal (as [`crate::optimisation::project_placement`] projects a placement), the tip
+/// centred at t = p′ + n̂·offset (IK's target, [`crate::optimisation::ik::targets`]) touches
+/// the surface at c = the point closest to t, where the certificate finds its contact. Where
+/// the surface curves inward more tightly than `offset` (a can's lid inside its rim), c is
+/// not p′ but the rim, and the certificate then rejects the grasp as on an edge after all of
+/// IK's work. True when c has a stable normal by `patch` (the certificate's own patch).
+pub fn tip_fits(
+    sdf: &ObjectSdf,
+    body_to_world: &Iso3,
+    point: &Point3,
+    offset: Real,
+    patch: &PatchConfig,
+) -> bool {
+    let local = body_to_world.inverse_transform_point(point);
+    let q = sdf.query(&local);
+    let touched = sdf.query(&(q.closest + q.normal * offset)).closest;
+    patch_normal_world(sdf, body_to_world, &(body_to_world * touched), patch.radius)
+        .is_ok_and(|n| n.is_stable(patch))
+}
+
+/// The candidates whose tip fits ([`tip_fits`]), in input order, and how many were dropped.
+pub fn fitting_candidates(
+    cands: &SurfacePoints,
+    sdf: &ObjectSdf,
+    body_to_world: &Iso3,
+    offset: Real,
+    patch: &PatchConfig,
+) -> (SurfacePoints, usize) {
+    let mut kept = SurfacePoints {
+        points: Vec::with_capacity(cands.len()),
+        normals: Vec::with_capacity(cands.len()),
+    };
+    for (p, n) in cands.points.iter().zip(&cands.normals) {
+        if tip_fits(sdf, body_to_world, p, offset, patch) {
+            kept.points.push(*p);
+            kept.normals.push(*n);
+        }
+    }
+    let dropped = cands.len() - kept.len();
+    (kept, dropped)
+}
+
 /// Largest tip-centre distance of each planner-finger pair: `max[a][b]` for fingers a, b in
 /// contact order (thumb, index, middle for the Allegro hand).
 #[derive(Clone, Debug, PartialEq)]
@@ -195,6 +239,79 @@ mod tests {
             .filter(|&a| a != face)
             .map(|a| gaps[a])
             .fold(Real::INFINITY, Real::min)
+    }
+
+    /// A slab whose floor (z = 20 mm, x < 0) meets a 3 mm step (x ≥ 0): a tip centred
+    /// o = 10 mm above the floor at a distance s from the step is nearer the step's convex top
+    /// edge, (s² + (o − 3 mm)²)^½ < o, exactly when s < √51 mm ≈ 7.14 mm.
+    fn step_slab() -> Object {
+        let outline = [
+            (-0.06, 0.0),
+            (0.03, 0.0),
+            (0.03, 0.023),
+            (0.0, 0.023),
+            (0.0, 0.02),
+            (-0.06, 0.02),
+        ];
+        let ring = |y: Real| -> Vec<Point3> {
+            outline
+                .iter()
+                .rev()
+                .map(|&(x, z)| Point3::new(x, y, z))
+                .collect()
+        };
+        let centre = |y: Real| Point3::new(0.001, y, 0.01);
+        let mesh = crate::geometry::primitives::loft(
+            "step slab",
+            &[ring(-0.04), ring(0.04)],
+            centre(-0.04),
+            centre(0.04),
+        );
+        Object::from_mesh("step slab", mesh, Iso3::identity(), 0.1)
+    }
+
+    #[test]
+    fn a_tip_fits_on_a_floor_only_where_it_clears_the_step_beside_it() {
+        let slab = step_slab();
+        let pose = Iso3::identity();
+        assert!(slab.sdf.signed_distance(&Point3::new(-0.03, 0.0, 0.01)) < 0.0);
+        let patch = PatchConfig::default();
+        let fits =
+            |x: Real, z: Real| tip_fits(&slab.sdf, &pose, &Point3::new(x, 0.0, z), 0.01, &patch);
+        // The boundary is at s = 7.14 mm; below it the tip touches the step's edge.
+        for s in [0.002, 0.004, 0.006, 0.0068] {
+            assert!(!fits(-s, 0.02), "s = {s}");
+        }
+        for s in [0.0076, 0.009, 0.012, 0.03] {
+            assert!(fits(-s, 0.02), "s = {s}");
+        }
+        // The step's own top, 15 mm from its edges, and a floor point with no step nearby
+        // under a shallower tip (o = 5 mm: the edge is nearer only for s < √21 mm ≈ 4.58 mm).
+        assert!(fits(0.015, 0.023));
+        assert!(tip_fits(
+            &slab.sdf,
+            &pose,
+            &Point3::new(-0.005, 0.0, 0.02),
+            0.005,
+            &patch
+        ));
+        assert!(!tip_fits(
+            &slab.sdf,
+            &pose,
+            &Point3::new(-0.004, 0.0, 0.02),
+            0.005,
+            &patch
+        ));
+        let cands = SurfacePoints {
+            points: [0.002, 0.009, 0.004, 0.012]
+                .iter()
+                .map(|&s| Point3::new(-s, 0.0, 0.02))
+                .collect(),
+            normals: vec![Vec3::z(); 4],
+        };
+        let (kept, dropped) = fitting_candidates(&cands, &slab.sdf, &pose, 0.01, &patch);
+        assert_eq!(dropped, 2);
+        assert_eq!(kept.points, vec![cands.points[1], cands.points[3]]);
     }
 
     #[test]

@@ -376,7 +376,10 @@ fn run_plan(
         None => Chain::new(
             scene,
             &config.refine.certificate,
-            &AnalyticConfig::default(),
+            &AnalyticConfig {
+                refine: config.refine,
+                ..AnalyticConfig::default()
+            },
             config.seed,
         ),
     });

@@ -3,7 +3,8 @@
 //!
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
 //!   by farthest-point sampling (seeded start, points within the table margin left out), those
-//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim), then
+//!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim) and those where a
+//!   tip centred as IK aims it would touch an unstable patch instead ([`tip_fits`]), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span; the pair distance relaxed on small objects, [`MIN_SURVIVORS`]) are
 //!   shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
@@ -30,7 +31,9 @@
 //! Built from points and normals only, the analytic proposer works for a `--cloud` object as
 //! for a mesh.
 
-use crate::dataset::candidates::{stable_candidates, HandSpan, SurfacePoints};
+use crate::dataset::candidates::{
+    fitting_candidates, stable_candidates, tip_fits, HandSpan, SurfacePoints,
+};
 use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
     thumb_opposes, PruneConfig, QpStage, Survivor,
@@ -207,6 +210,10 @@ pub struct Chain {
     /// The certificate's patch itself: on a single view, the observed normals within its
     /// radius must turn at most its `max_variation` from a contact's normal.
     pub contact_patch: PatchConfig,
+    /// How far IK centres a tip out along the normal, the middle of the solvers' band
+    /// ([`crate::optimisation::ik::targets`]), metres: a contact passes only where a tip so
+    /// centred touches a stable patch ([`tip_fits`]).
+    pub tip_offset: Real,
     /// The hand's span (stage 3).
     pub span: HandSpan,
     /// Stages 1–4; `mu` at least the certificate's friction.
@@ -250,10 +257,26 @@ impl Chain {
                 ..cert.patch
             },
             contact_patch: cert.patch,
+            tip_offset: {
+                let (lo, hi) = config.refine.band(scene);
+                0.5 * (lo + hi)
+            },
             span,
             prune,
             qps,
         }
+    }
+
+    /// Whether a tip centred [`Chain::tip_offset`] out from `point` (world) touches a stable
+    /// patch ([`tip_fits`] with the certificate's patch).
+    pub fn tip_fits(&self, scene: &Scene, point: &Point3) -> bool {
+        tip_fits(
+            &scene.object.sdf,
+            &scene.body_to_world,
+            point,
+            self.tip_offset,
+            &self.contact_patch,
+        )
     }
 
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
@@ -357,7 +380,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             config.points,
             config.table_margin,
             seed,
-            &chain.patch,
+            &chain,
         );
         let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
@@ -405,7 +428,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             asked,
             self.table_margin,
             self.seed,
-            &self.chain.patch,
+            &self.chain,
         );
         let old = self.candidates.len();
         debug_assert!(denser.len() >= old && denser.points[..old] == self.candidates.points[..]);
@@ -563,7 +586,8 @@ impl<'s, 'a> PlacementScreen<'s, 'a> {
     }
 
     /// `placement` (world frame, thumb, index, middle) projected onto the surface and tested
-    /// as `gen_dataset` tests a candidate triple: every pad's patch normal stable (on a single
+    /// as `gen_dataset` tests a candidate triple: every pad's patch normal stable, every tip
+    /// fitting ([`Chain::tip_fits`]; on a single
     /// view also every contact observed, [`Chain::observed_ok`]), pair
     /// distance, friction cones and span for this assignment (stages 1–3), and the wrench QP
     /// at the patch normals (stage 4).
@@ -598,8 +622,11 @@ impl<'s, 'a> PlacementScreen<'s, 'a> {
             self.chain
                 .observed_ok(self.scene, &cands.points[k], &cands.normals[k])
         });
+        // From the placement itself, as `refine_one` projects it and IK aims the tip.
+        let fits = placement.iter().all(|p| self.chain.tip_fits(self.scene, p));
         let passed = dropped == 0
             && seen
+            && fits
             && assignment_survives(&cands, &self.chain.span, &self.chain.prune, [0, 1, 2])
             && candidate_j(loose, &cands, [0, 1, 2], &com) <= self.chain.qps.j_max;
         if !passed {
@@ -703,15 +730,17 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
 }
 
 /// The analytic proposer's candidates: the [`farthest_points`] of `cloud` (start seeded by
-/// `seed`) whose `patch` is stable ([`stable_candidates`]: as in gen_dataset, no candidate
-/// where a pad would sit on an edge or a rim), in their order.
+/// `seed`) whose widened patch is stable ([`stable_candidates`]: as in gen_dataset, no
+/// candidate where a pad would sit on an edge or a rim) and where a tip centred as IK aims
+/// it touches a stable patch ([`Chain::tip_fits`]: not a rim beside a recessed lid), in
+/// their order.
 fn stable_farthest(
     scene: &Scene,
     cloud: &SurfacePoints,
     n: usize,
     table_margin: Real,
     seed: u64,
-    patch: &PatchConfig,
+    chain: &Chain,
 ) -> SurfacePoints {
     let picked = farthest_points(
         &cloud.points,
@@ -720,7 +749,9 @@ fn stable_farthest(
         table_margin,
         crate::seed::indexed_seed(seed, 0),
     );
-    stable_candidates(&picked, &scene.object.sdf, &scene.body_to_world, patch, 0.0).0
+    let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
+    let (stable, _) = stable_candidates(&picked, sdf, pose, &chain.patch, 0.0);
+    fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0
 }
 
 /// Up to `n` points of `points` at least `table_margin` above the table, picked by farthest
