@@ -43,6 +43,7 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real};
 use dexgrasp::model::Proposer;
+use dexgrasp::optimisation::RefineConfig;
 use dexgrasp::pipeline::plan_grasps::{
     diversity, observed_cloud, plan_sources, CvaeProposer, PlacementProposer, PlanConfig,
     PlanReport, Proposers, TaggedProposer,
@@ -205,6 +206,14 @@ fn rows(
         ProposerChoice::Mixed,
         ProposerChoice::Analytic,
     ] {
+        // As `infer` sets it for this choice.
+        let config = &PlanConfig {
+            refine: RefineConfig {
+                ik_abandon_distance: choice.ik_abandon_distance(),
+                ..config.refine
+            },
+            ..config.clone()
+        };
         let built = Instant::now();
         let mut analytic = (choice != ProposerChoice::Cvae).then(|| {
             AnalyticProposer::new(

@@ -379,3 +379,41 @@ fn a_warm_start_from_a_neighbouring_solution_reaches_a_moved_placement_cheaply()
     };
     assert!(reach_from(&scene, &moved, &config, &wrong).is_err());
 }
+
+#[test]
+fn a_placement_out_of_reach_is_given_up_after_its_best_basin() {
+    // Thumb and fingers on the two ends of a 40 cm bar: wider than the hand's span.
+    let model = HandModel::allegro_right();
+    let bar = dexgrasp::geometry::primitives::box_mesh("bar", [0.2, 0.05, 0.05]);
+    let object = Object::from_mesh("bar", bar, Iso3::identity(), 0.5);
+    let scene = Scene::new(&model, &object, Iso3::translation(0.0, 0.0, 0.05));
+    let placement = [
+        Point3::new(-0.2, 0.0, 0.06),
+        Point3::new(0.2, 0.01, 0.06),
+        Point3::new(0.2, -0.01, 0.06),
+    ];
+    let projected = project_placement(&scene, &placement).unwrap();
+    let config = RefineConfig {
+        ik_abandon_distance: 0.025,
+        ..RefineConfig::default()
+    };
+    let given_up = solve_ik(&scene, &projected, &config).unwrap();
+    assert!(given_up.abandoned);
+    assert!(given_up.position_error > config.ik_abandon_distance);
+    let never = RefineConfig::default();
+    assert_eq!(never.ik_abandon_distance, 0.0);
+    let full = solve_ik(&scene, &projected, &never).unwrap();
+    assert!(!full.abandoned);
+    assert!(full.position_error > config.ik_abandon_distance);
+    assert!(
+        full.solves() > given_up.solves(),
+        "{} solves against {}",
+        full.solves(),
+        given_up.solves()
+    );
+    // Within reach, nothing is given up.
+    let (can, pose) = upright_can();
+    let scene = Scene::new(&model, &can, pose);
+    let ring = project_placement(&scene, &ring(&scene, [0.0, 120.0, 240.0])).unwrap();
+    assert!(!solve_ik(&scene, &ring, &config).unwrap().abandoned);
+}

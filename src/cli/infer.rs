@@ -120,6 +120,7 @@ impl TryFrom<InferArgs> for InferConfig {
         // `--no-ik`: no tip band in IK.
         let refine = RefineConfig {
             ik_band: !args.no_ik,
+            ik_abandon_distance: args.proposer.ik_abandon_distance(),
             certificate: args.certify.options(),
             ..RefineConfig::default()
         };

@@ -20,7 +20,9 @@
 //!    the hinges cannot all hold, w_p is lowered step by step (warm-started). Phase 2 runs on
 //!    the best-scored basins ([`PHASE2_SEEDS`]) until one succeeds; only if none of them has
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
-//!    until one holds.
+//!    until one holds. When the best-scored basin's continuation ends with a tip farther than
+//!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
+//!    and no fallback ([`IkOutcome::abandoned`]).
 //!
 //! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
 //! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
@@ -69,6 +71,9 @@ pub struct IkOutcome {
     pub position_error: Real,
     /// One entry per seed tried, in seed order.
     pub attempts: Vec<SolveStats>,
+    /// Phase 2 stopped after the best-scored basin, whose tips ended farther than
+    /// `ik_abandon_distance` from their targets: the placement is out of the hand's reach.
+    pub abandoned: bool,
 }
 
 impl IkOutcome {
@@ -581,7 +586,7 @@ pub fn reach_placement(
 }
 
 /// The indices of the `keep` lowest `scores` (ties by index), in index order: the screen of
-/// `gen_dataset --screen` and of the analytic proposer.
+/// `gen_dataset --screen`.
 pub fn best_by_score(scores: &[Real], keep: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..scores.len()).collect();
     order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
@@ -679,6 +684,7 @@ impl Reach {
         // Seeds whose continuation ran, in rank order; those before `fallen` had their fallback.
         let mut tried = Vec::with_capacity(PHASE2_SEEDS);
         let mut fallen = 0;
+        let mut abandoned = false;
         for (rank, (_, k, q1)) in basins.into_iter().enumerate() {
             // After the best-scored few, the fallbacks, then more basins only while nothing holds.
             if rank >= PHASE2_SEEDS {
@@ -724,8 +730,12 @@ impl Reach {
             if success && config.ik_first_success {
                 break;
             }
+            if rank == 0 && config.ik_abandon_distance > 0.0 && err > config.ik_abandon_distance {
+                abandoned = true;
+                break;
+            }
         }
-        if use_fallback && !holds(&best) {
+        if use_fallback && !holds(&best) && !abandoned {
             fallback(&tried[fallen..], &mut attempts, &mut best)?;
         }
         let (config_q, seed, constraints_hold, position_error) = best.ok_or_else(|| {
@@ -738,6 +748,7 @@ impl Reach {
             constraints_hold,
             position_error,
             attempts,
+            abandoned,
         })
     }
 }

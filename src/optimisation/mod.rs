@@ -96,6 +96,10 @@ pub struct RefineConfig {
     /// IK succeeds once every tip centre is this close to its target in the tangent plane at
     /// p′ᵢ (the band bounds the normal part) and the constraints hold, metres.
     pub ik_position_tolerance: Real,
+    /// IK gives a placement up when its best-scored basin ends with a tip farther than this
+    /// from its target, metres (0, the default: never); see [`ik`]'s module docs and
+    /// [`crate::pipeline::proposers::ProposerChoice::ik_abandon_distance`].
+    pub ik_abandon_distance: Real,
     /// IK skips phase 2 from a seed whose phase-1 result agrees with an earlier seed's to this
     /// in every local coordinate (0: only exact repeats; larger is faster but coarser).
     pub ik_basin_tolerance: Real,
@@ -136,6 +140,7 @@ impl Default for RefineConfig {
             tolerance: 2e-4,
             j_target: 1e-9,
             ik_position_tolerance: 2e-3,
+            ik_abandon_distance: 0.0,
             ik_basin_tolerance: 0.0,
             ik_position_weight: 300.0,
             bilevel_anchor_weight: 5.0,
@@ -188,6 +193,7 @@ impl RefineConfig {
             ("tolerance", self.tolerance),
             ("j_target", self.j_target),
             ("ik_position_tolerance", self.ik_position_tolerance),
+            ("ik_abandon_distance", self.ik_abandon_distance),
             ("ik_basin_tolerance", self.ik_basin_tolerance),
             ("bilevel_anchor_weight", self.bilevel_anchor_weight),
         ];

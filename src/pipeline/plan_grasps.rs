@@ -398,7 +398,7 @@ fn refine_one(
     else {
         return Refined::Error;
     };
-    if !ik.constraints_hold {
+    if !ik.constraints_hold || ik.abandoned {
         return Refined::IkFailed(certify(scene, &ik.config, cert_cfg).ok());
     }
     let q = if config.bilevel {
