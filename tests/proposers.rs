@@ -255,7 +255,7 @@ fn infer_proposer_cvae_uses_the_model_alone() {
 }
 
 #[test]
-fn the_reach_screen_keeps_the_best_placements_of_each_draw() {
+fn the_reach_screen_keeps_the_best_placements_of_each_draw_margins_holding_first() {
     let hand = HandModel::allegro_right();
     let object = sugar_box();
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
@@ -282,9 +282,21 @@ fn the_reach_screen_keeps_the_best_placements_of_each_draw() {
             .score()
     };
     let scores: Vec<Real> = draw.iter().map(score).collect();
-    // The kept placements are the draw's eight best by reach score, in draw order.
+    let holds: Vec<bool> = draw
+        .iter()
+        .map(|p| screened.chain().margin_holds(&scene, p))
+        .collect();
+    let short = holds.iter().filter(|h| !**h).count();
+    assert!(short > 0 && short < 24, "{short} of 32 fall short");
+    // The kept placements are the draw's eight best by (margin falls short, reach score),
+    // in draw order.
     let mut order: Vec<usize> = (0..draw.len()).collect();
-    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        (!holds[a])
+            .cmp(&!holds[b])
+            .then(scores[a].total_cmp(&scores[b]))
+            .then(a.cmp(&b))
+    });
     let mut best: Vec<usize> = order[..8].to_vec();
     best.sort_unstable();
     let expected: Vec<[Point3; 3]> = best.iter().map(|&k| draw[k]).collect();
