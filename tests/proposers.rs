@@ -659,3 +659,40 @@ fn a_primary_that_runs_dry_leaves_the_batch_to_the_fallback() {
         .all(|g| g.source == ProposalSource::Analytic));
     check_report(&scene, &report);
 }
+
+#[test]
+fn the_analytic_candidates_leave_out_the_lid_just_inside_the_rim_of_the_real_can() {
+    use dexgrasp::dataset::candidates::stable_candidates;
+    use dexgrasp::pipeline::proposers::farthest_points;
+    let hand = HandModel::allegro_right();
+    let (can, pose) = standing_can();
+    let scene = Scene::new(&hand, &can, pose);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let config = AnalyticConfig::default();
+    let a =
+        AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap();
+    let picked = farthest_points(
+        &points,
+        &normals,
+        config.points,
+        config.table_margin,
+        dexgrasp::seed::indexed_seed(0, 0),
+    );
+    let chain = a.chain();
+    let (stable, _) = stable_candidates(&picked, &can.sdf, &pose, &chain.patch, 0.0);
+    let kept = a.candidates();
+    let dropped: Vec<&Point3> = stable
+        .points
+        .iter()
+        .filter(|p| !kept.points.contains(p))
+        .collect();
+    assert_eq!(kept.len() + dropped.len(), stable.len());
+    assert!(kept.points.iter().all(|p| chain.tip_fits(&scene, p)));
+    assert!(dropped.iter().all(|p| !chain.tip_fits(&scene, p)));
+    let top = can.mesh.transformed(&pose).aabb().unwrap().1.z;
+    // The lid lies a few millimetres below the rim's top (one of 217 on this cloud).
+    assert!(!dropped.is_empty());
+    for p in &dropped {
+        assert!(top - p.z > 0.001 && top - p.z < 0.008, "{p:?}, top {top}");
+    }
+}
