@@ -710,13 +710,13 @@ impl<'s, 'a> PlacementScreen<'s, 'a> {
             self.chain
                 .observed_ok(self.scene, &cands.points[k], &cands.normals[k])
         });
-        // From the placement itself, as `refine_one` projects it and IK aims the tip.
-        let fits = placement.iter().all(|p| self.chain.tip_fits(self.scene, p));
+        // The tip's fit last, the dearest test (three patch normals); from the placement
+        // itself, as `refine_one` projects it and IK aims the tip.
         let passed = dropped == 0
             && seen
-            && fits
             && assignment_survives(&cands, &self.chain.span, &self.chain.prune, [0, 1, 2])
-            && candidate_j(loose, &cands, [0, 1, 2], &com) <= self.chain.qps.j_max;
+            && candidate_j(loose, &cands, [0, 1, 2], &com) <= self.chain.qps.j_max
+            && placement.iter().all(|p| self.chain.tip_fits(self.scene, p));
         if !passed {
             return ScreenRank { tier: 4, j };
         }
