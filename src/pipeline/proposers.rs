@@ -553,8 +553,8 @@ fn key_order(a: (bool, Real), b: (bool, Real)) -> std::cmp::Ordering {
 impl PlacementProposer for AnalyticProposer<'_, '_> {
     /// The next `count` placements (the batch seed is not used: the order was fixed by the
     /// construction seed): of the next `screen × count` QP-passing triples, the `count` with
-    /// the best key ([`screen_key`]: those whose disturbance margin holds, by reach score,
-    /// then the others), in their order; fewer, down to none, once every survivor is used.
+    /// the best key (those whose disturbance margin holds, by reach score, then the others),
+    /// in their order; fewer, down to none, once every survivor is used.
     fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
         let want = count.saturating_mul(self.screen);
         let late = |deadline: Option<Instant>| deadline.is_some_and(|d| Instant::now() >= d);
