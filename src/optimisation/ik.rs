@@ -100,10 +100,10 @@ impl IkOutcome {
 
 /// The tip-centre targets tᵢ = p′ᵢ + n̂ᵢ·d̄.
 pub fn targets(scene: &Scene, projected: &[SurfacePoint], config: &RefineConfig) -> Vec<Point3> {
-    let (lo, hi) = config.band(scene);
+    let offset = config.tip_offset(scene);
     projected
         .iter()
-        .map(|s| s.point + s.normal * (0.5 * (lo + hi)))
+        .map(|s| s.point + s.normal * offset)
         .collect()
 }
 

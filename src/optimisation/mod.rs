@@ -184,6 +184,13 @@ impl RefineConfig {
         (lo + self.band_inset, hi - self.band_inset)
     }
 
+    /// d̄ = (d_min + d_max)/2: how far out along the normal IK centres each tip
+    /// ([`ik::targets`]).
+    pub fn tip_offset(&self, scene: &Scene) -> Real {
+        let (lo, hi) = self.band(scene);
+        0.5 * (lo + hi)
+    }
+
     /// Checks that every parameter is finite and sensible.
     pub fn validate(&self) -> Result<(), OptimisationError> {
         let nonneg = [

@@ -231,9 +231,8 @@ pub struct Chain {
     /// The certificate's patch itself: on a single view, the observed normals within its
     /// radius must turn at most its `max_variation` from a contact's normal.
     pub contact_patch: PatchConfig,
-    /// How far IK centres a tip out along the normal, the middle of the solvers' band
-    /// ([`crate::optimisation::ik::targets`]), metres: a contact passes only where a tip so
-    /// centred touches a stable patch ([`tip_fits`]).
+    /// How far IK centres a tip out along the normal ([`RefineConfig::tip_offset`]), metres:
+    /// a contact passes only where a tip so centred touches a stable patch ([`tip_fits`]).
     pub tip_offset: Real,
     /// The certificate's smallest disturbance margin (per newton of normal force).
     pub min_margin: Real,
@@ -280,10 +279,7 @@ impl Chain {
                 ..cert.patch
             },
             contact_patch: cert.patch,
-            tip_offset: {
-                let (lo, hi) = config.refine.band(scene);
-                0.5 * (lo + hi)
-            },
+            tip_offset: config.refine.tip_offset(scene),
             min_margin: cert.min_margin,
             span,
             prune,
