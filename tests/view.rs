@@ -12,6 +12,7 @@ use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::mesh_io::validate;
 use dexgrasp::geometry::object::Object;
+use dexgrasp::geometry::patch::{patch_normal, PatchConfig};
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::geometry::sample::sample_poisson_count;
 use dexgrasp::grasp::certify::{certify, CertifyConfig, CertifyOptions, Check};
@@ -309,6 +310,57 @@ fn grasps_certified_on_a_view_hold_on_the_true_mesh() {
         2 * on_truth >= certified_total,
         "{on_truth} of {certified_total} certify on the true mesh"
     );
+}
+
+/// Where the camera sees a smooth side edge-on (the outline, where contacts that oppose each
+/// other lie), the shadow's surface turns as little as the object does: the walls follow the
+/// smoothed outline, not the pixel staircase (whose walls turned 90° a pixel and gave these
+/// patches about 50° of variation), and smoothing folds no face.
+#[test]
+fn the_shadow_is_smooth_on_the_outline_of_a_smooth_side() {
+    // The lying can seen across its axis: its outline runs along both sides, at x = ±r.
+    let name = "005_tomato_soup_can";
+    let f = view_of(name, 270.0);
+    let view = f.shadow_object(name);
+    let observed = view.observed.as_ref().expect("a view");
+    let (lo, hi) = f.world.aabb().unwrap();
+    let cfg = PatchConfig::default();
+    let (mut outline, mut stable, mut worst_true) = (0usize, 0usize, 0.0 as Real);
+    for (p, n) in observed.points.iter().zip(&observed.normals) {
+        let grazing = n.dot(&(f.eye - p).normalize()).abs() < 5f64.to_radians().sin();
+        // Away from the lid and the bottom rims, where the can itself is not smooth.
+        let side = p.y > lo.y + 0.02 && p.y < hi.y - 0.02 && p.z > 0.02;
+        if !(grazing && side) {
+            continue;
+        }
+        outline += 1;
+        let on_view = patch_normal(&view.sdf, p, cfg.radius).unwrap();
+        stable += usize::from(on_view.is_stable(&cfg));
+        let body = f.pose.inverse_transform_point(p);
+        worst_true = worst_true.max(
+            patch_normal(&f.object.sdf, &body, cfg.radius)
+                .unwrap()
+                .variation,
+        );
+    }
+    eprintln!(
+        "{name}: {stable} of {outline} outline points stable on the shadow (the true can turns at most {:.1}° there)",
+        worst_true.to_degrees()
+    );
+    assert!(outline >= 20, "{outline} outline points");
+    assert!(worst_true < cfg.max_variation);
+    // Measured: 20 of 27 (8 of 27 on the staircase).
+    assert!(3 * stable >= 2 * outline, "{stable} of {outline} stable");
+    // No fold: 3 mm out along the normals of the observed points is outside the shadow, but
+    // for the few below a near rim (the first test).
+    let out = observed
+        .points
+        .iter()
+        .zip(&observed.normals)
+        .filter(|(p, n)| view.sdf.signed_distance(&(*p + 0.003 * *n)) > 0.0)
+        .count();
+    eprintln!("{out} of {} points free 3 mm out", observed.points.len());
+    assert!(out as Real > 0.99 * observed.points.len() as Real);
 }
 
 /// `infer --camera` with a value that is not a position, or a camera that cannot have seen

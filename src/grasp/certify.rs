@@ -19,7 +19,7 @@
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
 //! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point |
-//! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]) |
+//! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`]) |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
@@ -29,7 +29,7 @@
 
 use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
-use crate::geometry::cloud::shadow::VIEW_SURFACE_ERROR;
+use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_TURN_DEG, VIEW_SURFACE_ERROR};
 use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
@@ -487,6 +487,19 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                         1e3 * cfg.patch.radius,
                         spread.to_degrees(),
                         cfg.patch.max_variation.to_degrees()
+                    ),
+                );
+            }
+            let turn = view.mean_normal_turn(&local, &normal, cfg.patch.radius);
+            let limit = MAX_OBSERVED_NORMAL_TURN_DEG.to_radians();
+            if turn.is_nan() || turn > limit {
+                fail(
+                    Check::NormalStability,
+                    format!(
+                        "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
+                        turn.to_degrees(),
+                        MAX_OBSERVED_NORMAL_TURN_DEG,
+                        1e3 * cfg.patch.radius
                     ),
                 );
             }

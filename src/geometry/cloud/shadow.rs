@@ -30,6 +30,14 @@
 //!    `z_world = 0`, at most `max_thickness` and at least `min_thickness` behind the front.
 //! 5. **Walls.** Every boundary edge of the front (silhouettes and holes) is joined to its
 //!    back copy by two triangles along the rays.
+//! 6. **Smooth outline.** The outline is a pixel staircase, and walls along it turn by 90° a
+//!    pixel: a pad's patch on a smooth side seen edge-on, where the contacts that oppose each
+//!    other lie, would span them and read as an edge (about 50° of variation where the can
+//!    turns 5°). Each outline vertex is averaged with its two neighbours along the outline,
+//!    `p ← (p₋ + 2p + p₊)/4`, [`OUTLINE_PASSES`] times, then moved back onto `f = 0` as in
+//!    step 3. A vertex whose move turns one of its faces by more than 80° (a fold, which
+//!    would flip the signed distance around it) goes halfway back, up to [`UNFOLD_ROUNDS`]
+//!    times, then all the way.
 //!
 //! The front faces the camera, the back faces away, the walls outward. For a triangle of
 //! three rays with front depths `tᵢ` and back depths `sᵢ > tᵢ`, a ray `r = Σμᵢdᵢ` inside
@@ -292,6 +300,7 @@ pub fn shadow_mesh(
     let mut vertices = front;
     vertices.extend(back);
     let mut faces = Vec::new();
+    let mut outline = Vec::new();
     let c = |i: usize, j: usize| corner_index[j * cw + i];
     for j in 0..ht {
         for i in 0..w {
@@ -315,6 +324,7 @@ pub fn shadow_mesh(
             for (a, b, across) in edges {
                 let open = across.is_none_or(|(x, y)| !img.get(x, y).is_finite());
                 if open {
+                    outline.push((a, b));
                     faces.push([b, a, a + nf]);
                     faces.push([b, a + nf, b + nf]);
                 }
@@ -324,6 +334,7 @@ pub fn shadow_mesh(
     if faces.is_empty() {
         return Err(bad("no pixel of the depth image is occupied".into()));
     }
+    smooth_outline(&mut vertices, &outline, &faces, surface, 0.75 * pitch_m);
     Ok(Mesh::new(format!("shadow of {source}"), vertices, faces))
 }
 
@@ -338,6 +349,14 @@ pub const OBSERVED_TOLERANCE_SPACINGS: Real = 2.5;
 /// contacts that oppose each other lie. The solvers press this much deeper on a view and the
 /// certificate's band ends this much lower, so the tips stay in the band on the true object.
 pub const VIEW_SURFACE_ERROR: Real = 1.2e-3;
+
+/// The most a contact's normal may turn from the mean observed normal within its patch
+/// ([`ObservedView::mean_normal_turn`]), degrees. On the outline the front and the smoothed
+/// wall behind it meet the observed normals within 5–11° on the real soup and potted meat
+/// cans (judged on the true mesh within 0.8 mm and 9.4° of the surface); on the lying mustard
+/// bottle's outline, where the true side turns away under the wall, contacts that turned
+/// 15.6–18.7° lay 1.2–2.0 mm off the true surface with its normal 15–18° away.
+pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 
 /// A single view's camera and the points it saw (world frame), for the contacts must lie on
 /// what was seen.
@@ -395,6 +414,24 @@ impl ObservedView {
             .fold(0.0, Real::max)
     }
 
+    /// The angle, radians, between the unit normal `n` and the mean of the observed normals
+    /// within `radius` of `p`; NaN when no point lies that close. Where the shadow's wall
+    /// runs on past the outline while the object turns away behind it, the wall's normal
+    /// and the observed surface's disagree by about as much as the object's true normal does
+    /// ([`MAX_OBSERVED_NORMAL_TURN_DEG`]).
+    pub fn mean_normal_turn(&self, p: &Point3, n: &Vec3, radius: Real) -> Real {
+        let sum: Vec3 = self
+            .index
+            .within(p, radius)
+            .iter()
+            .map(|&i| self.normals[i])
+            .sum();
+        match sum.try_normalize(1e-12) {
+            Some(mean) => mean.dot(n).clamp(-1.0, 1.0).acos(),
+            None => Real::NAN,
+        }
+    }
+
     /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
     pub fn sees(&self, p: &Point3) -> bool {
         self.distance(p) <= self.tolerance
@@ -447,6 +484,100 @@ fn onto_silhouette(s: &CloudSurface, x0: &Point3, max_shift: Real) -> Option<Poi
         }
     }
     None
+}
+
+/// Rounds in which [`smooth_outline`] halves the move of a vertex that folds a face before
+/// it puts the vertex back.
+const UNFOLD_ROUNDS: usize = 6;
+
+/// Passes of the outline's moving average ([`smooth_outline`]).
+const OUTLINE_PASSES: usize = 10;
+
+/// Step 6 of the module docs: smooths the outline of the front, the vertices with one edge
+/// of `edges` (the front's boundary edges, each once, in its winding) in and one out, and
+/// unfolds what that folds among `faces` (indices into `vertices`).
+fn smooth_outline(
+    vertices: &mut [Point3],
+    edges: &[(u32, u32)],
+    faces: &[[u32; 3]],
+    surface: Option<&CloudSurface>,
+    max_shift: Real,
+) {
+    let n = vertices.len();
+    let (mut next, mut prev) = (vec![u32::MAX; n], vec![u32::MAX; n]);
+    let (mut outs, mut ins) = (vec![0u8; n], vec![0u8; n]);
+    for &(a, b) in edges {
+        next[a as usize] = b;
+        prev[b as usize] = a;
+        outs[a as usize] = outs[a as usize].saturating_add(1);
+        ins[b as usize] = ins[b as usize].saturating_add(1);
+    }
+    let chain: Vec<usize> = (0..n).filter(|&v| outs[v] == 1 && ins[v] == 1).collect();
+    if chain.is_empty() {
+        return;
+    }
+    let original = vertices.to_vec();
+    for _ in 0..OUTLINE_PASSES {
+        let moved: Vec<Point3> = chain
+            .iter()
+            .map(|&v| {
+                let (p, q) = (vertices[prev[v] as usize], vertices[next[v] as usize]);
+                Point3::from((p.coords + 2.0 * vertices[v].coords + q.coords) / 4.0)
+            })
+            .collect();
+        for (&v, p) in chain.iter().zip(moved) {
+            vertices[v] = p;
+        }
+    }
+    if let Some(s) = surface {
+        for &v in &chain {
+            if let Some(p) = onto_silhouette(s, &vertices[v], max_shift) {
+                vertices[v] = p;
+            }
+        }
+    }
+    let mut in_chain = vec![false; n];
+    for &v in &chain {
+        in_chain[v] = true;
+    }
+    let touched: Vec<&[u32; 3]> = faces
+        .iter()
+        .filter(|f| f.iter().any(|&i| in_chain[i as usize]))
+        .collect();
+    let normal = |pos: &[Point3], f: &[u32; 3]| {
+        let [a, b, c] = f.map(|i| pos[i as usize]);
+        (b - a).cross(&(c - a))
+    };
+    let min_cos = 80f64.to_radians().cos();
+    // A folded face's moved vertices go halfway back, and all the way after
+    // [`UNFOLD_ROUNDS`] rounds; moving a vertex back can fold a face of a neighbour that
+    // stays moved, so each round tests every face again. Each round moves at least one
+    // vertex back and a vertex reaches its original place in finitely many, so this ends.
+    let mut round = 0;
+    loop {
+        let mut folded = false;
+        for f in &touched {
+            let (before, after) = (normal(&original, f), normal(vertices, f));
+            if after.dot(&before) > min_cos * after.norm() * before.norm() {
+                continue;
+            }
+            for &i in f.iter() {
+                let i = i as usize;
+                if vertices[i] != original[i] {
+                    vertices[i] = if round < UNFOLD_ROUNDS {
+                        Point3::from((vertices[i].coords + original[i].coords) / 2.0)
+                    } else {
+                        original[i]
+                    };
+                    folded = true;
+                }
+            }
+        }
+        if !folded {
+            break;
+        }
+        round += 1;
+    }
 }
 
 fn centroid(points: &[Point3]) -> Point3 {
