@@ -430,6 +430,21 @@ fn observed_normals_turning_across_a_patch_are_measured_exactly() {
     assert!(view
         .normal_spread(&Point3::new(0.5, 0.0, 0.0), &Vec3::z(), r)
         .is_nan());
+    // The mean normal at the edge, within 4.5 mm (no point at that distance): 39 floor points
+    // (i = 0..=4, i² + j² ≤ 20) and 30 wall points (i = 1..=4), so it leans atan(30/39) from
+    // the floor's normal, 45° − 37.57° from the bisector.
+    let turn = view.mean_normal_turn(&Point3::origin(), &bisector, 4.5e-3);
+    let expected = 45.0 - (30.0 as Real).atan2(39.0).to_degrees();
+    assert!(
+        (turn.to_degrees() - expected).abs() < 1e-9,
+        "{} vs {expected}",
+        turn.to_degrees()
+    );
+    let flat = view.mean_normal_turn(&Point3::new(-0.010, 0.0, 0.0), &Vec3::z(), r);
+    assert!(flat.abs() < 1e-7, "{flat}");
+    assert!(view
+        .mean_normal_turn(&Point3::new(0.5, 0.0, 0.0), &Vec3::z(), r)
+        .is_nan());
 }
 
 #[test]
