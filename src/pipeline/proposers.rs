@@ -203,6 +203,12 @@ pub struct AnalyticConfig {
     /// triples by IK's reach score ([`crate::optimisation::reach`], as `gen_dataset
     /// --screen`); 1: no screening.
     pub screen: usize,
+    /// [`AnalyticConfig::screen`] on a single camera view: there IK fails on most
+    /// QP-passing triples, because the hand must stay out of the hidden space, so the screen
+    /// scores more of them for each placement. On five views of the real scans 16 took
+    /// 22–150 samples for 10 grasps where 4 took 73–260, in about the same wall time; 64 spent
+    /// the 20 s budget scoring.
+    pub view_screen: usize,
     /// The IK settings of the reach screen (`infer` passes its own).
     pub refine: RefineConfig,
 }
@@ -218,6 +224,7 @@ impl Default for AnalyticConfig {
             prune: PruneConfig::default(),
             patch_slack: DEFAULT_PATCH_SLACK,
             screen: 4,
+            view_screen: 16,
             refine: RefineConfig::default(),
         }
     }
@@ -444,7 +451,12 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
         Ok(Self {
             scene,
             chain,
-            screen: config.screen.max(1),
+            screen: if scene.object.observed.is_some() {
+                config.view_screen
+            } else {
+                config.screen
+            }
+            .max(1),
             refine: config.refine,
             screened: 0,
             cloud,
