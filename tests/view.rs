@@ -440,6 +440,13 @@ fn observed_normals_turning_across_a_patch_are_measured_exactly() {
         "{} vs {expected}",
         turn.to_degrees()
     );
+    // Along the normal from the nearest observed point: a contact on the floor lies in its
+    // plane, one 2 mm above it (a cover over a recess) 2 mm off, one beside it none.
+    let on = view.normal_offset(&Point3::new(-0.0104, 0.0003, 0.0), &Vec3::z());
+    let above = view.normal_offset(&Point3::new(-0.010, 0.0, 0.002), &Vec3::z());
+    let beside = view.normal_offset(&Point3::new(-0.0105, 0.0, 0.0), &Vec3::z());
+    assert!(on.abs() < 1e-12 && beside.abs() < 1e-12, "{on} {beside}");
+    assert!((above - 0.002).abs() < 1e-12, "{above}");
     let flat = view.mean_normal_turn(&Point3::new(-0.010, 0.0, 0.0), &Vec3::z(), r);
     assert!(flat.abs() < 1e-7, "{flat}");
     assert!(view

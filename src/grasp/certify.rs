@@ -18,7 +18,7 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
-//! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point |
+//! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point, and at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] from the nearest one along its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_offset`]) |
 //! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`]) |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
@@ -29,7 +29,9 @@
 
 use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
-use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_TURN_DEG, VIEW_SURFACE_ERROR};
+use crate::geometry::cloud::shadow::{
+    MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG, VIEW_SURFACE_ERROR,
+};
 use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
@@ -478,6 +480,17 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
             let normal = scene
                 .body_to_world
                 .inverse_transform_vector(&contact.normal);
+            let offset = view.normal_offset(&local, &normal);
+            if offset.is_nan() || offset > MAX_OBSERVED_NORMAL_OFFSET {
+                fail(
+                    Check::Unobserved,
+                    format!(
+                        "{finger} contact {:.2} mm along its normal from the nearest observed point > {:.2} mm: on a surface the view closes over (a recess under a rim)",
+                        1e3 * offset,
+                        1e3 * MAX_OBSERVED_NORMAL_OFFSET
+                    ),
+                );
+            }
             let spread = view.normal_spread(&local, &normal, cfg.patch.radius);
             if spread.is_nan() || spread > cfg.patch.max_variation {
                 fail(

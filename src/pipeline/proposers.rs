@@ -38,7 +38,7 @@ use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
     thumb_opposes, PruneConfig, QpStage, Survivor,
 };
-use crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG;
+use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG};
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
@@ -350,6 +350,7 @@ impl Chain {
         let spread = view.normal_spread(&local, &n, self.contact_patch.radius);
         let turn = view.mean_normal_turn(&local, &n, self.contact_patch.radius);
         view.distance(&local) <= view.tolerance
+            && view.normal_offset(&local, &n) <= MAX_OBSERVED_NORMAL_OFFSET
             && spread <= self.contact_patch.max_variation
             && turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
     }

@@ -358,6 +358,14 @@ pub const VIEW_SURFACE_ERROR: Real = 1.2e-3;
 /// 15.6–18.7° lay 1.2–2.0 mm off the true surface with its normal 15–18° away.
 pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 
+/// The most a contact may lie along its normal from the nearest observed point
+/// ([`ObservedView::normal_offset`]), metres: the outside judge's tolerance for a contact
+/// point off the true surface. On the real scans' views, 219 contacts of 73 grasps that held
+/// in both judges lay at most 1.11 mm off; two on the soup can's lid, where the front closed
+/// the recess under the rim (a camera estimated from the normals), lay 2.65 mm off, and the
+/// pads did not touch.
+pub const MAX_OBSERVED_NORMAL_OFFSET: Real = 1.5e-3;
+
 /// A single view's camera and the points it saw (world frame), for the contacts must lie on
 /// what was seen.
 #[derive(Debug)]
@@ -430,6 +438,16 @@ impl ObservedView {
             Some(mean) => mean.dot(n).clamp(-1.0, 1.0).acos(),
             None => Real::NAN,
         }
+    }
+
+    /// How far `p` lies along the unit normal `n` from the nearest observed point, metres:
+    /// `|n·(p − o)|`. A contact on the front lies in the tangent plane of the points about
+    /// it, within their noise; one on a surface the front closes over (a recessed lid under
+    /// its rim) lies above the points it covers by the recess's depth, however near they
+    /// are ([`MAX_OBSERVED_NORMAL_OFFSET`]).
+    pub fn normal_offset(&self, p: &Point3, n: &Vec3) -> Real {
+        let (i, _) = self.index.nearest(p);
+        n.dot(&(p - self.points[i])).abs()
     }
 
     /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
