@@ -338,9 +338,10 @@ impl Chain {
     }
 
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
-    /// two view checks at a contact (world frame): within the view's tolerance of an
-    /// observed point, and the observed normals about it steady around `normal`; always true
-    /// for an object seen whole.
+    /// view checks at a contact (world frame): within the view's tolerance of an observed
+    /// point and within [`MAX_OBSERVED_NORMAL_OFFSET`] of the nearest along `normal`, and the
+    /// observed normals about it steady around `normal`, their mean within
+    /// [`MAX_OBSERVED_NORMAL_TURN_DEG`] of it; always true for an object seen whole.
     pub fn observed_ok(&self, scene: &Scene, point: &Point3, normal: &Vec3) -> bool {
         let Some(view) = &scene.object.observed else {
             return true;
