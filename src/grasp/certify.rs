@@ -466,51 +466,47 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
         }
         if let Some(view) = &scene.object.observed {
             let local = scene.body_to_world.inverse_transform_point(&contact.point);
-            let gap = view.distance(&local);
-            if gap.is_nan() || gap > view.tolerance {
+            let normal = scene
+                .body_to_world
+                .inverse_transform_vector(&contact.normal);
+            let seen = view.measure(&local, &normal, cfg.patch.radius);
+            if !seen.near(view.tolerance) {
                 fail(
                     Check::Unobserved,
                     format!(
                         "{finger} contact {:.2} mm from the nearest observed point > {:.2} mm: on the hidden side of the view",
-                        1e3 * gap,
+                        1e3 * seen.distance,
                         1e3 * view.tolerance
                     ),
                 );
             }
-            let normal = scene
-                .body_to_world
-                .inverse_transform_vector(&contact.normal);
-            let offset = view.normal_offset(&local, &normal);
-            if offset.is_nan() || offset > MAX_OBSERVED_NORMAL_OFFSET {
+            if !seen.on_surface() {
                 fail(
                     Check::Unobserved,
                     format!(
                         "{finger} contact {:.2} mm along its normal from the nearest observed point > {:.2} mm: on a surface the view closes over (a recess under a rim)",
-                        1e3 * offset,
+                        1e3 * seen.offset,
                         1e3 * MAX_OBSERVED_NORMAL_OFFSET
                     ),
                 );
             }
-            let spread = view.normal_spread(&local, &normal, cfg.patch.radius);
-            if spread.is_nan() || spread > cfg.patch.max_variation {
+            if !seen.steady(cfg.patch.max_variation) {
                 fail(
                     Check::NormalStability,
                     format!(
                         "{finger} contact: the observed normals within {:.1} mm turn by {:.1}° > {:.1}° from the contact normal (an edge the view rounds off)",
                         1e3 * cfg.patch.radius,
-                        spread.to_degrees(),
+                        seen.spread.to_degrees(),
                         cfg.patch.max_variation.to_degrees()
                     ),
                 );
             }
-            let turn = view.mean_normal_turn(&local, &normal, cfg.patch.radius);
-            let limit = MAX_OBSERVED_NORMAL_TURN_DEG.to_radians();
-            if turn.is_nan() || turn > limit {
+            if !seen.agrees() {
                 fail(
                     Check::NormalStability,
                     format!(
                         "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
-                        turn.to_degrees(),
+                        seen.turn.to_degrees(),
                         MAX_OBSERVED_NORMAL_TURN_DEG,
                         1e3 * cfg.patch.radius
                     ),

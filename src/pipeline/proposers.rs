@@ -38,7 +38,6 @@ use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
     thumb_opposes, PruneConfig, QpStage, Survivor,
 };
-use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG};
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
@@ -338,22 +337,17 @@ impl Chain {
     }
 
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
-    /// view checks at a contact (world frame): within the view's tolerance of an observed
-    /// point and within [`MAX_OBSERVED_NORMAL_OFFSET`] of the nearest along `normal`, and the
-    /// observed normals about it steady around `normal`, their mean within
-    /// [`MAX_OBSERVED_NORMAL_TURN_DEG`] of it; always true for an object seen whole.
+    /// four view checks at a contact (world frame,
+    /// [`crate::geometry::cloud::shadow::ViewContact::holds`]); always true for an object seen
+    /// whole.
     pub fn observed_ok(&self, scene: &Scene, point: &Point3, normal: &Vec3) -> bool {
         let Some(view) = &scene.object.observed else {
             return true;
         };
         let local = scene.body_to_world.inverse_transform_point(point);
         let n = scene.body_to_world.inverse_transform_vector(normal);
-        let spread = view.normal_spread(&local, &n, self.contact_patch.radius);
-        let turn = view.mean_normal_turn(&local, &n, self.contact_patch.radius);
-        view.distance(&local) <= view.tolerance
-            && view.normal_offset(&local, &n) <= MAX_OBSERVED_NORMAL_OFFSET
-            && spread <= self.contact_patch.max_variation
-            && turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
+        view.measure(&local, &n, self.contact_patch.radius)
+            .holds(view.tolerance, self.contact_patch.max_variation)
     }
 }
 

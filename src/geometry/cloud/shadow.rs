@@ -366,6 +366,48 @@ pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 /// pads did not touch.
 pub const MAX_OBSERVED_NORMAL_OFFSET: Real = 1.5e-3;
 
+/// What a single view says of a contact ([`ObservedView::measure`]): the four measures the
+/// certificate bounds, in metres and radians, NaN where no observed point is near enough to
+/// tell (every test then fails).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewContact {
+    /// Distance to the nearest observed point ([`ObservedView::distance`]).
+    pub distance: Real,
+    /// Offset from that point along the contact's normal ([`ObservedView::normal_offset`]).
+    pub offset: Real,
+    /// Largest turn of an observed normal in the patch ([`ObservedView::normal_spread`]).
+    pub spread: Real,
+    /// Turn of the patch's mean observed normal ([`ObservedView::mean_normal_turn`]).
+    pub turn: Real,
+}
+
+impl ViewContact {
+    /// Within `tolerance` of an observed point ([`ObservedView::tolerance`]).
+    pub fn near(&self, tolerance: Real) -> bool {
+        self.distance <= tolerance
+    }
+
+    /// Within [`MAX_OBSERVED_NORMAL_OFFSET`] of that point along the normal.
+    pub fn on_surface(&self) -> bool {
+        self.offset <= MAX_OBSERVED_NORMAL_OFFSET
+    }
+
+    /// No observed normal in the patch turns more than `max_variation` from the contact's.
+    pub fn steady(&self, max_variation: Real) -> bool {
+        self.spread <= max_variation
+    }
+
+    /// The mean observed normal lies within [`MAX_OBSERVED_NORMAL_TURN_DEG`] of the contact's.
+    pub fn agrees(&self) -> bool {
+        self.turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
+    }
+
+    /// All four tests.
+    pub fn holds(&self, tolerance: Real, max_variation: Real) -> bool {
+        self.near(tolerance) && self.on_surface() && self.steady(max_variation) && self.agrees()
+    }
+}
+
 /// A single view's camera and the points it saw (world frame), for the contacts must lie on
 /// what was seen.
 #[derive(Debug)]
@@ -448,6 +490,16 @@ impl ObservedView {
     pub fn normal_offset(&self, p: &Point3, n: &Vec3) -> Real {
         let (i, _) = self.index.nearest(p);
         n.dot(&(p - self.points[i])).abs()
+    }
+
+    /// The four measures of a contact at `p` with unit normal `n` over a patch of `radius`.
+    pub fn measure(&self, p: &Point3, n: &Vec3, radius: Real) -> ViewContact {
+        ViewContact {
+            distance: self.distance(p),
+            offset: self.normal_offset(p, n),
+            spread: self.normal_spread(p, n, radius),
+            turn: self.mean_normal_turn(p, n, radius),
+        }
     }
 
     /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
