@@ -455,13 +455,7 @@ impl ObservedView {
     /// or a rim the view's surface rounds off (a silhouette seen at a grazing angle) has
     /// observed normals turning across its patch, though the smooth shadow surface does not.
     pub fn normal_spread(&self, p: &Point3, n: &Vec3, radius: Real) -> Real {
-        let near = self.index.within(p, radius);
-        if near.is_empty() {
-            return Real::NAN;
-        }
-        near.iter()
-            .map(|&i| self.normals[i].dot(n).clamp(-1.0, 1.0).acos())
-            .fold(0.0, Real::max)
+        self.spread_over(&self.index.within(p, radius), n)
     }
 
     /// The angle, radians, between the unit normal `n` and the mean of the observed normals
@@ -470,16 +464,7 @@ impl ObservedView {
     /// and the observed surface's disagree by about as much as the object's true normal does
     /// ([`MAX_OBSERVED_NORMAL_TURN_DEG`]).
     pub fn mean_normal_turn(&self, p: &Point3, n: &Vec3, radius: Real) -> Real {
-        let sum: Vec3 = self
-            .index
-            .within(p, radius)
-            .iter()
-            .map(|&i| self.normals[i])
-            .sum();
-        match sum.try_normalize(1e-12) {
-            Some(mean) => mean.dot(n).clamp(-1.0, 1.0).acos(),
-            None => Real::NAN,
-        }
+        self.mean_turn_over(&self.index.within(p, radius), n)
     }
 
     /// How far `p` lies along the unit normal `n` from the nearest observed point, metres:
@@ -488,18 +473,44 @@ impl ObservedView {
     /// its rim) lies above the points it covers by the recess's depth, however near they
     /// are ([`MAX_OBSERVED_NORMAL_OFFSET`]).
     pub fn normal_offset(&self, p: &Point3, n: &Vec3) -> Real {
-        let (i, _) = self.index.nearest(p);
-        n.dot(&(p - self.points[i])).abs()
+        self.offset_from(self.index.nearest(p).0, p, n)
     }
 
-    /// The four measures of a contact at `p` with unit normal `n` over a patch of `radius`.
+    /// The four measures of a contact at `p` with unit normal `n` over a patch of `radius`,
+    /// from one nearest-point and one radius query.
     pub fn measure(&self, p: &Point3, n: &Vec3, radius: Real) -> ViewContact {
+        let (nearest, d2) = self.index.nearest(p);
+        let near = self.index.within(p, radius);
         ViewContact {
-            distance: self.distance(p),
-            offset: self.normal_offset(p, n),
-            spread: self.normal_spread(p, n, radius),
-            turn: self.mean_normal_turn(p, n, radius),
+            distance: d2.sqrt(),
+            offset: self.offset_from(nearest, p, n),
+            spread: self.spread_over(&near, n),
+            turn: self.mean_turn_over(&near, n),
         }
+    }
+
+    /// [`ObservedView::normal_spread`] over the observed points `near`.
+    fn spread_over(&self, near: &[usize], n: &Vec3) -> Real {
+        if near.is_empty() {
+            return Real::NAN;
+        }
+        near.iter()
+            .map(|&i| self.normals[i].dot(n).clamp(-1.0, 1.0).acos())
+            .fold(0.0, Real::max)
+    }
+
+    /// [`ObservedView::mean_normal_turn`] over the observed points `near`.
+    fn mean_turn_over(&self, near: &[usize], n: &Vec3) -> Real {
+        let sum: Vec3 = near.iter().map(|&i| self.normals[i]).sum();
+        match sum.try_normalize(1e-12) {
+            Some(mean) => mean.dot(n).clamp(-1.0, 1.0).acos(),
+            None => Real::NAN,
+        }
+    }
+
+    /// [`ObservedView::normal_offset`] from the observed point `nearest`.
+    fn offset_from(&self, nearest: usize, p: &Point3, n: &Vec3) -> Real {
+        n.dot(&(p - self.points[nearest])).abs()
     }
 
     /// True when `p` is within [`ObservedView::tolerance`] of an observed point.
