@@ -85,16 +85,28 @@ pub fn stable_candidates(
         radius: patch.radius + slack,
         ..*patch
     };
+    keep_candidates(cands, |p, _| {
+        patch_normal_world(sdf, body_to_world, p, wide.radius)
+            .ok()
+            .filter(|n| n.is_stable(&wide))
+            .map(|n| n.normal)
+    })
+}
+
+/// The candidates for which `keep` gives a normal, each with that normal, in input order,
+/// and how many were dropped.
+fn keep_candidates(
+    cands: &SurfacePoints,
+    mut keep: impl FnMut(&Point3, &Vec3) -> Option<Vec3>,
+) -> (SurfacePoints, usize) {
     let mut kept = SurfacePoints {
         points: Vec::with_capacity(cands.len()),
         normals: Vec::with_capacity(cands.len()),
     };
-    for p in &cands.points {
-        if let Ok(n) = patch_normal_world(sdf, body_to_world, p, wide.radius) {
-            if n.is_stable(&wide) {
-                kept.points.push(*p);
-                kept.normals.push(n.normal);
-            }
+    for (p, n) in cands.points.iter().zip(&cands.normals) {
+        if let Some(normal) = keep(p, n) {
+            kept.points.push(*p);
+            kept.normals.push(normal);
         }
     }
     let dropped = cands.len() - kept.len();
@@ -131,18 +143,9 @@ pub fn fitting_candidates(
     offset: Real,
     patch: &PatchConfig,
 ) -> (SurfacePoints, usize) {
-    let mut kept = SurfacePoints {
-        points: Vec::with_capacity(cands.len()),
-        normals: Vec::with_capacity(cands.len()),
-    };
-    for (p, n) in cands.points.iter().zip(&cands.normals) {
-        if tip_fits(sdf, body_to_world, p, offset, patch) {
-            kept.points.push(*p);
-            kept.normals.push(*n);
-        }
-    }
-    let dropped = cands.len() - kept.len();
-    (kept, dropped)
+    keep_candidates(cands, |p, n| {
+        tip_fits(sdf, body_to_world, p, offset, patch).then_some(*n)
+    })
 }
 
 /// Largest tip-centre distance of each planner-finger pair: `max[a][b]` for fingers a, b in
