@@ -586,10 +586,20 @@ pub fn reach_placement(
 }
 
 /// The indices of the `keep` lowest `scores` (ties by index), in index order: the screen of
-/// `gen_dataset --screen`.
+/// `gen_dataset --screen` ([`best_by`] with `total_cmp`).
 pub fn best_by_score(scores: &[Real], keep: usize) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..scores.len()).collect();
-    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(a.cmp(&b)));
+    best_by(scores, keep, Real::total_cmp)
+}
+
+/// The indices of the `keep` lowest `keys` by `cmp` (ties by index), in index order: the
+/// screens of `gen_dataset` and of the analytic proposer.
+pub fn best_by<K>(
+    keys: &[K],
+    keep: usize,
+    cmp: impl Fn(&K, &K) -> std::cmp::Ordering,
+) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..keys.len()).collect();
+    order.sort_by(|&a, &b| cmp(&keys[a], &keys[b]).then(a.cmp(&b)));
     order.truncate(keep);
     order.sort_unstable();
     order

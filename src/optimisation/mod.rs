@@ -27,7 +27,8 @@ pub mod solver;
 
 pub use bilevel::{solve_bilevel, BilevelOutcome};
 pub use ik::{
-    best_by_score, reach, reach_from, reach_placement, solve_ik, wrist_seeds, IkOutcome, Reach,
+    best_by, best_by_score, reach, reach_from, reach_placement, solve_ik, wrist_seeds, IkOutcome,
+    Reach,
 };
 pub use project::{project_placement, SurfacePoint};
 pub use solver::{FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats};

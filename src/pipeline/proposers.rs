@@ -42,7 +42,7 @@ use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
 use crate::math::{Point3, Real, Vec3};
-use crate::optimisation::{project_placement, reach_placement, RefineConfig};
+use crate::optimisation::{best_by, project_placement, reach_placement, RefineConfig};
 use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
 use crate::wrench::dense::DenseWrenchQp;
@@ -603,10 +603,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
                 })
                 .collect();
             self.screened += drawn.len();
-            let mut order: Vec<usize> = (0..drawn.len()).collect();
-            order.sort_by(|&a, &b| key_order(keys[a], keys[b]).then(a.cmp(&b)));
-            order.truncate(count);
-            order.sort_unstable();
+            let order = best_by(&keys, count, |a, b| key_order(*a, *b));
             let mut passed_over = vec![true; drawn.len()];
             for &k in &order {
                 passed_over[k] = false;
