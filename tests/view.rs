@@ -20,7 +20,7 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::collision::Obstacle;
 use dexgrasp::hand::{HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
-use dexgrasp::pipeline::plan_grasps::PlanConfig;
+use dexgrasp::pipeline::plan_grasps::{observed_cloud, PlanConfig};
 use dexgrasp::pipeline::proposers::AnalyticConfig;
 use std::time::Instant;
 
@@ -530,4 +530,63 @@ fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_ob
         .all(|g| g.source == ProposalSource::Analytic));
     assert_eq!((report.sources[1].samples, cvae.0), (0, 0));
     assert!(analytic.survivors() > report.z_samples);
+}
+
+/// On a view the analytic proposer picks its candidates where the certificate's view checks
+/// hold: the cloud's own points can sit where the observed normals spread or turn from the
+/// shadow's (on the outline), and there every grasp failed `normal stability` after IK. With
+/// those left out, most placements on the lying can seen end-on certify.
+#[test]
+fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
+    use dexgrasp::dataset::candidates::{fitting_candidates, stable_candidates};
+    use dexgrasp::pipeline::proposers::farthest_points;
+    let name = "005_tomato_soup_can";
+    let f = view_of(name, 180.0);
+    let view = f.shadow_object(name);
+    let hand = HandModel::allegro_right();
+    let scene = Scene::new(&hand, &view, Iso3::identity());
+    let mut proposer = common::default_analytic(&scene);
+    let chain = proposer.chain().clone();
+    let cands = proposer.candidates().clone();
+    assert!(cands.len() >= 100, "{} candidates", cands.len());
+    for (p, n) in cands.points.iter().zip(&cands.normals) {
+        assert!(
+            chain.observed_ok(&scene, p, n),
+            "candidate {p} fails the view checks"
+        );
+    }
+    // The same farthest points before the view checks: about one in eight that are stable and
+    // fit fails them (measured 26 of 218).
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let picked = farthest_points(
+        &points,
+        &normals,
+        256,
+        0.015,
+        dexgrasp::seed::indexed_seed(0, 0),
+    );
+    let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
+    let stable = stable_candidates(&picked, sdf, pose, &chain.patch, 0.0).0;
+    let fit = fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0;
+    let failing = (0..fit.len())
+        .filter(|&k| !chain.observed_ok(&scene, &fit.points[k], &fit.normals[k]))
+        .count();
+    assert_eq!(fit.len() - failing, cands.len());
+    assert!(
+        5 * failing >= fit.len() / 2,
+        "{failing} of {} fail",
+        fit.len()
+    );
+    // Measured: 4 grasps in 12 samples; without the view checks on the candidates, 3 in 24.
+    let config = PlanConfig {
+        grasps: 4,
+        max_samples: 24,
+        ..PlanConfig::default()
+    };
+    let report = common::analytic_run(&scene, &mut proposer, &config);
+    eprintln!(
+        "{name}: {} certified of {} samples; rejections {:?}",
+        report.certified, report.z_samples, report.rejections
+    );
+    assert_eq!(report.grasps.len(), 4, "{:?}", report.rejections);
 }

@@ -95,7 +95,7 @@ pub fn stable_candidates(
 
 /// The candidates for which `keep` gives a normal, each with that normal, in input order,
 /// and how many were dropped.
-fn keep_candidates(
+pub fn keep_candidates(
     cands: &SurfacePoints,
     mut keep: impl FnMut(&Point3, &Vec3) -> Option<Vec3>,
 ) -> (SurfacePoints, usize) {

@@ -4,7 +4,8 @@
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
 //!   by farthest-point sampling (seeded start, points within the table margin left out), those
 //!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim) and those where a
-//!   tip centred as IK aims it would touch an unstable patch instead ([`tip_fits`]), then
+//!   tip centred as IK aims it would touch an unstable patch instead ([`tip_fits`]) or, on a
+//!   single view, where the certificate's view checks fail ([`Chain::observed_ok`]), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span; the pair distance relaxed on small objects, [`MIN_SURVIVORS`]) are
 //!   shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
@@ -32,7 +33,7 @@
 //! for a mesh.
 
 use crate::dataset::candidates::{
-    fitting_candidates, stable_candidates, tip_fits, HandSpan, SurfacePoints,
+    fitting_candidates, keep_candidates, stable_candidates, tip_fits, HandSpan, SurfacePoints,
 };
 use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
@@ -854,9 +855,10 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
 
 /// The analytic proposer's candidates: the [`farthest_points`] of `cloud` (start seeded by
 /// `seed`) whose widened patch is stable ([`stable_candidates`]: as in gen_dataset, no
-/// candidate where a pad would sit on an edge or a rim) and where a tip centred as IK aims
-/// it touches a stable patch ([`Chain::tip_fits`]: not a rim beside a recessed lid), in
-/// their order.
+/// candidate where a pad would sit on an edge or a rim), where a tip centred as IK aims
+/// it touches a stable patch ([`Chain::tip_fits`]: not a rim beside a recessed lid) and, on
+/// a single view, where a contact with the patch normal passes the view checks
+/// ([`Chain::observed_ok`]), in their order.
 fn stable_farthest(
     scene: &Scene,
     cloud: &SurfacePoints,
@@ -874,7 +876,17 @@ fn stable_farthest(
     );
     let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
     let (stable, _) = stable_candidates(&picked, sdf, pose, &chain.patch, 0.0);
-    fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0
+    let fitting = fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0;
+    if scene.object.observed.is_none() {
+        return fitting;
+    }
+    // On a single view, only where the certificate's view checks hold at the patch normal:
+    // a point of the cloud itself can still sit where the observed normals spread or turn
+    // from the shadow's (its outline), and there the certificate rejects the grasp after IK.
+    keep_candidates(&fitting, |p, n| {
+        chain.observed_ok(scene, p, n).then_some(*n)
+    })
+    .0
 }
 
 /// Up to `n` points of `points` at least `table_margin` above the table, picked by farthest
