@@ -590,3 +590,32 @@ fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
     );
     assert_eq!(report.grasps.len(), 4, "{:?}", report.rejections);
 }
+
+/// On a view the CVAE's screen passes on only the draws that pass every stage of the chain:
+/// a batch of hopeless draws comes back empty (so `mixed` counts the model as dry and ends
+/// the run instead of refining them), where on the whole object it is never short.
+#[test]
+fn the_cvae_screen_refines_only_passing_draws_on_a_view() {
+    use dexgrasp::pipeline::plan_grasps::PlacementProposer;
+    use dexgrasp::pipeline::proposers::{Chain, PlacementScreen, ScreenedProposer};
+    let hand = HandModel::allegro_right();
+    let name = "005_tomato_soup_can";
+    let f = view_of(name, 90.0);
+    let view = f.shadow_object(name);
+    let on_view = Scene::new(&hand, &view, Iso3::identity());
+    let whole = Scene::new(&hand, &f.object, f.pose);
+    for (scene, expected) in [(&on_view, 0), (&whole, 8)] {
+        let chain = Chain::new(
+            scene,
+            &CertifyOptions::default(),
+            &AnalyticConfig::default(),
+            0,
+        );
+        let mut hopeless = common::Hopeless(0);
+        let mut screened =
+            ScreenedProposer::new(&mut hopeless, PlacementScreen::new(scene, chain), 4);
+        let batch = screened.propose(8, 1).unwrap();
+        assert_eq!(batch.len(), expected);
+        assert_eq!((screened.passed(), screened.drawn()), (0, Some(32)));
+    }
+}

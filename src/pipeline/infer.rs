@@ -498,9 +498,21 @@ fn run_plan(
             config.grasps
         );
     } else if report.budget_exhausted && ran_out {
+        let hint = if scene.object.observed.is_some() {
+            format!(
+                "on one camera view the contacts must lie on what was seen, and too few of them \
+                 oppose each other within the friction cone (μ = {}); a view that shows the \
+                 object's outline on two opposite sides, more --friction, or a cloud or mesh of \
+                 the whole object may admit grasps",
+                config.refine.certificate.friction
+            )
+        } else if matches!(choice, ProposerChoice::Mixed) {
+            "try another --seed".to_string()
+        } else {
+            "try --proposer mixed or another --seed".to_string()
+        };
         println!(
-            "the proposers ran out of placements with {} of {} grasps (try --proposer mixed or \
-             another --seed)",
+            "the proposers ran out of placements with {} of {} grasps ({hint})",
             report.grasps.len(),
             config.grasps
         );

@@ -24,8 +24,8 @@
 //!   proposer (the CVAE, under `mixed`); every draw is projected onto the surface and ranked,
 //!   and the best `count` go on. Draws that pass every stage come first, in the analytic
 //!   chain's tiers (closing at the certificate's friction, then thumb opposing), in draw
-//!   order; the rest follow by the certificate QP's J, lowest first, so a batch is never
-//!   short when few pass.
+//!   order; on a whole object the rest follow by the certificate QP's J, lowest first, so a
+//!   batch is never short when few pass; on a single view they are dropped.
 //! - [`MixPolicy`]: how `mixed` adds analytic placements to the CVAE's batches when the
 //!   CVAE's share of certified samples stays low.
 //!
@@ -802,6 +802,7 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
     /// `factor × count` placements of `inner` for batch seed `seed`, the best `count` by
     /// [`screen_order`], best first, except that a passing draw whose disturbance margin
     /// falls short ([`Chain::margin_holds`]) goes after every passing draw whose margin holds.
+    /// On a single view only draws that pass every stage, so the batch may be short or empty.
     /// Margins are computed in screen order, `count` at a time in parallel, only until
     /// `count` draws hold: the same for any thread count.
     fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
@@ -831,10 +832,17 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
                 }
             }
         }
+        // On a single view a draw the chain rejects is not refined: there the CVAE certified
+        // none of 3,137 samples (`cargo bench --bench infer -- view`), and a batch cut short
+        // tells `mixed` that the model has run dry.
+        let failing: &[usize] = match self.screen.scene.object.observed {
+            Some(_) => &[],
+            None => &order[passing..],
+        };
         let rest = order[..passing]
             .iter()
             .skip(held.len() + short.len())
-            .chain(&order[passing..]);
+            .chain(failing);
         Ok(held
             .iter()
             .chain(&short)
