@@ -93,10 +93,12 @@ pub const DEFAULT_CVAE_SCREEN: usize = 4;
 
 /// IK gives up a screened placement whose best basin ends farther than this from its
 /// targets ([`RefineConfig::ik_abandon_distance`]), metres. On 480 screened placements of the
-/// six real scans (48 CVAE and 32 analytic each), none of the 24 whose best basin ended more
-/// than 2.5 cm away certified (the certified ones ended at most 1.7 cm away), and their other
-/// basins and fallbacks took 29 % of the lying cracker box's refinement time.
-pub const SCREENED_IK_ABANDON_DISTANCE: Real = 0.025;
+/// six real scans (48 CVAE and 32 analytic each), the certified ones' best basin ended at
+/// most 1.7 cm away; on 288 analytic placements (48 a scan) at most 1.79 cm (217 certified).
+/// Between 2 and 2.5 cm the other basins and fallbacks ran for nothing: at 2.5 cm the lying
+/// cracker box's `mixed` run took 0.86–0.88 s for 10 grasps, at 2 cm 0.68–0.70 s from the
+/// same 19 samples.
+pub const SCREENED_IK_ABANDON_DISTANCE: Real = 0.02;
 
 impl ProposalSource {
     /// The name written to the report (`"cvae"`, `"analytic"`).
