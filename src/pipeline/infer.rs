@@ -325,6 +325,14 @@ fn run_plan(
     outputs: &PlanOutputs,
 ) -> Result<PlanReport, InferError> {
     let choice = sources.choice;
+    // The solvers' grid of the object is built once, on first use; built here, its time is
+    // reported apart from the planning's, as `cargo bench --bench infer` reports it.
+    let setup = std::time::Instant::now();
+    let _ = scene.solver_object_collider();
+    println!(
+        "scene set-up (the solvers' signed-distance grid of the object): {:.2} s",
+        setup.elapsed().as_secs_f64()
+    );
     let model = match choice {
         ProposerChoice::Analytic => None,
         ProposerChoice::Cvae | ProposerChoice::Mixed => {
