@@ -558,11 +558,12 @@ fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
     // The same farthest points before the view checks: about one in eight that are stable and
     // fit fails them (measured 26 of 218).
     let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let defaults = AnalyticConfig::default();
     let picked = farthest_points(
         &points,
         &normals,
-        256,
-        0.015,
+        defaults.points,
+        defaults.table_margin,
         dexgrasp::seed::indexed_seed(0, 0),
     );
     let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
@@ -572,11 +573,7 @@ fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
         .filter(|&k| !chain.observed_ok(&scene, &fit.points[k], &fit.normals[k]))
         .count();
     assert_eq!(fit.len() - failing, cands.len());
-    assert!(
-        5 * failing >= fit.len() / 2,
-        "{failing} of {} fail",
-        fit.len()
-    );
+    assert!(10 * failing >= fit.len(), "{failing} of {} fail", fit.len());
     // Measured: 4 grasps in 12 samples; without the view checks on the candidates, 3 in 24.
     let config = PlanConfig {
         grasps: 4,
