@@ -325,12 +325,13 @@ fn run_plan(
     outputs: &PlanOutputs,
 ) -> Result<PlanReport, InferError> {
     let choice = sources.choice;
-    // The solvers' grid of the object is built once, on first use; built here, its time is
-    // reported apart from the planning's, as `cargo bench --bench infer` reports it.
+    // The solvers' collider (for a mesh with its signed-distance grid) is built once, on
+    // first use; built here, its time is reported apart from the planning's, as
+    // `cargo bench --bench infer` reports it.
     let setup = std::time::Instant::now();
     let _ = scene.solver_object_collider();
     println!(
-        "scene set-up (the solvers' signed-distance grid of the object): {:.2} s",
+        "scene set-up (the solvers' collider of the object, with its signed-distance grid for a mesh): {:.2} s",
         setup.elapsed().as_secs_f64()
     );
     let model = match choice {
