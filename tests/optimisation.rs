@@ -326,8 +326,17 @@ fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
     assert!(cert.certified, "{:?}", cert.failures);
     assert!(cert.metrics.wrench_residual <= EPSILON);
 
+    // The tips held at their one-sided targets (IK alone, targets required). Left free, IK
+    // and the bilevel step may carry a finger round to the far side of the can, to another
+    // grasp that does certify.
     let one_side = ring(&scene, [-30.0, 0.0, 30.0]);
-    let out = refine(&scene, &one_side, &RefineConfig::default(), true).unwrap();
+    let held = RefineConfig {
+        ik_targets_required: true,
+        ..RefineConfig::default()
+    };
+    let out = refine(&scene, &one_side, &held, false).unwrap();
+    // Within 5 mm of targets 2 cm apart on the ring: still one-sided.
+    assert!(out.ik.position_error <= 5e-3, "{}", out.ik.position_error);
     let cert = certify(&scene, out.config(), &cfg).unwrap();
     assert!(!cert.certified);
     assert!(

@@ -22,7 +22,10 @@
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
 //!    until one holds. When the best-scored basin's continuation ends with a tip farther than
 //!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
-//!    and no fallback ([`IkOutcome::abandoned`]).
+//!    and no fallback ([`IkOutcome::abandoned`]). On an object seen whole phase 2 stops on a
+//!    looser stall test than the solver's own ([`PHASE2_MIN_RELATIVE_DECREASE`]): its last
+//!    steps, each lowering the cost by 1e-6 to 1e-3 of itself, took half its time and
+//!    certified nothing more.
 //!
 //! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
 //! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
@@ -260,6 +263,15 @@ fn phase1_solver(solver: &LevenbergMarquardt) -> LevenbergMarquardt {
         ..*solver
     }
 }
+
+/// On an object seen whole, phase 2 and the fallback stop once an accepted step lowers their
+/// cost by less than this fraction. Measured on 40 screened CVAE placements of each of the six
+/// YCB scans: 194 certified against 192 with the solver's own 1e-6, in half of phase 2's time
+/// (the lying cracker box 1.55 s against 3.33 s); 1e-2 and 3e-3 certified 186. On single
+/// views (ten views of three scans, 160 analytic placements at most each) it lost grasps:
+/// 68 in 851 samples against 71 in 828, and 1e-4 lost 3 of 39 on the five views it changed,
+/// so a view keeps the solver's own test.
+const PHASE2_MIN_RELATIVE_DECREASE: Real = 1e-3;
 
 /// Relative weight of the phase-1 knuckle residuals.
 const KNUCKLE_WEIGHT: Real = 0.3;
@@ -657,6 +669,11 @@ impl Reach {
             normals: &normals,
             phase: Phase::Reach,
         };
+        // A single view keeps the solver's own stall test (see PHASE2_MIN_RELATIVE_DECREASE).
+        let phase2_stall = match scene.object.observed {
+            Some(_) => 0.0,
+            None => PHASE2_MIN_RELATIVE_DECREASE,
+        };
         // The full problem (hinges included) at a scaled position weight, solved from `from`.
         let solve_full = |factor: Real, from: &HandConfig| {
             let scaled = RefineConfig {
@@ -668,7 +685,11 @@ impl Reach {
                 phase: Phase::Full,
                 ..reach
             };
-            config.solver.solve(model, &mut full, from, &free)
+            LevenbergMarquardt {
+                min_relative_decrease: config.solver.min_relative_decrease.max(phase2_stall),
+                ..config.solver
+            }
+            .solve(model, &mut full, from, &free)
         };
         // Fallback: the hinges from a raw seed under the weakest position weight, which finds
         // a feasible configuration farther from the targets; seeds in rank order until one
