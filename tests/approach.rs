@@ -37,27 +37,40 @@ fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
             kin.fingertip_center(&model, t),
             kin_pre.fingertip_center(&model, t),
         );
-        // The retreat along the outward normal is the opening asked for, to the bisection's
-        // resolution, and the tip sphere is then well clear of the can.
-        let retreat = (k_pre - k).dot(&c.normal);
-        assert!(
-            (retreat - cfg.approach.opening).abs() < 5e-4,
-            "{}: {retreat}",
-            model.fingertips[t].finger
-        );
-        assert!((approach.opening[i] - retreat).abs() < 1e-12);
-        let d = tip_contact(&object.sdf, &scene.body_to_world, &k_pre).signed_distance;
-        assert!(d > model.fingertips[t].radius + 0.005, "{d}");
-
-        // The finger's joints moved along −J_θᵀ f (none reached a limit here).
+        // The finger's joints moved along −J_θᵀ f.
         let jac = kin.point_jacobian(&model, model.fingertips[t].link, &k);
         let f = cert.forces[i];
         let u: Vec<Real> = (0..model.joints.len())
             .map(|j| -jac.column(6 + j).dot(&f))
             .collect();
+        let on: Vec<usize> = (0..u.len()).filter(|&j| u[j].abs() > 1e-12).collect();
+        let at_limit = on.iter().any(|&j| {
+            let jt = &model.joints[j];
+            pre.joints[j] <= jt.lower + 1e-9 || pre.joints[j] >= jt.upper - 1e-9
+        });
+
+        // The retreat along the outward normal is the opening asked for, to the bisection's
+        // resolution, unless a joint of the finger stopped at its limit: then at least the
+        // smallest opening. The tip sphere is then clear of the can.
+        let retreat = (k_pre - k).dot(&c.normal);
+        let name = &model.fingertips[t].finger;
+        if at_limit {
+            assert!(
+                retreat >= cfg.approach.min_opening - 1e-4,
+                "{name}: {retreat}"
+            );
+        } else {
+            assert!(
+                (retreat - cfg.approach.opening).abs() < 5e-4,
+                "{name}: {retreat}"
+            );
+        }
+        assert!((approach.opening[i] - retreat).abs() < 1e-12);
+        let d = tip_contact(&object.sdf, &scene.body_to_world, &k_pre).signed_distance;
+        assert!(d > model.fingertips[t].radius + 0.5 * retreat, "{d}");
+
         // θ_pre = clamp(θ + s u/‖u‖): recover s from the joint that moved most and check
         // every joint of the finger against it.
-        let on: Vec<usize> = (0..u.len()).filter(|&j| u[j].abs() > 1e-12).collect();
         let nu = on.iter().map(|&j| u[j] * u[j]).sum::<Real>().sqrt();
         let free = *on
             .iter()

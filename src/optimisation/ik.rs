@@ -22,10 +22,12 @@
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
 //!    until one holds. When the best-scored basin's continuation ends with a tip farther than
 //!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
-//!    and no fallback ([`IkOutcome::abandoned`]). On an object seen whole phase 2 stops on a
-//!    looser stall test than the solver's own ([`PHASE2_MIN_RELATIVE_DECREASE`]): its last
-//!    steps, each lowering the cost by 1e-6 to 1e-3 of itself, took half its time and
-//!    certified nothing more.
+//!    and no fallback ([`IkOutcome::abandoned`]).
+//!
+//! Each phase stops once an accepted step lowers its cost by less than a fraction of itself
+//! ([`stall_tests`]): on an object seen whole 1e-2 in phase 1 and 1e-3 in phase 2, whose last
+//! steps below that took about half of IK's time and certified nothing more; on a single
+//! view 1e-3 and the solver's own 1e-6, where they did.
 //!
 //! Without the band (`ik_band: false`, the paper's "CVAE only" ablation, §4.3) phase 2 is the
 //! nearest collision-free IK: the full residuals w_p(Kᵢ − tᵢ) with the clearance hinges only,
@@ -251,18 +253,16 @@ fn knuckle_length(model: &HandModel, t: usize) -> Real {
 }
 
 /// Phase 1 stops once an accepted step lowers its cost by less than this fraction: it only
-/// has to find the basin that phase 2 polishes.
-const PHASE1_MIN_RELATIVE_DECREASE: Real = 1e-3;
+/// has to find the basin that phase 2 polishes. On an object seen whole, measured against
+/// 1e-3 on 40 screened CVAE placements of each of the six YCB scans: 195 certified against
+/// 194 in 45 % fewer evaluations; `cargo bench --bench infer -- "seen 0"`: `analytic` 94
+/// samples for its 60 grasps against 104, `mixed` the same 84 samples, the lying cracker box
+/// 0.36-0.38 s against 0.44-0.45 s. On single views it lost (945 samples for 71 grasps
+/// against 828), so a view keeps [`PHASE1_VIEW_MIN_RELATIVE_DECREASE`].
+const PHASE1_MIN_RELATIVE_DECREASE: Real = 1e-2;
 
-/// The phase-1 solver: `solver` with the looser stall test [`PHASE1_MIN_RELATIVE_DECREASE`].
-fn phase1_solver(solver: &LevenbergMarquardt) -> LevenbergMarquardt {
-    LevenbergMarquardt {
-        min_relative_decrease: solver
-            .min_relative_decrease
-            .max(PHASE1_MIN_RELATIVE_DECREASE),
-        ..*solver
-    }
-}
+/// Phase 1's stall test on a single view.
+const PHASE1_VIEW_MIN_RELATIVE_DECREASE: Real = 1e-3;
 
 /// On an object seen whole, phase 2 and the fallback stop once an accepted step lowers their
 /// cost by less than this fraction. Measured on 40 screened CVAE placements of each of the six
@@ -272,6 +272,24 @@ fn phase1_solver(solver: &LevenbergMarquardt) -> LevenbergMarquardt {
 /// 68 in 851 samples against 71 in 828, and 1e-4 lost 3 of 39 on the five views it changed,
 /// so a view keeps the solver's own test.
 const PHASE2_MIN_RELATIVE_DECREASE: Real = 1e-3;
+
+/// `solver` stopping once an accepted step lowers the cost by less than `stall` of itself
+/// (or by its own test, when looser).
+fn with_stall(solver: &LevenbergMarquardt, stall: Real) -> LevenbergMarquardt {
+    LevenbergMarquardt {
+        min_relative_decrease: solver.min_relative_decrease.max(stall),
+        ..*solver
+    }
+}
+
+/// The stall tests of phases 1 and 2 for `scene`: looser on an object seen whole, where the
+/// last small steps certified nothing more, than on a single view, where they did.
+fn stall_tests(scene: &Scene) -> (Real, Real) {
+    match scene.object.observed {
+        Some(_) => (PHASE1_VIEW_MIN_RELATIVE_DECREASE, 0.0),
+        None => (PHASE1_MIN_RELATIVE_DECREASE, PHASE2_MIN_RELATIVE_DECREASE),
+    }
+}
 
 /// Relative weight of the phase-1 knuckle residuals.
 const KNUCKLE_WEIGHT: Real = 0.3;
@@ -560,7 +578,12 @@ fn reach_seeded(
             };
             (seed.clone(), stats)
         } else {
-            phase1_solver(&config.solver).solve(model, &mut problem, seed, &free)?
+            with_stall(&config.solver, stall_tests(scene).0).solve(
+                model,
+                &mut problem,
+                seed,
+                &free,
+            )?
         };
         // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
         if !reached
@@ -630,7 +653,8 @@ pub fn solve_ik(
 impl Reach {
     /// The best basin's score: its phase-1 cost ½‖r‖² (tip and knuckle residuals) plus the
     /// squared band and clearance hinge violations at its phase-1 result. Lower is better;
-    /// measured on the six YCB scans (40 QP-passing triples each), placements whose score is
+    /// measured on the six YCB scans (40 QP-passing triples each, phase 1 then stopping at a
+    /// 1e-3 stall), placements whose score is
     /// below 100 passed IK 96 % of the time (77 of 80), those above 1000 8 % (7 of 87).
     pub fn score(&self) -> Real {
         self.basins.first().map_or(Real::INFINITY, |b| b.0)
@@ -669,11 +693,7 @@ impl Reach {
             normals: &normals,
             phase: Phase::Reach,
         };
-        // A single view keeps the solver's own stall test (see PHASE2_MIN_RELATIVE_DECREASE).
-        let phase2_stall = match scene.object.observed {
-            Some(_) => 0.0,
-            None => PHASE2_MIN_RELATIVE_DECREASE,
-        };
+        let phase2_stall = stall_tests(scene).1;
         // The full problem (hinges included) at a scaled position weight, solved from `from`.
         let solve_full = |factor: Real, from: &HandConfig| {
             let scaled = RefineConfig {
@@ -685,11 +705,7 @@ impl Reach {
                 phase: Phase::Full,
                 ..reach
             };
-            LevenbergMarquardt {
-                min_relative_decrease: config.solver.min_relative_decrease.max(phase2_stall),
-                ..config.solver
-            }
-            .solve(model, &mut full, from, &free)
+            with_stall(&config.solver, phase2_stall).solve(model, &mut full, from, &free)
         };
         // Fallback: the hinges from a raw seed under the weakest position weight, which finds
         // a feasible configuration farther from the targets; seeds in rank order until one
