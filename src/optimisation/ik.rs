@@ -256,9 +256,10 @@ fn knuckle_length(model: &HandModel, t: usize) -> Real {
 /// has to find the basin that phase 2 polishes. On an object seen whole, measured against
 /// 1e-3 on 40 screened CVAE placements of each of the six YCB scans: 195 certified against
 /// 194 in 45 % fewer evaluations; `cargo bench --bench infer -- "seen 0"`: `analytic` 94
-/// samples for its 60 grasps against 104, `mixed` the same 84 samples, the lying cracker box
-/// 0.36-0.38 s against 0.44-0.45 s. On single views it lost (945 samples for 71 grasps
-/// against 828), so a view keeps [`PHASE1_VIEW_MIN_RELATIVE_DECREASE`].
+/// samples for its 60 grasps against 104, `mixed` the same 84 samples, the soup can's 10
+/// grasps in 0.20-0.23 s against 0.32-0.39 s (runs alternating). On single views it lost
+/// (945 samples for 71 grasps against 828), so a view keeps
+/// [`PHASE1_VIEW_MIN_RELATIVE_DECREASE`].
 const PHASE1_MIN_RELATIVE_DECREASE: Real = 1e-2;
 
 /// Phase 1's stall test on a single view.
@@ -654,8 +655,8 @@ impl Reach {
     /// The best basin's score: its phase-1 cost ½‖r‖² (tip and knuckle residuals) plus the
     /// squared band and clearance hinge violations at its phase-1 result. Lower is better;
     /// measured on the six YCB scans (40 QP-passing triples each, phase 1 then stopping at a
-    /// 1e-3 stall), placements whose score is
-    /// below 100 passed IK 96 % of the time (77 of 80), those above 1000 8 % (7 of 87).
+    /// 1e-3 stall), placements whose score is below 100 passed IK 96 % of the time (77 of
+    /// 80), those above 1000 8 % (7 of 87).
     pub fn score(&self) -> Real {
         self.basins.first().map_or(Real::INFINITY, |b| b.0)
     }
