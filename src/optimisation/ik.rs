@@ -555,6 +555,7 @@ fn reach_seeded(
     // violations at its phase-1 result.
     let mut reached: Vec<HandConfig> = Vec::new();
     let mut basins: Vec<(Real, usize, HandConfig)> = Vec::new();
+    let phase1 = with_stall(&config.solver, stall_tests(scene).0);
     for (k, seed) in seeds.iter().enumerate() {
         let mut problem = IkProblem {
             scene,
@@ -579,12 +580,7 @@ fn reach_seeded(
             };
             (seed.clone(), stats)
         } else {
-            with_stall(&config.solver, stall_tests(scene).0).solve(
-                model,
-                &mut problem,
-                seed,
-                &free,
-            )?
+            phase1.solve(model, &mut problem, seed, &free)?
         };
         // Seeds often fall into the same phase-1 basin; phase 2 from a repeat is skipped.
         if !reached
@@ -694,7 +690,7 @@ impl Reach {
             normals: &normals,
             phase: Phase::Reach,
         };
-        let phase2_stall = stall_tests(scene).1;
+        let phase2 = with_stall(&config.solver, stall_tests(scene).1);
         // The full problem (hinges included) at a scaled position weight, solved from `from`.
         let solve_full = |factor: Real, from: &HandConfig| {
             let scaled = RefineConfig {
@@ -706,7 +702,7 @@ impl Reach {
                 phase: Phase::Full,
                 ..reach
             };
-            with_stall(&config.solver, phase2_stall).solve(model, &mut full, from, &free)
+            phase2.solve(model, &mut full, from, &free)
         };
         // Fallback: the hinges from a raw seed under the weakest position weight, which finds
         // a feasible configuration farther from the targets; seeds in rank order until one
