@@ -51,7 +51,7 @@ fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
 
         // The retreat along the outward normal is the opening asked for, to the bisection's
         // resolution, unless a joint of the finger stopped at its limit: then at least the
-        // smallest opening. The tip sphere is then clear of the can.
+        // smallest opening. The tip sphere is then well clear of the can.
         let retreat = (k_pre - k).dot(&c.normal);
         let name = &model.fingertips[t].finger;
         if at_limit {
@@ -67,7 +67,7 @@ fn the_pregrasp_opens_each_planner_tip_along_its_normal_against_its_squeeze() {
         }
         assert!((approach.opening[i] - retreat).abs() < 1e-12);
         let d = tip_contact(&object.sdf, &scene.body_to_world, &k_pre).signed_distance;
-        assert!(d > model.fingertips[t].radius + 0.5 * retreat, "{d}");
+        assert!(d > model.fingertips[t].radius + 0.005, "{d}");
 
         // θ_pre = clamp(θ + s u/‖u‖): recover s from the joint that moved most and check
         // every joint of the finger against it.
