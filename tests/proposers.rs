@@ -663,7 +663,6 @@ fn a_primary_that_runs_dry_leaves_the_batch_to_the_fallback() {
 #[test]
 fn the_analytic_candidates_leave_out_the_lid_just_inside_the_rim_of_the_real_can() {
     use dexgrasp::dataset::candidates::stable_candidates;
-    use dexgrasp::pipeline::proposers::farthest_points;
     let hand = HandModel::allegro_right();
     let (can, pose) = standing_can();
     let scene = Scene::new(&hand, &can, pose);
@@ -671,13 +670,7 @@ fn the_analytic_candidates_leave_out_the_lid_just_inside_the_rim_of_the_real_can
     let config = AnalyticConfig::default();
     let a =
         AnalyticProposer::new(&scene, &points, &normals, &Default::default(), &config, 0).unwrap();
-    let picked = farthest_points(
-        &points,
-        &normals,
-        config.points,
-        config.table_margin,
-        dexgrasp::seed::indexed_seed(0, 0),
-    );
+    let picked = common::proposer_farthest_points(&points, &normals, &config, 0);
     let chain = a.chain();
     let (stable, _) = stable_candidates(&picked, &can.sdf, &pose, &chain.patch, 0.0);
     let kept = a.candidates();

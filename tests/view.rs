@@ -539,7 +539,6 @@ fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_ob
 #[test]
 fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
     use dexgrasp::dataset::candidates::{fitting_candidates, stable_candidates};
-    use dexgrasp::pipeline::proposers::farthest_points;
     let name = "005_tomato_soup_can";
     let f = view_of(name, 180.0);
     let view = f.shadow_object(name);
@@ -558,14 +557,7 @@ fn analytic_candidates_on_a_view_pass_the_view_checks_and_certify() {
     // The same farthest points before the view checks: about one in eight that are stable and
     // fit fails them (measured 26 of 218).
     let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
-    let defaults = AnalyticConfig::default();
-    let picked = farthest_points(
-        &points,
-        &normals,
-        defaults.points,
-        defaults.table_margin,
-        dexgrasp::seed::indexed_seed(0, 0),
-    );
+    let picked = common::proposer_farthest_points(&points, &normals, &AnalyticConfig::default(), 0);
     let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
     let stable = stable_candidates(&picked, sdf, pose, &chain.patch, 0.0).0;
     let fit = fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0;

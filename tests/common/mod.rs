@@ -226,7 +226,6 @@ pub fn refined_ring(
     out.config().clone()
 }
 
-/// A planning run with the analytic proposer `proposer` as its only source.
 /// The analytic proposer of `scene` with the default settings, on its observed cloud of 2048
 /// points (seed 0), as `infer --proposer analytic` builds it.
 pub fn default_analytic<'s, 'a>(
@@ -245,6 +244,24 @@ pub fn default_analytic<'s, 'a>(
     .unwrap()
 }
 
+/// The farthest points an analytic proposer built with `config` and construction seed `seed`
+/// starts its candidates from (`AnalyticProposer::new` seeds the sampling with
+/// `indexed_seed(seed, 0)`), before its stability and fit filters.
+pub fn proposer_farthest_points(
+    points: &[Point3],
+    normals: &[Vec3],
+    config: &dexgrasp::pipeline::proposers::AnalyticConfig,
+    seed: u64,
+) -> dexgrasp::dataset::candidates::SurfacePoints {
+    dexgrasp::pipeline::proposers::farthest_points(
+        points,
+        normals,
+        config.points,
+        config.table_margin,
+        dexgrasp::seed::indexed_seed(seed, 0),
+    )
+}
+
 /// A proposer that never certifies: every placement is NaN. Counts the placements asked of it.
 pub struct Hopeless(pub usize);
 
@@ -255,6 +272,7 @@ impl dexgrasp::pipeline::plan_grasps::PlacementProposer for Hopeless {
     }
 }
 
+/// A planning run with the analytic proposer `proposer` as its only source.
 pub fn analytic_run(
     scene: &dexgrasp::grasp::Scene,
     proposer: &mut dexgrasp::pipeline::proposers::AnalyticProposer,
