@@ -4,7 +4,8 @@
 //! - `shared_cloud`: one PointNet++ pass per cloud, shared by 8 grasps (4 clouds per batch).
 //!
 //! Also times one batch's grouping (FPS + ball query, plain Rust) and inference sampling.
-//! `cargo bench --bench model` (set `RAYON_NUM_THREADS` to fix the thread count).
+//! `cargo bench --bench model [-- shared|per]` (set `RAYON_NUM_THREADS` to fix the thread count,
+//! `BENCH_STEPS` the timed steps, default 5).
 //! Prints grasps (training samples) per second.
 
 use dexgrasp::math::{Point3, Vec3};
@@ -127,8 +128,20 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
+    // `cargo bench --bench model -- shared` (or `per`) times one variant only.
+    let filter = std::env::args()
+        .skip(1)
+        .find(|a| !a.starts_with('-'))
+        .map(|a| a.to_lowercase());
+    let chosen = |v: Variant| {
+        filter
+            .as_ref()
+            .is_none_or(|f| format!("{v:?}").to_lowercase().contains(f.as_str()))
+    };
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
-        bench_training(variant, &data, steps);
+        if chosen(variant) {
+            bench_training(variant, &data, steps);
+        }
     }
 
     let cfg = CvaeConfig::default();
@@ -150,6 +163,9 @@ fn main() {
     );
 
     for variant in [Variant::PerGrasp, Variant::SharedCloud] {
+        if !chosen(variant) {
+            continue;
+        }
         let cfg = CvaeConfig {
             variant,
             ..CvaeConfig::default()

@@ -465,3 +465,177 @@ fn bad_inputs_are_clear_errors() {
         "{e}"
     );
 }
+
+/// The fused normalisation + ReLU against burn's own `relu(layer_norm(x))`, in value and in
+/// the gradients of `x`, `γ` and `β`, on more rows than one parallel chunk holds, with rows
+/// the ReLU clips, on an autodiff device and on a plain one.
+#[test]
+fn fused_layer_norm_relu_matches_burns_composition_in_value_and_gradient() {
+    use burn::module::Param;
+    use burn::nn::LayerNormConfig;
+    use burn::tensor::activation::relu;
+    use dexgrasp::model::fused::fused_layer_norm_relu;
+
+    fn max_diff<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> (f32, f32) {
+        let scale = b.clone().abs().max().into_scalar::<f32>();
+        ((a - b).abs().max().into_scalar::<f32>(), scale)
+    }
+
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for (rows, width) in [(700, 32), (9, 5), (300, 512)] {
+        let mut draw = |n: usize, lo: f32, hi: f32| {
+            (0..n)
+                .map(|_| rng.random_range(lo..hi))
+                .collect::<Vec<f32>>()
+        };
+        let x_values = draw(rows * width, -3.0, 5.0);
+        let weights = draw(rows * width, -1.0, 1.0);
+        let gamma = draw(width, 0.5, 1.5);
+        let beta = draw(width, -0.8, 0.8);
+        let eps = 1e-5;
+
+        let device = cpu_device().autodiff();
+        let mut norm = LayerNormConfig::new(width).with_epsilon(eps).init(&device);
+        norm.gamma = Param::from_tensor(Tensor::from_data(
+            TensorData::new(gamma.clone(), [width]),
+            &device,
+        ));
+        norm.beta = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(beta.clone(), [width]),
+            &device,
+        )));
+        let x = || {
+            Tensor::<3>::from_data(TensorData::new(x_values.clone(), [1, rows, width]), &device)
+                .require_grad()
+        };
+        let w = Tensor::<3>::from_data(TensorData::new(weights.clone(), [1, rows, width]), &device);
+
+        let (x_fused, x_ref) = (x(), x());
+        let y_fused = fused_layer_norm_relu(x_fused.clone(), &norm, eps)
+            .expect("the fused operation runs on flex with autodiff");
+        let y_ref = relu(norm.forward(x_ref.clone()));
+        let clipped = y_ref
+            .clone()
+            .equal_elem(0.0)
+            .int()
+            .sum()
+            .into_scalar::<i64>();
+        assert!(
+            clipped > 0 && clipped < (rows * width) as i64,
+            "{clipped} clipped"
+        );
+        let (d, s) = max_diff(y_fused.clone(), y_ref.clone());
+        assert!(d <= 1e-5 * s.max(1.0), "{rows}×{width}: value error {d}");
+
+        let g_fused = (y_fused * w.clone()).sum().backward();
+        let g_ref = (y_ref * w).sum().backward();
+        for (name, a, b) in [
+            (
+                "x",
+                x_fused.grad(&g_fused).unwrap(),
+                x_ref.grad(&g_ref).unwrap(),
+            ),
+            (
+                "γ",
+                norm.gamma.val().grad(&g_fused).unwrap().unsqueeze::<3>(),
+                norm.gamma.val().grad(&g_ref).unwrap().unsqueeze::<3>(),
+            ),
+            (
+                "β",
+                norm.beta
+                    .as_ref()
+                    .unwrap()
+                    .val()
+                    .grad(&g_fused)
+                    .unwrap()
+                    .unsqueeze::<3>(),
+                norm.beta
+                    .as_ref()
+                    .unwrap()
+                    .val()
+                    .grad(&g_ref)
+                    .unwrap()
+                    .unsqueeze::<3>(),
+            ),
+        ] {
+            let (d, s) = max_diff(a, b);
+            assert!(s > 1e-3, "{name}: gradient {s}");
+            assert!(d <= 1e-4 * s, "{rows}×{width}: ∂/∂{name} error {d} of {s}");
+        }
+
+        // Without autodiff (inference).
+        let plain = cpu_device();
+        let mut norm_plain = LayerNormConfig::new(width).with_epsilon(eps).init(&plain);
+        norm_plain.gamma =
+            Param::from_tensor(Tensor::from_data(TensorData::new(gamma, [width]), &plain));
+        norm_plain.beta = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(beta, [width]),
+            &plain,
+        )));
+        let xp = Tensor::<2>::from_data(TensorData::new(x_values.clone(), [rows, width]), &plain);
+        let yp = fused_layer_norm_relu(xp.clone(), &norm_plain, eps)
+            .expect("the fused operation runs on flex");
+        let (d, s) = max_diff(yp, relu(norm_plain.forward(xp)));
+        assert!(
+            d <= 1e-5 * s.max(1.0),
+            "{rows}×{width} plain: value error {d}"
+        );
+    }
+}
+
+/// The fused group max against burn's `max_dim`, in value and gradient (continuous random
+/// values: no ties, so both pick the same element), on more groups than one parallel chunk.
+#[test]
+fn fused_group_max_matches_burns_max_dim_in_value_and_gradient() {
+    use dexgrasp::model::fused::fused_group_max;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for [groups, samples, width] in [[600, 16, 8], [3, 1, 5], [4, 1024, 256]] {
+        let n = groups * samples * width;
+        let h_values: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let weights: Vec<f32> = (0..groups * width)
+            .map(|_| rng.random_range(0.5..1.5))
+            .collect();
+        let device = cpu_device().autodiff();
+        let h = || {
+            Tensor::<3>::from_data(
+                TensorData::new(h_values.clone(), [groups, samples, width]),
+                &device,
+            )
+            .require_grad()
+        };
+        let w = Tensor::<2>::from_data(TensorData::new(weights, [groups, width]), &device);
+        let (h_fused, h_ref) = (h(), h());
+        let y_fused = fused_group_max(h_fused.clone()).expect("fused on flex with autodiff");
+        let y_ref: Tensor<2> = h_ref.clone().max_dim(1).reshape([groups, width]);
+        let diff = (y_fused.clone() - y_ref.clone())
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+        assert_eq!(diff, 0.0, "{groups}×{samples}×{width}: values");
+        let g_fused = h_fused
+            .grad(&(y_fused * w.clone()).sum().backward())
+            .unwrap();
+        let g_ref = h_ref.grad(&(y_ref * w).sum().backward()).unwrap();
+        let nonzero = g_fused
+            .clone()
+            .not_equal_elem(0.0)
+            .int()
+            .sum()
+            .into_scalar::<i64>();
+        assert_eq!(
+            nonzero,
+            (groups * width) as i64,
+            "one element per (group, channel)"
+        );
+        let diff = (g_fused - g_ref).abs().max().into_scalar::<f32>();
+        assert_eq!(diff, 0.0, "{groups}×{samples}×{width}: gradient");
+
+        let plain = cpu_device();
+        let hp =
+            Tensor::<3>::from_data(TensorData::new(h_values, [groups, samples, width]), &plain);
+        let yp = fused_group_max(hp.clone()).expect("fused on flex");
+        let ref_p: Tensor<2> = hp.max_dim(1).reshape([groups, width]);
+        assert_eq!((yp - ref_p).abs().max().into_scalar::<f32>(), 0.0);
+    }
+}

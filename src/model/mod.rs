@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`sampling`] | farthest-point sampling and ball query (plain Rust, outside autodiff) |
 //! | [`pointnet2`] | set-abstraction levels and MLPs as burn modules |
+//! | [`fused`] | layer normalisation + ReLU as one operation with a written-out backward pass |
 //! | [`cvae`] | encoder, decoder, loss Eq. (3) |
 //! | [`data`] | subsampling, centring, yaw/shift augmentation, batch tensors; the training set, its split and batches |
 //! | [`config`] | the network's shape, saved beside the weights |
@@ -20,6 +21,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod cvae;
 pub mod data;
+pub mod fused;
 pub mod inference;
 pub mod pointnet2;
 pub mod sampling;

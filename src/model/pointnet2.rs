@@ -22,10 +22,10 @@
 //! not depend on the others in its batch.
 
 use super::config::SetAbstractionConfig;
+use super::fused::{group_max, layer_norm_relu};
 use burn::module::Param;
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 use rand::Rng;
 
 /// A fully connected layer with PyTorch's default initialisation, `U(−1/√d_in, 1/√d_in)` for
@@ -95,6 +95,8 @@ pub struct SetAbstraction {
     layers: Vec<Linear>,
     /// One normalisation per layer, first included.
     norms: Vec<LayerNorm>,
+    /// The normalisations' `ε` (a constant, not saved with the weights).
+    epsilon: f64,
 }
 
 impl SetAbstraction {
@@ -129,6 +131,7 @@ impl SetAbstraction {
             cond_in,
             layers,
             norms,
+            epsilon,
         }
     }
 
@@ -152,13 +155,12 @@ impl SetAbstraction {
         if let (Some(lin), Some(u)) = (&self.cond_in, cond) {
             h = h + lin.forward(u.clone()).unsqueeze_dim(1);
         }
-        let mut h = relu(self.norms[0].forward(h));
+        let mut h = layer_norm_relu(h, &self.norms[0], self.epsilon);
         for (lin, ln) in self.layers.iter().zip(&self.norms[1..]) {
-            h = relu(ln.forward(lin.forward(h)));
+            h = layer_norm_relu(lin.forward(h), ln, self.epsilon);
         }
         let w = h.dims()[2];
-        let h: Tensor<3> = h.reshape([clouds * level.centroids, level.samples, w]);
-        h.max_dim(1).reshape([clouds * level.centroids, w])
+        group_max(h.reshape([clouds * level.centroids, level.samples, w]))
     }
 }
 
@@ -216,6 +218,8 @@ pub struct Mlp {
     layers: Vec<Linear>,
     norms: Vec<LayerNorm>,
     out: Linear,
+    /// The normalisations' `ε` (a constant, not saved with the weights).
+    epsilon: f64,
 }
 
 impl Mlp {
@@ -236,14 +240,19 @@ impl Mlp {
             .collect();
         let norms = hidden.iter().map(|&w| norm(w, epsilon, device)).collect();
         let out = dense(*widths.last().expect("d_in"), d_out, true, rng, device);
-        Self { layers, norms, out }
+        Self {
+            layers,
+            norms,
+            out,
+            epsilon,
+        }
     }
 
     /// `[B, d_in] → [B, d_out]`.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         let mut h = x;
         for (lin, ln) in self.layers.iter().zip(&self.norms) {
-            h = relu(ln.forward(lin.forward(h)));
+            h = layer_norm_relu(lin.forward(h), ln, self.epsilon);
         }
         self.out.forward(h)
     }
