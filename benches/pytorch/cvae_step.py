@@ -5,7 +5,9 @@ layer), same batch (32 grasps, 1024 points, 4 clouds x 8 grasps for shared-cloud
 (10 L1 + 0.01 KL) and Adam. FPS and ball query run once in numpy beforehand: like the Rust
 figure "network ms/step", this times forward + backward + Adam only.
 
-    python3 benches/pytorch/cvae_step.py [steps]
+    python3 benches/pytorch/cvae_step.py [steps] [shared|per]
+
+The second argument times one variant only, as `cargo bench --bench model -- shared`.
 """
 
 import sys
@@ -155,7 +157,11 @@ def main():
         clouds.append((pts, nrm, group(pts)))
     counts = [N, 128, 32]
     print(f"pytorch {torch.__version__}, threads {torch.get_num_threads()}")
+    only = sys.argv[2].lower() if len(sys.argv) > 2 else None
     for shared in (False, True):
+        name = "SharedCloud" if shared else "PerGrasp"
+        if only is not None and only not in name.lower():
+            continue
         torch.manual_seed(0)
         model = Cvae(shared)
         opt = torch.optim.Adam(model.parameters(), lr=2e-4)
@@ -181,7 +187,6 @@ def main():
         for _ in range(steps):
             loss = step()
         dt = (time.perf_counter() - t0) / steps
-        name = "SharedCloud" if shared else "PerGrasp"
         print(f"pytorch train {name:<12} batch 32: {1e3 * dt:7.1f} ms/step, {32 / dt:6.1f} grasps/s (network only; loss {loss:.3f})")
 
 
