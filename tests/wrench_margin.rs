@@ -87,6 +87,69 @@ fn equator_120_closed_forms() {
     }
 }
 
+/// A regular tetrahedron resting on a face, pressed at the centroids of its three upper faces.
+/// Each inward push has a downward component of 1/3 per newton (the face normals meet at
+/// cos = −1/3), and friction can lift by at most μ·√(1 − 1/9) = μ·2√2/3 per newton, so along
+/// −z (towards the table) t* = 2√2/3·μ − 1/3: zero up to μ = 1/(2√2) ≈ 0.354, where force
+/// closure starts, and 0.01 (the certificate's default margin) only from μ ≈ 0.364. It is the
+/// weakest direction; below the threshold only +z (into the faces) is resisted at all.
+#[test]
+fn tetrahedron_on_its_upper_faces_has_the_friction_slack_as_margin() {
+    let a = 0.09;
+    let r = a / SQRT3;
+    let h = a * (2.0 / 3.0 as Real).sqrt();
+    let base: Vec<Vec3> = [0.0, 120.0, 240.0]
+        .iter()
+        .map(|d: &Real| Vec3::new(r * d.to_radians().cos(), r * d.to_radians().sin(), 0.0))
+        .collect();
+    let apex = Vec3::new(0.0, 0.0, h);
+    let com = Point3::new(0.0, 0.0, h / 4.0);
+    let contacts: Vec<Contact> = (0..3)
+        .map(|k| {
+            let (p, q) = (base[k], base[(k + 1) % 3]);
+            let centroid = (p + q + apex) / 3.0;
+            let mut n = (q - p).cross(&(apex - p)).normalize();
+            if n.dot(&(centroid - com.coords)) < 0.0 {
+                n = -n;
+            }
+            Contact {
+                point: Point3::from(centroid),
+                normal: n,
+            }
+        })
+        .collect();
+    let slack = |mu: Real| (2.0 * (2.0 as Real).sqrt() / 3.0 * mu - 1.0 / 3.0).max(0.0);
+    for mu in [0.34, 0.36, 0.37, 0.4, 0.5] {
+        let m = disturbance_margin(&contacts, &com, mu).unwrap();
+        assert!(
+            (m.per_direction[5] - slack(mu)).abs() <= 1e-5,
+            "μ {mu}: −z resists {} per newton, want {}",
+            m.per_direction[5],
+            slack(mu)
+        );
+        assert!(
+            (m.margin - slack(mu)).abs() <= 1e-5,
+            "μ {mu}: margin {}",
+            m.margin
+        );
+        // Below the threshold no internal forces balance, so nothing but a push into the
+        // faces (+z) is resisted.
+        let closure = mu > 1.0 / (2.0 * (2.0 as Real).sqrt());
+        assert!(
+            m.per_direction[..4].iter().all(|&t| if closure {
+                t >= m.margin - 1e-9
+            } else {
+                t < 1e-6
+            }) && m.per_direction[4] > 0.1,
+            "μ {mu}: {:?}",
+            m.per_direction
+        );
+    }
+    // The smallest μ at which the default margin of 0.01 can be met.
+    let mu_min = (1.0 / 3.0 + 0.01) / (2.0 * (2.0 as Real).sqrt() / 3.0);
+    assert!((mu_min - 0.3642).abs() < 1e-4, "{mu_min}");
+}
+
 #[test]
 fn one_sided_contacts_have_a_small_margin() {
     // The failure: three fingers on the upper cap (polar angle α = 75°) balance only

@@ -114,7 +114,10 @@ pub struct CertifyArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_GRIP_FORCE, value_parser = positive_real)]
     pub grip_force: f64,
     /// Smallest disturbance margin certified: the force a grasp resists in the weakest of
-    /// ±x, ±y, ±z, per newton of total normal force (0 turns the check off).
+    /// ±x, ±y, ±z, per newton of total normal force (0 turns the check off). Near the
+    /// friction at which an object first admits a grasp every margin is small: a regular
+    /// tetrahedron resting on a face, pressed on its three upper faces, resists at most
+    /// 2√2/3·μ − 1/3 towards the table, which reaches 0.01 only at μ ≈ 0.364.
     #[arg(long, value_name = "M", default_value_t = DEFAULT_MIN_MARGIN, value_parser = non_negative_real)]
     pub min_margin: f64,
 }

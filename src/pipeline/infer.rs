@@ -546,10 +546,16 @@ fn print_checks(counts: &CheckCounts) {
     let never = counts.never_met();
     if !never.is_empty() {
         let names: Vec<&str> = never.iter().map(|c| c.name()).collect();
-        println!(
-            "no rejected sample met: {} (e.g. raise --friction, or try another rest pose)",
-            names.join(", ")
-        );
+        // Near the friction at which an object first admits a grasp the disturbance margin
+        // is small for every grasp (a regular tetrahedron: 2√2/3·μ − 1/3, under 0.01 up to
+        // μ ≈ 0.364), so the margin's own threshold is the setting to name.
+        let hint = if names.contains(&"margin") {
+            "raise --friction, lower --min-margin, or try another rest pose; near the friction \
+             at which grasps begin, every grasp's disturbance margin is small"
+        } else {
+            "raise --friction, or try another rest pose"
+        };
+        println!("no rejected sample met: {} (e.g. {hint})", names.join(", "));
     }
 }
 
