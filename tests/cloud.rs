@@ -621,7 +621,12 @@ fn a_cloud_over_the_limit_is_thinned_deterministically_below_it() {
     let (again, _) = downsample_to(cloud, 3_000).unwrap();
     assert_eq!(again.points, thin.points);
 
-    // Object::from_cloud applies the limit of its config.
+    // Object::from_cloud applies the limit of its config, after dropping the points on the
+    // table as a cloud read from a file has them dropped (the ball touches z = 0).
+    let mut lifted = PointCloud::new("ball", ball_points(20_000, 0.04), None);
+    let dropped = lifted.drop_below(dexgrasp::geometry::cloud::TABLE_CLEARANCE);
+    assert!(dropped > 0, "the ball reaches the table");
+    let (thin, _) = downsample_to(lifted, 3_000).unwrap();
     let config = CloudSurfaceConfig {
         max_points: 3_000,
         ..Default::default()
