@@ -198,7 +198,9 @@ impl Object {
 impl Object {
     /// An object seen only as a point cloud in the world frame, table at z = 0 (see
     /// [`crate::geometry::cloud`]). The body frame is the world frame (`mesh_to_body` is the
-    /// identity; place it with `Iso3::identity()`).
+    /// identity; place it with `Iso3::identity()`). Points within
+    /// [`TABLE_CLEARANCE`] of the table or under it are dropped first, as
+    /// [`crate::geometry::cloud::load_cloud`] drops them.
     ///
     /// Normals are estimated when the cloud has none ([`PointCloud::with_normals`], 16
     /// neighbours). The mass is `mass`, else [`DEFAULT_CLOUD_DENSITY`] × the volume `V` of
