@@ -639,3 +639,57 @@ fn fused_group_max_matches_burns_max_dim_in_value_and_gradient() {
         assert_eq!((yp - ref_p).abs().max().into_scalar::<f32>(), 0.0);
     }
 }
+
+/// The fused operations give the same bits on one thread as on several: rows run in fixed
+/// chunks and the chunks' `∂γ`, `∂β` sums are added in chunk order.
+#[test]
+fn fused_operations_do_not_depend_on_the_thread_count() {
+    use burn::nn::LayerNormConfig;
+    use dexgrasp::model::fused::{fused_group_max, fused_layer_norm_relu};
+
+    let (groups, samples, width) = (300, 8, 24);
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let values: Vec<f32> = (0..groups * samples * width)
+        .map(|_| rng.random_range(-2.0..3.0))
+        .collect();
+    let run = || {
+        let device = cpu_device().autodiff();
+        let norm = LayerNormConfig::new(width).init(&device);
+        let x = Tensor::<3>::from_data(
+            TensorData::new(values.clone(), [groups, samples, width]),
+            &device,
+        )
+        .require_grad();
+        let y = fused_layer_norm_relu(x.clone(), &norm, 1e-5).expect("fused on flex");
+        let m = fused_group_max(y).expect("fused on flex");
+        let grads = (m.clone() * m.clone()).sum().backward();
+        let bits = |t: Tensor<1>| -> Vec<u32> {
+            t.into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        (
+            bits(m.reshape([groups * width])),
+            bits(x.grad(&grads).unwrap().reshape([groups * samples * width])),
+            bits(norm.gamma.val().grad(&grads).unwrap()),
+        )
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(run);
+    let four = rayon::ThreadPoolBuilder::new()
+        .num_threads(4)
+        .build()
+        .unwrap()
+        .install(run);
+    assert!(one.2.iter().any(|&b| b != 0), "a non-zero ∂γ");
+    assert!(
+        one == four,
+        "the fused results differ between 1 and 4 threads"
+    );
+}
