@@ -21,7 +21,7 @@ use super::cloud::shadow::{
 };
 use super::cloud::{
     downsample_to, median_spacing, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud,
-    DEFAULT_NORMAL_NEIGHBOURS, TABLE_CLEARANCE,
+    DEFAULT_NORMAL_NEIGHBOURS,
 };
 use super::mesh::Mesh;
 use super::mesh_io::{load_mesh, MeshError};
@@ -199,7 +199,7 @@ impl Object {
     /// An object seen only as a point cloud in the world frame, table at z = 0 (see
     /// [`crate::geometry::cloud`]). The body frame is the world frame (`mesh_to_body` is the
     /// identity; place it with `Iso3::identity()`). Points within
-    /// [`TABLE_CLEARANCE`] of the table or under it are dropped first, as
+    /// [`crate::geometry::cloud::TABLE_CLEARANCE`] of the table or under it are dropped first, as
     /// [`crate::geometry::cloud::load_cloud`] drops them.
     ///
     /// Normals are estimated when the cloud has none ([`PointCloud::with_normals`], 16
@@ -311,7 +311,7 @@ impl Object {
     }
 }
 
-/// The cloud without its points on or under the table ([`TABLE_CLEARANCE`], as
+/// The cloud without its points on or under the table ([`PointCloud::drop_table_points`], as
 /// [`crate::geometry::cloud::load_cloud`] drops them: a camera cannot tell them from the table,
 /// and a cloud built in memory must plan as the same cloud read from a file does), thinned to
 /// `config.max_points` (with a log line) and with normals, and the voxel size used when it
@@ -320,25 +320,7 @@ fn prepare(
     mut cloud: PointCloud,
     config: &CloudSurfaceConfig,
 ) -> Result<(PointCloud, Option<Real>), CloudError> {
-    let dropped = cloud.drop_below(TABLE_CLEARANCE);
-    if dropped > 0 {
-        tracing::info!(
-            cloud = %cloud.source,
-            dropped,
-            kept = cloud.points.len(),
-            "dropped points on or below the table (z < {} mm)",
-            1e3 * TABLE_CLEARANCE
-        );
-        if cloud.points.is_empty() {
-            return Err(CloudError::Empty {
-                source_name: cloud.source,
-                why: format!(
-                    " above the table (all {dropped} have z < {} mm); give it in the world frame with the table at z = 0",
-                    1e3 * TABLE_CLEARANCE
-                ),
-            });
-        }
-    }
+    cloud.drop_table_points()?;
     let before = cloud.points.len();
     let (cloud, cell) = downsample_to(cloud, config.max_points)?;
     if let Some(cell) = cell {

@@ -30,6 +30,7 @@
 //! chunk order, so the result does not depend on the thread count.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
@@ -135,11 +136,7 @@ type AdTensor = <Autodiff<Flex> as BackendTypes>::FloatTensorPrimitive;
 
 fn forward_autodiff(x: AdTensor, gamma: AdTensor, beta: AdTensor, eps: f32) -> AdTensor {
     let prep = LayerNormReluBackward
-        .prepare::<burn::backend::autodiff::checkpoint::strategy::NoCheckpointing>([
-            x.node(),
-            gamma.node(),
-            beta.node(),
-        ])
+        .prepare::<NoCheckpointing>([x.node(), gamma.node(), beta.node()])
         .compute_bound()
         .stateful();
     let (y, moments) = forward(x.primitive(), gamma.primitive(), beta.primitive(), eps);
@@ -293,7 +290,7 @@ pub fn fused_group_max(h: Tensor<3>) -> Option<Tensor<2>> {
             return None;
         }
         let prep = GroupMaxBackward
-            .prepare::<burn::backend::autodiff::checkpoint::strategy::NoCheckpointing>([t.node()])
+            .prepare::<NoCheckpointing>([t.node()])
             .compute_bound()
             .stateful();
         let (out, argmax) = max_forward(t.primitive(), groups, samples, width);

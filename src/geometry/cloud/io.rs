@@ -1,13 +1,13 @@
 //! Reading a cloud file: PLY, PCD (the `pcd` module) or plain xyz, scaled, validated and
 //! cleared of the table.
 
-use super::{CloudError, PointCloud, MAX_CLOUD_FILE_BYTES, MAX_CLOUD_POINTS, TABLE_CLEARANCE};
+use super::{CloudError, PointCloud, MAX_CLOUD_FILE_BYTES, MAX_CLOUD_POINTS};
 use crate::math::{Point3, Real, Vec3};
 use std::path::Path;
 
 /// Loads a cloud from `.ply`, `.pcd` or `.xyz` / `.txt` (case-insensitive), multiplies every
 /// point by `scale`, validates it ([`super`] module docs) and drops the points below
-/// [`TABLE_CLEARANCE`]. Normals are read when the file has them (`nx ny nz` in PLY,
+/// [`super::TABLE_CLEARANCE`]. Normals are read when the file has them (`nx ny nz` in PLY,
 /// `normal_x normal_y normal_z` in PCD, columns 4–6 in xyz).
 pub fn load_cloud(path: &Path, scale: Real) -> Result<PointCloud, CloudError> {
     if !(scale.is_finite() && scale > 0.0) {
@@ -49,25 +49,8 @@ pub fn load_cloud(path: &Path, scale: Real) -> Result<PointCloud, CloudError> {
     let raw = parse(path, &bytes)?;
     let mut cloud = raw.into_cloud(source_name, scale)?;
     cloud.validate()?;
-    let dropped = cloud.drop_below(TABLE_CLEARANCE);
-    if dropped > 0 {
-        tracing::info!(
-            cloud = %cloud.source,
-            dropped,
-            kept = cloud.points.len(),
-            "dropped points on or below the table (z < {} mm)",
-            1e3 * TABLE_CLEARANCE
-        );
-    }
-    if cloud.points.is_empty() {
-        return Err(CloudError::Empty {
-            source_name: cloud.source,
-            why: format!(
-                " above the table (all {dropped} have z < {} mm); give it in the world frame with the table at z = 0",
-                1e3 * TABLE_CLEARANCE
-            ),
-        });
-    }
+    // `validate` refused an empty cloud, so an empty one here lost every point to the table.
+    cloud.drop_table_points()?;
     Ok(cloud)
 }
 

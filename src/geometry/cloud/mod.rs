@@ -257,6 +257,32 @@ impl PointCloud {
         Ok(())
     }
 
+    /// Drops the points on or under the table (`z <` [`TABLE_CLEARANCE`]) with a log line, as
+    /// every cloud the planner takes has them dropped; returns how many went. An error when
+    /// that leaves none.
+    pub fn drop_table_points(&mut self) -> Result<usize, CloudError> {
+        let dropped = self.drop_below(TABLE_CLEARANCE);
+        if dropped > 0 {
+            tracing::info!(
+                cloud = %self.source,
+                dropped,
+                kept = self.points.len(),
+                "dropped points on or below the table (z < {} mm)",
+                1e3 * TABLE_CLEARANCE
+            );
+            if self.points.is_empty() {
+                return Err(CloudError::Empty {
+                    source_name: self.source.clone(),
+                    why: format!(
+                        " above the table (all {dropped} have z < {} mm); give it in the world frame with the table at z = 0",
+                        1e3 * TABLE_CLEARANCE
+                    ),
+                });
+            }
+        }
+        Ok(dropped)
+    }
+
     /// Drops the points with `z < z_min` (and their normals); returns how many went.
     pub fn drop_below(&mut self, z_min: Real) -> usize {
         let keep: Vec<bool> = self.points.iter().map(|p| p.z >= z_min).collect();
