@@ -81,6 +81,8 @@ pub struct SdfGrid {
     values: Vec<f32>,
     /// Smallest node value on the boundary: D ≥ this + distance to the grid outside it.
     outside_floor: Real,
+    /// The node extreme opposite `origin` (kept, as every query tests against it).
+    top: Point3,
 }
 
 impl SdfGrid {
@@ -158,12 +160,19 @@ impl SdfGrid {
                 outside_floor = outside_floor.min(*v as Real);
             }
         }
+        let top = origin
+            + Vec3::new(
+                (dims[0] - 1) as Real,
+                (dims[1] - 1) as Real,
+                (dims[2] - 1) as Real,
+            ) * spacing;
         Ok(Self {
             origin,
             spacing,
             dims,
             values,
             outside_floor,
+            top,
         })
     }
 
@@ -179,12 +188,7 @@ impl SdfGrid {
 
     /// The grid's box (node extremes).
     pub fn bounds(&self) -> (Point3, Point3) {
-        let top = Vec3::new(
-            (self.dims[0] - 1) as Real,
-            (self.dims[1] - 1) as Real,
-            (self.dims[2] - 1) as Real,
-        ) * self.spacing;
-        (self.origin, self.origin + top)
+        (self.origin, self.top)
     }
 
     #[inline]
@@ -196,20 +200,22 @@ impl SdfGrid {
     /// outside the grid, `p` minus its closest grid point (non-zero).
     #[inline]
     fn locate(&self, p: &Point3) -> Result<([usize; 3], [Real; 3]), Vec3> {
-        let (lo, hi) = self.bounds();
-        let c = Point3::from(
-            p.coords
-                .zip_zip_map(&lo.coords, &hi.coords, |x, l, h| x.clamp(l, h)),
-        );
-        let out = p - c;
-        if out.norm() > 0.0 {
-            return Err(out);
+        // A NaN coordinate is neither below nor above, so it stays inside and reads NaN.
+        if (0..3).any(|a| p[a] < self.origin[a] || p[a] > self.top[a]) {
+            let c = p
+                .coords
+                .zip_zip_map(&self.origin.coords, &self.top.coords, |x, l, h| {
+                    x.clamp(l, h)
+                });
+            return Err(p.coords - c);
         }
         let mut cell = [0usize; 3];
         let mut t = [0.0; 3];
         for a in 0..3 {
+            // u ≥ 0 here, so truncation is the floor (and a NaN reads cell 0), without
+            // baseline x86-64's call to libm's `floor`.
             let u = (p[a] - self.origin[a]) / self.spacing;
-            let i = (u.floor().max(0.0) as usize).min(self.dims[a] - 2);
+            let i = (u as usize).min(self.dims[a] - 2);
             cell[a] = i;
             t[a] = (u - i as Real).clamp(0.0, 1.0);
         }
@@ -251,9 +257,14 @@ impl SdfGrid {
                 return (self.outside_floor + r, out / r);
             }
         };
-        let v = |a: usize, b: usize, c: usize| self.at(x + a, y + b, z + c);
-        let (c000, c100, c010, c110) = (v(0, 0, 0), v(1, 0, 0), v(0, 1, 0), v(1, 1, 0));
-        let (c001, c101, c011, c111) = (v(0, 0, 1), v(1, 0, 1), v(0, 1, 1), v(1, 1, 1));
+        // The cell's eight nodes, read from one slice: x + 1, y + 1 and z + 1 are offsets 1, dx
+        // and dxy from its lowest node.
+        let (dx, dxy) = (self.dims[0], self.dims[0] * self.dims[1]);
+        let base = (z * self.dims[1] + y) * dx + x;
+        let n = &self.values[base..=base + dxy + dx + 1];
+        let v = |k: usize| n[k] as Real;
+        let (c000, c100, c010, c110) = (v(0), v(1), v(dx), v(dx + 1));
+        let (c001, c101, c011, c111) = (v(dxy), v(dxy + 1), v(dxy + dx), v(dxy + dx + 1));
         let [u, s, w] = t;
         let lerp = |a: Real, b: Real, t: Real| a + (b - a) * t;
         // Along x first, then y, then z; the gradient by differentiating each stage.
@@ -261,12 +272,12 @@ impl SdfGrid {
         let (x01, x11) = (lerp(c001, c101, u), lerp(c011, c111, u));
         let (y0, y1) = (lerp(x00, x10, s), lerp(x01, x11, s));
         let value = lerp(y0, y1, w);
-        let dx0 = lerp(c100 - c000, c110 - c010, s);
-        let dx1 = lerp(c101 - c001, c111 - c011, s);
-        let dx = lerp(dx0, dx1, w);
-        let dy = lerp(x10 - x00, x11 - x01, w);
-        let dz = y1 - y0;
-        (value, Vec3::new(dx, dy, dz) / self.spacing)
+        let gx0 = lerp(c100 - c000, c110 - c010, s);
+        let gx1 = lerp(c101 - c001, c111 - c011, s);
+        let gx = lerp(gx0, gx1, w);
+        let gy = lerp(x10 - x00, x11 - x01, w);
+        let gz = y1 - y0;
+        (value, Vec3::new(gx, gy, gz) / self.spacing)
     }
 }
 

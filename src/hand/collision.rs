@@ -409,8 +409,8 @@ impl HandCollider {
         kin.link_pose(self.shapes[s].link) * self.shapes[s].origin
     }
 
-    /// Turns a witness pair into a clearance with its gradient `nᵀ J_h` (empty without
-    /// [`ClearanceConfig::gradients`]).
+    /// Turns a witness pair into a clearance, with its gradient `nᵀ J_h` when `gradient`.
+    #[allow(clippy::too_many_arguments)]
     fn clearance(
         &self,
         model: &HandModel,
@@ -418,26 +418,48 @@ impl HandCollider {
         s: usize,
         obstacle: Obstacle,
         w: Witness,
+        gradient: bool,
     ) -> ShapeClearance {
-        let gradient = if self.config.gradients {
-            let jac = kin.point_jacobian(model, self.shapes[s].link, &w.on_hand);
-            DVector::from_iterator(jac.ncols(), jac.column_iter().map(|c| w.normal.dot(&c)))
-        } else {
-            DVector::zeros(0)
-        };
-        ShapeClearance {
+        let mut c = ShapeClearance {
             shape: s,
             obstacle,
             distance: w.distance,
             on_hand: w.on_hand,
             on_obstacle: w.on_obstacle,
             normal: w.normal,
-            gradient,
+            gradient: DVector::zeros(0),
+        };
+        if gradient {
+            c.gradient = self.clearance_gradient(model, kin, &c);
         }
+        c
+    }
+
+    /// ∂φ/∂δ = nᵀ J_h(on_hand) of a clearance, the gradient it carries under
+    /// [`ClearanceConfig::gradients`]; for a solver that needs it only where a hinge is active.
+    pub fn clearance_gradient(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        c: &ShapeClearance,
+    ) -> DVector<Real> {
+        let jac = kin.point_jacobian(model, self.shapes[c.shape].link, &c.on_hand);
+        DVector::from_iterator(jac.ncols(), jac.column_iter().map(|col| c.normal.dot(&col)))
     }
 
     /// Clearance of shape `s` to the table (exact).
     pub fn table_clearance(&self, model: &HandModel, kin: &Kinematics, s: usize) -> ShapeClearance {
+        self.table_clearance_with(model, kin, s, self.config.gradients)
+    }
+
+    /// [`HandCollider::table_clearance`], with its gradient only when `gradient`.
+    pub(crate) fn table_clearance_with(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        s: usize,
+        gradient: bool,
+    ) -> ShapeClearance {
         let pose = self.shape_pose(kin, s);
         let h = self.config.table_height;
         let (low, reach) = match self.shapes[s].geometry {
@@ -491,6 +513,7 @@ impl HandCollider {
                 on_obstacle: on_table,
                 normal: Vec3::z(),
             },
+            gradient,
         )
     }
 
@@ -501,6 +524,18 @@ impl HandCollider {
         kin: &Kinematics,
         object: &ObjectCollider,
         s: usize,
+    ) -> Option<ShapeClearance> {
+        self.object_clearance_with(model, kin, object, s, self.config.gradients)
+    }
+
+    /// [`HandCollider::object_clearance`], with its gradient only when `gradient`.
+    pub(crate) fn object_clearance_with(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        object: &ObjectCollider,
+        s: usize,
+        gradient: bool,
     ) -> Option<ShapeClearance> {
         let shape = &self.shapes[s];
         if shape.planner_tip.is_some() {
@@ -523,6 +558,7 @@ impl HandCollider {
                         on_obstacle: closest,
                         normal: n_center,
                     },
+                    gradient,
                 ));
             }
             CollisionGeometry::Capsule {
@@ -535,6 +571,7 @@ impl HandCollider {
                     s,
                     Obstacle::Object,
                     capsule_witness(object, &pose, half_length, radius, self.config.margin),
+                    gradient,
                 ));
             }
             CollisionGeometry::Box { half_extents } => half_extents,
@@ -561,7 +598,7 @@ impl HandCollider {
         };
         if let Some(q) = center_query {
             if q.0 - bound >= margin {
-                return Some(self.clearance(model, kin, s, Obstacle::Object, far(q)));
+                return Some(self.clearance(model, kin, s, Obstacle::Object, far(q), gradient));
             }
         }
 
@@ -607,7 +644,8 @@ impl HandCollider {
                     }
                 };
                 let threshold = best.distance.min(margin);
-                k += 1 + ((d - threshold).max(0.0) / step).floor() as usize;
+                // Non-negative, so truncation is the floor.
+                k += 1 + ((d - threshold).max(0.0) / step) as usize;
             }
         }
         if let (Real::INFINITY, Some((_, y))) = (best.distance, lowest_screened) {
@@ -678,7 +716,7 @@ impl HandCollider {
                 }
             }
         }
-        Some(self.clearance(model, kin, s, Obstacle::Object, best))
+        Some(self.clearance(model, kin, s, Obstacle::Object, best, gradient))
     }
 
     /// Every shape's clearance to the object (when given) and to the table (when `table`).

@@ -17,7 +17,7 @@
 
 use super::RefineConfig;
 use crate::grasp::Scene;
-use crate::hand::collision::{HandCollider, Obstacle};
+use crate::hand::collision::{HandCollider, Obstacle, ShapeClearance};
 use crate::hand::Kinematics;
 use crate::math::{Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
@@ -129,16 +129,25 @@ pub(crate) fn push_constraints(
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
         let mut entries = Vec::with_capacity(2);
         if object_bound < reach {
-            entries.extend(collider.object_clearance(
+            entries.extend(collider.object_clearance_with(
                 scene.model,
                 kin,
                 scene.solver_object_collider(),
                 k,
+                false,
             ));
         }
         if table_bound < reach {
-            entries.push(collider.table_clearance(scene.model, kin, k));
+            entries.push(collider.table_clearance_with(scene.model, kin, k, false));
         }
+        // A Jacobian only for a hinge that is pushed (most entries clear their floor).
+        let gradient = |c: &ShapeClearance| {
+            if collider.config.gradients {
+                collider.clearance_gradient(scene.model, kin, c)
+            } else {
+                DVector::zeros(0)
+            }
+        };
         // A planner tip's pad may press into the object as deep as its sphere may.
         let pad_floor = shape.pad_of.map(|t| lo - scene.model.fingertips[t].radius);
         for c in entries {
@@ -149,7 +158,7 @@ pub(crate) fn push_constraints(
             let gap = floor - c.distance;
             if gap > 0.0 {
                 ok &= gap <= config.tolerance;
-                rows.push(wc * gap, -wc * &c.gradient);
+                rows.push(wc * gap, -wc * gradient(&c));
             }
             // The pad presses in no deeper than its tip sphere (plus a slack): the contact
             // the object feels is the sphere's, with the planned point and normal.
@@ -163,7 +172,7 @@ pub(crate) fn push_constraints(
                     if gap > 0.0 && band {
                         ok &= gap <= config.tolerance;
                         let gs = jacobians[i].tr_mul(&tips[i].contact.normal);
-                        rows.push(wc * gap, wc * (gs - &c.gradient));
+                        rows.push(wc * gap, wc * (gs - gradient(&c)));
                     }
                 }
             }
