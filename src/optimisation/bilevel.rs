@@ -87,6 +87,7 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
             &jacs,
             true,
             &mut rows,
+            None,
         );
         Ok(rows.into_residuals(
             model.dof(),
@@ -152,6 +153,7 @@ pub fn solve_bilevel(
         &jacs,
         true,
         &mut Rows::default(),
+        None,
     );
     Ok(BilevelOutcome {
         config: q,

@@ -91,7 +91,54 @@ pub(crate) fn values_only(collider: &HandCollider) -> HandCollider {
     c
 }
 
-/// Adds the band (when `band`) and clearance hinges; returns whether they all hold.
+/// What one solve remembers of each shape's last measured object clearance: the shape's
+/// pose then and the distance found, so that a shape that cannot have come within the hinge
+/// threshold since is not measured again.
+///
+/// Every point of a shape within `r` of its origin moves by at most
+/// δ = ‖t₁ − t₀‖ + 2‖vec(q₀⁻¹q₁)‖·r between poses (t₀, q₀) and (t₁, q₁) (‖R₁ − R₀‖₂ = 2 sin θ/2
+/// for the rotation angle θ between them). The clearance moves by at most the field's
+/// Lipschitz constant times δ: 1 for a signed distance, up to √3 for its trilinear grid, so
+/// [`CLEARANCE_MEMORY_LIPSCHITZ`] = 2 covers both. A shape last at d₀ with
+/// d₀ − 2δ ≥ m + tolerance therefore adds no hinge, as a fresh measurement would not.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ClearanceMemory {
+    last: Vec<Option<(crate::math::Iso3, Real)>>,
+    /// Object clearances not measured again.
+    skipped: usize,
+}
+
+/// δ of [`ClearanceMemory`]: no point within `r` of a frame's origin moves farther than this
+/// from pose `then` to pose `now`.
+fn motion_bound(then: &crate::math::Iso3, now: &crate::math::Iso3, r: Real) -> Real {
+    let turn = then.rotation.inverse() * now.rotation;
+    (now.translation.vector - then.translation.vector).norm() + 2.0 * turn.imag().norm() * r
+}
+
+/// The Lipschitz constant [`ClearanceMemory`] assumes of the measured clearance in the
+/// shape's motion.
+const CLEARANCE_MEMORY_LIPSCHITZ: Real = 2.0;
+
+impl ClearanceMemory {
+    /// Whether shape `k`, now at `pose` (bounding radius `r`), stays at or beyond `reach`.
+    fn still_clear(&self, k: usize, pose: &crate::math::Iso3, r: Real, reach: Real) -> bool {
+        let Some(Some((then, d0))) = self.last.get(k) else {
+            return false;
+        };
+        d0 - CLEARANCE_MEMORY_LIPSCHITZ * motion_bound(then, pose, r) >= reach
+    }
+
+    fn remember(&mut self, k: usize, pose: crate::math::Iso3, distance: Real) {
+        if self.last.len() <= k {
+            self.last.resize(k + 1, None);
+        }
+        self.last[k] = Some((pose, distance));
+    }
+}
+
+/// Adds the band (when `band`) and clearance hinges; returns whether they all hold. With a
+/// `memory`, shapes that cannot have reached the hinge threshold since their last
+/// measurement in it are skipped ([`ClearanceMemory`]); the rows are the same.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn push_constraints(
     scene: &Scene,
@@ -102,6 +149,7 @@ pub(crate) fn push_constraints(
     jacobians: &[Matrix3xX<Real>],
     band: bool,
     rows: &mut Rows,
+    mut memory: Option<&mut ClearanceMemory>,
 ) -> bool {
     let (lo, hi) = config.inset_band(scene);
     let mut ok = true;
@@ -122,20 +170,35 @@ pub(crate) fn push_constraints(
     for (k, shape) in collider.shapes.iter().enumerate() {
         // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
         // its exact clearance (and Jacobian) is never computed.
-        let center = collider.shape_pose(kin, k).translation.vector;
+        let pose = collider.shape_pose(kin, k);
+        let center = pose.translation.vector;
         let bound = shape.bounding_radius();
         let table_bound = center.z - bound - collider.config.table_height;
         let object_bound =
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
         let mut entries = Vec::with_capacity(2);
-        if object_bound < reach {
-            entries.extend(collider.object_clearance_with(
+        // A pad's distance enters its press hinge at any value, so it is always measured.
+        let remembered = shape.pad_of.is_none()
+            && memory
+                .as_ref()
+                .is_some_and(|m| m.still_clear(k, &pose, bound, reach));
+        if remembered && object_bound < reach {
+            if let Some(m) = memory.as_mut() {
+                m.skipped += 1;
+            }
+        }
+        if object_bound < reach && !remembered {
+            let c = collider.object_clearance_with(
                 scene.model,
                 kin,
                 scene.solver_object_collider(),
                 k,
                 false,
-            ));
+            );
+            if let (Some(m), Some(c)) = (memory.as_mut(), &c) {
+                m.remember(k, pose, c.distance);
+            }
+            entries.extend(c);
         }
         if table_bound < reach {
             entries.push(collider.table_clearance_with(scene.model, kin, k, false));
@@ -257,10 +320,10 @@ mod tests {
                 let (t_vals, j_vals) = tip_values(&scene, &kin);
                 let (mut full, mut vals) = (Rows::default(), Rows::default());
                 let ok_full = push_constraints(
-                    &scene, &collider, &config, &kin, &t_full, &j_full, true, &mut full,
+                    &scene, &collider, &config, &kin, &t_full, &j_full, true, &mut full, None,
                 );
                 let ok_vals = push_constraints(
-                    &scene, &scorer, &config, &kin, &t_vals, &j_vals, true, &mut vals,
+                    &scene, &scorer, &config, &kin, &t_vals, &j_vals, true, &mut vals, None,
                 );
                 assert_eq!(ok_full, ok_vals);
                 assert_eq!(full.values, vals.values);
@@ -272,6 +335,109 @@ mod tests {
         assert!(
             active > 0,
             "no hinge was active: the comparison tested nothing"
+        );
+    }
+
+    /// δ bounds the motion of every point in the ball, and is reached by pure turns and pure
+    /// shifts (a looser bound would skip less; a tighter one would be wrong).
+    #[test]
+    fn the_motion_bound_covers_every_point_of_the_ball() {
+        use crate::math::Iso3;
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let unit = |rng: &mut rand_chacha::ChaCha8Rng| {
+            Vec3::new(rng.random(), rng.random(), rng.random()).map(|x: Real| x - 0.5)
+        };
+        let r = 0.03;
+        for _ in 0..200 {
+            let then = Iso3::new(unit(&mut rng) * 0.2, unit(&mut rng) * 4.0);
+            let now = Iso3::new(
+                then.translation.vector + unit(&mut rng) * 0.01,
+                (then.rotation * crate::math::UnitQuat::new(unit(&mut rng) * 0.2)).scaled_axis(),
+            );
+            let bound = motion_bound(&then, &now, r);
+            for _ in 0..50 {
+                let x = crate::math::Point3::from(
+                    unit(&mut rng).normalize() * r * rng.random::<Real>(),
+                );
+                let moved = (now * x - then * x).norm();
+                assert!(moved <= bound + 1e-12, "{moved} > {bound}");
+            }
+        }
+        let then = Iso3::new(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.3, -0.2, 0.1));
+        let turn = crate::math::UnitQuat::new(Vec3::new(0.0, 0.0, 0.25));
+        let turned = Iso3::from_parts(then.translation, then.rotation * turn);
+        // The point farthest from the axis, on the ball's rim, moves 2 sin(θ/2)·r.
+        let x = crate::math::Point3::new(r, 0.0, 0.0);
+        let moved = (turned * x - then * x).norm();
+        assert!((motion_bound(&then, &turned, r) - moved).abs() < 1e-12);
+        assert!((moved - 2.0 * (0.125 as Real).sin() * r).abs() < 1e-12);
+        let shifted = Iso3::from_parts(
+            (then.translation.vector + Vec3::new(0.003, -0.004, 0.0)).into(),
+            then.rotation,
+        );
+        assert!((motion_bound(&then, &shifted, r) - 0.005).abs() < 1e-12);
+    }
+
+    /// Along a path of small steps (as a solver takes), push_constraints with a memory gives
+    /// the same rows and verdict as without, and skips measurements on the way.
+    #[test]
+    fn remembered_clearances_give_the_same_rows() {
+        use rand::{Rng, SeedableRng};
+        let model = HandModel::allegro_right();
+        let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+        let pose = stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default())
+            .unwrap()
+            .remove(0);
+        let scene = Scene::new(&model, &object, pose.body_to_world);
+        let c = scene.com_world;
+        let targets = [
+            c + Vec3::new(0.041, 0.0, 0.0),
+            c + Vec3::new(-0.04, 0.012, 0.01),
+            c + Vec3::new(-0.04, -0.012, -0.01),
+        ];
+        let config = RefineConfig::default();
+        let collider = solver_collider(&scene, &config);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut rows_compared, mut skipped) = (0, 0);
+        for seed in wrist_seeds(&model, &targets).into_iter().take(4) {
+            let mut memory = ClearanceMemory::default();
+            let mut q = seed;
+            for _ in 0..60 {
+                let delta: Vec<Real> = (0..model.dof())
+                    .map(|i| {
+                        let scale = if i < 3 { 5e-4 } else { 5e-3 };
+                        scale * (rng.random::<Real>() - 0.5)
+                    })
+                    .collect();
+                q = q.retract(&delta);
+                let kin = Kinematics::new(&model, &q);
+                let (t, j) = tips(&scene, &kin);
+                let (mut plain, mut kept) = (Rows::default(), Rows::default());
+                let ok_plain = push_constraints(
+                    &scene, &collider, &config, &kin, &t, &j, true, &mut plain, None,
+                );
+                let ok_kept = push_constraints(
+                    &scene,
+                    &collider,
+                    &config,
+                    &kin,
+                    &t,
+                    &j,
+                    true,
+                    &mut kept,
+                    Some(&mut memory),
+                );
+                assert_eq!(ok_plain, ok_kept);
+                assert_eq!(plain.values, kept.values);
+                assert_eq!(plain.gradients, kept.gradients);
+                rows_compared += plain.values.len();
+            }
+            skipped += memory.skipped;
+        }
+        assert!(
+            rows_compared > 0 && skipped > 0,
+            "{rows_compared} rows, {skipped} skipped"
         );
     }
 }

@@ -49,7 +49,9 @@
 //! in order: the contact triangle's normal (pointing down), straight down, and the two
 //! horizontal directions perpendicular to u; rolls 0 and ±0.4 rad.
 
-use super::constraints::{push_constraints, solver_collider, tip_values, tips, values_only, Rows};
+use super::constraints::{
+    push_constraints, solver_collider, tip_values, tips, values_only, ClearanceMemory, Rows,
+};
 use super::solver::{
     free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
 };
@@ -231,6 +233,8 @@ struct IkProblem<'s, 'a> {
     /// Outward normals n̂ᵢ at p′ᵢ.
     normals: &'s [Vec3],
     phase: Phase,
+    /// The object clearances phase 2 measured, to skip shapes still clear of the hinges.
+    memory: ClearanceMemory,
 }
 
 /// The link whose origin is the knuckle of planner tip `t`: the tip link's parent (the distal
@@ -340,6 +344,7 @@ impl ResidualProblem for IkProblem<'_, '_> {
             &jacs,
             band,
             &mut rows,
+            Some(&mut self.memory),
         );
         let close = position_error(&tcs, self.targets, self.normals, band) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
@@ -441,6 +446,7 @@ fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &Ha
         &jacs,
         config.ik_band,
         &mut rows,
+        None,
     );
     rows.values.iter().map(|v| v * v).sum()
 }
@@ -459,7 +465,9 @@ fn assess(
     let (tcs, jacs) = tip_values(scene, &kin);
     let mut rows = Rows::default();
     let band = config.ik_band;
-    let ok = push_constraints(scene, scorer, config, &kin, &tcs, &jacs, band, &mut rows);
+    let ok = push_constraints(
+        scene, scorer, config, &kin, &tcs, &jacs, band, &mut rows, None,
+    );
     (ok, position_error(&tcs, targets, normals, band))
 }
 
@@ -565,6 +573,7 @@ fn reach_seeded(
             knuckles: &knuckles,
             normals: &normals,
             phase: Phase::Reach,
+            memory: ClearanceMemory::default(),
         };
         let (q1, s1) = if warm {
             // A warm start already holds every constraint next to the new targets; phase 1
@@ -689,6 +698,7 @@ impl Reach {
             knuckles: &knuckles,
             normals: &normals,
             phase: Phase::Reach,
+            memory: ClearanceMemory::default(),
         };
         let phase2 = with_stall(&config.solver, stall_tests(scene).1);
         // The full problem (hinges included) at a scaled position weight, solved from `from`.
@@ -700,6 +710,7 @@ impl Reach {
             let mut full = IkProblem {
                 config: &scaled,
                 phase: Phase::Full,
+                memory: ClearanceMemory::default(),
                 ..reach
             };
             phase2.solve(model, &mut full, from, &free)
