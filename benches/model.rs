@@ -179,6 +179,7 @@ fn main() {
                 steps: 0,
                 val_recon_cm: None,
                 val_mae_cm: None,
+                latent_prior: None,
             },
             &net,
             &device,

@@ -7,12 +7,14 @@ use burn::prelude::*;
 use dexgrasp::math::{Point3, Vec3};
 use dexgrasp::model::cvae::kl_divergence;
 use dexgrasp::model::data::{build_batch, TrainCloud, TrainData, TrainGrasp};
+use dexgrasp::model::prior::LatentPrior;
 use dexgrasp::model::sampling::{ball_query, farthest_point_sample};
 use dexgrasp::model::store::{ModelFile, FORMAT};
 use dexgrasp::model::training::{self as train, Duration, LrSchedule, TrainConfig};
 use dexgrasp::model::{cpu_device, CvaeConfig, CvaeNet, ModelError, Proposer, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::path::Path;
 
 fn random_points(n: usize, rng: &mut impl Rng) -> Vec<[f32; 3]> {
     (0..n)
@@ -199,6 +201,7 @@ fn model_output_is_nine_numbers_per_sample() {
             steps: 0,
             val_recon_cm: None,
             val_mae_cm: None,
+            latent_prior: None,
         };
         let proposer = Proposer::from_net(file, &net, &device);
         let data = sphere_data(1, 0, 300, 3);
@@ -348,6 +351,13 @@ fn training_reduces_the_loss_and_round_trips_through_the_model_folder() {
         assert_eq!(sa, a.sample(&c.points, &c.normals, 10, 99).unwrap());
         assert_ne!(sa, a.sample(&c.points, &c.normals, 10, 100).unwrap());
         assert_eq!(a.model_file().val_recon_cm, Some(report.val_recon_cm));
+        // Training fits the aggregate posterior (prior::fit_on) and the folder keeps it; the
+        // paper's N(0, I) draws other placements from the same seed.
+        let prior = a.model_file().latent_prior.clone().expect("a fitted prior");
+        assert!(prior.is_valid_for(3) && prior.grasps > 0, "{prior:?}");
+        assert_eq!(a.prior(), &prior);
+        let standard = a.clone().with_prior(LatentPrior::standard(3));
+        assert_ne!(sa, standard.sample(&c.points, &c.normals, 10, 99).unwrap());
         // The loaded weights give the validation figure training reported.
         // (Same net → same number; checked through a second run from the checkpoint below.)
     }
@@ -419,6 +429,7 @@ fn bad_inputs_are_clear_errors() {
         steps: 0,
         val_recon_cm: None,
         val_mae_cm: None,
+        latent_prior: None,
     };
     let p = Proposer::from_net(file, &net, &device);
     let mut data = sphere_data(1, 0, 50, 1);
@@ -442,6 +453,25 @@ fn bad_inputs_are_clear_errors() {
         e.to_string().contains("config.json") && e.to_string().contains("train --out"),
         "{e}"
     );
+    // A prior of the wrong size is refused by name, with the fix.
+    let mut bad = ModelFile {
+        format: FORMAT.into(),
+        cvae: CvaeConfig::tiny(Variant::PerGrasp),
+        steps: 0,
+        val_recon_cm: None,
+        val_mae_cm: None,
+        latent_prior: Some(LatentPrior::standard(2)),
+    };
+    let text = serde_json::to_string(&bad).unwrap();
+    let e = dexgrasp::model::store::parse_model_file(&text, &dir.path().join("config.json"))
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("latent_prior") && e.to_string().contains("remove the field"),
+        "{e}"
+    );
+    bad.latent_prior = Some(LatentPrior::standard(3));
+    let text = serde_json::to_string(&bad).unwrap();
+    assert!(dexgrasp::model::store::parse_model_file(&text, Path::new("config.json")).is_ok());
 
     let data = sphere_data(1, 1, 50, 1);
     let e = train::run(

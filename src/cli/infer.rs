@@ -5,7 +5,9 @@ use super::{
     ObjectArgs,
 };
 use crate::optimisation::RefineConfig;
-use crate::pipeline::infer::{default_model_dir, BodyPose, InferConfig, InferTask};
+use crate::pipeline::infer::{
+    default_model_dir, BodyPose, InferConfig, InferTask, LatentPriorChoice,
+};
 use crate::pipeline::plan_grasps::{PlanConfig, PlanOutputs};
 use crate::pipeline::proposers::ProposerChoice;
 use clap::Parser;
@@ -70,6 +72,13 @@ pub struct InferArgs {
     /// `--proposer mixed`, 1 with `cvae`.
     #[arg(long, value_name = "N", value_parser = positive_int::<usize>)]
     pub cvae_screen: Option<usize>,
+    /// Where the CVAE draws z from: `fitted`, the Gaussian that `train` fitted to the
+    /// training set's aggregate posterior (the mean and covariance of the encoder's posteriors
+    /// over 4096 training grasps, kept in the model's config.json; N(0, I) for a model without
+    /// one), or `standard`, N(0, I) as in the paper. They differ when the model was trained
+    /// with a small --kl-weight, whose posteriors drift from N(0, I).
+    #[arg(long, value_enum, default_value_t = LatentPriorChoice::Fitted)]
+    pub latent_prior: LatentPriorChoice,
     /// N: certified grasps wanted from the model.
     #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]
     pub grasps: usize,
@@ -144,6 +153,7 @@ impl TryFrom<InferArgs> for InferConfig {
                     cvae_screen: args
                         .cvae_screen
                         .unwrap_or_else(|| args.proposer.default_cvae_screen()),
+                    latent_prior: args.latent_prior,
                     plan: PlanConfig {
                         grasps: args.grasps,
                         budget_seconds: args.budget_seconds,

@@ -3,6 +3,7 @@
 use super::config::CvaeConfig;
 use super::cvae::CvaeNet;
 use super::data::{standard_normal, subsample_centred, Batch, GroupedCloud};
+use super::prior::LatentPrior;
 use super::store::{load_model, ModelFile};
 use super::{cpu_device, validate_cloud, ModelError};
 use crate::math::{Point3, Vec3};
@@ -15,12 +16,14 @@ use std::path::Path;
 /// Latent samples decoded per forward pass (bounds memory for large `n`).
 const CHUNK: usize = 64;
 
-/// A loaded model that samples `P ~ D(P | Ô, z)`, `z ~ N(0, I)` (paper §3.3.2, inference).
+/// A loaded model that samples `P ~ D(P | Ô, z)` (paper §3.3.2, inference), `z` from the
+/// model's fitted prior when it has one, else from the paper's `N(0, I)` ([`super::prior`]).
 #[derive(Debug, Clone)]
 pub struct Proposer {
     file: ModelFile,
     net: CvaeNet,
     device: Device,
+    prior: LatentPrior,
 }
 
 impl Proposer {
@@ -34,6 +37,7 @@ impl Proposer {
         let device = device.clone().inner();
         let (file, net) = load_model(dir, &device)?;
         Ok(Self {
+            prior: default_prior(&file),
             file,
             net: net.valid(),
             device,
@@ -44,10 +48,31 @@ impl Proposer {
     pub fn from_net(file: ModelFile, net: &CvaeNet, device: &Device) -> Self {
         let device = device.clone().inner();
         Self {
+            prior: default_prior(&file),
             file,
             net: net.valid().to_device(&device),
             device,
         }
+    }
+
+    /// The same model drawing `z` from `prior` (e.g. [`LatentPrior::standard`], the paper's).
+    ///
+    /// # Panics
+    /// When `prior` does not have the model's latent dimensions.
+    pub fn with_prior(mut self, prior: LatentPrior) -> Self {
+        assert!(
+            prior.is_valid_for(self.file.cvae.latent),
+            "a prior of {} dimensions for a latent of {}",
+            prior.dims(),
+            self.file.cvae.latent
+        );
+        self.prior = prior;
+        self
+    }
+
+    /// The prior `z` is drawn from.
+    pub fn prior(&self) -> &LatentPrior {
+        &self.prior
     }
 
     /// The model's config file contents.
@@ -105,7 +130,8 @@ impl Proposer {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (cloud, centroid) = subsample_centred(points, normals, cfg.num_points, &mut rng);
         let grouped = GroupedCloud::new(cloud, cfg);
-        let eps = standard_normal(n * cfg.latent, &mut rng);
+        let mut eps = standard_normal(n * cfg.latent, &mut rng);
+        self.prior.transform(&mut eps);
         let mut out = Vec::with_capacity(n);
         for eps in eps.chunks(CHUNK * cfg.latent) {
             let m = eps.len() / cfg.latent;
@@ -131,4 +157,11 @@ impl Proposer {
         }
         Ok(out)
     }
+}
+
+/// The fitted prior of `file`, else `N(0, I)`.
+fn default_prior(file: &ModelFile) -> LatentPrior {
+    file.latent_prior
+        .clone()
+        .unwrap_or_else(|| LatentPrior::standard(file.cvae.latent))
 }

@@ -24,6 +24,7 @@ pub mod data;
 pub mod fused;
 pub mod inference;
 pub mod pointnet2;
+pub mod prior;
 pub mod sampling;
 pub mod store;
 pub mod training;

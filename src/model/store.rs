@@ -3,6 +3,7 @@
 
 use super::config::CvaeConfig;
 use super::cvae::CvaeNet;
+use super::prior::LatentPrior;
 use super::ModelError;
 use burn::module::Module;
 use burn::prelude::Device;
@@ -35,6 +36,11 @@ pub struct ModelFile {
     /// absent in models saved before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub val_mae_cm: Option<f64>,
+    /// The Gaussian fitted to the training set's aggregate posterior, which `infer` draws z
+    /// from by default ([`super::prior`]); absent in models saved before it was fitted, which
+    /// draw from N(0, I).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latent_prior: Option<LatentPrior>,
 }
 
 /// Writes `bytes` to `path` atomically (temporary file in the same folder, fsync, rename).
@@ -120,6 +126,16 @@ pub fn parse_model_file(text: &str, path: &Path) -> Result<ModelFile, ModelError
     file.cvae
         .validate()
         .map_err(|m| config(format!("cvae: {m}")))?;
+    if let Some(p) = &file.latent_prior {
+        if !p.is_valid_for(file.cvae.latent) {
+            return Err(config(format!(
+                "latent_prior: expected a finite mean of {0} values and a lower-triangular \
+                 scale of {0} rows with a positive diagonal; remove the field to draw from \
+                 N(0, I)",
+                file.cvae.latent
+            )));
+        }
+    }
     Ok(file)
 }
 

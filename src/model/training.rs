@@ -15,6 +15,7 @@ use super::checkpoint::{
 };
 use super::cvae::{fingertip_distance_sum, loss, CvaeNet, KL_WEIGHT};
 use super::data::{build_batch, split, validation_batches, Batch, Plan, TrainData};
+use super::prior::fit_on;
 use super::store::{save_model, write_atomic, ModelFile, FORMAT};
 use super::{validate_cloud, CvaeConfig, ModelError, Variant};
 use burn::module::{Module, ModuleMapper, Param};
@@ -640,6 +641,7 @@ pub fn run(
         steps: total,
         val_recon_cm: Some(val.fingertip_cm),
         val_mae_cm: Some(val.mae_cm),
+        latent_prior: fit_on(&net, data, &split.train, config, &device),
     };
     save_model(out, &net, &file)?;
     Ok(TrainReport {

@@ -16,6 +16,7 @@ use crate::grasp::Scene;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
 use crate::model::config::DEFAULT_OBSERVED_POINTS;
+use crate::model::prior::LatentPrior;
 use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
 use crate::pipeline::plan_grasps::{
@@ -72,9 +73,21 @@ pub enum InferTask {
         /// The CVAE's draws per placement it proposes, the best by the analytic chain's
         /// tests ([`ScreenedProposer`]); 1: every draw is refined, as in the paper.
         cvae_screen: usize,
+        /// Where the CVAE draws z from.
+        latent_prior: LatentPriorChoice,
         /// Budget, seed and optimiser settings.
         plan: PlanConfig,
     },
+}
+
+/// Where the CVAE draws its latent samples from ([`crate::model::prior`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LatentPriorChoice {
+    /// The Gaussian `train` fitted to the training set's aggregate posterior, when the model
+    /// has one; else N(0, I).
+    Fitted,
+    /// N(0, I), as in the paper.
+    Standard,
 }
 
 /// Everything one `infer` run needs.
@@ -219,12 +232,14 @@ pub fn run(config: &InferConfig) -> Result<InferReport, InferError> {
             model,
             proposer,
             cvae_screen,
+            latent_prior,
             plan,
         } => {
             let scene = Scene::new(&config.hand, object, body_to_world(config)?);
             let sources = Sources {
                 choice: *proposer,
                 cvae_screen: *cvae_screen,
+                latent_prior: *latent_prior,
             };
             run_plan(&scene, model, sources, plan, &config.outputs).map(InferReport::Planned)
         }
@@ -312,6 +327,7 @@ fn run_refine(
 struct Sources {
     choice: ProposerChoice,
     cvae_screen: usize,
+    latent_prior: LatentPriorChoice,
 }
 
 /// The model pipeline: proposes with the chosen sources, keeps N distinct certified grasps,
@@ -337,10 +353,17 @@ fn run_plan(
     let model = match choice {
         ProposerChoice::Analytic => None,
         ProposerChoice::Cvae | ProposerChoice::Mixed => {
-            Some(Proposer::load(dir).map_err(|source| InferError::Model {
+            let model = Proposer::load(dir).map_err(|source| InferError::Model {
                 dir: dir.to_path_buf(),
                 source,
-            })?)
+            })?;
+            Some(match sources.latent_prior {
+                LatentPriorChoice::Fitted => model,
+                LatentPriorChoice::Standard => {
+                    let latent = model.config().latent;
+                    model.with_prior(LatentPrior::standard(latent))
+                }
+            })
         }
     };
     let observed = model
