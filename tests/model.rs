@@ -351,13 +351,15 @@ fn training_reduces_the_loss_and_round_trips_through_the_model_folder() {
         assert_eq!(sa, a.sample(&c.points, &c.normals, 10, 99).unwrap());
         assert_ne!(sa, a.sample(&c.points, &c.normals, 10, 100).unwrap());
         assert_eq!(a.model_file().val_recon_cm, Some(report.val_recon_cm));
-        // Training fits the aggregate posterior (prior::fit_on) and the folder keeps it; the
-        // paper's N(0, I) draws other placements from the same seed.
+        // Training fits the aggregate posterior (prior::fit_on) and the folder keeps it; a
+        // loaded model draws from the paper's N(0, I) unless asked for the fitted prior,
+        // which draws other placements from the same seed.
         let prior = a.model_file().latent_prior.clone().expect("a fitted prior");
         assert!(prior.is_valid_for(3) && prior.grasps > 0, "{prior:?}");
-        assert_eq!(a.prior(), &prior);
-        let standard = a.clone().with_prior(LatentPrior::standard(3));
-        assert_ne!(sa, standard.sample(&c.points, &c.normals, 10, 99).unwrap());
+        assert_eq!(a.prior(), &LatentPrior::standard(3));
+        let fitted = a.clone().with_fitted_prior();
+        assert_eq!(fitted.prior(), &prior);
+        assert_ne!(sa, fitted.sample(&c.points, &c.normals, 10, 99).unwrap());
         // The loaded weights give the validation figure training reported.
         // (Same net → same number; checked through a second run from the checkpoint below.)
     }

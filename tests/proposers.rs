@@ -424,6 +424,23 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
         j1["sources"]["cvae"]["drawn"],
         j1["sources"]["cvae"]["samples"]
     );
+    // The shipped config.json holds no fitted prior, so `fitted` draws N(0, I) as the default
+    // `standard` does: the same samples, rejections and grasps.
+    let (_, jf) = infer_with_report(&[
+        "--object",
+        "005_tomato_soup_can",
+        "--grasps",
+        "2",
+        "--seed",
+        "1",
+        "--cvae-screen",
+        "1",
+        "--latent-prior",
+        "fitted",
+    ]);
+    for key in ["samples", "certified", "rejections", "sources"] {
+        assert_eq!(jf[key], j1[key], "{key}");
+    }
 }
 
 #[test]

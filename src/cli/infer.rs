@@ -72,12 +72,13 @@ pub struct InferArgs {
     /// `--proposer mixed`, 1 with `cvae`.
     #[arg(long, value_name = "N", value_parser = positive_int::<usize>)]
     pub cvae_screen: Option<usize>,
-    /// Where the CVAE draws z from: `fitted`, the Gaussian that `train` fitted to the
-    /// training set's aggregate posterior (the mean and covariance of the encoder's posteriors
-    /// over 4096 training grasps, kept in the model's config.json; N(0, I) for a model without
-    /// one), or `standard`, N(0, I) as in the paper. They differ when the model was trained
-    /// with a small --kl-weight, whose posteriors drift from N(0, I).
-    #[arg(long, value_enum, default_value_t = LatentPriorChoice::Fitted)]
+    /// Where the CVAE draws z from: `standard`, N(0, I) as in the paper, or `fitted`, the
+    /// Gaussian that `train` fitted to the training set's aggregate posterior (the mean and
+    /// covariance of the encoder's posteriors over 4096 training grasps, kept in the model's
+    /// config.json; N(0, I) for a model without one). `fitted` helps a model trained with a
+    /// small --kl-weight a little (α = 0.001: 0.54 certified per sample on the six scans
+    /// against 0.51); at the default α the fit is close to N(0, I).
+    #[arg(long, value_enum, default_value_t = LatentPriorChoice::Standard)]
     pub latent_prior: LatentPriorChoice,
     /// N: certified grasps wanted from the model.
     #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]

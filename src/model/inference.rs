@@ -16,8 +16,8 @@ use std::path::Path;
 /// Latent samples decoded per forward pass (bounds memory for large `n`).
 const CHUNK: usize = 64;
 
-/// A loaded model that samples `P ~ D(P | Ô, z)` (paper §3.3.2, inference), `z` from the
-/// model's fitted prior when it has one, else from the paper's `N(0, I)` ([`super::prior`]).
+/// A loaded model that samples `P ~ D(P | Ô, z)`, `z ~ N(0, I)` (paper §3.3.2, inference), or
+/// `z` from the model's fitted prior ([`Proposer::with_fitted_prior`], [`super::prior`]).
 #[derive(Debug, Clone)]
 pub struct Proposer {
     file: ModelFile,
@@ -37,7 +37,7 @@ impl Proposer {
         let device = device.clone().inner();
         let (file, net) = load_model(dir, &device)?;
         Ok(Self {
-            prior: default_prior(&file),
+            prior: LatentPrior::standard(file.cvae.latent),
             file,
             net: net.valid(),
             device,
@@ -48,7 +48,7 @@ impl Proposer {
     pub fn from_net(file: ModelFile, net: &CvaeNet, device: &Device) -> Self {
         let device = device.clone().inner();
         Self {
-            prior: default_prior(&file),
+            prior: LatentPrior::standard(file.cvae.latent),
             file,
             net: net.valid().to_device(&device),
             device,
@@ -68,6 +68,15 @@ impl Proposer {
         );
         self.prior = prior;
         self
+    }
+
+    /// The same model drawing `z` from the prior `train` fitted to its training set's
+    /// aggregate posterior ([`super::prior`]), when its config.json has one; else unchanged.
+    pub fn with_fitted_prior(self) -> Self {
+        match self.file.latent_prior.clone() {
+            Some(p) => self.with_prior(p),
+            None => self,
+        }
     }
 
     /// The prior `z` is drawn from.
@@ -157,11 +166,4 @@ impl Proposer {
         }
         Ok(out)
     }
-}
-
-/// The fitted prior of `file`, else `N(0, I)`.
-fn default_prior(file: &ModelFile) -> LatentPrior {
-    file.latent_prior
-        .clone()
-        .unwrap_or_else(|| LatentPrior::standard(file.cvae.latent))
 }

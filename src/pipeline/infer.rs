@@ -16,7 +16,6 @@ use crate::grasp::Scene;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
 use crate::model::config::DEFAULT_OBSERVED_POINTS;
-use crate::model::prior::LatentPrior;
 use crate::model::{ModelError, Proposer};
 use crate::optimisation::RefineConfig;
 use crate::pipeline::plan_grasps::{
@@ -83,11 +82,11 @@ pub enum InferTask {
 /// Where the CVAE draws its latent samples from ([`crate::model::prior`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum LatentPriorChoice {
+    /// N(0, I), as in the paper.
+    Standard,
     /// The Gaussian `train` fitted to the training set's aggregate posterior, when the model
     /// has one; else N(0, I).
     Fitted,
-    /// N(0, I), as in the paper.
-    Standard,
 }
 
 /// Everything one `infer` run needs.
@@ -358,11 +357,8 @@ fn run_plan(
                 source,
             })?;
             Some(match sources.latent_prior {
-                LatentPriorChoice::Fitted => model,
-                LatentPriorChoice::Standard => {
-                    let latent = model.config().latent;
-                    model.with_prior(LatentPrior::standard(latent))
-                }
+                LatentPriorChoice::Standard => model,
+                LatentPriorChoice::Fitted => model.with_fitted_prior(),
             })
         }
     };
