@@ -87,35 +87,61 @@ impl SelfCollision {
         let mut out = Vec::new();
         for &(a, b) in &self.pairs {
             let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
-            let gap = (pa.translation.vector - pb.translation.vector).norm()
-                - collider.shapes[a].bounding_radius()
-                - collider.shapes[b].bounding_radius();
-            if gap >= reach {
+            if ball_gap(collider, a, b, &pa, &pb) >= reach {
                 continue;
             }
-            let (distance, on_a, on_b, normal) = distance(collider, a, b, &pa, &pb);
-            let gradient = if collider.config.gradients {
-                let ja = kin.point_jacobian(model, collider.shapes[a].link, &on_a);
-                let jb = kin.point_jacobian(model, collider.shapes[b].link, &on_b);
-                DVector::from_iterator(
-                    ja.ncols(),
-                    (0..ja.ncols()).map(|k| normal.dot(&(jb.column(k) - ja.column(k)))),
-                )
-            } else {
-                DVector::zeros(0)
-            };
-            out.push(PairClearance {
-                a,
-                b,
-                distance,
-                on_a,
-                on_b,
-                normal,
-                gradient,
-            });
+            let mut c = pair_clearance(collider, a, b, &pa, &pb);
+            if collider.config.gradients {
+                c.gradient = pair_gradient(model, collider, kin, &c);
+            }
+            out.push(c);
         }
         out
     }
+}
+
+/// The gap between the bounding balls of shapes `a` and `b` at world poses `pa`, `pb`: their
+/// clearance is at least this.
+pub fn ball_gap(collider: &HandCollider, a: usize, b: usize, pa: &Iso3, pb: &Iso3) -> Real {
+    (pa.translation.vector - pb.translation.vector).norm()
+        - collider.shapes[a].bounding_radius()
+        - collider.shapes[b].bounding_radius()
+}
+
+/// The clearance of shapes `a` and `b` at world poses `pa`, `pb`, without its gradient.
+pub fn pair_clearance(
+    collider: &HandCollider,
+    a: usize,
+    b: usize,
+    pa: &Iso3,
+    pb: &Iso3,
+) -> PairClearance {
+    let (distance, on_a, on_b, normal) = distance(collider, a, b, pa, pb);
+    PairClearance {
+        a,
+        b,
+        distance,
+        on_a,
+        on_b,
+        normal,
+        gradient: DVector::zeros(0),
+    }
+}
+
+/// ∂φ/∂δ = n̂ᵀ (J_b − J_a) of a pair clearance (module docs), the gradient
+/// [`SelfCollision::evaluate`] gives it.
+pub fn pair_gradient(
+    model: &HandModel,
+    collider: &HandCollider,
+    kin: &Kinematics,
+    c: &PairClearance,
+) -> DVector<Real> {
+    let ja = kin.point_jacobian(model, collider.shapes[c.a].link, &c.on_a);
+    let jb = kin.point_jacobian(model, collider.shapes[c.b].link, &c.on_b);
+    DVector::from_iterator(
+        ja.ncols(),
+        (0..ja.ncols()).map(|k| c.normal.dot(&(jb.column(k) - ja.column(k)))),
+    )
 }
 
 /// φ, the witness points and the normal from `a` towards `b` of shapes `a` and `b` at

@@ -18,6 +18,7 @@
 use super::RefineConfig;
 use crate::grasp::Scene;
 use crate::hand::collision::{HandCollider, Obstacle, ShapeClearance};
+use crate::hand::self_collision::{ball_gap, pair_clearance, pair_gradient};
 use crate::hand::Kinematics;
 use crate::math::{Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
@@ -91,19 +92,23 @@ pub(crate) fn values_only(collider: &HandCollider) -> HandCollider {
     c
 }
 
-/// What one solve remembers of each shape's last measured object clearance: the shape's
-/// pose then and the distance found, so that a shape that cannot have come within the hinge
-/// threshold since is not measured again.
+/// What one solve remembers of each shape's last measured object clearance (the shape's pose
+/// then and the distance found) and of each self-collision pair's (both poses and their
+/// distance), so that a shape or pair that cannot have come within the hinge threshold since
+/// is not measured again.
 ///
 /// Every point of a shape within `r` of its origin moves by at most
 /// δ = ‖t₁ − t₀‖ + 2‖vec(q₀⁻¹q₁)‖·r between poses (t₀, q₀) and (t₁, q₁) (‖R₁ − R₀‖₂ = 2 sin θ/2
 /// for the rotation angle θ between them). The clearance moves by at most the field's
 /// Lipschitz constant times δ: 1 for a signed distance, up to √3 for its trilinear grid, so
 /// [`CLEARANCE_MEMORY_LIPSCHITZ`] = 2 covers both. A shape last at d₀ with
-/// d₀ − 2δ ≥ m + tolerance therefore adds no hinge, as a fresh measurement would not.
+/// d₀ − 2δ ≥ m + tolerance therefore adds no hinge, as a fresh measurement would not; a pair
+/// moves by at most the sum of its two shapes' δ.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct ClearanceMemory {
     last: Vec<Option<(crate::math::Iso3, Real)>>,
+    /// Per self-collision pair: both poses and the distance then.
+    pairs: Vec<Option<(crate::math::Iso3, crate::math::Iso3, Real)>>,
     /// Object clearances not measured again.
     skipped: usize,
 }
@@ -126,6 +131,38 @@ impl ClearanceMemory {
             return false;
         };
         d0 - CLEARANCE_MEMORY_LIPSCHITZ * motion_bound(then, pose, r) >= reach
+    }
+
+    /// Whether self-collision pair `k`, now at `pa`, `pb` (bounding radii `ra`, `rb`), stays
+    /// at or beyond `reach`: the pair's distance moves by at most the sum of the two shapes'
+    /// motion bounds.
+    fn pair_still_clear(
+        &self,
+        k: usize,
+        pa: &crate::math::Iso3,
+        pb: &crate::math::Iso3,
+        ra: Real,
+        rb: Real,
+        reach: Real,
+    ) -> bool {
+        let Some(Some((a0, b0, d0))) = self.pairs.get(k) else {
+            return false;
+        };
+        let delta = motion_bound(a0, pa, ra) + motion_bound(b0, pb, rb);
+        d0 - CLEARANCE_MEMORY_LIPSCHITZ * delta >= reach
+    }
+
+    fn remember_pair(
+        &mut self,
+        k: usize,
+        pa: crate::math::Iso3,
+        pb: crate::math::Iso3,
+        distance: Real,
+    ) {
+        if self.pairs.len() <= k {
+            self.pairs.resize(k + 1, None);
+        }
+        self.pairs[k] = Some((pa, pb, distance));
     }
 
     fn remember(&mut self, k: usize, pose: crate::math::Iso3, distance: Real) {
@@ -241,14 +278,38 @@ pub(crate) fn push_constraints(
             }
         }
     }
-    for c in scene
-        .self_collision
-        .evaluate(scene.model, collider, kin, reach)
-    {
+    // The self-collision pairs as SelfCollision::evaluate gives them, with each gradient only
+    // for a pushed hinge and, with a memory, a pair skipped while it cannot have come within
+    // reach (each shape's points move at most its own motion bound).
+    let (model, pairs) = (scene.model, &scene.self_collision.pairs);
+    for (k, &(a, b)) in pairs.iter().enumerate() {
+        let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
+        if ball_gap(collider, a, b, &pa, &pb) >= reach {
+            continue;
+        }
+        let (ra, rb) = (
+            collider.shapes[a].bounding_radius(),
+            collider.shapes[b].bounding_radius(),
+        );
+        if let Some(m) = memory.as_mut() {
+            if m.pair_still_clear(k, &pa, &pb, ra, rb, reach) {
+                m.skipped += 1;
+                continue;
+            }
+        }
+        let c = pair_clearance(collider, a, b, &pa, &pb);
+        if let Some(m) = memory.as_mut() {
+            m.remember_pair(k, pa, pb, c.distance);
+        }
         let gap = config.clearance_margin - c.distance;
         if gap > 0.0 {
             ok &= gap <= config.tolerance;
-            rows.push(wc * gap, -wc * c.gradient);
+            let g = if collider.config.gradients {
+                pair_gradient(model, collider, kin, &c)
+            } else {
+                DVector::zeros(0)
+            };
+            rows.push(wc * gap, -wc * g);
         }
     }
     ok
