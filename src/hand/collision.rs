@@ -52,7 +52,7 @@ pub use super::shape_distance::{box_signed_distance, fingertip_pad_cut, hull_sig
 use crate::geometry::field::SignedDistanceField;
 use crate::geometry::point_grid::PointGrid;
 use crate::geometry::sdf_grid::SdfGrid;
-use crate::math::{point_from_glam, Iso3, Point3, Real, Vec3};
+use crate::math::{point_from_glam, Iso3, Mat3, Point3, Real, Vec3};
 use nalgebra::DVector;
 use std::sync::Arc;
 
@@ -208,6 +208,9 @@ enum FieldRef<'a> {
 pub struct ObjectCollider<'a> {
     field: FieldRef<'a>,
     body_to_world: Iso3,
+    /// `body_to_world`'s rotation as a matrix: a probe's three frame changes cost a third of
+    /// the quaternion's arithmetic.
+    rotation: Mat3,
     samples: Arc<PointGrid>,
     /// The object's triangle mesh (body frame) for exact box and hull distances.
     mesh: Option<&'a parry3d_f64::shape::TriMesh>,
@@ -228,6 +231,7 @@ impl<'a> ObjectCollider<'a> {
         Self {
             field: FieldRef::Borrowed(field),
             body_to_world,
+            rotation: body_to_world.rotation.to_rotation_matrix().into_inner(),
             samples: Arc::new(PointGrid::new(world, 0.01)),
             mesh: None,
             screen: None,
@@ -251,7 +255,7 @@ impl<'a> ObjectCollider<'a> {
     #[inline]
     fn lower_bound_world(&self, p: &Point3) -> Option<Real> {
         let grid = self.screen.as_ref()?;
-        Some(grid.lower_bound(&self.body_to_world.inverse_transform_point(p)))
+        Some(grid.lower_bound(&self.to_body(p)))
     }
 
     /// The same collider with the object's triangle mesh (body frame), so that box and hull
@@ -267,6 +271,7 @@ impl<'a> ObjectCollider<'a> {
         Self {
             field: FieldRef::Shared(field),
             body_to_world: self.body_to_world,
+            rotation: self.rotation,
             samples: Arc::clone(&self.samples),
             mesh: None,
             screen: None,
@@ -289,6 +294,7 @@ impl<'a> ObjectCollider<'a> {
         Self {
             field: self.field.clone(),
             body_to_world: self.body_to_world,
+            rotation: self.rotation,
             samples: Arc::new(PointGrid::new(kept, 0.01)),
             mesh: self.mesh,
             screen: self.screen.clone(),
@@ -300,17 +306,27 @@ impl<'a> ObjectCollider<'a> {
         self.samples.points().len()
     }
 
+    /// A world point in the body frame.
+    #[inline]
+    fn to_body(&self, p: &Point3) -> Point3 {
+        Point3::from(
+            self.rotation
+                .tr_mul(&(p.coords - self.body_to_world.translation.vector)),
+        )
+    }
+
     /// The field queried at a world point, answered in the world frame.
     pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
-        let local = self.body_to_world.inverse_transform_point(p);
+        let local = self.to_body(p);
+        let t = &self.body_to_world.translation.vector;
         let q = match &self.field {
             FieldRef::Borrowed(f) => f.query(&local),
             FieldRef::Shared(f) => f.query(&local),
         };
         (
             q.distance,
-            self.body_to_world * q.closest,
-            self.body_to_world.rotation * q.normal,
+            Point3::from(self.rotation * q.closest.coords + t),
+            self.rotation * q.normal,
         )
     }
 }
