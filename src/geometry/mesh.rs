@@ -3,7 +3,7 @@
 //! A [`Mesh`] is an indexed triangle list in metres, counter-clockwise seen from outside
 //! (outward normals by the right-hand rule). Loading validates what a planner relies on:
 //! non-empty, finite, indices in range, sane units. Topology defects (holes, non-manifold
-//! edges, degenerate triangles) are reported in a [`TopologyReport`] and logged as a warning
+//! edges, degenerate triangles) are reported in a [`TopologyReport`](super::topology::TopologyReport) and logged as a warning
 //! naming the mesh; signed distance stays robust on such meshes (see `sdf`).
 //!
 //! [`Mesh::check_structure`] is the one structural check (non-empty, finite, indices in range)

@@ -19,14 +19,14 @@ const ALLEGRO_SPEC: &str = include_str!("../../data/hands/allegro_right/hand.tom
 pub enum JointKind {
     /// Rigidly attached.
     Fixed,
-    /// Rotation by q[index] radians about `axis` (unit, in the link's own frame).
+    /// Rotation by `q[index]` radians about `axis` (unit, in the link's own frame).
     Revolute {
         /// Unit axis in the child link frame.
         axis: Vec3,
         /// Index of the joint among the actuated joints.
         index: usize,
     },
-    /// Translation by q[index] metres along `axis`.
+    /// Translation by `q[index]` metres along `axis`.
     Prismatic {
         /// Unit axis in the child link frame.
         axis: Vec3,

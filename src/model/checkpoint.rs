@@ -4,7 +4,7 @@
 //!
 //! A checkpoint is written into a fresh temporary folder and renamed over the old one, so a
 //! killed run leaves either the previous or the new checkpoint whole (`.checkpoint.old/` when
-//! it died between the two renames; [`read_checkpoint`] takes it then).
+//! it died between the two renames; `read_checkpoint` takes it then).
 
 use super::cvae::CvaeNet;
 use super::store::{load_weights, save_weights, write_atomic};

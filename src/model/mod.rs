@@ -15,7 +15,7 @@
 //! | [`checkpoint`] | resumable checkpoints: weights, Adam state, history |
 //!
 //! The backend is chosen at run time: [`cpu_device`] (burn's `flex`, pure Rust) by default, or
-//! a GPU through [`gpu_device`] when the crate is built with the `gpu` feature.
+//! a GPU through `gpu_device` when the crate is built with the `gpu` feature.
 
 pub mod checkpoint;
 pub mod config;

@@ -435,7 +435,7 @@ pub fn train_step(
 /// # Math
 /// Both terms of Eq. (3) are means over the batch's rows, so for sub-batches `b` of `n_b` of the
 /// `n` rows, `L = Σ_b (n_b / n) L_b` and `∇L = Σ_b (n_b / n) ∇L_b`. Each sub-batch runs on its
-/// own [`replica`]; the gradients are summed in sub-batch order, so the result does not depend
+/// own `replica`; the gradients are summed in sub-batch order, so the result does not depend
 /// on the thread count.
 pub fn step_gradients(
     net: &CvaeNet,

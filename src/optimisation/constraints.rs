@@ -20,7 +20,7 @@ use crate::grasp::Scene;
 use crate::hand::collision::{HandCollider, Obstacle, ShapeClearance};
 use crate::hand::self_collision::{ball_gap, pair_clearance, pair_gradient};
 use crate::hand::Kinematics;
-use crate::math::{Point3, Real};
+use crate::math::{Iso3, Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
 use nalgebra::{DVector, Matrix3xX};
 
@@ -106,16 +106,16 @@ pub(crate) fn values_only(collider: &HandCollider) -> HandCollider {
 /// moves by at most the sum of its two shapes' δ.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct ClearanceMemory {
-    last: Vec<Option<(crate::math::Iso3, Real)>>,
+    last: Vec<Option<(Iso3, Real)>>,
     /// Per self-collision pair: both poses and the distance then.
-    pairs: Vec<Option<(crate::math::Iso3, crate::math::Iso3, Real)>>,
-    /// Object clearances not measured again.
+    pairs: Vec<Option<(Iso3, Iso3, Real)>>,
+    /// Object and pair clearances not measured again.
     skipped: usize,
 }
 
 /// δ of [`ClearanceMemory`]: no point within `r` of a frame's origin moves farther than this
 /// from pose `then` to pose `now`.
-fn motion_bound(then: &crate::math::Iso3, now: &crate::math::Iso3, r: Real) -> Real {
+fn motion_bound(then: &Iso3, now: &Iso3, r: Real) -> Real {
     let turn = then.rotation.inverse() * now.rotation;
     (now.translation.vector - then.translation.vector).norm() + 2.0 * turn.imag().norm() * r
 }
@@ -126,7 +126,7 @@ const CLEARANCE_MEMORY_LIPSCHITZ: Real = 2.0;
 
 impl ClearanceMemory {
     /// Whether shape `k`, now at `pose` (bounding radius `r`), stays at or beyond `reach`.
-    fn still_clear(&self, k: usize, pose: &crate::math::Iso3, r: Real, reach: Real) -> bool {
+    fn still_clear(&self, k: usize, pose: &Iso3, r: Real, reach: Real) -> bool {
         let Some(Some((then, d0))) = self.last.get(k) else {
             return false;
         };
@@ -139,8 +139,8 @@ impl ClearanceMemory {
     fn pair_still_clear(
         &self,
         k: usize,
-        pa: &crate::math::Iso3,
-        pb: &crate::math::Iso3,
+        pa: &Iso3,
+        pb: &Iso3,
         ra: Real,
         rb: Real,
         reach: Real,
@@ -152,20 +152,14 @@ impl ClearanceMemory {
         d0 - CLEARANCE_MEMORY_LIPSCHITZ * delta >= reach
     }
 
-    fn remember_pair(
-        &mut self,
-        k: usize,
-        pa: crate::math::Iso3,
-        pb: crate::math::Iso3,
-        distance: Real,
-    ) {
+    fn remember_pair(&mut self, k: usize, pa: Iso3, pb: Iso3, distance: Real) {
         if self.pairs.len() <= k {
             self.pairs.resize(k + 1, None);
         }
         self.pairs[k] = Some((pa, pb, distance));
     }
 
-    fn remember(&mut self, k: usize, pose: crate::math::Iso3, distance: Real) {
+    fn remember(&mut self, k: usize, pose: Iso3, distance: Real) {
         if self.last.len() <= k {
             self.last.resize(k + 1, None);
         }
@@ -403,8 +397,8 @@ mod tests {
     /// shifts (a looser bound would skip less; a tighter one would be wrong).
     #[test]
     fn the_motion_bound_covers_every_point_of_the_ball() {
-        use crate::math::Iso3;
         use rand::{Rng, SeedableRng};
+        use Iso3;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let unit = |rng: &mut rand_chacha::ChaCha8Rng| {
             Vec3::new(rng.random(), rng.random(), rng.random()).map(|x: Real| x - 0.5)

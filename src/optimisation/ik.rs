@@ -18,14 +18,14 @@
 //! 2. *Full*: from phase 1, the tangential tip residuals w_p·bₖᵀ(Kᵢ − tᵢ) (bₖ ⊥ n̂ᵢ; the
 //!    band governs the normal part) with the band and clearance hinges of `constraints`. If
 //!    the hinges cannot all hold, w_p is lowered step by step (warm-started). Phase 2 runs on
-//!    the best-scored basins ([`PHASE2_SEEDS`]) until one succeeds; only if none of them has
+//!    the best-scored basins (`PHASE2_SEEDS`) until one succeeds; only if none of them has
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
 //!    until one holds. When the best-scored basin's continuation ends with a tip farther than
 //!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
 //!    and no fallback ([`IkOutcome::abandoned`]).
 //!
 //! Each phase stops once an accepted step lowers its cost by less than a fraction of itself
-//! ([`stall_tests`]): on an object seen whole 1e-2 in phase 1 and 1e-3 in phase 2, whose last
+//! (`stall_tests`): on an object seen whole 1e-2 in phase 1 and 1e-3 in phase 2, whose last
 //! steps below that took about half of IK's time and certified nothing more; on a single
 //! view 1e-3 and the solver's own 1e-6, where they did.
 //!

@@ -638,7 +638,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
     }
 }
 
-/// Where a placement made elsewhere stands in the analytic chain ([`PlacementScreen::rank`]).
+/// Where a placement made elsewhere stands in the analytic chain (`PlacementScreen::rank`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScreenRank {
     /// 0–3 when every stage passes: 2·(not closing at the certificate's friction) + (thumb

@@ -33,7 +33,7 @@ pub struct TangentBasis {
     pub t1: Vec3,
     /// t̂₂ = n̂ × t̂₁.
     pub t2: Vec3,
-    /// ∂t̂₁/∂n̂ = (I − t̂₁t̂₁ᵀ)[a]× / ‖a × n̂‖.
+    /// `∂t̂₁/∂n̂ = (I − t̂₁t̂₁ᵀ)[a]× / ‖a × n̂‖`.
     pub dt1_dn: Mat3,
     /// ∂t̂₂/∂n̂ = −[t̂₁]× + [n̂]× ∂t̂₁/∂n̂.
     pub dt2_dn: Mat3,

@@ -13,7 +13,7 @@
 //!   are offered; only those two certify (see [`crate::wrench::cone::certify_friction`]).
 //!
 //! # Math
-//! - Unknowns x = (f₁, …, f_k) ∈ R^{3k}, newtons. G = [I … I; [r₁]×/L … [r_k]×/L] (6 × 3k)
+//! - Unknowns x = (f₁, …, f_k) ∈ R^{3k}, newtons. `G = [I … I; [r₁]×/L … [r_k]×/L]` (6 × 3k)
 //!   with rᵢ = pᵢ − c, so J = xᵀGᵀGx and clarabel's P = 2GᵀG (dense upper triangle), q = 0.
 //! - Rows (Ax + s = b, s ∈ K), per contact i:
 //!   n̂ᵢ·fᵢ + s = −f_min, s ≥ 0 (minimum normal force); then either the pyramid faces

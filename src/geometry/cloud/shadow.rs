@@ -34,9 +34,9 @@
 //!    pixel: a pad's patch on a smooth side seen edge-on, where the contacts that oppose each
 //!    other lie, would span them and read as an edge (about 50° of variation where the can
 //!    turns 5°). Each outline vertex is averaged with its two neighbours along the outline,
-//!    `p ← (p₋ + 2p + p₊)/4`, [`OUTLINE_PASSES`] times, then moved back onto `f = 0` as in
+//!    `p ← (p₋ + 2p + p₊)/4`, `OUTLINE_PASSES` times, then moved back onto `f = 0` as in
 //!    step 3. A vertex whose move turns one of its faces by more than 80° (a fold, which
-//!    would flip the signed distance around it) goes halfway back, up to [`UNFOLD_ROUNDS`]
+//!    would flip the signed distance around it) goes halfway back, up to `UNFOLD_ROUNDS`
 //!    times, then all the way.
 //!
 //! The front faces the camera, the back faces away, the walls outward. For a triangle of
