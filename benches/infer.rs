@@ -25,6 +25,11 @@
 //! The model is the shipped one in `data/model`, or the folder `$DEXGRASP_MODEL` names (a
 //! `train --out` folder), to compare a new model with it.
 //!
+//! `BENCH_SEEDS=N` runs every row under seeds 0 … N − 1 (the latent samples, the observed
+//! cloud's sampling and the analytic proposer, as `infer --seed`) and pools the group lines
+//! over them: one seed's counts are one draw, and a change within a few samples of them is
+//! noise. The default, 1, runs seed 0 alone.
+//!
 //! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose
 //! seen by one camera drawn from gen_dataset's view distribution (seed = the object's index),
 //! planned on that single view (`Object::from_view`: the hand kept out of the hidden space,
@@ -198,8 +203,9 @@ fn rows(
     setup: Real,
     totals: &mut Totals,
 ) -> Vec<Real> {
-    // Sampled again outside the timed set-up: deterministic, so the same cloud.
-    let (points, normals) = observed_cloud(scene, 2048, 0).unwrap();
+    // Sampled again outside the timed set-up: deterministic, so the same cloud (under the
+    // run's seed, as `infer` samples it).
+    let (points, normals) = observed_cloud(scene, 2048, config.seed).unwrap();
     let mut times = Vec::new();
     for choice in [
         ProposerChoice::Cvae,
@@ -348,6 +354,20 @@ fn main() {
         budget_seconds: 60.0,
         ..PlanConfig::default()
     };
+    // One sample count is one draw of the seed: BENCH_SEEDS=N runs seeds 0 … N − 1 and pools
+    // them, so that a change is judged on more than one draw.
+    let seeds: u64 = std::env::var("BENCH_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(1);
+    let seeded = |label: &str, s: u64| {
+        if seeds > 1 {
+            format!("{label} seed {s}")
+        } else {
+            label.to_string()
+        }
+    };
     let mut all_times = Vec::new();
     let mut totals = Totals::new();
     for (label, object) in &objects {
@@ -360,7 +380,14 @@ fn main() {
         let _ = observed_cloud(&scene, 2048, 0).unwrap();
         let _ = scene.solver_object_collider();
         let setup = setup.elapsed().as_secs_f64();
-        all_times.extend(rows(&scene, label, &model, &config, setup, &mut totals));
+        for s in 0..seeds {
+            let config = PlanConfig {
+                seed: s,
+                ..config.clone()
+            };
+            let label = seeded(label, s);
+            all_times.extend(rows(&scene, &label, &model, &config, setup, &mut totals));
+        }
     }
     // A view that admits no grasp would spend the full minute on each CVAE run.
     let view_config = PlanConfig {
@@ -377,7 +404,20 @@ fn main() {
             let _ = observed_cloud(&scene, 2048, 0).unwrap();
             let _ = scene.solver_object_collider();
             let setup = setup.elapsed().as_secs_f64();
-            rows(&scene, &label, &model, &view_config, setup, &mut totals);
+            for s in 0..seeds {
+                let config = PlanConfig {
+                    seed: s,
+                    ..view_config.clone()
+                };
+                rows(
+                    &scene,
+                    &seeded(&label, s),
+                    &model,
+                    &config,
+                    setup,
+                    &mut totals,
+                );
+            }
         }
     }
     for ((group, name), (samples, certified)) in &totals {
