@@ -388,14 +388,15 @@ fn the_placement_screen_passes_a_side_grasp_and_ranks_rim_top_and_nan_placements
 
 #[test]
 fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
-    let (stdout, j) = infer_with_report(&[
+    let base = [
         "--object",
         "005_tomato_soup_can",
         "--grasps",
         "2",
         "--seed",
         "1",
-    ]);
+    ];
+    let (stdout, j) = infer_with_report(&base);
     assert!(
         stdout.contains("CVAE screen: the best of 4 draws"),
         "{stdout}"
@@ -410,34 +411,15 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
         samples >= 2 && drawn >= 4 * samples && drawn % 4 == 0,
         "{cvae}"
     );
-    let (_, j1) = infer_with_report(&[
-        "--object",
-        "005_tomato_soup_can",
-        "--grasps",
-        "2",
-        "--seed",
-        "1",
-        "--cvae-screen",
-        "1",
-    ]);
+    let unscreened = [&base[..], &["--cvae-screen", "1"]].concat();
+    let (_, j1) = infer_with_report(&unscreened);
     assert_eq!(
         j1["sources"]["cvae"]["drawn"],
         j1["sources"]["cvae"]["samples"]
     );
     // The shipped config.json holds no fitted prior, so `fitted` draws N(0, I) as the default
     // `standard` does: the same samples, rejections and grasps.
-    let (_, jf) = infer_with_report(&[
-        "--object",
-        "005_tomato_soup_can",
-        "--grasps",
-        "2",
-        "--seed",
-        "1",
-        "--cvae-screen",
-        "1",
-        "--latent-prior",
-        "fitted",
-    ]);
+    let (_, jf) = infer_with_report(&[&unscreened[..], &["--latent-prior", "fitted"]].concat());
     for key in ["samples", "certified", "rejections", "sources"] {
         assert_eq!(jf[key], j1[key], "{key}");
     }

@@ -153,18 +153,20 @@ impl ClearanceMemory {
     }
 
     fn remember_pair(&mut self, k: usize, pa: Iso3, pb: Iso3, distance: Real) {
-        if self.pairs.len() <= k {
-            self.pairs.resize(k + 1, None);
-        }
-        self.pairs[k] = Some((pa, pb, distance));
+        store(&mut self.pairs, k, (pa, pb, distance));
     }
 
     fn remember(&mut self, k: usize, pose: Iso3, distance: Real) {
-        if self.last.len() <= k {
-            self.last.resize(k + 1, None);
-        }
-        self.last[k] = Some((pose, distance));
+        store(&mut self.last, k, (pose, distance));
     }
+}
+
+/// `slots[k] = Some(value)`, growing `slots` as needed.
+fn store<T: Clone>(slots: &mut Vec<Option<T>>, k: usize, value: T) {
+    if slots.len() <= k {
+        slots.resize(k + 1, None);
+    }
+    slots[k] = Some(value);
 }
 
 /// Adds the band (when `band`) and clearance hinges; returns whether they all hold. With a
@@ -198,6 +200,14 @@ pub(crate) fn push_constraints(
     }
     let wc = config.clearance_weight;
     let reach = config.clearance_margin + config.tolerance;
+    // A Jacobian only for a hinge that is pushed (most entries clear their floor).
+    let gradient = |c: &ShapeClearance| {
+        if collider.config.gradients {
+            collider.clearance_gradient(scene.model, kin, c)
+        } else {
+            DVector::zeros(0)
+        }
+    };
     for (k, shape) in collider.shapes.iter().enumerate() {
         // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
         // its exact clearance (and Jacobian) is never computed.
@@ -208,40 +218,33 @@ pub(crate) fn push_constraints(
         let object_bound =
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
         let mut entries = Vec::with_capacity(2);
-        // A pad's distance enters its press hinge at any value, so it is always measured.
-        let remembered = shape.pad_of.is_none()
-            && memory
-                .as_ref()
-                .is_some_and(|m| m.still_clear(k, &pose, bound, reach));
-        if remembered && object_bound < reach {
-            if let Some(m) = memory.as_mut() {
-                m.skipped += 1;
+        if object_bound < reach {
+            // A pad's distance enters its press hinge at any value, so it is always measured.
+            let remembered = shape.pad_of.is_none()
+                && memory
+                    .as_ref()
+                    .is_some_and(|m| m.still_clear(k, &pose, bound, reach));
+            if remembered {
+                if let Some(m) = memory.as_mut() {
+                    m.skipped += 1;
+                }
+            } else {
+                let c = collider.object_clearance_with(
+                    scene.model,
+                    kin,
+                    scene.solver_object_collider(),
+                    k,
+                    false,
+                );
+                if let (Some(m), Some(c)) = (memory.as_mut(), &c) {
+                    m.remember(k, pose, c.distance);
+                }
+                entries.extend(c);
             }
-        }
-        if object_bound < reach && !remembered {
-            let c = collider.object_clearance_with(
-                scene.model,
-                kin,
-                scene.solver_object_collider(),
-                k,
-                false,
-            );
-            if let (Some(m), Some(c)) = (memory.as_mut(), &c) {
-                m.remember(k, pose, c.distance);
-            }
-            entries.extend(c);
         }
         if table_bound < reach {
             entries.push(collider.table_clearance_with(scene.model, kin, k, false));
         }
-        // A Jacobian only for a hinge that is pushed (most entries clear their floor).
-        let gradient = |c: &ShapeClearance| {
-            if collider.config.gradients {
-                collider.clearance_gradient(scene.model, kin, c)
-            } else {
-                DVector::zeros(0)
-            }
-        };
         // A planner tip's pad may press into the object as deep as its sphere may.
         let pad_floor = shape.pad_of.map(|t| lo - scene.model.fingertips[t].radius);
         for c in entries {
@@ -345,22 +348,32 @@ mod tests {
     use crate::math::Vec3;
     use crate::optimisation::wrist_seeds;
 
-    /// The values-only collider and tips give the same hinge values and verdict as the full
-    /// ones, with every gradient empty, at configurations where hinges are active.
-    #[test]
-    fn values_only_hinges_match_the_full_ones() {
-        let model = HandModel::allegro_right();
+    /// The built-in soup can in its likeliest rest pose, with the Allegro hand.
+    fn soup_can() -> (HandModel, Object, Iso3) {
         let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
         let pose = stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default())
             .unwrap()
             .remove(0);
-        let scene = Scene::new(&model, &object, pose.body_to_world);
+        (HandModel::allegro_right(), object, pose.body_to_world)
+    }
+
+    /// Thumb on one side of the can, index and middle on the other.
+    fn opposed_targets(scene: &Scene) -> [Point3; 3] {
         let c = scene.com_world;
-        let targets = [
+        [
             c + Vec3::new(0.041, 0.0, 0.0),
             c + Vec3::new(-0.04, 0.012, 0.01),
             c + Vec3::new(-0.04, -0.012, -0.01),
-        ];
+        ]
+    }
+
+    /// The values-only collider and tips give the same hinge values and verdict as the full
+    /// ones, with every gradient empty, at configurations where hinges are active.
+    #[test]
+    fn values_only_hinges_match_the_full_ones() {
+        let (model, object, pose) = soup_can();
+        let scene = Scene::new(&model, &object, pose);
+        let targets = opposed_targets(&scene);
         let mut active = 0;
         for slack in [None, Some(0.001)] {
             let config = RefineConfig {
@@ -398,7 +411,6 @@ mod tests {
     #[test]
     fn the_motion_bound_covers_every_point_of_the_ball() {
         use rand::{Rng, SeedableRng};
-        use Iso3;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let unit = |rng: &mut rand_chacha::ChaCha8Rng| {
             Vec3::new(rng.random(), rng.random(), rng.random()).map(|x: Real| x - 0.5)
@@ -412,9 +424,7 @@ mod tests {
             );
             let bound = motion_bound(&then, &now, r);
             for _ in 0..50 {
-                let x = crate::math::Point3::from(
-                    unit(&mut rng).normalize() * r * rng.random::<Real>(),
-                );
+                let x = Point3::from(unit(&mut rng).normalize() * r * rng.random::<Real>());
                 let moved = (now * x - then * x).norm();
                 assert!(moved <= bound + 1e-12, "{moved} > {bound}");
             }
@@ -423,7 +433,7 @@ mod tests {
         let turn = crate::math::UnitQuat::new(Vec3::new(0.0, 0.0, 0.25));
         let turned = Iso3::from_parts(then.translation, then.rotation * turn);
         // The point farthest from the axis, on the ball's rim, moves 2 sin(θ/2)·r.
-        let x = crate::math::Point3::new(r, 0.0, 0.0);
+        let x = Point3::new(r, 0.0, 0.0);
         let moved = (turned * x - then * x).norm();
         assert!((motion_bound(&then, &turned, r) - moved).abs() < 1e-12);
         assert!((moved - 2.0 * (0.125 as Real).sin() * r).abs() < 1e-12);
@@ -439,18 +449,9 @@ mod tests {
     #[test]
     fn remembered_clearances_give_the_same_rows() {
         use rand::{Rng, SeedableRng};
-        let model = HandModel::allegro_right();
-        let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
-        let pose = stable_rest_poses(&object.mesh, &object.com, &RestPoseConfig::default())
-            .unwrap()
-            .remove(0);
-        let scene = Scene::new(&model, &object, pose.body_to_world);
-        let c = scene.com_world;
-        let targets = [
-            c + Vec3::new(0.041, 0.0, 0.0),
-            c + Vec3::new(-0.04, 0.012, 0.01),
-            c + Vec3::new(-0.04, -0.012, -0.01),
-        ];
+        let (model, object, pose) = soup_can();
+        let scene = Scene::new(&model, &object, pose);
+        let targets = opposed_targets(&scene);
         let config = RefineConfig::default();
         let collider = solver_collider(&scene, &config);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
