@@ -36,9 +36,9 @@ pub struct ModelFile {
     /// absent in models saved before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub val_mae_cm: Option<f64>,
-    /// The Gaussian fitted to the training set's aggregate posterior, which `infer` draws z
-    /// from by default ([`super::prior`]); absent in models saved before it was fitted, which
-    /// draw from N(0, I).
+    /// The Gaussian fitted to the training set's aggregate posterior, which
+    /// `infer --latent-prior fitted` draws z from ([`super::prior`]); absent in models saved
+    /// before it was fitted, which draw from N(0, I) either way.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latent_prior: Option<LatentPrior>,
 }
