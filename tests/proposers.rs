@@ -465,6 +465,51 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     check_report(&scene, &report);
 }
 
+#[test]
+fn the_analytic_candidates_go_down_the_sides_of_a_lying_plate_when_no_triple_passes() {
+    use dexgrasp::dataset::candidates::SurfacePoints;
+    use dexgrasp::dataset::triples::enumerate_triples;
+    use dexgrasp::pipeline::proposers::{lowest_contact_height, AnalyticConfig};
+    let hand = HandModel::allegro_right();
+    // A plate 2 × 10 × 15 cm lying flat: its sides reach 2 cm up, and a tip of r = 12 mm
+    // touching them is centred at most 8 mm below the top edge.
+    let mesh = dexgrasp::geometry::primitives::box_mesh("plate", [0.01, 0.05, 0.075]);
+    let plate = Object::from_mesh("plate", mesh, dexgrasp::math::Iso3::identity(), 0.3);
+    let rest = &stable_rest_poses(&plate.mesh, &plate.com, &Default::default()).unwrap()[0];
+    let scene = Scene::new(&hand, &plate, rest.body_to_world);
+    let mut a = common::default_analytic(&scene);
+    let floor = lowest_contact_height(&scene, &Default::default());
+    let margin = AnalyticConfig::default().table_margin;
+    assert!(
+        (floor - 0.013).abs() < 1e-12 && floor < margin,
+        "{floor} {margin}"
+    );
+    let low: Vec<usize> = (0..a.candidates().len())
+        .filter(|&i| a.candidates().points[i].z < margin)
+        .collect();
+    assert!(!low.is_empty(), "no candidate below {margin} m");
+    assert!(a.candidates().points.iter().all(|p| p.z >= floor));
+    // Without those candidates no triple passes stages 1-3: only the top face is left.
+    let high = |c: &SurfacePoints| {
+        let keep: Vec<usize> = (0..c.len()).filter(|&i| c.points[i].z >= margin).collect();
+        SurfacePoints {
+            points: keep.iter().map(|&i| c.points[i]).collect(),
+            normals: keep.iter().map(|&i| c.normals[i]).collect(),
+        }
+    };
+    let (none, _) = enumerate_triples(&high(a.candidates()), &a.chain().span, &a.chain().prune);
+    assert!(none.is_empty(), "{} triples above {margin} m", none.len());
+    assert!(a.survivors() > 0);
+    let config = PlanConfig {
+        grasps: 2,
+        budget_seconds: 30.0,
+        ..PlanConfig::default()
+    };
+    let report = common::analytic_run(&scene, &mut a, &config);
+    assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
+    check_report(&scene, &report);
+}
+
 /// procedural_0242 under seed 0 in its likeliest rest pose: a cone 3.2 cm across and 4.4 cm
 /// long, lying on its side.
 fn lying_cone() -> (Object, dexgrasp::math::Iso3) {

@@ -2,7 +2,8 @@
 //! pruning chain run on the observed cloud, or both (`infer --proposer cvae|analytic|mixed`).
 //!
 //! - [`AnalyticProposer`]: `points` spread-out candidates are picked from the observed cloud
-//!   by farthest-point sampling (seeded start, points within the table margin left out), those
+//!   by farthest-point sampling (seeded start, points within the table margin left out, a
+//!   margin lowered to [`lowest_contact_height`] when too few triples pass), those
 //!   on an unstable patch dropped ([`stable_candidates`], an edge or a rim) and those where a
 //!   tip centred as IK aims it would touch an unstable patch instead ([`tip_fits`]) or, on a
 //!   single view, where the certificate's view checks fail ([`Chain::observed_ok`]), then
@@ -190,7 +191,10 @@ pub struct AnalyticConfig {
     /// Once every triple is used, the farthest points asked of the cloud double, up to this
     /// many (no more than `points`: never).
     pub max_points: usize,
-    /// Cloud points lower than this above the table are no candidates, metres.
+    /// Cloud points lower than this above the table are no candidates, metres (`gen_dataset`'s
+    /// 15 mm). While fewer than [`MIN_SURVIVORS`] triples pass stages 1–3 the candidates are
+    /// picked again down to [`lowest_contact_height`], and kept if more triples pass: on a
+    /// plate 2 cm thick lying flat every grasp's contacts lie 13–16 mm up its sides.
     pub table_margin: Real,
     /// Joint samples of the hand-span estimate.
     pub span_samples: usize,
@@ -389,6 +393,19 @@ fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> V
     }
 }
 
+/// The lowest a candidate may lie above the table, metres: a planner tip touching a wall there
+/// (centred on the wall's normal, which is level) clears the table by IK's clearance margin,
+/// `r + m` for the largest planner tip radius r. Lower, the tip sphere is in the table.
+pub fn lowest_contact_height(scene: &Scene, refine: &RefineConfig) -> Real {
+    let model = scene.model;
+    model
+        .planner_fingers
+        .iter()
+        .map(|&t| model.fingertips[t].radius)
+        .fold(0.0, Real::max)
+        + refine.clearance_margin
+}
+
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
 pub struct AnalyticProposer<'s, 'a> {
     scene: &'s Scene<'a>,
@@ -434,16 +451,30 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             points: points[..n].to_vec(),
             normals: normals[..n].to_vec(),
         };
-        let mut chain = Chain::new(scene, certificate, config, seed);
-        let candidates = stable_farthest(
-            scene,
-            &cloud,
-            config.points,
-            config.table_margin,
-            seed,
-            &chain,
-        );
-        let mut survivors = relaxed_triples(scene, &candidates, &mut chain);
+        let fresh = Chain::new(scene, certificate, config, seed);
+        let pick = |table_margin: Real| {
+            let mut chain = fresh.clone();
+            let candidates =
+                stable_farthest(scene, &cloud, config.points, table_margin, seed, &chain);
+            let survivors = relaxed_triples(scene, &candidates, &mut chain);
+            (chain, candidates, survivors, table_margin)
+        };
+        let (mut chain, mut candidates, mut survivors, mut table_margin) =
+            pick(config.table_margin);
+        let floor = lowest_contact_height(scene, &config.refine);
+        if survivors.len() < MIN_SURVIVORS && floor < table_margin {
+            let low = pick(floor);
+            tracing::debug!(
+                "{} triples past stages 1-3 with candidates {:.1} mm above the table, {} from {:.1} mm",
+                survivors.len(),
+                1e3 * table_margin,
+                low.2.len(),
+                1e3 * floor
+            );
+            if low.2.len() > survivors.len() {
+                (chain, candidates, survivors, table_margin) = low;
+            }
+        }
         survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
             seed, 2,
         )));
@@ -461,7 +492,7 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             cloud,
             picked: config.points,
             max_points: config.max_points,
-            table_margin: config.table_margin,
+            table_margin,
             seed,
             candidates,
             survivors,
