@@ -245,6 +245,41 @@ fn signs_agree_with_the_scan_at_3_and_10_mm() {
     }
 }
 
+/// Away from the surface too, where the hand's links are: a cloud of each scan with the
+/// scan's own normals, and points up to 5 cm from the scan, at least 3 mm from it by the mesh
+/// and 1 cm above the table (clear of the unseen base).
+#[test]
+fn signs_agree_with_the_scan_up_to_5_cm_away_given_the_normals() {
+    use rand::{Rng, SeedableRng};
+    for f in fixtures() {
+        let cloud = PointCloud::new(
+            f.name,
+            f.samples.iter().map(|s| s.point).collect(),
+            Some(f.samples.iter().map(|s| s.normal).collect()),
+        );
+        let object =
+            Object::from_cloud(f.name, cloud, None, CloudSurfaceConfig::default()).unwrap();
+        let (lo, hi) = f.world.aabb().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut wrong, mut total) = (0usize, 0usize);
+        while total < 2000 {
+            let x = Point3::new(
+                rng.random_range(lo.x - 0.05..hi.x + 0.05),
+                rng.random_range(lo.y - 0.05..hi.y + 0.05),
+                rng.random_range(0.01..hi.z + 0.05),
+            );
+            let m = f.mesh_sdf.signed_distance(&x);
+            if m.abs() < 0.003 || m > 0.05 {
+                continue;
+            }
+            total += 1;
+            wrong += usize::from(object.sdf.signed_distance(&x).signum() != m.signum());
+        }
+        eprintln!("{}: {wrong} of {total} signs wrong", f.name);
+        assert!(wrong * 100 <= total, "{}: {wrong} of {total}", f.name);
+    }
+}
+
 /// 120° placements on the real soup-can scan, refined on a cloud of the scan: at least two of
 /// three certify on the cloud, and every one that does certifies, from the configuration
 /// alone, on the real mesh.
