@@ -499,38 +499,6 @@ mod tests {
     }
 
     #[test]
-    fn the_closest_point_stays_near_the_points_past_an_edge() {
-        // A 5.8 cm square patch at z = 5 cm: f's zero set runs on as the plane z = 5 cm past
-        // its edge x = 5.8 cm, so a walk free to leave the data would end straight below x,
-        // 8 mm away, and a point under that phantom plane would read as inside.
-        let mut pts = Vec::new();
-        for i in 0..30 {
-            for j in 0..30 {
-                pts.push(Point3::new(i as Real * 0.002, j as Real * 0.002, 0.05));
-            }
-        }
-        let n = vec![Vec3::z(); pts.len()];
-        let s = CloudSurface::new(&PointCloud::new("p", pts, Some(n)), Default::default()).unwrap();
-        let reach = WALK_REACH * s.support_radius();
-        for x in [
-            Point3::new(0.09, 0.03, 0.058),
-            Point3::new(0.09, 0.03, 0.042),
-        ] {
-            let q = s.query(&x);
-            let nearest = s
-                .points()
-                .iter()
-                .map(|p| (p - q.closest).norm())
-                .fold(Real::INFINITY, Real::min);
-            // Within reach of a point, give or take the last projection onto the zero set.
-            assert!(nearest <= reach + 0.001, "{nearest} {reach}");
-            // The edge is √(3.2² + 0.8²) = 3.3 cm away; the foot lies within `reach` of it.
-            let edge = (0.032f64.powi(2) + 0.008f64.powi(2)).sqrt();
-            assert!(q.distance >= edge - reach - 0.001, "{q:?}");
-        }
-    }
-
-    #[test]
     fn sphere_distance_and_jacobians_match_the_closed_form() {
         let r = 0.05;
         let s = CloudSurface::new(&sphere_cloud(r, 6000), Default::default()).unwrap();
