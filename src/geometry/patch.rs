@@ -68,8 +68,10 @@
 //! than `r` leave `m̄` their own normal, and a fine mesh leaves `φ` the larger.
 //!
 //! # Cost
-//! One query (closest point, a BVH box query, the clipped areas of the ~30 triangles met) takes
-//! about 12 µs on the real soup-can scan (bench `geometry`, group `patch_soup_can`).
+//! One query (closest point, a BVH box query, the clipped areas of the ~30 triangles met, and
+//! a second box query for the whole-triangle neighbourhood) takes about 17 µs on the real
+//! soup-can scan (bench `geometry`, group `patch_soup_can`; 12.4 µs without the
+//! neighbourhood, run alternately).
 //!
 //! # Example
 //! The centre of a 10 × 8 × 6 cm box's top face is stable, the middle of a top edge is not:
