@@ -455,19 +455,12 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
             .min_pair_distance,
         0.03
     );
-    let config = PlanConfig {
-        grasps: 2,
-        budget_seconds: 30.0,
-        ..PlanConfig::default()
-    };
-    let report = common::analytic_run(&scene, &mut a, &config);
-    assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
-    check_report(&scene, &report);
+    two_analytic_grasps_certify(&scene, &mut a);
 }
 
 #[test]
 fn the_analytic_candidates_go_down_the_sides_of_a_lying_plate_when_no_triple_passes() {
-    use dexgrasp::dataset::candidates::SurfacePoints;
+    use dexgrasp::dataset::candidates::keep_candidates;
     use dexgrasp::dataset::triples::enumerate_triples;
     use dexgrasp::pipeline::proposers::{lowest_contact_height, AnalyticConfig};
     let hand = HandModel::allegro_right();
@@ -490,24 +483,26 @@ fn the_analytic_candidates_go_down_the_sides_of_a_lying_plate_when_no_triple_pas
     assert!(!low.is_empty(), "no candidate below {margin} m");
     assert!(a.candidates().points.iter().all(|p| p.z >= floor));
     // Without those candidates no triple passes stages 1-3: only the top face is left.
-    let high = |c: &SurfacePoints| {
-        let keep: Vec<usize> = (0..c.len()).filter(|&i| c.points[i].z >= margin).collect();
-        SurfacePoints {
-            points: keep.iter().map(|&i| c.points[i]).collect(),
-            normals: keep.iter().map(|&i| c.normals[i]).collect(),
-        }
-    };
-    let (none, _) = enumerate_triples(&high(a.candidates()), &a.chain().span, &a.chain().prune);
+    let (high, _) = keep_candidates(a.candidates(), |p, n| (p.z >= margin).then_some(*n));
+    let (none, _) = enumerate_triples(&high, &a.chain().span, &a.chain().prune);
     assert!(none.is_empty(), "{} triples above {margin} m", none.len());
     assert!(a.survivors() > 0);
+    two_analytic_grasps_certify(&scene, &mut a);
+}
+
+/// An analytic run of `a` for two grasps (30 s budget) gets both, and its report holds.
+fn two_analytic_grasps_certify(
+    scene: &Scene,
+    a: &mut dexgrasp::pipeline::proposers::AnalyticProposer,
+) {
     let config = PlanConfig {
         grasps: 2,
         budget_seconds: 30.0,
         ..PlanConfig::default()
     };
-    let report = common::analytic_run(&scene, &mut a, &config);
+    let report = common::analytic_run(scene, a, &config);
     assert_eq!(report.grasps.len(), 2, "{:?}", report.rejections);
-    check_report(&scene, &report);
+    check_report(scene, &report);
 }
 
 /// procedural_0242 under seed 0 in its likeliest rest pose: a cone 3.2 cm across and 4.4 cm
