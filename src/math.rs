@@ -87,6 +87,12 @@ pub fn least_aligned_axis(n: &Vec3) -> Vec3 {
     }
 }
 
+/// The mean of `points` (the origin for none).
+pub fn centroid(points: &[Point3]) -> Point3 {
+    let sum = points.iter().fold(Vec3::zeros(), |s, p| s + p.coords);
+    Point3::from(sum / points.len().max(1) as Real)
+}
+
 /// True when every component is finite.
 #[inline]
 pub fn is_finite3(v: &Vec3) -> bool {

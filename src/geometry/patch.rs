@@ -90,7 +90,7 @@
 
 use super::sdf::{MeshSdf, ObjectSdf};
 use crate::geometry::cloud::CloudSurface;
-use crate::math::{point_from_glam, to_glam, GVec, Iso3, Point3, Real, Vec3};
+use crate::math::{centroid, point_from_glam, to_glam, GVec, Iso3, Point3, Real, Vec3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::query::PointQuery;
 
@@ -276,27 +276,23 @@ fn mesh_patch(
         .iter()
         .map(|t| {
             let g = centroid(t);
-            let mut sum = Vec3::zeros();
-            let mut total = 0.0;
             let box_g = Aabb::new(to_glam(&g) - pad, to_glam(&g) + pad);
             // A triangle's box holds its centroid, so every centroid within `radius` of g
-            // is found in the box about g.
-            for j in tm.bvh().intersect_aabb(&box_g) {
-                let u = corners(j);
-                if (centroid(&u) - g).norm() <= radius {
+            // is found in the box about g. Whole triangles, each weighted by its area.
+            let whole: Vec<Sample> = tm
+                .bvh()
+                .intersect_aabb(&box_g)
+                .map(corners)
+                .filter(|u| (centroid(u) - g).norm() <= radius)
+                .filter_map(|u| {
                     let cross = (u[1] - u[0]).cross(&(u[2] - u[0]));
-                    sum += cross / 2.0;
-                    total += cross.norm() / 2.0;
-                }
-            }
-            let len = sum.norm();
-            (total > 0.0 && len > 1e-3 * total).then(|| sum / len)
+                    let twice = cross.norm();
+                    (twice > 0.0).then(|| (cross / twice, twice / 2.0))
+                })
+                .collect();
+            summarise(&whole).ok().map(|m| m.normal)
         })
         .collect())
-}
-
-fn centroid(t: &[Point3; 3]) -> Point3 {
-    Point3::from((t[0].coords + t[1].coords + t[2].coords) / 3.0)
 }
 
 /// The unit normal of triangle `t` (counter-clockwise outward) and the area of `t ∩ B(o, r)`;

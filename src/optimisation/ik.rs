@@ -59,7 +59,7 @@ use super::{project_placement, OptimisationError, RefineConfig, SurfacePoint};
 use crate::grasp::Scene;
 use crate::hand::collision::HandCollider;
 use crate::hand::{HandConfig, HandModel, Kinematics};
-use crate::math::{Iso3, Point3, Real, UnitQuat, Vec3};
+use crate::math::{centroid, Iso3, Point3, Real, UnitQuat, Vec3};
 use crate::wrench::contact::TipContact;
 use nalgebra::{Matrix3, Rotation3, Translation3};
 
@@ -124,11 +124,6 @@ fn seed_joints(model: &HandModel) -> Vec<Real> {
         q[j] = v;
     }
     q
-}
-
-fn centroid(points: &[Point3]) -> Point3 {
-    let sum = points.iter().fold(Vec3::zeros(), |s, p| s + p.coords);
-    Point3::from(sum / points.len().max(1) as Real)
 }
 
 /// A unit vector orthogonal to `a` (unit), as close to `u` as possible.

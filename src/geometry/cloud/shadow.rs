@@ -55,7 +55,7 @@
 use super::{bounds, median_spacing, CloudError, CloudSurface, PointIndex};
 use crate::geometry::camera::look_at;
 use crate::geometry::mesh::Mesh;
-use crate::math::{Point3, Real, Vec3};
+use crate::math::{centroid, Point3, Real, Vec3};
 
 /// How far from the centroid [`estimate_camera`] puts the camera, metres (the dataset's
 /// views are 0.4–0.7 m away).
@@ -659,10 +659,6 @@ fn smooth_outline(
         }
         round += 1;
     }
-}
-
-fn centroid(points: &[Point3]) -> Point3 {
-    Point3::from(points.iter().map(|p| p.coords).sum::<Vec3>() / points.len().max(1) as Real)
 }
 
 /// Nearest depth per pixel, `+∞` where empty.
