@@ -12,12 +12,14 @@ use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::geometry::sample::{sample_area_weighted, sample_poisson_disk, SurfaceSample};
 use dexgrasp::geometry::sdf::ObjectSdf;
+use dexgrasp::geometry::topology::is_boundary_free;
 use dexgrasp::geometry::Mesh;
 use dexgrasp::grasp::certify::{certify, CertifyConfig};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real};
 use dexgrasp::optimisation::{refine, RefineConfig};
+use std::sync::Arc;
 
 /// Cloud spacing: the Poisson-disk distance of the collision samples, 1.5 mm.
 const SPACING: Real = 0.0015;
@@ -113,7 +115,7 @@ fn estimated_normals_match_the_scan_normals() {
     for f in fixtures() {
         let (name, mesh_sdf, samples) = (f.name, &f.mesh_sdf, &f.samples);
         // The cloud object's normals are `estimate_normals(points, 16)`, checked here.
-        let surface = f.object.sdf.cloud().unwrap();
+        let surface = f.object.cloud_surface().unwrap();
         let normals = surface.normals();
         let direct = estimate_normals(surface.points(), 16).unwrap();
         assert!(normals
@@ -152,11 +154,22 @@ fn estimated_normals_match_the_scan_normals() {
 
 #[test]
 fn cloud_surface_matches_the_scan_near_the_surface() {
+    // The fitted surface itself, and the closed mesh of it the planner works on.
+    for f in fixtures() {
+        assert!(f.object.sdf.mesh().is_some() && f.object.sdf.cloud().is_none());
+        assert!(is_boundary_free(&f.object.mesh), "{}", f.name);
+    }
+    let fitted = |f: &Fixture| ObjectSdf::Cloud(Arc::clone(f.object.fitted.as_ref().unwrap()));
+    matches_the_scan("fitted surface", |f| fitted(f));
+    matches_the_scan("closed mesh", |f| f.object.sdf.clone());
+}
+
+/// The signed distance `sdf_of` gives each fixture against its scan's.
+fn matches_the_scan(what: &str, sdf_of: impl Fn(&Fixture) -> ObjectSdf) {
     let mut worst = (0.0, 0.0, 0.0);
     for f in fixtures() {
         let (name, world, mesh_sdf, object) = (f.name, &f.world, &f.mesh_sdf, &f.object);
-        let cloud_sdf = &object.sdf;
-        assert!(cloud_sdf.cloud().is_some());
+        let cloud_sdf = &sdf_of(f);
         // The tip band and a little beyond: offsets 2–14 mm outside along the mesh normal.
         let mut dd = Vec::new();
         let mut dc = Vec::new();
@@ -179,13 +192,13 @@ fn cloud_surface_matches_the_scan_near_the_surface() {
         let (c50, c95) = (quantile(&mut dc, 0.5), quantile(&mut dc, 0.95));
         let (n50, n95) = (quantile(&mut dn, 0.5), quantile(&mut dn, 0.95));
         eprintln!(
-            "{name}: {} probes, |Δd| median {:.3} mm p95 {:.3} mm, |Δc| median {:.3} mm p95 {:.3} mm, normal median {n50:.2}° p95 {n95:.2}°, support R {:.2} mm",
+            "{name} ({what}): {} probes, |Δd| median {:.3} mm p95 {:.3} mm, |Δc| median {:.3} mm p95 {:.3} mm, normal median {n50:.2}° p95 {n95:.2}°, support R {:.2} mm",
             dd.len(),
             1e3 * d50,
             1e3 * d95,
             1e3 * c50,
             1e3 * c95,
-            1e3 * object.sdf.cloud().unwrap().support_radius()
+            1e3 * object.cloud_surface().unwrap().support_radius()
         );
         worst = (
             Real::max(worst.0, d95),
@@ -196,14 +209,16 @@ fn cloud_surface_matches_the_scan_near_the_surface() {
         assert!(d95 <= 0.0005, "{name}: distance p95 {d95}");
         assert!(c95 <= 0.002, "{name}: closest-point p95 {c95}");
         // Normal errors sit on the creases the surface rounds over R ≈ 6 mm; the median is
-        // what most contacts see.
+        // what most contacts see. The closed mesh's facets, 1 mm apart, chord the tightest
+        // crease (the soup can's lid lip: 11.3° on the fitted surface, 13.9° on the mesh).
+        let n95_max = if what == "closed mesh" { 15.0 } else { 12.0 };
         assert!(
-            n50 <= 3.0 && n95 <= 12.0,
+            n50 <= 3.0 && n95 <= n95_max,
             "{name}: normal median {n50}°, p95 {n95}°"
         );
     }
     eprintln!(
-        "worst p95 over the six scans: |Δd| {:.3} mm, |Δc| {:.3} mm, normal {:.2}°",
+        "worst p95 over the six scans ({what}): |Δd| {:.3} mm, |Δc| {:.3} mm, normal {:.2}°",
         1e3 * worst.0,
         1e3 * worst.1,
         worst.2
@@ -673,7 +688,7 @@ fn a_cloud_over_the_limit_is_thinned_deterministically_below_it() {
         config,
     )
     .unwrap();
-    assert_eq!(o.mesh.vertices, thin.points);
+    assert_eq!(o.cloud_surface().unwrap().points(), &thin.points[..]);
     let volume = 4.0 / 3.0 * std::f64::consts::PI * 0.04f64.powi(3);
     // The shadow hull of a ball: the ball plus the cylinder below its equator, half a ball
     // more in volume... bounded by the cylinder r²·2r.

@@ -193,7 +193,9 @@ fn the_camera_is_estimated_from_the_normals_of_a_view_and_a_complete_cloud_is_no
         &ShadowConfig::default(),
     )
     .unwrap();
-    assert!(o.observed.is_none() && o.sdf.cloud().is_some() && o.mesh.faces.is_empty());
+    // A complete cloud: planned on the closed mesh of its fitted surface, no view kept.
+    assert!(o.observed.is_none() && o.cloud_surface().is_some() && o.sdf.mesh().is_some());
+    assert!(dexgrasp::geometry::topology::is_boundary_free(&o.mesh));
 }
 
 #[test]

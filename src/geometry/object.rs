@@ -15,6 +15,7 @@
 //! [`Object::observed`] for the contacts must lie on them.
 
 use super::catalogue::{find, CatalogueError};
+use super::cloud::reconstruct::reconstruct;
 use super::cloud::shadow::{
     check_camera, estimate_camera, shadow_mesh, ObservedView, ShadowConfig,
     OBSERVED_TOLERANCE_SPACINGS,
@@ -81,6 +82,9 @@ pub struct Object {
     /// For a single camera view ([`Object::from_view`]): the camera and the points it saw,
     /// the only surface contacts may lie on. `None` for a mesh or a complete cloud.
     pub observed: Option<ObservedView>,
+    /// For a complete cloud planned on a closed mesh of its fitted surface
+    /// ([`Object::from_cloud`]): that surface. `None` otherwise.
+    pub fitted: Option<Arc<CloudSurface>>,
     /// Body-frame structures built from `mesh` and `sdf` on first use and shared by every
     /// scene of this object (each rest pose, each planning run).
     pub(crate) derived: Derived,
@@ -148,6 +152,7 @@ impl Object {
             com,
             sdf,
             observed: None,
+            fitted: None,
             derived: Derived::default(),
         }
     }
@@ -181,6 +186,12 @@ impl Object {
         }
         let mesh = load_mesh(path, scale)?;
         Ok(Object::from_mesh(name, mesh, Iso3::identity(), mass))
+    }
+
+    /// The surface fitted to the object's point cloud when it came from a complete one
+    /// (planned on its closed mesh or on the surface itself); `None` for a mesh or a view.
+    pub fn cloud_surface(&self) -> Option<&CloudSurface> {
+        self.fitted.as_deref().or_else(|| self.sdf.cloud())
     }
 
     /// Drops the solvers' signed-distance grid (a few MB), for a caller done with every scene
@@ -217,14 +228,39 @@ impl Object {
         let (cloud, cell) = prepare(cloud, &config)?;
         let surface = CloudSurface::new(&cloud, config)?;
         let (mass, com) = mass_and_com(&name, &cloud, cell, mass)?;
+        let closed = config
+            .closed_mesh
+            .then(|| reconstruct(&surface, &cloud.source))
+            .and_then(|r| {
+                r.map_err(|e| tracing::warn!("{e}; planning on the fitted surface itself (slower)"))
+                    .ok()
+            });
+        let (mesh, sdf, fitted) = match closed {
+            Some(mesh) => {
+                tracing::info!(
+                    "{}: planning on a closed mesh of the surface fitted to its {} points ({} triangles)",
+                    cloud.source,
+                    cloud.points.len(),
+                    mesh.faces.len()
+                );
+                let sdf = ObjectSdf::new(&mesh);
+                (mesh, sdf, Some(Arc::new(surface)))
+            }
+            None => (
+                Mesh::new(cloud.source.clone(), cloud.points, Vec::new()),
+                ObjectSdf::from_cloud(surface),
+                None,
+            ),
+        };
         Ok(Object {
             name,
-            mesh: Mesh::new(cloud.source.clone(), cloud.points, Vec::new()),
+            mesh,
             mesh_to_body: Iso3::identity(),
             mass,
             com,
-            sdf: ObjectSdf::from_cloud(surface),
+            sdf,
             observed: None,
+            fitted,
             derived: Derived::default(),
         })
     }
@@ -306,6 +342,7 @@ impl Object {
             com,
             sdf,
             observed: Some(observed),
+            fitted: None,
             derived: Derived::default(),
         })
     }

@@ -285,7 +285,7 @@ impl CertifyConfig {
         // complete cloud's surface may lie either side (CLOUD_SURFACE_ERROR).
         let (raise, lower) = if scene.object.observed.is_some() {
             (0.0, VIEW_SURFACE_ERROR)
-        } else if scene.object.sdf.cloud().is_some() {
+        } else if scene.object.cloud_surface().is_some() {
             (CLOUD_SURFACE_ERROR, CLOUD_SURFACE_ERROR)
         } else {
             (0.0, 0.0)

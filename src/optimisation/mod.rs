@@ -172,7 +172,7 @@ impl RefineConfig {
         let (lo, hi) = (self.band_min_ratio * r, self.band_max_ratio * r);
         if scene.object.observed.is_some() {
             (lo - VIEW_SURFACE_ERROR, hi - VIEW_SURFACE_ERROR)
-        } else if scene.object.sdf.cloud().is_some() {
+        } else if scene.object.cloud_surface().is_some() {
             (lo + CLOUD_SURFACE_ERROR, hi - CLOUD_SURFACE_ERROR)
         } else {
             (lo, hi)

@@ -23,6 +23,7 @@ pub mod index;
 pub mod io;
 pub mod normals;
 pub(crate) mod pcd;
+pub mod reconstruct;
 pub mod shadow;
 pub mod surface;
 pub mod voxel;

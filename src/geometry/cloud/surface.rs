@@ -103,6 +103,10 @@ pub struct CloudSurfaceConfig {
     /// A cloud with more points is voxel-downsampled to at most this many before an object
     /// is built from it ([`crate::geometry::object::Object::from_cloud`]; a note on stderr).
     pub max_points: usize,
+    /// Whether [`crate::geometry::object::Object::from_cloud`] plans on a closed mesh of the
+    /// surface ([`super::reconstruct`]) rather than on the surface itself: the same zero set,
+    /// with the solvers' grid and the screened certificate of a mesh.
+    pub closed_mesh: bool,
 }
 
 impl Default for CloudSurfaceConfig {
@@ -112,6 +116,7 @@ impl Default for CloudSurfaceConfig {
             max_iterations: 12,
             tolerance: 1e-9,
             max_points: super::voxel::DEFAULT_MAX_SURFACE_POINTS,
+            closed_mesh: true,
         }
     }
 }
@@ -293,6 +298,24 @@ impl CloudSurface {
             hessian: hess,
             support,
         })
+    }
+
+    /// `f(x)` alone (module docs); `None` when no point lies within `R`.
+    pub fn implicit_value(&self, x: &Point3) -> Option<Real> {
+        let r2 = self.radius * self.radius;
+        let pad = Vec3::repeat(self.radius);
+        let (mut a, mut b) = (0.0, 0.0);
+        self.grid.for_each_near(&(x - pad), &(x + pad), |i, p| {
+            let v = x - p;
+            let s = v.norm_squared();
+            if s < r2 {
+                let u = 1.0 - s / r2;
+                let w = (u * u) * (u * u);
+                a += w * self.normals[i].dot(&v);
+                b += w;
+            }
+        });
+        (b > 0.0).then(|| a / b)
     }
 
     /// Signed distance, closest point and outward normal at `x` (module docs). A non-finite
