@@ -210,7 +210,7 @@ fn matches_the_scan(what: &str, sdf_of: impl Fn(&Fixture) -> ObjectSdf) {
         assert!(c95 <= 0.002, "{name}: closest-point p95 {c95}");
         // Normal errors sit on the creases the surface rounds over R ≈ 6 mm; the median is
         // what most contacts see. The closed mesh's facets, 1 mm apart, chord the tightest
-        // crease (the soup can's lid lip: 11.3° on the fitted surface, 13.9° on the mesh).
+        // crease (the soup can's lid lip: 11.3° on the fitted surface, 13.5° on the mesh).
         let n95_max = if what == "closed mesh" { 15.0 } else { 12.0 };
         assert!(
             n50 <= 3.0 && n95 <= n95_max,

@@ -13,7 +13,10 @@
 //!    are closed across the table, with the sides running straight down through it.
 //! 1. **Near nodes**, within `ρ = WALK_REACH · R` of a point of the joined cloud (`R` the
 //!    support radius), take its implicit function `f` of [`super::surface`] (the same as the
-//!    cloud's own more than `R` above the table). `ρ` is the reach the closest-point walk of
+//!    cloud's own more than `R` above the table). A point within `R` of the table counts as
+//!    the segment down to its mirror image: a cloud whose lowest points stand more than `ρ`
+//!    above the table (a segmented camera cloud loses a few millimetres there) leaves a gap
+//!    between them and their mirror that the band must still close. `ρ` is the reach the closest-point walk of
 //!    [`CloudSurface::query`] keeps to, so the zero set meshed here is the one that walk
 //!    finds, and none of the sheets `f` has past the data (a face's tangent plane running on
 //!    beyond a rim).
@@ -58,9 +61,11 @@ pub const SEAL_REACHES: [Real; 3] = [WALK_REACH, 0.75, 1.0];
 
 /// A band leaks when more than this fraction of its inner edge (near nodes deeper than `ρ/2`
 /// with a far neighbour) touches far nodes the flood fill reached: the interior is then
-/// open to the outside, and the mesh would be a hollow shell a band thick. A sealed band
-/// has none; a sheet past a rim lies at `f ≈ 0`, not on the inner edge.
-pub const MAX_LEAK: Real = 0.01;
+/// open to the outside, and the mesh would be a hollow shell a band thick. A leak floods the
+/// whole interior, so nearly all of the edge touches it (0.9996–1.0 on clouds of the boxes
+/// and the potted meat can at the first band); where `f` reads deep inside past a recessed
+/// lid's rim, a few per cent do in a sealed band (3–5 % on the soup and potted meat cans).
+pub const MAX_LEAK: Real = 0.5;
 
 /// The six tetrahedra of a unit cube around its diagonal from corner 0 to corner 7, as
 /// corner indices (bit 0: +x, bit 1: +y, bit 2: +z). Each is a path 0 → 7 along the three
@@ -192,22 +197,29 @@ impl Grid {
 fn node_values(surface: &CloudSurface, grid: &Grid, rho: Real) -> (Vec<Real>, Real) {
     let n = grid.len();
     let [nx, ny, nz] = grid.dims;
-    // Near nodes: stamp the nodes within ρ of each point.
+    // Near nodes: stamp the nodes within ρ of each point, or for a point within the support
+    // radius of the table, of the segment from it to its mirror image.
     let mut near = vec![false; n];
     let reach = (rho / grid.h).ceil() as isize;
+    let low = surface.support_radius();
     for p in surface.points() {
+        let (top, bottom) = if p.z.abs() < low {
+            (p.z.abs(), -p.z.abs())
+        } else {
+            (p.z, p.z)
+        };
         let c = (p - grid.origin) / grid.h;
-        let (ci, cj, ck) = (
-            c.x.round() as isize,
-            c.y.round() as isize,
-            c.z.round() as isize,
-        );
-        for k in (ck - reach).max(0)..=(ck + reach).min(nz as isize - 1) {
+        let (ci, cj) = (c.x.round() as isize, c.y.round() as isize);
+        let k_lo = ((bottom - grid.origin.z) / grid.h).floor() as isize - reach;
+        let k_hi = ((top - grid.origin.z) / grid.h).ceil() as isize + reach;
+        for k in k_lo.max(0)..=k_hi.min(nz as isize - 1) {
             for j in (cj - reach).max(0)..=(cj + reach).min(ny as isize - 1) {
                 for i in (ci - reach).max(0)..=(ci + reach).min(nx as isize - 1) {
                     let (i, j, k) = (i as usize, j as usize, k as usize);
                     let id = grid.index(i, j, k);
-                    if !near[id] && (grid.node(i, j, k) - p).norm_squared() < rho * rho {
+                    let x = grid.node(i, j, k);
+                    let on_segment = Point3::new(p.x, p.y, x.z.clamp(bottom, top));
+                    if !near[id] && (x - on_segment).norm_squared() < rho * rho {
                         near[id] = true;
                     }
                 }
@@ -554,14 +566,31 @@ mod tests {
         assert!(checked > 1000, "{checked}");
     }
 
-    /// A sparse, jittered cloud has holes wider than the walk's reach: the first band leaks
-    /// and leaves a hollow shell, and a wider one closes the solid.
+    /// A hole in the top wider than the walk's reach: the first band leaks (the flood fill
+    /// passes through it and the mesh would be a hollow shell), and a wider one closes the
+    /// solid.
     #[test]
-    fn holes_wider_than_the_first_band_are_sealed_by_a_wider_one() {
-        let cloud = box_cloud(0.03, 0.02, 0.03, 0.003, 0.9, false);
-        let s = surface(&cloud);
-        let (first_leak, first_volume) = {
-            let rho = WALK_REACH * s.support_radius();
+    fn a_hole_wider_than_the_first_band_is_sealed_by_a_wider_one() {
+        let full = box_cloud(0.03, 0.02, 0.03, 0.002, 0.3, false);
+        let r = surface(&full).support_radius();
+        // Between the first band (0.5 R) and the second (0.75 R) from its centre.
+        let (centre, hole) = (Point3::new(0.0, 0.0, 0.03), 0.62 * r);
+        let keep: Vec<usize> = (0..full.points.len())
+            .filter(|&i| (full.points[i] - centre).norm() >= hole)
+            .collect();
+        let normals = full.normals.as_ref().unwrap();
+        let cloud = PointCloud::new(
+            "holed box",
+            keep.iter().map(|&i| full.points[i]).collect(),
+            Some(keep.iter().map(|&i| normals[i]).collect()),
+        );
+        let config = CloudSurfaceConfig {
+            support_radius: Some(r),
+            ..CloudSurfaceConfig::default()
+        };
+        let s = CloudSurface::new(&cloud, config).unwrap();
+        let band = |reach: Real| {
+            let rho = reach * r;
             let (lo, hi) = bounds(s.points());
             let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
             let grid = Grid::new(&lo, &hi, rho, h);
@@ -571,15 +600,55 @@ mod tests {
                 largest_component(march(&grid, &values, "box")).volume(),
             )
         };
+        let (first_leak, first_volume) = band(SEAL_REACHES[0]);
+        assert!(first_leak > MAX_LEAK, "the first band sealed: {first_leak}");
+        // A shell a band thick: a third of the box or more lost.
+        assert!(first_volume < 0.7 * HULL, "{first_volume}");
+        let (second_leak, _) = band(SEAL_REACHES[1]);
+        assert!(second_leak <= MAX_LEAK, "{second_leak}");
         let mesh = reconstruct(&s, "box").unwrap();
-        assert!(first_leak > 0.5, "the first band sealed: {first_leak}");
-        assert!(first_volume < 0.5 * HULL, "{first_volume}");
         assert!(
-            (mesh.volume() - HULL).abs() < 0.05 * HULL,
+            (mesh.volume() - HULL).abs() < 0.03 * HULL,
             "{}",
             mesh.volume()
         );
         assert!(is_boundary_free(&mesh));
+        // Without the hole the first band seals.
+        let (leak, _) = {
+            let s = surface(&full);
+            let rho = SEAL_REACHES[0] * s.support_radius();
+            let (lo, hi) = bounds(s.points());
+            let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
+            let grid = Grid::new(&lo, &hi, rho, h);
+            let (values, leak) = node_values(&mirrored(&s, "box").unwrap(), &grid, rho);
+            (leak, values.len())
+        };
+        assert!(leak <= MAX_LEAK, "{leak}");
+    }
+
+    /// The lowest points 5 mm above the table, more than the band's reach: the segments from
+    /// them to their mirror images still close the band along the table.
+    #[test]
+    fn a_cloud_cut_off_above_the_table_still_seals_along_it() {
+        let mut cloud = box_cloud(0.03, 0.02, 0.03, 0.002, 0.3, false);
+        let s0 = surface(&cloud);
+        let keep: Vec<usize> = (0..cloud.points.len())
+            .filter(|&i| cloud.points[i].z >= 0.005)
+            .collect();
+        let normals = cloud.normals.take().unwrap();
+        let cut = PointCloud::new(
+            "cut box",
+            keep.iter().map(|&i| cloud.points[i]).collect(),
+            Some(keep.iter().map(|&i| normals[i]).collect()),
+        );
+        assert!(0.005 > WALK_REACH * s0.support_radius());
+        let mesh = reconstruct(&surface(&cut), "cut box").unwrap();
+        assert!(is_boundary_free(&mesh));
+        assert!(
+            (mesh.volume() - HULL).abs() < 0.03 * HULL,
+            "{}",
+            mesh.volume()
+        );
     }
 
     /// An open tray encloses nothing (its inside was never seen): every band is open to the
