@@ -20,6 +20,8 @@
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
 //! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point, and at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] from the nearest one along its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_offset`]) |
 //! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`]) |
+//! | unobserved contact, on a complete cloud | for an object fitted to a complete cloud ([`crate::geometry::object::Object::cloud_surface`]): each contact lies at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] along its normal from the nearest cloud point ([`crate::geometry::cloud::CloudSurface::data_support`]) |
+//! | normal stability, on a complete cloud | and the mean normal of the cloud points within `patch.radius` of it lies within [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] of its normal: the fitted surface rounds edges off over its support radius, and a contact on the rounding lies off the true face |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
 //!
 //! The forces written are the squeeze ([`squeeze_forces`]): balanced (Σf = 0, Στ = 0), as deep
@@ -507,6 +509,35 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                     format!(
                         "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
                         seen.turn.to_degrees(),
+                        MAX_OBSERVED_NORMAL_TURN_DEG,
+                        1e3 * cfg.patch.radius
+                    ),
+                );
+            }
+        }
+        if let Some(fitted) = scene.object.cloud_surface() {
+            let local = scene.body_to_world.inverse_transform_point(&contact.point);
+            let normal = scene
+                .body_to_world
+                .inverse_transform_vector(&contact.normal);
+            let (offset, turn) = fitted.data_support(&local, &normal, cfg.patch.radius);
+            // NaN (no point near enough to tell) fails too.
+            if offset.is_nan() || offset > MAX_OBSERVED_NORMAL_OFFSET {
+                fail(
+                    Check::Unobserved,
+                    format!(
+                        "{finger} contact {:.2} mm along its normal from the nearest cloud point > {:.2} mm: where the fitted surface rounds an edge off",
+                        1e3 * offset,
+                        1e3 * MAX_OBSERVED_NORMAL_OFFSET
+                    ),
+                );
+            }
+            if turn.is_nan() || turn > MAX_OBSERVED_NORMAL_TURN_DEG.to_radians() {
+                fail(
+                    Check::NormalStability,
+                    format!(
+                        "{finger} contact: its normal is {:.1}° > {:.1}° from the mean cloud normal within {:.1} mm (where the fitted surface rounds an edge off)",
+                        turn.to_degrees(),
                         MAX_OBSERVED_NORMAL_TURN_DEG,
                         1e3 * cfg.patch.radius
                     ),

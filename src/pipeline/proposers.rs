@@ -40,6 +40,7 @@ use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
     thumb_opposes, PruneConfig, QpStage, Survivor,
 };
+use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG};
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
@@ -345,16 +346,23 @@ impl Chain {
 
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
     /// four view checks at a contact (world frame,
-    /// [`crate::geometry::cloud::shadow::ViewContact::holds`]); always true for an object seen
-    /// whole.
+    /// [`crate::geometry::cloud::shadow::ViewContact::holds`]); on a complete cloud
+    /// ([`crate::geometry::object::Object::cloud_surface`]) its two checks against the cloud's
+    /// points ([`crate::geometry::cloud::CloudSurface::data_support`]); always true for a
+    /// mesh.
     pub fn observed_ok(&self, scene: &Scene, point: &Point3, normal: &Vec3) -> bool {
-        let Some(view) = &scene.object.observed else {
-            return true;
-        };
         let local = scene.body_to_world.inverse_transform_point(point);
         let n = scene.body_to_world.inverse_transform_vector(normal);
-        view.measure(&local, &n, self.contact_patch.radius)
-            .holds(view.tolerance, self.contact_patch.max_variation)
+        if let Some(view) = &scene.object.observed {
+            return view
+                .measure(&local, &n, self.contact_patch.radius)
+                .holds(view.tolerance, self.contact_patch.max_variation);
+        }
+        scene.object.cloud_surface().is_none_or(|fitted| {
+            let (offset, turn) = fitted.data_support(&local, &n, self.contact_patch.radius);
+            offset <= MAX_OBSERVED_NORMAL_OFFSET
+                && turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
+        })
     }
 }
 
@@ -918,12 +926,13 @@ fn stable_farthest(
     let (sdf, pose) = (&scene.object.sdf, &scene.body_to_world);
     let (stable, _) = stable_candidates(&picked, sdf, pose, &chain.patch, 0.0);
     let fitting = fitting_candidates(&stable, sdf, pose, chain.tip_offset, &chain.contact_patch).0;
-    if scene.object.observed.is_none() {
+    if scene.object.observed.is_none() && scene.object.cloud_surface().is_none() {
         return fitting;
     }
     // On a single view, only where the certificate's view checks hold at the patch normal:
     // a point of the cloud itself can still sit where the observed normals spread or turn
     // from the shadow's (its outline), and there the certificate rejects the grasp after IK.
+    // On a complete cloud likewise where the fitted surface rounds an edge off.
     keep_candidates(&fitting, |p, n| {
         chain.observed_ok(scene, p, n).then_some(*n)
     })

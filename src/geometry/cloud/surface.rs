@@ -300,6 +300,23 @@ impl CloudSurface {
         })
     }
 
+    /// How a contact at `p` with unit normal `n` sits on the points the surface was fitted
+    /// to: `|n·(p − o)|` for the nearest point `o`, metres, and the angle, radians, between
+    /// `n` and the mean normal of the points within `radius` of `p` (NaN when none is, or the
+    /// normals cancel). Where the surface rounds an edge off over its support radius, a
+    /// contact on the rounding lies off the face's points along its normal and turns from
+    /// their normals, though the surface itself is smooth there.
+    pub fn data_support(&self, p: &Point3, n: &Vec3, radius: Real) -> (Real, Real) {
+        let (nearest, _) = self.index.nearest(p);
+        let offset = n.dot(&(p - self.points[nearest])).abs();
+        let mut sum = Vec3::zeros();
+        self.for_each_within(p, radius, |i| sum += self.normals[i]);
+        let turn = sum
+            .try_normalize(1e-12)
+            .map_or(Real::NAN, |m| m.dot(n).clamp(-1.0, 1.0).acos());
+        (offset, turn)
+    }
+
     /// `f(x)` alone (module docs); `None` when no point lies within `R`.
     pub fn implicit_value(&self, x: &Point3) -> Option<Real> {
         let r2 = self.radius * self.radius;
