@@ -78,11 +78,12 @@ fn main() {
     let report = plan(&scene, &mut proposer, &config, |_, _| {}).expect("planning runs");
     let total = t0.elapsed().as_secs_f64();
     println!(
-        "big_cloud stages: load {t_load:.2} s, object (normals, surface, hull) {:.2} s, scene and observed cloud {:.2} s, planning {:.2} s; {} surface points; {} grasps after {} z samples",
+        "big_cloud stages: load {t_load:.2} s, object (normals, surface, hull, closed mesh) {:.2} s, scene and observed cloud {:.2} s, planning {:.2} s; {} surface points, a closed mesh of {} triangles; {} grasps after {} z samples",
         t_object - t_load,
         t_scene - t_object,
         total - t_scene,
-        object.mesh.vertices.len(),
+        object.cloud_surface().map_or(0, |s| s.points().len()),
+        object.mesh.faces.len(),
         report.grasps.len(),
         report.z_samples
     );
@@ -92,4 +93,8 @@ fn main() {
         peak_rss_mb().unwrap_or(Real::NAN)
     );
     assert!(!report.grasps.is_empty(), "no grasp on the ball");
+    assert!(
+        !object.mesh.faces.is_empty(),
+        "the ball's cloud gave no closed mesh"
+    );
 }

@@ -4,10 +4,13 @@
 //! is stored already transformed; `mesh_to_body` is kept to map scan-frame data (e.g. point
 //! clouds rendered from the original file) the same way.
 //!
-//! An object can also come from a point cloud alone ([`Object::from_cloud`]): its signed
-//! distance is then the cloud's implicit surface, and its `mesh` holds the cloud's points as
-//! vertices without faces, so the collision samples of [`crate::grasp::Scene::new`] and the
-//! object radius come from the points.
+//! An object can also come from a point cloud alone ([`Object::from_cloud`]): its `mesh` is
+//! then a closed mesh of the surface fitted to the points
+//! ([`crate::geometry::cloud::reconstruct`]), planned on as any mesh is, with the fitted
+//! surface kept in [`Object::fitted`]. When no closed mesh exists, the signed distance is the
+//! fitted surface itself and `mesh` holds the cloud's points as vertices without faces, so
+//! the collision samples of [`crate::grasp::Scene::new`] and the object radius come from the
+//! points.
 //!
 //! A cloud from one camera ([`Object::from_view`]) becomes the solid of its shadow volume
 //! ([`crate::geometry::cloud::shadow`]): the observed surface and the space hidden behind it,
@@ -214,7 +217,10 @@ impl Object {
     /// [`crate::geometry::cloud::load_cloud`] drops them.
     ///
     /// Normals are estimated when the cloud has none ([`PointCloud::with_normals`], 16
-    /// neighbours). The mass is `mass`, else [`DEFAULT_CLOUD_DENSITY`] × the volume `V` of
+    /// neighbours). With `config.closed_mesh` (the default) the object is the closed mesh of
+    /// the fitted surface ([`reconstruct`]); when that fails (a cloud open on a side), a
+    /// warning says so and the signed distance is the fitted surface itself, far slower to
+    /// plan on. The mass is `mass`, else [`DEFAULT_CLOUD_DENSITY`] × the volume `V` of
     /// the convex hull `H` of the points and their projections onto the table (a camera sees
     /// the top and sides; the object stands on its shadow). The centre of mass is `H`'s
     /// uniform-density centroid.

@@ -13,10 +13,11 @@
 //!    are closed across the table, with the sides running straight down through it.
 //! 1. **Near nodes**, within `ρ = WALK_REACH · R` of a point of the joined cloud (`R` the
 //!    support radius), take its implicit function `f` of [`super::surface`] (the same as the
-//!    cloud's own more than `R` above the table). A point within `R` of the table counts as
-//!    the segment down to its mirror image: a cloud whose lowest points stand more than `ρ`
-//!    above the table (a segmented camera cloud loses a few millimetres there) leaves a gap
-//!    between them and their mirror that the band must still close. `ρ` is the reach the closest-point walk of
+//!    cloud's own more than `R` above the table). A point within `R` of the lowest height a
+//!    cloud keeps ([`super::TABLE_CLEARANCE`]) counts as the segment down to its mirror
+//!    image: a cloud whose lowest points stand more than `ρ` above the table (a dense cloud's
+//!    `ρ` is under the 2 mm clearance, and a segmented camera cloud loses a few millimetres
+//!    there) leaves a gap between them and their mirror that the band must still close. `ρ` is the reach the closest-point walk of
 //!    [`CloudSurface::query`] keeps to, so the zero set meshed here is the one that walk
 //!    finds, and none of the sheets `f` has past the data (a face's tangent plane running on
 //!    beyond a rim).
@@ -37,7 +38,9 @@
 //!    the connected component with the most triangles is kept.
 //!
 //! `h` is half the median point spacing, clamped to [[`MIN_SPACING`], [`MAX_SPACING`]] and
-//! raised until the grid holds at most [`MAX_NODES`] nodes. The mesh lies within the linear
+//! raised until the grid holds at most [`MAX_NODES`] nodes. The support radius of the joined
+//! cloud is the cloud's, or larger where the first band would be under two grid spacings
+//! across (a cloud denser than 1 mm: a band without a node across it does not seal). The mesh lies within the linear
 //! interpolation error of `f` (about `h² κ / 8` for curvature `κ`, 0.03 mm on a 3.3 cm can
 //! at `h` = 3 mm) of the fitted surface.
 
@@ -48,7 +51,7 @@ use crate::math::{Point3, Real, Vec3};
 use std::collections::{HashMap, VecDeque};
 
 /// Finest grid spacing, metres.
-pub const MIN_SPACING: Real = 0.001;
+pub const MIN_SPACING: Real = 0.0015;
 /// Coarsest grid spacing before the node limit, metres.
 pub const MAX_SPACING: Real = 0.003;
 /// Most grid nodes; the spacing grows until the grid fits.
@@ -92,19 +95,23 @@ pub fn reconstruct(surface: &CloudSurface, source: &str) -> Result<Mesh, CloudEr
             "{source}: no surface to mesh (median point spacing {spacing} m)"
         )));
     }
-    let mirrored = mirrored(surface, source)?;
     let (lo, hi) = bounds(points);
+    // The spacing, and a support radius whose first band spans at least two spacings (a
+    // dense cloud's is thinner than the coarsest grid allowed, and a band without a node
+    // across it lets the flood fill through).
+    let mut h = (0.5 * spacing).clamp(MIN_SPACING, MAX_SPACING);
+    let radius = loop {
+        let r = radius.max(2.0 * h / SEAL_REACHES[0]);
+        if Grid::new(&lo, &hi, r * SEAL_REACHES[SEAL_REACHES.len() - 1], h).len() <= MAX_NODES {
+            break r;
+        }
+        h *= 1.25;
+    };
+    let mirrored = mirrored(surface, radius, source)?;
     let mut leaked = 0.0;
     for reach in SEAL_REACHES {
         let rho = reach * radius;
-        let mut h = (0.5 * spacing).clamp(MIN_SPACING, MAX_SPACING);
-        let grid = loop {
-            let g = Grid::new(&lo, &hi, rho, h);
-            if g.len() <= MAX_NODES {
-                break g;
-            }
-            h *= 1.25;
-        };
+        let grid = Grid::new(&lo, &hi, rho, h);
         let (values, leak) = node_values(&mirrored, &grid, rho);
         leaked = leak;
         if leak > MAX_LEAK {
@@ -131,8 +138,12 @@ pub fn reconstruct(surface: &CloudSurface, source: &str) -> Result<Mesh, CloudEr
 }
 
 /// The surface of the cloud joined by its mirror image in the table (step 0 of the module
-/// docs), with the same support radius.
-fn mirrored(surface: &CloudSurface, source: &str) -> Result<CloudSurface, CloudError> {
+/// docs), with support radius `radius`.
+fn mirrored(
+    surface: &CloudSurface,
+    radius: Real,
+    source: &str,
+) -> Result<CloudSurface, CloudError> {
     let flip = |v: &Vec3| Vec3::new(v.x, v.y, -v.z);
     let points: Vec<Point3> = surface
         .points()
@@ -147,7 +158,7 @@ fn mirrored(surface: &CloudSurface, source: &str) -> Result<CloudSurface, CloudE
         .chain(surface.normals().iter().map(flip))
         .collect();
     let config = CloudSurfaceConfig {
-        support_radius: Some(surface.support_radius()),
+        support_radius: Some(radius),
         ..CloudSurfaceConfig::default()
     };
     CloudSurface::new(&PointCloud::new(source, points, Some(normals)), config)
@@ -198,10 +209,10 @@ fn node_values(surface: &CloudSurface, grid: &Grid, rho: Real) -> (Vec<Real>, Re
     let n = grid.len();
     let [nx, ny, nz] = grid.dims;
     // Near nodes: stamp the nodes within ρ of each point, or for a point within the support
-    // radius of the table, of the segment from it to its mirror image.
+    // radius of the lowest a cloud keeps, of the segment from it to its mirror image.
     let mut near = vec![false; n];
     let reach = (rho / grid.h).ceil() as isize;
-    let low = surface.support_radius();
+    let low = super::TABLE_CLEARANCE + surface.support_radius();
     for p in surface.points() {
         let (top, bottom) = if p.z.abs() < low {
             (p.z.abs(), -p.z.abs())
@@ -594,7 +605,11 @@ mod tests {
             let (lo, hi) = bounds(s.points());
             let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
             let grid = Grid::new(&lo, &hi, rho, h);
-            let (values, leak) = node_values(&mirrored(&s, "box").unwrap(), &grid, rho);
+            let (values, leak) = node_values(
+                &mirrored(&s, s.support_radius(), "box").unwrap(),
+                &grid,
+                rho,
+            );
             (
                 leak,
                 largest_component(march(&grid, &values, "box")).volume(),
@@ -620,7 +635,11 @@ mod tests {
             let (lo, hi) = bounds(s.points());
             let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
             let grid = Grid::new(&lo, &hi, rho, h);
-            let (values, leak) = node_values(&mirrored(&s, "box").unwrap(), &grid, rho);
+            let (values, leak) = node_values(
+                &mirrored(&s, s.support_radius(), "box").unwrap(),
+                &grid,
+                rho,
+            );
             (leak, values.len())
         };
         assert!(leak <= MAX_LEAK, "{leak}");

@@ -507,6 +507,82 @@ impl TangentGeometry {
 mod tests {
     use super::*;
 
+    /// On a square of points 2 mm apart, normals up: a contact on it has offset 0 and turn
+    /// 0; lifted 1 mm it is 1 mm off; with its normal tilted by 15° it turns 15°; on the
+    /// rounding past the square's edge (the fitted surface bends down there, the points do
+    /// not) both grow; and far from every point the turn is NaN.
+    #[test]
+    fn data_support_measures_a_contact_against_the_points() {
+        let points: Vec<Point3> = (0..441)
+            .map(|i| Point3::new((i % 21) as Real * 0.002, (i / 21) as Real * 0.002, 0.05))
+            .collect();
+        let normals = Some(vec![Vec3::z(); points.len()]);
+        let s = CloudSurface::new(
+            &PointCloud::new("square", points, normals),
+            Default::default(),
+        )
+        .unwrap();
+        let r = 0.004;
+        let (o, t) = s.data_support(&Point3::new(0.021, 0.02, 0.05), &Vec3::z(), r);
+        assert!(o < 1e-12 && t < 1e-9, "{o} {t}");
+        let (o, _) = s.data_support(&Point3::new(0.02, 0.02, 0.051), &Vec3::z(), r);
+        assert!((o - 0.001).abs() < 1e-12, "{o}");
+        let tilt: Real = 15.0_f64.to_radians();
+        let n = Vec3::new(tilt.sin(), 0.0, tilt.cos());
+        let (_, t) = s.data_support(&Point3::new(0.02, 0.02, 0.05), &n, r);
+        assert!((t - tilt).abs() < 1e-9, "{}", t.to_degrees());
+        let (_, t) = s.data_support(&Point3::new(0.5, 0.5, 0.5), &Vec3::z(), r);
+        assert!(t.is_nan());
+    }
+
+    /// A sparse edge (points 4 mm apart: support radius 16 mm) is rounded off by the surface
+    /// over about a support radius. On the side face 6 mm below the edge the surface's normal
+    /// turns more than 12° from the points' and its foot lies off them, which the data test
+    /// catches; 2 cm below the edge both agree.
+    #[test]
+    fn data_support_catches_a_contact_on_a_rounded_edge() {
+        let h = 0.004;
+        let (mut points, mut normals) = (Vec::new(), Vec::new());
+        for i in 0..=10 {
+            for j in 0..=10 {
+                let (u, v) = (i as Real * h, j as Real * h);
+                points.push(Point3::new(u, v, 0.05));
+                normals.push(Vec3::z());
+                if i > 0 {
+                    points.push(Point3::new(0.04, v, 0.05 - u));
+                    normals.push(Vec3::x());
+                }
+            }
+        }
+        let s = CloudSurface::new(
+            &PointCloud::new("edge", points, Some(normals)),
+            Default::default(),
+        )
+        .unwrap();
+        let r = 0.004;
+        let on = |z: Real| {
+            let q = s.query(&Point3::new(0.043, 0.02, z));
+            s.data_support(&q.closest, &q.normal, r)
+        };
+        let (o, t) = on(0.044);
+        assert!(
+            o > MAX_TEST_OFFSET || t > 12.0_f64.to_radians(),
+            "6 mm below the edge: offset {:.2} mm, turn {:.1}°",
+            1e3 * o,
+            t.to_degrees()
+        );
+        let (o, t) = on(0.03);
+        assert!(
+            o < 1e-4 && t < 2.0_f64.to_radians(),
+            "2 cm below the edge: offset {:.2} mm, turn {:.1}°",
+            1e3 * o,
+            t.to_degrees()
+        );
+    }
+
+    /// The certificate's bound on the offset, metres.
+    const MAX_TEST_OFFSET: Real = crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET;
+
     fn sphere_cloud(r: Real, n: usize) -> PointCloud {
         let (pts, nrm): (Vec<Point3>, Vec<Vec3>) = (0..n)
             .map(|i| {
