@@ -33,7 +33,8 @@ pub struct ObjectArgs {
     pub mesh: Option<PathBuf>,
     /// A point cloud of the object standing on the table (PLY, PCD or `x y z [nx ny nz]`
     /// text; world frame, metres, table top at z = 0) instead of a mesh: normals are estimated
-    /// when absent and the planner works on a surface fitted to the points.
+    /// when absent and the planner works on a surface fitted to the points: for a complete
+    /// cloud a closed mesh of it, and contacts only where the points bear the surface out.
     #[arg(
         long,
         value_name = "FILE",
