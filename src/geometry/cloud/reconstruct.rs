@@ -532,11 +532,39 @@ mod tests {
         PointCloud::new("box", points, Some(normals))
     }
 
+    /// The points of `cloud` (with their normals) where `keep` holds.
+    fn kept(cloud: &PointCloud, name: &str, keep: impl Fn(&Point3) -> bool) -> PointCloud {
+        let normals = cloud.normals.as_ref().unwrap();
+        let (points, normals) = cloud
+            .points
+            .iter()
+            .zip(normals)
+            .filter(|(p, _)| keep(p))
+            .map(|(p, n)| (*p, *n))
+            .unzip();
+        PointCloud::new(name, points, Some(normals))
+    }
+
     fn surface(cloud: &PointCloud) -> CloudSurface {
         CloudSurface::new(cloud, CloudSurfaceConfig::default()).unwrap()
     }
 
     const HULL: Real = 0.06 * 0.04 * 0.03;
+
+    /// One band of `reconstruct` at `reach` support radii of `s`: its leak fraction and the
+    /// volume of its mesh.
+    fn band(s: &CloudSurface, reach: Real) -> (Real, Real) {
+        let rho = reach * s.support_radius();
+        let (lo, hi) = bounds(s.points());
+        let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
+        let grid = Grid::new(&lo, &hi, rho, h);
+        let joined = mirrored(s, s.support_radius(), "box").unwrap();
+        let (values, leak) = node_values(&joined, &grid, rho);
+        (
+            leak,
+            largest_component(march(&grid, &values, "box")).volume(),
+        )
+    }
 
     /// A box seen all round but from below meshes to a closed 2-manifold whose volume is the
     /// box's to 3 % (the fitted surface rounds the edges over the support radius) and whose
@@ -586,40 +614,17 @@ mod tests {
         let r = surface(&full).support_radius();
         // Between the first band (0.5 R) and the second (0.75 R) from its centre.
         let (centre, hole) = (Point3::new(0.0, 0.0, 0.03), 0.62 * r);
-        let keep: Vec<usize> = (0..full.points.len())
-            .filter(|&i| (full.points[i] - centre).norm() >= hole)
-            .collect();
-        let normals = full.normals.as_ref().unwrap();
-        let cloud = PointCloud::new(
-            "holed box",
-            keep.iter().map(|&i| full.points[i]).collect(),
-            Some(keep.iter().map(|&i| normals[i]).collect()),
-        );
+        let cloud = kept(&full, "holed box", |p| (p - centre).norm() >= hole);
         let config = CloudSurfaceConfig {
             support_radius: Some(r),
             ..CloudSurfaceConfig::default()
         };
         let s = CloudSurface::new(&cloud, config).unwrap();
-        let band = |reach: Real| {
-            let rho = reach * r;
-            let (lo, hi) = bounds(s.points());
-            let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
-            let grid = Grid::new(&lo, &hi, rho, h);
-            let (values, leak) = node_values(
-                &mirrored(&s, s.support_radius(), "box").unwrap(),
-                &grid,
-                rho,
-            );
-            (
-                leak,
-                largest_component(march(&grid, &values, "box")).volume(),
-            )
-        };
-        let (first_leak, first_volume) = band(SEAL_REACHES[0]);
+        let (first_leak, first_volume) = band(&s, SEAL_REACHES[0]);
         assert!(first_leak > MAX_LEAK, "the first band sealed: {first_leak}");
         // A shell a band thick: a third of the box or more lost.
         assert!(first_volume < 0.7 * HULL, "{first_volume}");
-        let (second_leak, _) = band(SEAL_REACHES[1]);
+        let (second_leak, _) = band(&s, SEAL_REACHES[1]);
         assert!(second_leak <= MAX_LEAK, "{second_leak}");
         let mesh = reconstruct(&s, "box").unwrap();
         assert!(
@@ -629,19 +634,7 @@ mod tests {
         );
         assert!(is_boundary_free(&mesh));
         // Without the hole the first band seals.
-        let (leak, _) = {
-            let s = surface(&full);
-            let rho = SEAL_REACHES[0] * s.support_radius();
-            let (lo, hi) = bounds(s.points());
-            let h = (0.5 * median_spacing(s.points())).clamp(MIN_SPACING, MAX_SPACING);
-            let grid = Grid::new(&lo, &hi, rho, h);
-            let (values, leak) = node_values(
-                &mirrored(&s, s.support_radius(), "box").unwrap(),
-                &grid,
-                rho,
-            );
-            (leak, values.len())
-        };
+        let (leak, _) = band(&surface(&full), SEAL_REACHES[0]);
         assert!(leak <= MAX_LEAK, "{leak}");
     }
 
@@ -649,17 +642,9 @@ mod tests {
     /// them to their mirror images still close the band along the table.
     #[test]
     fn a_cloud_cut_off_above_the_table_still_seals_along_it() {
-        let mut cloud = box_cloud(0.03, 0.02, 0.03, 0.002, 0.3, false);
+        let cloud = box_cloud(0.03, 0.02, 0.03, 0.002, 0.3, false);
         let s0 = surface(&cloud);
-        let keep: Vec<usize> = (0..cloud.points.len())
-            .filter(|&i| cloud.points[i].z >= 0.005)
-            .collect();
-        let normals = cloud.normals.take().unwrap();
-        let cut = PointCloud::new(
-            "cut box",
-            keep.iter().map(|&i| cloud.points[i]).collect(),
-            Some(keep.iter().map(|&i| normals[i]).collect()),
-        );
+        let cut = kept(&cloud, "cut box", |p| p.z >= 0.005);
         assert!(0.005 > WALK_REACH * s0.support_radius());
         let mesh = reconstruct(&surface(&cut), "cut box").unwrap();
         assert!(is_boundary_free(&mesh));
