@@ -17,10 +17,12 @@
 //!    cloud keeps ([`super::TABLE_CLEARANCE`]) counts as the segment down to its mirror
 //!    image: a cloud whose lowest points stand more than `ρ` above the table (a dense cloud's
 //!    `ρ` is under the 2 mm clearance, and a segmented camera cloud loses a few millimetres
-//!    there) leaves a gap between them and their mirror that the band must still close. `ρ` is the reach the closest-point walk of
-//!    [`CloudSurface::query`] keeps to, so the zero set meshed here is the one that walk
-//!    finds, and none of the sheets `f` has past the data (a face's tangent plane running on
-//!    beyond a rim).
+//!    there) leaves a gap between them and their mirror that the band must still close.
+//!    `WALK_REACH · R` is the reach the closest-point walk of [`CloudSurface::query`] keeps
+//!    to, so the zero set meshed here is the one that walk finds, and none of the sheets `f`
+//!    has past the data (a face's tangent plane running on beyond a rim). Where the points
+//!    have holes wider than that, the band leaks ([`MAX_LEAK`]) and `ρ` widens
+//!    ([`SEAL_REACHES`]).
 //! 2. **Far nodes** are outside (`+ρ`) when a flood fill through far nodes reaches them from
 //!    the grid's sides or top, inside (`−ρ`) otherwise: the near band of the joined cloud
 //!    seals the object's interior. The lowest layer is no source: under the object it lies
@@ -40,9 +42,9 @@
 //! `h` is half the median point spacing, clamped to [[`MIN_SPACING`], [`MAX_SPACING`]] and
 //! raised until the grid holds at most [`MAX_NODES`] nodes. The support radius of the joined
 //! cloud is the cloud's, or larger where the first band would be under two grid spacings
-//! across (a cloud denser than 1 mm: a band without a node across it does not seal). The mesh lies within the linear
-//! interpolation error of `f` (about `h² κ / 8` for curvature `κ`, 0.03 mm on a 3.3 cm can
-//! at `h` = 3 mm) of the fitted surface.
+//! across (a cloud denser than 1.5 mm: a band without a node across it does not seal). The
+//! mesh lies within the linear interpolation error of `f` (about `h² κ / 8` for curvature
+//! `κ`, 0.03 mm on a 3.3 cm can at `h` = 3 mm) of the fitted surface.
 
 use super::surface::WALK_REACH;
 use super::{bounds, median_spacing, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud};
@@ -84,8 +86,9 @@ const TETS: [[usize; 4]; 6] = [
 
 /// A closed mesh of `surface` (module docs), named after `source`.
 ///
-/// Errors: a cloud with fewer than two distinct points, or whose surface encloses nothing
-/// (a flat patch, or a cloud whose near band does not close around an interior).
+/// Errors: a cloud with fewer than two distinct points, or whose band leaks at every reach
+/// of [`SEAL_REACHES`] (a side never seen, a flat patch, holes wider than the support
+/// radius), naming the leaking fraction and the fix.
 pub fn reconstruct(surface: &CloudSurface, source: &str) -> Result<Mesh, CloudError> {
     let points = surface.points();
     let spacing = median_spacing(points);
