@@ -87,6 +87,16 @@ pub fn least_aligned_axis(n: &Vec3) -> Vec3 {
     }
 }
 
+/// The representative of `x` in a union–find forest `parent` (a root is its own parent),
+/// halving the path on the way.
+pub fn find_root(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
 /// The mean of `points` (the origin for none).
 pub fn centroid(points: &[Point3]) -> Point3 {
     let sum = points.iter().fold(Vec3::zeros(), |s, p| s + p.coords);

@@ -520,24 +520,23 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
             let normal = scene
                 .body_to_world
                 .inverse_transform_vector(&contact.normal);
-            let (offset, turn) = fitted.data_support(&local, &normal, cfg.patch.radius);
-            // NaN (no point near enough to tell) fails too.
-            if offset.is_nan() || offset > MAX_OBSERVED_NORMAL_OFFSET {
+            let seen = fitted.data_support(&local, &normal, cfg.patch.radius);
+            if !seen.on_surface() {
                 fail(
                     Check::Unobserved,
                     format!(
                         "{finger} contact {:.2} mm along its normal from the nearest cloud point > {:.2} mm: where the fitted surface rounds an edge off",
-                        1e3 * offset,
+                        1e3 * seen.offset,
                         1e3 * MAX_OBSERVED_NORMAL_OFFSET
                     ),
                 );
             }
-            if turn.is_nan() || turn > MAX_OBSERVED_NORMAL_TURN_DEG.to_radians() {
+            if !seen.agrees() {
                 fail(
                     Check::NormalStability,
                     format!(
                         "{finger} contact: its normal is {:.1}° > {:.1}° from the mean cloud normal within {:.1} mm (where the fitted surface rounds an edge off)",
-                        turn.to_degrees(),
+                        seen.turn.to_degrees(),
                         MAX_OBSERVED_NORMAL_TURN_DEG,
                         1e3 * cfg.patch.radius
                     ),

@@ -26,7 +26,7 @@
 //! [`pick_spread`] then takes one grasp per cluster in turn.
 
 use crate::hand::{HandConfig, HandModel};
-use crate::math::{Point3, Real};
+use crate::math::{find_root, Point3, Real};
 
 /// Histogram bins per joint, as in DexGraspNet.
 pub const ENTROPY_BINS: usize = 100;
@@ -197,14 +197,6 @@ pub fn placement_distance(a: &[Point3], b: &[Point3]) -> Real {
         .sqrt()
 }
 
-fn find(parent: &mut [usize], mut x: usize) -> usize {
-    while parent[x] != x {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-    }
-    x
-}
-
 /// Complete-linkage clusters of diameter ≤ `threshold` metres (module docs). Every placement
 /// must have the same number of finite points.
 pub fn cluster_placements(
@@ -251,14 +243,14 @@ pub fn cluster_placements(
         if h > threshold {
             break;
         }
-        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        let (ra, rb) = (find_root(&mut parent, a), find_root(&mut parent, b));
         parent[ra.max(rb)] = ra.min(rb);
     }
     let mut label_of_root = vec![usize::MAX; n];
     let mut labels = Vec::with_capacity(n);
     let mut count = 0;
     for i in 0..n {
-        let r = find(&mut parent, i);
+        let r = find_root(&mut parent, i);
         if label_of_root[r] == usize::MAX {
             label_of_root[r] = count;
             count += 1;

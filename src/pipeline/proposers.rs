@@ -40,7 +40,6 @@ use crate::dataset::triples::{
     assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
     thumb_opposes, PruneConfig, QpStage, Survivor,
 };
-use crate::geometry::cloud::shadow::{MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG};
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
 use crate::grasp::Scene;
@@ -359,9 +358,8 @@ impl Chain {
                 .holds(view.tolerance, self.contact_patch.max_variation);
         }
         scene.object.cloud_surface().is_none_or(|fitted| {
-            let (offset, turn) = fitted.data_support(&local, &n, self.contact_patch.radius);
-            offset <= MAX_OBSERVED_NORMAL_OFFSET
-                && turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
+            let seen = fitted.data_support(&local, &n, self.contact_patch.radius);
+            seen.on_surface() && seen.agrees()
         })
     }
 }

@@ -47,6 +47,14 @@ use super::mesh_io::{scale_suggestion, MAX_EXTENT, MIN_EXTENT};
 use crate::math::{Point3, Real, Vec3};
 use std::path::PathBuf;
 
+/// The angle, radians, between the unit normal `n` and the mean of `normals`; NaN when there
+/// are none or they cancel.
+pub(crate) fn mean_normal_turn(normals: impl Iterator<Item = Vec3>, n: &Vec3) -> Real {
+    let sum: Vec3 = normals.sum();
+    sum.try_normalize(1e-12)
+        .map_or(Real::NAN, |mean| mean.dot(n).clamp(-1.0, 1.0).acos())
+}
+
 /// Most points a cloud may hold; thin a larger one first (e.g. a 1.5 mm voxel filter).
 pub const MAX_CLOUD_POINTS: usize = 5_000_000;
 /// Largest cloud file read, bytes.

@@ -49,7 +49,7 @@
 use super::surface::WALK_REACH;
 use super::{bounds, median_spacing, CloudError, CloudSurface, CloudSurfaceConfig, PointCloud};
 use crate::geometry::mesh::Mesh;
-use crate::math::{Point3, Real, Vec3};
+use crate::math::{find_root, Point3, Real, Vec3};
 use std::collections::{HashMap, VecDeque};
 
 /// Finest grid spacing, metres.
@@ -198,6 +198,24 @@ impl Grid {
         self.origin + Vec3::new(i as Real, j as Real, k as Real) * self.h
     }
 
+    /// The up to six nodes sharing a face of the grid with node `id`, in the order −x, +x,
+    /// −y, +y, −z, +z.
+    fn neighbours(&self, id: usize) -> impl Iterator<Item = usize> {
+        let [nx, ny, nz] = self.dims;
+        let (i, j, k) = (id % nx, (id / nx) % ny, id / (nx * ny));
+        let layer = nx * ny;
+        [
+            (i > 0).then(|| id - 1),
+            (i + 1 < nx).then(|| id + 1),
+            (j > 0).then(|| id - nx),
+            (j + 1 < ny).then(|| id + nx),
+            (k > 0).then(|| id - layer),
+            (k + 1 < nz).then(|| id + layer),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
     fn position(&self, n: usize) -> Point3 {
         let i = n % self.dims[0];
         let j = (n / self.dims[0]) % self.dims[1];
@@ -259,76 +277,32 @@ fn node_values(surface: &CloudSurface, grid: &Grid, rho: Real) -> (Vec<Real>, Re
                 let id = grid.index(i, j, k);
                 if boundary && values[id].is_nan() {
                     outside[id] = true;
-                    queue.push_back((i, j, k));
+                    queue.push_back(id);
                 }
             }
         }
     }
-    while let Some((i, j, k)) = queue.pop_front() {
-        let mut visit = |i: usize, j: usize, k: usize| {
-            let id = grid.index(i, j, k);
-            if !outside[id] && values[id].is_nan() {
-                outside[id] = true;
-                queue.push_back((i, j, k));
+    while let Some(id) = queue.pop_front() {
+        for m in grid.neighbours(id) {
+            if !outside[m] && values[m].is_nan() {
+                outside[m] = true;
+                queue.push_back(m);
             }
-        };
-        if i > 0 {
-            visit(i - 1, j, k);
-        }
-        if i + 1 < nx {
-            visit(i + 1, j, k);
-        }
-        if j > 0 {
-            visit(i, j - 1, k);
-        }
-        if j + 1 < ny {
-            visit(i, j + 1, k);
-        }
-        if k > 0 {
-            visit(i, j, k - 1);
-        }
-        if k + 1 < nz {
-            visit(i, j, k + 1);
         }
     }
     let (mut edge, mut open) = (0usize, 0usize);
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let id = grid.index(i, j, k);
-                // Deep near nodes only (NaN, a far node, is not one).
-                if values[id].is_nan() || values[id] >= -0.5 * rho {
-                    continue;
-                }
-                let mut far = false;
-                let mut reached = false;
-                let mut see = |m: usize| {
-                    if values[m].is_nan() {
-                        far = true;
-                        reached |= outside[m];
-                    }
-                };
-                if i > 0 {
-                    see(id - 1);
-                }
-                if i + 1 < nx {
-                    see(id + 1);
-                }
-                if j > 0 {
-                    see(id - nx);
-                }
-                if j + 1 < ny {
-                    see(id + nx);
-                }
-                if k > 0 {
-                    see(id - nx * ny);
-                }
-                if k + 1 < nz {
-                    see(id + nx * ny);
-                }
-                edge += usize::from(far);
-                open += usize::from(reached);
-            }
+    for id in 0..n {
+        // Deep near nodes only (NaN, a far node, is not one).
+        if values[id].is_nan() || values[id] >= -0.5 * rho {
+            continue;
+        }
+        let mut far = grid
+            .neighbours(id)
+            .filter(|&m| values[m].is_nan())
+            .peekable();
+        if far.peek().is_some() {
+            edge += 1;
+            open += usize::from(far.any(|m| outside[m]));
         }
     }
     let leak = if edge == 0 {
@@ -412,17 +386,10 @@ fn march(grid: &Grid, values: &[Real], source: &str) -> Mesh {
 fn largest_component(mesh: Mesh) -> Mesh {
     let n = mesh.vertices.len();
     let mut parent: Vec<usize> = (0..n).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
     for f in &mesh.faces {
-        let a = find(&mut parent, f[0] as usize);
+        let a = find_root(&mut parent, f[0] as usize);
         for &v in &f[1..] {
-            let b = find(&mut parent, v as usize);
+            let b = find_root(&mut parent, v as usize);
             if a != b {
                 parent[b] = a;
             }
@@ -432,7 +399,7 @@ fn largest_component(mesh: Mesh) -> Mesh {
     let roots: Vec<usize> = mesh
         .faces
         .iter()
-        .map(|f| find(&mut parent, f[0] as usize))
+        .map(|f| find_root(&mut parent, f[0] as usize))
         .collect();
     for &r in &roots {
         *count.entry(r).or_default() += 1;

@@ -501,11 +501,7 @@ impl ObservedView {
 
     /// [`ObservedView::mean_normal_turn`] over the observed points `near`.
     fn mean_turn_over(&self, near: &[usize], n: &Vec3) -> Real {
-        let sum: Vec3 = near.iter().map(|&i| self.normals[i]).sum();
-        match sum.try_normalize(1e-12) {
-            Some(mean) => mean.dot(n).clamp(-1.0, 1.0).acos(),
-            None => Real::NAN,
-        }
+        super::mean_normal_turn(near.iter().map(|&i| self.normals[i]), n)
     }
 
     /// [`ObservedView::normal_offset`] from the observed point `nearest`.

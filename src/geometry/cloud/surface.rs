@@ -74,6 +74,7 @@
 //! assert!((q.closest - Point3::new(0.031, 0.027, 0.05)).norm() < 1e-9);
 //! ```
 
+use super::shadow::ViewContact;
 use super::{CloudError, PointCloud, PointIndex};
 use crate::geometry::field::{SdfQuery, SignedDistanceField};
 use crate::geometry::point_grid::PointGrid;
@@ -301,20 +302,30 @@ impl CloudSurface {
     }
 
     /// How a contact at `p` with unit normal `n` sits on the points the surface was fitted
-    /// to: `|n·(p − o)|` for the nearest point `o`, metres, and the angle, radians, between
-    /// `n` and the mean normal of the points within `radius` of `p` (NaN when none is, or the
-    /// normals cancel). Where the surface rounds an edge off over its support radius, a
+    /// to, the measures a single view's contacts get ([`ViewContact`], over this cloud's
+    /// points): the distance to the nearest point `o`, `|n·(p − o)|`, and the largest and the
+    /// mean turn of the normals of the points within `radius` of `p` (NaN when none is, or
+    /// the mean cancels). Where the surface rounds an edge off over its support radius, a
     /// contact on the rounding lies off the face's points along its normal and turns from
-    /// their normals, though the surface itself is smooth there.
-    pub fn data_support(&self, p: &Point3, n: &Vec3, radius: Real) -> (Real, Real) {
-        let (nearest, _) = self.index.nearest(p);
-        let offset = n.dot(&(p - self.points[nearest])).abs();
-        let mut sum = Vec3::zeros();
-        self.for_each_within(p, radius, |i| sum += self.normals[i]);
-        let turn = sum
-            .try_normalize(1e-12)
-            .map_or(Real::NAN, |m| m.dot(n).clamp(-1.0, 1.0).acos());
-        (offset, turn)
+    /// their normals, though the surface itself is smooth there
+    /// ([`ViewContact::on_surface`], [`ViewContact::agrees`]).
+    pub fn data_support(&self, p: &Point3, n: &Vec3, radius: Real) -> ViewContact {
+        let (nearest, d2) = self.index.nearest(p);
+        let mut near = Vec::new();
+        self.for_each_within(p, radius, |i| near.push(i));
+        let turns = near
+            .iter()
+            .map(|&i| self.normals[i].dot(n).clamp(-1.0, 1.0).acos());
+        ViewContact {
+            distance: d2.sqrt(),
+            offset: n.dot(&(p - self.points[nearest])).abs(),
+            spread: if near.is_empty() {
+                Real::NAN
+            } else {
+                turns.fold(0.0, Real::max)
+            },
+            turn: super::mean_normal_turn(near.iter().map(|&i| self.normals[i]), n),
+        }
     }
 
     /// `f(x)` alone (module docs); `None` when no point lies within `R`.
@@ -523,15 +534,19 @@ mod tests {
         )
         .unwrap();
         let r = 0.004;
-        let (o, t) = s.data_support(&Point3::new(0.021, 0.02, 0.05), &Vec3::z(), r);
+        let at = |p: Point3, n: &Vec3| {
+            let c = s.data_support(&p, n, r);
+            (c.offset, c.turn)
+        };
+        let (o, t) = at(Point3::new(0.021, 0.02, 0.05), &Vec3::z());
         assert!(o < 1e-12 && t < 1e-9, "{o} {t}");
-        let (o, _) = s.data_support(&Point3::new(0.02, 0.02, 0.051), &Vec3::z(), r);
+        let (o, _) = at(Point3::new(0.02, 0.02, 0.051), &Vec3::z());
         assert!((o - 0.001).abs() < 1e-12, "{o}");
         let tilt: Real = 15.0_f64.to_radians();
         let n = Vec3::new(tilt.sin(), 0.0, tilt.cos());
-        let (_, t) = s.data_support(&Point3::new(0.02, 0.02, 0.05), &n, r);
+        let (_, t) = at(Point3::new(0.02, 0.02, 0.05), &n);
         assert!((t - tilt).abs() < 1e-9, "{}", t.to_degrees());
-        let (_, t) = s.data_support(&Point3::new(0.5, 0.5, 0.5), &Vec3::z(), r);
+        let (_, t) = at(Point3::new(0.5, 0.5, 0.5), &Vec3::z());
         assert!(t.is_nan());
     }
 
@@ -562,7 +577,8 @@ mod tests {
         let r = 0.004;
         let on = |z: Real| {
             let q = s.query(&Point3::new(0.043, 0.02, z));
-            s.data_support(&q.closest, &q.normal, r)
+            let c = s.data_support(&q.closest, &q.normal, r);
+            (c.offset, c.turn)
         };
         let (o, t) = on(0.044);
         assert!(
