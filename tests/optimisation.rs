@@ -348,6 +348,53 @@ fn real_soup_can_scan_ring_certifies_and_one_side_does_not() {
     );
 }
 
+/// `ik_accept_held` (the default): phase 2 stops at the first basin whose constraints hold,
+/// however far its tips end from their targets. Without it IK goes on through the other
+/// best-scored basins for one within `ik_position_tolerance`, and ends at least as close;
+/// with `ik_targets_required` (gen_dataset) the flag is ignored.
+#[test]
+fn ik_accepts_the_first_held_basin_unless_told_to_seek_the_targets() {
+    let model = HandModel::allegro_right();
+    let (object, pose) = upright_can();
+    let scene = Scene::new(&model, &object, pose);
+    let placement = project_placement(&scene, &ring(&scene, [0.0, 130.0, 200.0])).unwrap();
+    let held = RefineConfig::default();
+    assert!(held.ik_accept_held);
+    let first = solve_ik(&scene, &placement, &held).unwrap();
+    assert!(first.constraints_hold && !first.abandoned);
+    assert!(
+        first.position_error > held.ik_position_tolerance,
+        "{}",
+        first.position_error
+    );
+    let c = recompute(&scene, &first.config, &held);
+    assert!(c.band_ok && c.clearance >= held.clearance_margin - held.tolerance - 1e-3);
+
+    let seek = RefineConfig {
+        ik_accept_held: false,
+        ..RefineConfig::default()
+    };
+    let closest = solve_ik(&scene, &placement, &seek).unwrap();
+    assert!(closest.constraints_hold);
+    assert!(
+        closest.position_error <= first.position_error,
+        "{} against {}",
+        closest.position_error,
+        first.position_error
+    );
+    assert!(closest.solves() > first.solves());
+
+    let required = |accept_held| RefineConfig {
+        ik_targets_required: true,
+        ik_accept_held: accept_held,
+        ..RefineConfig::default()
+    };
+    let a = solve_ik(&scene, &placement, &required(true)).unwrap();
+    let b = solve_ik(&scene, &placement, &required(false)).unwrap();
+    assert_eq!(a.config.joints, b.config.joints);
+    assert_eq!(a.position_error, b.position_error);
+}
+
 #[test]
 fn a_warm_start_from_a_neighbouring_solution_reaches_a_moved_placement_cheaply() {
     let model = HandModel::allegro_right();

@@ -18,7 +18,9 @@
 //! 2. *Full*: from phase 1, the tangential tip residuals w_p·bₖᵀ(Kᵢ − tᵢ) (bₖ ⊥ n̂ᵢ; the
 //!    band governs the normal part) with the band and clearance hinges of `constraints`. If
 //!    the hinges cannot all hold, w_p is lowered step by step (warm-started). Phase 2 runs on
-//!    the best-scored basins (`PHASE2_SEEDS`) until one succeeds; only if none of them has
+//!    the best-scored basins (`PHASE2_SEEDS`) until one succeeds, or with `ik_accept_held`
+//!    (the default outside `gen_dataset`) until one has its hinges holding, wherever its tips
+//!    end within `ik_abandon_distance`; only if none of them has
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
 //!    until one holds. When the best-scored basin's continuation ends with a tip farther than
 //!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
@@ -767,6 +769,10 @@ impl Reach {
             attempts[k] = stats;
             let (ok, err) = verdict;
             let success = ok && err <= tol;
+            let within_abandon =
+                config.ik_abandon_distance <= 0.0 || err <= config.ik_abandon_distance;
+            let accepted = success
+                || (ok && within_abandon && config.ik_accept_held && !config.ik_targets_required);
             let better = match &best {
                 None => true,
                 Some((_, _, bok, berr)) => {
@@ -777,7 +783,7 @@ impl Reach {
             if better {
                 best = Some((q, k, ok, err));
             }
-            if success && config.ik_first_success {
+            if accepted && config.ik_first_success {
                 break;
             }
             if rank == 0 && config.ik_abandon_distance > 0.0 && err > config.ik_abandon_distance {

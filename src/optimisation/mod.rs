@@ -114,8 +114,18 @@ pub struct RefineConfig {
     pub band_weight: Real,
     /// Weight of the clearance hinges, 1/m.
     pub clearance_weight: Real,
-    /// Stop trying wrist seeds once one gives an IK solution whose constraints hold.
+    /// Stop trying wrist seeds once one succeeds: its constraints hold and its tips are
+    /// within `ik_position_tolerance` of their targets (or, with `ik_accept_held`, its
+    /// constraints hold).
     pub ik_first_success: bool,
+    /// IK's phase 2 accepts the first basin whose constraints hold, however far its tips end
+    /// from their targets (within `ik_abandon_distance` when that is set), instead of trying
+    /// the other best-scored basins for one within `ik_position_tolerance`. The bilevel step
+    /// moves the contacts anyway (by 0.7 cm on average from the proposed placement). Never
+    /// with `ik_targets_required`. Measured with `infer --proposer mixed --grasps 10`, seeds
+    /// 1–5 on the six real scans: 442 samples for the 300 grasps against 423, and the lying
+    /// cracker box's median refinement per grasp 16–24 ms against 30–46 ms.
+    pub ik_accept_held: bool,
     /// IK is of use only when it reaches its targets (`gen_dataset` keeps an attempt only
     /// then): a seed's phase 2 stops once its tips are farther than `ik_position_tolerance`
     /// from their targets (a lower position weight only moves them farther), and the
@@ -149,6 +159,7 @@ impl Default for RefineConfig {
             band_weight: 1000.0,
             clearance_weight: 1000.0,
             ik_first_success: true,
+            ik_accept_held: true,
             ik_targets_required: false,
             ik_band: true,
             solver: LevenbergMarquardt::default(),

@@ -135,6 +135,7 @@ impl GenConfig {
             span_slack: 0.005,
             refine: RefineConfig {
                 ik_targets_required: true,
+                ik_accept_held: false,
                 ..RefineConfig::default()
             },
         };
