@@ -134,6 +134,12 @@ impl TryFrom<InferArgs> for InferConfig {
             certificate: args.certify.options(),
             ..RefineConfig::default()
         };
+        // A placement the user gives is solved for as closely as IK can: no sampling loop
+        // waits on it.
+        let given = RefineConfig {
+            ik_accept_held: false,
+            ..refine
+        };
         let task = if args.list_rest_poses {
             InferTask::ListRestPoses
         } else {
@@ -141,12 +147,12 @@ impl TryFrom<InferArgs> for InferConfig {
                 (Some(c), _) => InferTask::Refine {
                     placements: vec![parse_placement(c, "--contacts")?],
                     bilevel,
-                    refine,
+                    refine: given,
                 },
                 (None, Some(f)) => InferTask::Refine {
                     placements: read_placements(f)?,
                     bilevel,
-                    refine,
+                    refine: given,
                 },
                 (None, None) => InferTask::Plan {
                     model: args.model.clone().unwrap_or_else(default_model_dir),
@@ -186,5 +192,29 @@ impl TryFrom<InferArgs> for InferConfig {
                 report: args.report,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task(extra: &[&str]) -> InferTask {
+        let args = InferArgs::try_parse_from(["infer"].iter().chain(extra)).unwrap();
+        InferConfig::try_from(args).unwrap().task
+    }
+
+    /// Planning accepts IK's first held basin (a sampling loop waits on each sample); a
+    /// placement the user gives is solved for as closely as IK can.
+    #[test]
+    fn only_sampled_placements_take_the_first_held_basin() {
+        match task(&[]) {
+            InferTask::Plan { plan, .. } => assert!(plan.refine.ik_accept_held),
+            other => panic!("{other:?}"),
+        }
+        match task(&["--contacts", "0,0,0.05;0.03,0,0.05;0,0.03,0.05"]) {
+            InferTask::Refine { refine, .. } => assert!(!refine.ik_accept_held),
+            other => panic!("{other:?}"),
+        }
     }
 }

@@ -122,7 +122,8 @@ pub struct RefineConfig {
     /// from their targets (within `ik_abandon_distance` when that is set), instead of trying
     /// the other best-scored basins for one within `ik_position_tolerance`. The bilevel step
     /// moves the contacts anyway (by 0.7 cm on average from the proposed placement). Never
-    /// with `ik_targets_required`. Measured with `infer --proposer mixed --grasps 10`, seeds
+    /// with `ik_targets_required`; `infer --contacts` turns it off for the placements it is
+    /// given. Measured with `infer --proposer mixed --grasps 10`, seeds
     /// 1–5 on the six real scans: 442 samples for the 300 grasps against 423, and the lying
     /// cracker box's median refinement per grasp 16–24 ms against 30–46 ms.
     pub ik_accept_held: bool,
