@@ -29,6 +29,17 @@
 //! which [`SdfGrid::lower_bound`] returns (less the node values' `f32` rounding), and the
 //! outside bound beyond the grid. The clearance tests use it to skip exact queries that
 //! cannot change their answer.
+//!
+//! # Far from the surface
+//! Exact queries far from a mesh are the slow ones (a nearest-triangle search there tests
+//! many boxes), and an optimiser only needs the field near the surface. So the grid is built
+//! in two passes: D exactly at every 4th node along each axis (spacing H = 4h), then each
+//! node of a coarse cell whose eight corners all have |D| > `EXACT_BAND` + √3·H/2 (the whole
+//! cell lies beyond the band) gets the coarse interpolant less √3·H/2, and every other node
+//! D itself. For a 1-Lipschitz D that value is a lower bound of D at the node: the
+//! interpolant's error is at most Σ w‖x − c‖ ≤ (Σ w‖x − c‖²)^½ ≤ √3·H/2. With node values
+//! at or below D the interpolant of the nodes, and so the lower bound above and the outside
+//! bound, stay below D. Within `EXACT_BAND` of the surface every node is exact.
 
 use super::field::SdfQuery;
 use super::field::SignedDistanceField;
@@ -68,6 +79,13 @@ pub enum SdfGridError {
         z: Real,
     },
 }
+
+/// Nodes within this of the surface hold the exact field; farther ones may hold a lower
+/// bound of it (module docs, "Far from the surface"), metres.
+pub const EXACT_BAND: Real = 0.02;
+
+/// The first pass samples every `COARSE`-th node along each axis.
+const COARSE: usize = 4;
 
 /// Largest grid accepted (16 M nodes, 64 MiB of `f32`).
 pub const MAX_NODES: usize = 1 << 24;
@@ -128,14 +146,79 @@ impl SdfGrid {
             let (y, z) = (rest % dims[1], rest / dims[1]);
             origin + Vec3::new(x as Real, y as Real, z as Real) * spacing
         };
-        let mut values = vec![0.0f32; nodes];
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        // Pass 1: the exact field at every COARSE-th node along each axis (and the last).
+        let cdims = dims.map(|d| (d - 1).div_ceil(COARSE) + 1);
+        let fine = |a: usize, c: usize| (c * COARSE).min(dims[a] - 1);
+        let coarse_nodes = cdims[0] * cdims[1] * cdims[2];
+        let mut coarse = vec![0.0 as Real; coarse_nodes];
+        let chunk = coarse_nodes.div_ceil(threads).max(1);
+        std::thread::scope(|s| {
+            for (c, out) in coarse.chunks_mut(chunk).enumerate() {
+                s.spawn(move || {
+                    for (k, v) in out.iter_mut().enumerate() {
+                        let i = c * chunk + k;
+                        let (x, rest) = (i % cdims[0], i / cdims[0]);
+                        let (y, z) = (rest % cdims[1], rest / cdims[1]);
+                        let p = origin
+                            + Vec3::new(fine(0, x) as Real, fine(1, y) as Real, fine(2, z) as Real)
+                                * spacing;
+                        *v = field.query(&p).distance;
+                    }
+                });
+            }
+        });
+        // Pass 2: a node of a coarse cell whose corners all lie farther than EXACT_BAND plus
+        // half the cell's diagonal from the surface (so the whole cell lies beyond the band)
+        // takes the coarse interpolant less that half-diagonal, a lower bound of D (module
+        // docs); every other node the exact field.
+        let coarse = &coarse;
+        let half_diagonal = 0.5 * 3f64.sqrt() * COARSE as Real * spacing;
+        let far = EXACT_BAND + half_diagonal;
+        let mut values = vec![0.0f32; nodes];
         let chunk = nodes.div_ceil(threads).max(1);
         std::thread::scope(|s| {
             for (c, out) in values.chunks_mut(chunk).enumerate() {
                 s.spawn(move || {
                     for (k, v) in out.iter_mut().enumerate() {
-                        *v = field.query(&node(c * chunk + k)).distance as f32;
+                        let i = c * chunk + k;
+                        let (x, rest) = (i % dims[0], i / dims[0]);
+                        let (y, z) = (rest % dims[1], rest / dims[1]);
+                        let fine_node = [x, y, z];
+                        let on_coarse = (0..3)
+                            .all(|a| fine_node[a] % COARSE == 0 || fine_node[a] == dims[a] - 1);
+                        let bound = (!on_coarse)
+                            .then(|| {
+                                let cell =
+                                    [0, 1, 2].map(|a| (fine_node[a] / COARSE).min(cdims[a] - 2));
+                                let t = [0, 1, 2].map(|a| {
+                                    let (lo, hi) = (fine(a, cell[a]), fine(a, cell[a] + 1));
+                                    (fine_node[a] - lo) as Real / (hi - lo) as Real
+                                });
+                                let mut interpolant = 0.0;
+                                for corner in 0..8 {
+                                    let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
+                                    let value =
+                                        coarse[((cell[2] + o[2]) * cdims[1] + cell[1] + o[1])
+                                            * cdims[0]
+                                            + cell[0]
+                                            + o[0]];
+                                    // NaN fails too: its node is queried, and the check below reports it.
+                                    if value.abs().partial_cmp(&far)
+                                        != Some(std::cmp::Ordering::Greater)
+                                    {
+                                        return None;
+                                    }
+                                    let w: Real = (0..3)
+                                        .map(|a| if o[a] == 1 { t[a] } else { 1.0 - t[a] })
+                                        .product();
+                                    interpolant += w * value;
+                                }
+                                Some(interpolant - half_diagonal)
+                            })
+                            .flatten();
+                        let d = bound.unwrap_or_else(|| field.query(&node(i)).distance);
+                        *v = d as f32;
                     }
                 });
             }
@@ -318,9 +401,58 @@ mod tests {
                 0.02 * t.sin(),
             );
             let q = grid.query(&p);
-            assert!((q.distance - field.query(&p).distance).abs() < 1e-6);
-            assert!((q.normal - n).norm() < 1e-5);
+            let exact = field.query(&p).distance;
+            // Within the band (and the interpolation's reach of it) exact; beyond it a lower
+            // bound within √3·H of D.
+            if exact.abs() < EXACT_BAND - 0.003 {
+                assert!((q.distance - exact).abs() < 1e-6, "{p:?}");
+                assert!((q.normal - n).norm() < 1e-5);
+            } else {
+                assert!(q.distance <= exact + 1e-6 && q.distance >= exact - far_slack(0.003));
+            }
         }
+    }
+
+    /// The most a node beyond the band undercuts D (module docs): √3·H for H = 4h.
+    fn far_slack(h: Real) -> Real {
+        3f64.sqrt() * COARSE as Real * h + 1e-6
+    }
+
+    /// Far from a ball the nodes hold lower bounds of its distance within √3·H, and within
+    /// `EXACT_BAND` of its surface its exact distance; some nodes do take the bound.
+    #[test]
+    fn nodes_beyond_the_band_hold_lower_bounds_and_those_within_it_the_field() {
+        let ball = SphereField {
+            center: Point3::new(0.003, -0.001, 0.002),
+            radius: 0.02,
+        };
+        let (lo, hi) = (
+            Point3::new(-0.05, -0.05, -0.05),
+            Point3::new(0.05, 0.05, 0.05),
+        );
+        let h = 0.002;
+        let grid = SdfGrid::build(&ball, lo, hi, 0.02, h).unwrap();
+        let [nx, ny, nz] = grid.dims();
+        let (glo, _) = grid.bounds();
+        let mut bounded = 0;
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = glo + Vec3::new(x as Real, y as Real, z as Real) * h;
+                    let exact = ball.query(&p).distance;
+                    let v = grid.at(x, y, z);
+                    if exact.abs() <= EXACT_BAND {
+                        assert!((v - exact).abs() < 1e-6, "{p:?}: {v} against {exact}");
+                    } else {
+                        assert!(v <= exact + 1e-6 && v >= exact - far_slack(h), "{p:?}");
+                    }
+                    if v < exact - 1e-5 {
+                        bounded += 1;
+                    }
+                }
+            }
+        }
+        assert!(bounded > nx * ny * nz / 4, "{bounded} of {}", nx * ny * nz);
     }
 
     #[test]
