@@ -456,7 +456,12 @@ fn a_placement_out_of_reach_is_given_up_after_its_best_basin() {
     let given_up = solve_ik(&scene, &projected, &config).unwrap();
     assert!(given_up.abandoned);
     assert!(given_up.position_error > config.ik_abandon_distance);
-    let never = RefineConfig::default();
+    // Without the give-up, and seeking the closest basin rather than the first held one,
+    // IK goes on through the other basins.
+    let never = RefineConfig {
+        ik_accept_held: false,
+        ..RefineConfig::default()
+    };
     assert_eq!(never.ik_abandon_distance, 0.0);
     let full = solve_ik(&scene, &projected, &never).unwrap();
     assert!(!full.abandoned);
