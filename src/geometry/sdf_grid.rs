@@ -90,6 +90,12 @@ const COARSE: usize = 4;
 /// Largest grid accepted (16 M nodes, 64 MiB of `f32`).
 pub const MAX_NODES: usize = 1 << 24;
 
+/// The (x, y, z) indices of node `i` of a grid of `dims` nodes, x varying fastest.
+fn node_indices(i: usize, dims: [usize; 3]) -> [usize; 3] {
+    let (x, rest) = (i % dims[0], i / dims[0]);
+    [x, rest % dims[1], rest / dims[1]]
+}
+
 /// A sampled signed-distance grid over a box (module docs).
 #[derive(Clone, Debug)]
 pub struct SdfGrid {
@@ -141,15 +147,14 @@ impl SdfGrid {
                 })
             }
         };
-        let node = |i: usize| {
-            let (x, rest) = (i % dims[0], i / dims[0]);
-            let (y, z) = (rest % dims[1], rest / dims[1]);
-            origin + Vec3::new(x as Real, y as Real, z as Real) * spacing
-        };
+        let position =
+            |n: [usize; 3]| origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing;
+        let node = |i: usize| position(node_indices(i, dims));
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         // Pass 1: the exact field at every COARSE-th node along each axis (and the last).
         let cdims = dims.map(|d| (d - 1).div_ceil(COARSE) + 1);
         let fine = |a: usize, c: usize| (c * COARSE).min(dims[a] - 1);
+        let coarse_index = |c: [usize; 3]| (c[2] * cdims[1] + c[1]) * cdims[0] + c[0];
         let coarse_nodes = cdims[0] * cdims[1] * cdims[2];
         let mut coarse = vec![0.0 as Real; coarse_nodes];
         let chunk = coarse_nodes.div_ceil(threads).max(1);
@@ -157,67 +162,63 @@ impl SdfGrid {
             for (c, out) in coarse.chunks_mut(chunk).enumerate() {
                 s.spawn(move || {
                     for (k, v) in out.iter_mut().enumerate() {
-                        let i = c * chunk + k;
-                        let (x, rest) = (i % cdims[0], i / cdims[0]);
-                        let (y, z) = (rest % cdims[1], rest / cdims[1]);
-                        let p = origin
-                            + Vec3::new(fine(0, x) as Real, fine(1, y) as Real, fine(2, z) as Real)
-                                * spacing;
-                        *v = field.query(&p).distance;
+                        let cn = node_indices(c * chunk + k, cdims);
+                        *v = field
+                            .query(&position([0, 1, 2].map(|a| fine(a, cn[a]))))
+                            .distance;
                     }
                 });
             }
         });
-        // Pass 2: a node of a coarse cell whose corners all lie farther than EXACT_BAND plus
-        // half the cell's diagonal from the surface (so the whole cell lies beyond the band)
-        // takes the coarse interpolant less that half-diagonal, a lower bound of D (module
-        // docs); every other node the exact field.
+        // Pass 2: a node of pass 1 keeps its value. A node of a coarse cell whose corners all
+        // lie farther than EXACT_BAND plus half the cell's diagonal from the surface (so the
+        // whole cell lies beyond the band) takes the coarse interpolant less that
+        // half-diagonal, a lower bound of D (module docs); every other node the exact field.
         let coarse = &coarse;
         let half_diagonal = 0.5 * 3f64.sqrt() * COARSE as Real * spacing;
         let far = EXACT_BAND + half_diagonal;
+        let far_bound = |n: [usize; 3]| -> Option<Real> {
+            let cell = [0, 1, 2].map(|a| (n[a] / COARSE).min(cdims[a] - 2));
+            let t = [0, 1, 2].map(|a| {
+                let (lo, hi) = (fine(a, cell[a]), fine(a, cell[a] + 1));
+                (n[a] - lo) as Real / (hi - lo) as Real
+            });
+            let mut interpolant = 0.0;
+            for corner in 0..8 {
+                let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
+                let value = coarse[coarse_index([0, 1, 2].map(|a| cell[a] + o[a]))];
+                // NaN fails too: its node is queried, and the check below reports it.
+                if value.abs().partial_cmp(&far) != Some(std::cmp::Ordering::Greater) {
+                    return None;
+                }
+                let w: Real = (0..3)
+                    .map(|a| if o[a] == 1 { t[a] } else { 1.0 - t[a] })
+                    .product();
+                interpolant += w * value;
+            }
+            Some(interpolant - half_diagonal)
+        };
         let mut values = vec![0.0f32; nodes];
         let chunk = nodes.div_ceil(threads).max(1);
         std::thread::scope(|s| {
             for (c, out) in values.chunks_mut(chunk).enumerate() {
                 s.spawn(move || {
                     for (k, v) in out.iter_mut().enumerate() {
-                        let i = c * chunk + k;
-                        let (x, rest) = (i % dims[0], i / dims[0]);
-                        let (y, z) = (rest % dims[1], rest / dims[1]);
-                        let fine_node = [x, y, z];
-                        let on_coarse = (0..3)
-                            .all(|a| fine_node[a] % COARSE == 0 || fine_node[a] == dims[a] - 1);
-                        let bound = (!on_coarse)
-                            .then(|| {
-                                let cell =
-                                    [0, 1, 2].map(|a| (fine_node[a] / COARSE).min(cdims[a] - 2));
-                                let t = [0, 1, 2].map(|a| {
-                                    let (lo, hi) = (fine(a, cell[a]), fine(a, cell[a] + 1));
-                                    (fine_node[a] - lo) as Real / (hi - lo) as Real
-                                });
-                                let mut interpolant = 0.0;
-                                for corner in 0..8 {
-                                    let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
-                                    let value =
-                                        coarse[((cell[2] + o[2]) * cdims[1] + cell[1] + o[1])
-                                            * cdims[0]
-                                            + cell[0]
-                                            + o[0]];
-                                    // NaN fails too: its node is queried, and the check below reports it.
-                                    if value.abs().partial_cmp(&far)
-                                        != Some(std::cmp::Ordering::Greater)
-                                    {
-                                        return None;
-                                    }
-                                    let w: Real = (0..3)
-                                        .map(|a| if o[a] == 1 { t[a] } else { 1.0 - t[a] })
-                                        .product();
-                                    interpolant += w * value;
+                        let n = node_indices(c * chunk + k, dims);
+                        let on_coarse =
+                            (0..3).all(|a| n[a].is_multiple_of(COARSE) || n[a] == dims[a] - 1);
+                        let d = if on_coarse {
+                            let last = |a: usize| n[a] == dims[a] - 1;
+                            coarse[coarse_index([0, 1, 2].map(|a| {
+                                if last(a) {
+                                    cdims[a] - 1
+                                } else {
+                                    n[a] / COARSE
                                 }
-                                Some(interpolant - half_diagonal)
-                            })
-                            .flatten();
-                        let d = bound.unwrap_or_else(|| field.query(&node(i)).distance);
+                            }))]
+                        } else {
+                            far_bound(n).unwrap_or_else(|| field.query(&position(n)).distance)
+                        };
                         *v = d as f32;
                     }
                 });
@@ -233,9 +234,7 @@ impl SdfGrid {
         }
         let mut outside_floor = Real::INFINITY;
         for (i, v) in values.iter().enumerate() {
-            let (x, rest) = (i % dims[0], i / dims[0]);
-            let (y, z) = (rest % dims[1], rest / dims[1]);
-            let on_boundary = [x, y, z]
+            let on_boundary = node_indices(i, dims)
                 .iter()
                 .zip(&dims)
                 .any(|(&c, &d)| c == 0 || c + 1 == d);
