@@ -10,6 +10,7 @@ use dexgrasp::grasp::Scene;
 use dexgrasp::hand::collision::min_clearance;
 use dexgrasp::hand::{HandConfig, HandModel, Kinematics};
 use dexgrasp::math::{Iso3, Point3, Real};
+use dexgrasp::optimisation::ik::wrist_seeds;
 use dexgrasp::optimisation::{
     project_placement, reach_from, refine, solve_ik, OptimisationError, RefineConfig,
 };
@@ -456,6 +457,10 @@ fn a_placement_out_of_reach_is_given_up_after_its_best_basin() {
     let given_up = solve_ik(&scene, &projected, &config).unwrap();
     assert!(given_up.abandoned);
     assert!(given_up.position_error > config.ik_abandon_distance);
+    // Phase 1 from every wrist seed, then one phase-2 solve: its tips end beyond the give-up
+    // distance with the hinges failing, so the weaker position weights are not tried.
+    let seeds = wrist_seeds(&model, &given_up.targets).len();
+    assert_eq!(given_up.solves(), seeds + 1);
     // Without the give-up, and seeking the closest basin rather than the first held one,
     // IK goes on through the other basins.
     let never = RefineConfig {

@@ -22,9 +22,15 @@
 //!    (the default outside `gen_dataset`) until one has its hinges holding, wherever its tips
 //!    end within `ik_abandon_distance`; only if none of them has
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
-//!    until one holds. When the best-scored basin's continuation ends with a tip farther than
-//!    `ik_abandon_distance` from its target, the placement is given up there: no other basin
-//!    and no fallback ([`IkOutcome::abandoned`]).
+//!    until one holds. A continuation whose hinges fail with a tip farther than
+//!    `ik_abandon_distance` from its target stops there, before the weaker weights: they let
+//!    the tips drift farther (on the lying cracker box, `infer --grasps 30` over seeds 0–5,
+//!    1 of 290 such continuations came back within 2 cm, and its grasp did not certify;
+//!    `infer --grasps 10` over seeds 0–19 took 56,832 phase-2 evaluations against 63,739,
+//!    for 469 samples against 459, the other five scans the same). When the best-scored basin's
+//!    continuation ends with a tip farther than `ik_abandon_distance` from its target, the
+//!    placement is given up there: no other basin and no fallback
+//!    ([`IkOutcome::abandoned`]).
 //!
 //! Each phase stops once an accepted step lowers its cost by less than a fraction of itself
 //! (`stall_tests`): on an object seen whole 1e-2 in phase 1 and 1e-3 in phase 2, whose last
@@ -763,6 +769,11 @@ impl Reach {
                 stats = stats.then(&s2);
                 verdict = assess(scene, &scorer, config, &q, &targets, &normals);
                 if verdict.0 || (config.ik_targets_required && verdict.1 > tol) {
+                    break;
+                }
+                // The hinges fail with a tip beyond the give-up distance: a weaker pull lets
+                // the tips drift farther still, so this basin cannot be accepted.
+                if config.ik_abandon_distance > 0.0 && verdict.1 > config.ik_abandon_distance {
                     break;
                 }
             }
