@@ -457,8 +457,8 @@ fn a_placement_out_of_reach_is_given_up_after_its_best_basin() {
     let given_up = solve_ik(&scene, &projected, &config).unwrap();
     assert!(given_up.abandoned);
     assert!(given_up.position_error > config.ik_abandon_distance);
-    // Phase 1 from every wrist seed, then one phase-2 solve: its tips end beyond the give-up
-    // distance with the hinges failing, so the weaker position weights are not tried.
+    // Phase 1 from every wrist seed, then one phase-2 solve: its tips end far beyond the
+    // give-up distance with the hinges failing, so the weaker position weights are not tried.
     let seeds = wrist_seeds(&model, &given_up.targets).len();
     assert_eq!(given_up.solves(), seeds + 1);
     // Without the give-up, and seeking the closest basin rather than the first held one,

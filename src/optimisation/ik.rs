@@ -23,11 +23,8 @@
 //!    end within `ik_abandon_distance`; only if none of them has
 //!    the hinges holding is a weak-w_p solve from their raw seeds the fallback, in rank order
 //!    until one holds. A continuation whose hinges fail with a tip farther than
-//!    `ik_abandon_distance` from its target stops there, before the weaker weights: they let
-//!    the tips drift farther (on the lying cracker box, `infer --grasps 30` over seeds 0–5,
-//!    1 of 290 such continuations came back within 2 cm, and its grasp did not certify;
-//!    `infer --grasps 10` over seeds 0–19 took 56,832 phase-2 evaluations against 63,739,
-//!    for 469 samples against 459, the other five scans the same). When the best-scored basin's
+//!    `CONTINUATION_GIVE_UP` × `ik_abandon_distance` from its target stops there, before the
+//!    weaker weights, which mostly let the tips drift farther. When the best-scored basin's
 //!    continuation ends with a tip farther than `ik_abandon_distance` from its target, the
 //!    placement is given up there: no other basin and no fallback
 //!    ([`IkOutcome::abandoned`]).
@@ -395,6 +392,16 @@ fn position_error(
 /// Phase-2 position weights, as factors of `ik_position_weight`, tried in turn until the
 /// constraints hold.
 const PHASE2_WEIGHT_FACTORS: [Real; 4] = [1.0, 0.3, 0.1, 0.03];
+
+/// A phase-2 continuation whose hinges fail with a tip farther than this many times
+/// `ik_abandon_distance` from its target is not tried at the weaker position weights. Measured
+/// on the lying cracker box (`infer --grasps 10`, phase-2 evaluations counted): at 1.5,
+/// `mixed` over seeds 0–19 took 61,162 evaluations for 463 samples against 64,486 for 459
+/// without the rule, and `--proposer analytic` over seeds 0–9 52,663 for 363 against 56,619
+/// for 365. At 1 (the give-up distance itself) `mixed` took 57,195 for 469, but `analytic`
+/// 401 samples: its basins at rank 1 and later do come back within 2 cm at a weaker weight.
+/// At 2, `analytic` 55,912 for 365.
+const CONTINUATION_GIVE_UP: Real = 1.5;
 
 /// Position-weight factor of the fallback solve from the raw seed.
 const FALLBACK_WEIGHT_FACTOR: Real = 0.03;
@@ -771,9 +778,11 @@ impl Reach {
                 if verdict.0 || (config.ik_targets_required && verdict.1 > tol) {
                     break;
                 }
-                // The hinges fail with a tip beyond the give-up distance: a weaker pull lets
-                // the tips drift farther still, so this basin cannot be accepted.
-                if config.ik_abandon_distance > 0.0 && verdict.1 > config.ik_abandon_distance {
+                // The hinges fail with a tip well beyond the give-up distance: a weaker pull
+                // lets the tips drift farther still.
+                if config.ik_abandon_distance > 0.0
+                    && verdict.1 > CONTINUATION_GIVE_UP * config.ik_abandon_distance
+                {
                     break;
                 }
             }
