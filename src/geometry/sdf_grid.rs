@@ -205,17 +205,11 @@ impl SdfGrid {
                 s.spawn(move || {
                     for (k, v) in out.iter_mut().enumerate() {
                         let n = node_indices(c * chunk + k, dims);
-                        let on_coarse =
-                            (0..3).all(|a| n[a].is_multiple_of(COARSE) || n[a] == dims[a] - 1);
-                        let d = if on_coarse {
-                            let last = |a: usize| n[a] == dims[a] - 1;
-                            coarse[coarse_index([0, 1, 2].map(|a| {
-                                if last(a) {
-                                    cdims[a] - 1
-                                } else {
-                                    n[a] / COARSE
-                                }
-                            }))]
+                        // The coarse node at or after n along each axis: n itself when pass 1
+                        // sampled it.
+                        let cn = n.map(|x| x.div_ceil(COARSE));
+                        let d = if (0..3).all(|a| fine(a, cn[a]) == n[a]) {
+                            coarse[coarse_index(cn)]
                         } else {
                             far_bound(n).unwrap_or_else(|| field.query(&position(n)).distance)
                         };
