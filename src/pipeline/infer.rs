@@ -11,7 +11,7 @@
 use crate::cli::{describe_hand, describe_object, rest_pose_table};
 use crate::geometry::object::Object;
 use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig, RestPoseError};
-use crate::grasp::certify::CheckCounts;
+use crate::grasp::certify::{CertifyOptions, CheckCounts};
 use crate::grasp::Scene;
 use crate::hand::HandModel;
 use crate::math::{Iso3, Point3};
@@ -27,6 +27,7 @@ use crate::pipeline::proposers::{
     ScreenedProposer,
 };
 use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
+use crate::wrench::balance::FrictionFloor;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -394,6 +395,11 @@ fn run_plan(
                 a.survivors(),
                 1e3 * a.chain().prune.min_pair_distance
             );
+            if let Some(f) = a.chain().friction_floor {
+                if !a.chain().admits_balance() {
+                    println!("{}", no_balance(&f, &config.refine.certificate));
+                }
+            }
             Some(a)
         }
     };
@@ -519,14 +525,23 @@ fn run_plan(
     if report.budget_exhausted && report.saturated {
         println!(
             "{} certified grasps in a row were near an earlier one, so the run stopped with {} \
-             distinct grasps of {} and filled up with the nearest (the object admits few \
-             distinct grasps here; --max-duplicate-run 0 keeps looking)",
+             (the object admits few distinct grasps here; --max-duplicate-run 0 keeps looking)",
             config.max_duplicate_run,
-            report.grasps.iter().filter(|g| !g.spare).count(),
-            config.grasps
+            ended_with(&report, config.grasps)
         );
     } else if report.budget_exhausted && ran_out {
-        let hint = if scene.object.observed.is_some() {
+        let floor = analytic.as_ref().and_then(|a| {
+            let chain = a.chain();
+            chain.friction_floor.filter(|_| !chain.admits_balance())
+        });
+        let hint = if let Some(f) = floor {
+            let m = config.refine.certificate.min_margin;
+            format!(
+                "on this surface a grasp needs μ ≥ {:.3} for a margin of {m}; raise --friction \
+                 or lower --min-margin",
+                f.least_friction(m)
+            )
+        } else if scene.object.observed.is_some() {
             format!(
                 "on one camera view the contacts must lie on what was seen, and too few of them \
                  oppose each other within the friction cone (μ = {}); a view that shows the \
@@ -540,20 +555,51 @@ fn run_plan(
             "try --proposer mixed or another --seed".to_string()
         };
         println!(
-            "the proposers ran out of placements with {} of {} grasps ({hint})",
-            report.grasps.len(),
-            config.grasps
+            "the proposers ran out of placements with {} ({hint})",
+            ended_with(&report, config.grasps)
         );
     } else if report.budget_exhausted {
         println!(
-            "budget ended the run with {} of {} grasps (raise --budget-seconds or --max-samples)",
-            report.grasps.len(),
-            config.grasps
+            "budget ended the run with {} (raise --budget-seconds or --max-samples)",
+            ended_with(&report, config.grasps)
         );
     }
     println!("wrote {}", outputs.json.display());
     print_views(outputs, report.grasps.len(), pictures.len());
     Ok(report)
+}
+
+/// Why nothing is planned when the surface's friction floor rules out the certificate's μ
+/// and margin.
+fn no_balance(floor: &FrictionFloor, cert: &CertifyOptions) -> String {
+    let (mu, m) = (cert.friction, cert.min_margin);
+    format!(
+        "no grasp at μ = {mu} with --min-margin {m}: every inward normal of the surface the \
+         fingertips can reach lies within {:.1}° of one direction, so their forces cancel only \
+         from μ = {:.3} and resist {m} N per newton along every axis only from μ = {:.3}; \
+         nothing is proposed (raise --friction or lower --min-margin)",
+        floor.support.clamp(-1.0, 1.0).acos().to_degrees(),
+        floor.mu,
+        floor.least_friction(m)
+    )
+}
+
+/// "4 of 10 grasps", or "5 distinct grasps of 10, filled up with 5 near an earlier one" when
+/// spares made up the count: a run cut short says how many distinct grasps it found.
+fn ended_with(report: &PlanReport, wanted: usize) -> String {
+    let spares = report.grasps.iter().filter(|g| g.spare).count();
+    count_phrase(report.grasps.len() - spares, spares, wanted)
+}
+
+/// [`ended_with`]'s words for `distinct` grasps and `spares` of `wanted`.
+fn count_phrase(distinct: usize, spares: usize, wanted: usize) -> String {
+    if spares == 0 {
+        format!("{distinct} of {wanted} grasps")
+    } else {
+        format!(
+            "{distinct} distinct grasps of {wanted}, filled up with {spares} near an earlier one"
+        )
+    }
 }
 
 /// Prints how many rejected samples failed each constraint, and the constraints none met.
@@ -589,5 +635,19 @@ fn print_views(outputs: &PlanOutputs, grasps: usize, pictures: usize) {
     }
     if let Some(d) = &outputs.png {
         println!("wrote {pictures} pictures to {}", d.display());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count_phrase;
+
+    #[test]
+    fn a_short_run_counts_its_distinct_grasps_apart_from_the_spares() {
+        assert_eq!(count_phrase(4, 0, 10), "4 of 10 grasps");
+        assert_eq!(
+            count_phrase(5, 5, 10),
+            "5 distinct grasps of 10, filled up with 5 near an earlier one"
+        );
     }
 }

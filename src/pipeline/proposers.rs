@@ -47,6 +47,7 @@ use crate::math::{Point3, Real, Vec3};
 use crate::optimisation::{best_by, project_placement, reach_placement, RefineConfig};
 use crate::pipeline::gen_dataset::config::DEFAULT_PATCH_SLACK;
 use crate::pipeline::plan_grasps::PlacementProposer;
+use crate::wrench::balance::{friction_floor, FrictionFloor};
 use crate::wrench::dense::DenseWrenchQp;
 use crate::wrench::margin::disturbance_margin;
 use crate::wrench::Contact;
@@ -256,6 +257,10 @@ pub struct Chain {
     pub prune: PruneConfig,
     /// Stage 4's QP and the certificate's.
     pub qps: QpStage,
+    /// The friction floor of the observed surface a tip can touch
+    /// ([`reachable_friction_floor`]), when the chain was built on a cloud
+    /// ([`AnalyticProposer::new`]); `None` makes no claim.
+    pub friction_floor: Option<FrictionFloor>,
 }
 
 impl Chain {
@@ -298,7 +303,15 @@ impl Chain {
             span,
             prune,
             qps,
+            friction_floor: None,
         }
+    }
+
+    /// False when the friction floor says that no contacts on the surface can balance at the
+    /// certificate's friction with its smallest margin, so no placement can certify.
+    pub fn admits_balance(&self) -> bool {
+        self.friction_floor
+            .is_none_or(|f| !f.excludes(self.qps.certificate.mu, self.min_margin))
     }
 
     /// Whether a tip centred [`Chain::tip_offset`] out from `point` (world) touches a stable
@@ -412,6 +425,39 @@ pub fn lowest_contact_height(scene: &Scene, refine: &RefineConfig) -> Real {
         + refine.clearance_margin
 }
 
+/// The friction floor ([`friction_floor`]) of the observed points (world frame, outward
+/// normals) that a planner tip can touch: those at height h above the table with
+/// h + r·max(n_z, 0) ≥ r/2, r the smallest planner tip radius. A tip touching a point sits
+/// 0.8–0.9 r out along its normal (the band) and must clear the table by about its radius,
+/// so the points dropped (the face the object stands on, a rim at the table) are out of
+/// every tip's reach, with 0.3 r to spare; what stays is a superset of the reachable surface,
+/// and a floor above μ means no grasp. `None` when no point is left or a normal is bad.
+pub fn reachable_friction_floor(
+    scene: &Scene,
+    points: &[Point3],
+    normals: &[Vec3],
+) -> Option<FrictionFloor> {
+    let model = scene.model;
+    let r = model
+        .planner_fingers
+        .iter()
+        .map(|&t| model.fingertips[t].radius)
+        .fold(Real::INFINITY, Real::min);
+    let table = scene.collider.config.table_height;
+    let reachable: Vec<Vec3> = points
+        .iter()
+        .zip(normals)
+        .filter_map(|(p, n)| {
+            let n = n.try_normalize(1e-12)?;
+            (p.z - table + r * n.z.max(0.0) >= 0.5 * r).then_some(n)
+        })
+        .collect();
+    if !r.is_finite() || reachable.is_empty() {
+        return None;
+    }
+    friction_floor(&reachable).ok()
+}
+
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
 pub struct AnalyticProposer<'s, 'a> {
     scene: &'s Scene<'a>,
@@ -457,7 +503,8 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             points: points[..n].to_vec(),
             normals: normals[..n].to_vec(),
         };
-        let fresh = Chain::new(scene, certificate, config, seed);
+        let mut fresh = Chain::new(scene, certificate, config, seed);
+        fresh.friction_floor = reachable_friction_floor(scene, &cloud.points, &cloud.normals);
         let pick = |table_margin: Real| {
             let mut chain = fresh.clone();
             let candidates =
@@ -604,6 +651,9 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
     /// the best key (those whose disturbance margin holds, by reach score, then the others),
     /// in their order; fewer, down to none, once every survivor is used.
     fn propose(&mut self, count: usize, _seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
+        if !self.chain.admits_balance() {
+            return Ok(Vec::new());
+        }
         let want = count.saturating_mul(self.screen);
         let late = |deadline: Option<Instant>| deadline.is_some_and(|d| Instant::now() >= d);
         loop {
@@ -846,6 +896,10 @@ impl PlacementProposer for ScreenedProposer<'_, '_, '_> {
     /// `count` draws hold: the same for any thread count.
     fn propose(&mut self, count: usize, seed: u64) -> crate::Result<Vec<[Point3; 3]>> {
         use rayon::prelude::*;
+        // Nothing the model draws could certify: the batch is empty, so the run ends.
+        if !self.screen.chain.admits_balance() {
+            return Ok(Vec::new());
+        }
         let raw = self
             .inner
             .propose(count.saturating_mul(self.factor), seed)?;

@@ -13,9 +13,12 @@
 //!   with the tip centre.
 //! - [`metrics`]: force and torque ratios, Ferrari–Canny ε (Q1).
 //! - [`certificate`]: the recomputed wrench certificate (J, ratios, true cone, Q1).
+//! - [`balance`]: the least friction at which any contacts on a surface balance (a necessary
+//!   condition for every grasp on it).
 //! - [`margin`]: the disturbance margin (weakest of ±x, ±y, ±z, per newton of normal force)
 //!   and the balanced squeeze forces deepest inside the friction cones.
 
+pub mod balance;
 pub mod certificate;
 pub mod cone;
 pub mod contact;
