@@ -41,7 +41,7 @@ use dexgrasp::geometry::cloud::shadow::ShadowConfig;
 use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::object::Object;
-use dexgrasp::geometry::primitives::{box_mesh, revolve, sphere_mesh};
+use dexgrasp::geometry::primitives::{box_mesh, regular_tetrahedron, revolve, sphere_mesh};
 use dexgrasp::geometry::procedural::procedural_shape;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::grasp::Scene;
@@ -68,28 +68,6 @@ fn ycb_dir() -> Option<PathBuf> {
     dir.is_dir().then_some(dir)
 }
 
-/// A regular tetrahedron of edge `a`, faces wound outward.
-fn tetrahedron(a: Real) -> Mesh {
-    let s = a / (2.0 * Real::sqrt(2.0));
-    let v = vec![
-        Point3::new(s, s, s),
-        Point3::new(s, -s, -s),
-        Point3::new(-s, s, -s),
-        Point3::new(-s, -s, s),
-    ];
-    let mut faces = vec![[0u32, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]];
-    for f in &mut faces {
-        let [a, b, c] = f.map(|i| v[i as usize]);
-        let outward = (b - a)
-            .cross(&(c - a))
-            .dot(&(a.coords + b.coords + c.coords));
-        if outward < 0.0 {
-            f.swap(1, 2);
-        }
-    }
-    Mesh::new("tetrahedron, 9 cm edge", v, faces)
-}
-
 fn unseen() -> Vec<Object> {
     let density = 500.0;
     let mk = |name: &str, mesh: Mesh| {
@@ -105,7 +83,10 @@ fn unseen() -> Vec<Object> {
         (0.0, 0.2),
     ];
     let mut objects = vec![
-        mk("tetrahedron", tetrahedron(0.09)),
+        mk(
+            "tetrahedron",
+            regular_tetrahedron("tetrahedron, 9 cm edge", 0.09),
+        ),
         mk("sphere", sphere_mesh("sphere, r 4 cm", 0.04, 24)),
         mk(
             "thin_bottle",

@@ -728,3 +728,120 @@ fn the_analytic_candidates_leave_out_the_lid_just_inside_the_rim_of_the_real_can
         assert!(top - p.z > 0.001 && top - p.z < 0.008, "{p:?}, top {top}");
     }
 }
+
+/// A 9 cm regular tetrahedron resting on a face, with its analytic proposer at friction `mu`
+/// (the default 0.01 margin).
+fn tetrahedron_at(
+    mu: Real,
+) -> (
+    Object,
+    dexgrasp::math::Iso3,
+    Vec<Point3>,
+    Vec<dexgrasp::math::Vec3>,
+    CertifyOptions,
+) {
+    use dexgrasp::geometry::primitives::regular_tetrahedron;
+    let mesh = regular_tetrahedron("tetrahedron", 0.09);
+    let volume = mesh.volume();
+    let object = Object::from_mesh(
+        "tetrahedron",
+        mesh,
+        dexgrasp::math::Iso3::identity(),
+        500.0 * volume,
+    );
+    let pose =
+        stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world;
+    let hand = HandModel::allegro_right();
+    let scene = Scene::new(&hand, &object, pose);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
+    let cert = CertifyOptions {
+        friction: mu,
+        ..CertifyOptions::default()
+    };
+    (object, pose, points, normals, cert)
+}
+
+#[test]
+fn below_the_tetrahedrons_friction_floor_nothing_is_proposed_and_above_it_placements_are() {
+    use dexgrasp::pipeline::proposers::{PlacementScreen, ScreenedProposer};
+    let hand = HandModel::allegro_right();
+    // (μ, whether the chain may propose): balance from 1/(2√2) ≈ 0.354, the 0.01 margin
+    // from 0.364.
+    for (mu, admits) in [(0.3, false), (0.36, false), (0.4, true)] {
+        let (object, pose, points, normals, cert) = tetrahedron_at(mu);
+        let scene = Scene::new(&hand, &object, pose);
+        let config = AnalyticConfig::default();
+        let mut analytic =
+            AnalyticProposer::new(&scene, &points, &normals, &cert, &config, 0).unwrap();
+        let floor = analytic.chain().friction_floor.expect("a floor on a cloud");
+        assert!((floor.mu - 0.3536).abs() < 2e-3, "{floor:?}");
+        assert!(
+            (floor.least_friction(0.01) - 0.364).abs() < 2e-3,
+            "{floor:?}"
+        );
+        assert_eq!(analytic.chain().admits_balance(), admits, "μ {mu}");
+        let mut hopeless = common::Hopeless(0);
+        let chain = analytic.chain().clone();
+        let mut screened =
+            ScreenedProposer::new(&mut hopeless, PlacementScreen::new(&scene, chain), 4);
+        let drawn = screened.propose(8, 0).unwrap();
+        assert_eq!(drawn.is_empty(), !admits, "μ {mu}: the screen");
+        assert_eq!(
+            hopeless.0,
+            if admits { 32 } else { 0 },
+            "μ {mu}: draws asked"
+        );
+        let placements = analytic.propose(8, 0).unwrap();
+        assert_eq!(placements.is_empty(), !admits, "μ {mu}: the chain");
+    }
+}
+
+#[test]
+fn no_real_scan_has_a_friction_floor_at_the_default_friction() {
+    let hand = HandModel::allegro_right();
+    for entry in dexgrasp::geometry::catalogue::catalogue() {
+        let object = Object::from_catalogue(entry.name, Some(&common::ycb_dir())).unwrap();
+        let pose = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0]
+            .body_to_world;
+        let scene = Scene::new(&hand, &object, pose);
+        let analytic = common::default_analytic(&scene);
+        let floor = analytic.chain().friction_floor.expect("a floor on a cloud");
+        // Opposite sides face each other: the forces balance without friction.
+        assert!(floor.mu < 1e-3, "{}: {floor:?}", entry.name);
+        assert!(analytic.chain().admits_balance(), "{}", entry.name);
+    }
+}
+
+#[test]
+fn infer_names_the_friction_a_tetrahedron_needs_and_plans_nothing_below_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("tetrahedron.obj");
+    dexgrasp::geometry::mesh_io::save_obj(
+        &dexgrasp::geometry::primitives::regular_tetrahedron("tetrahedron", 0.09),
+        &mesh,
+    )
+    .unwrap();
+    let report = dir.path().join("report.json");
+    let output = Command::new(env!("CARGO_BIN_EXE_infer"))
+        .args(["--mesh", mesh.to_str().unwrap(), "--friction", "0.3"])
+        .args(["--out", dir.path().join("grasps.json").to_str().unwrap()])
+        .args(["--report", report.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert_eq!(
+        output.status.code(),
+        Some(i32::from(dexgrasp::cli::EXIT_NO_GRASP)),
+        "{stdout}"
+    );
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert!(
+        stdout.contains("no grasp at μ = 0.3 with --min-margin 0.01")
+            && stdout.contains("cancel only from μ = 0.354")
+            && stdout.contains("along every axis only from μ = 0.364"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("a grasp needs μ ≥ 0.364"), "{stdout}");
+    assert_eq!(j["samples"], 0);
+    assert_eq!(j["grasps"], 0);
+}

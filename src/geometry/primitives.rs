@@ -133,6 +133,31 @@ pub fn sphere_mesh(source: &str, radius: Real, segments: usize) -> Mesh {
     revolve(source, &full, segments)
 }
 
+/// A regular tetrahedron of edge `a` centred on the origin, faces wound outward: resting on a
+/// face, every upper face rises 1/3 (its normal's z) and contacts on them balance only from
+/// μ = 1/(2√2) ([`crate::wrench::balance`]).
+pub fn regular_tetrahedron(source: &str, a: Real) -> Mesh {
+    let s = a / (2.0 * Real::sqrt(2.0));
+    let v = vec![
+        Point3::new(s, s, s),
+        Point3::new(s, -s, -s),
+        Point3::new(-s, s, -s),
+        Point3::new(-s, -s, s),
+    ];
+    let mut faces = vec![[0u32, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]];
+    for f in &mut faces {
+        let [a, b, c] = f.map(|i| v[i as usize]);
+        if (b - a)
+            .cross(&(c - a))
+            .dot(&(a.coords + b.coords + c.coords))
+            < 0.0
+        {
+            f.swap(1, 2);
+        }
+    }
+    Mesh::new(source, v, faces)
+}
+
 /// The tetrahedron on the origin and the three unit axes, outward, source `tetra`: the
 /// smallest closed mesh, for unit tests.
 #[cfg(test)]
