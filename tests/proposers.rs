@@ -845,3 +845,49 @@ fn infer_names_the_friction_a_tetrahedron_needs_and_plans_nothing_below_it() {
     assert_eq!(j["samples"], 0);
     assert_eq!(j["grasps"], 0);
 }
+
+#[test]
+fn the_friction_floor_counts_only_points_a_tip_could_touch_above_the_table() {
+    use dexgrasp::geometry::primitives::box_mesh;
+    use dexgrasp::math::Vec3;
+    use dexgrasp::pipeline::proposers::reachable_friction_floor;
+    let hand = HandModel::allegro_right();
+    let cube = Object::from_mesh(
+        "cube",
+        box_mesh("cube", [0.03; 3]),
+        dexgrasp::math::Iso3::identity(),
+        0.1,
+    );
+    let scene = Scene::new(
+        &hand,
+        &cube,
+        dexgrasp::math::Iso3::translation(0.0, 0.0, 0.03),
+    );
+    // (height, outward normal): the top and a wall high up count; the face on the table and
+    // a wall 5 mm up (a 12 mm tip centred 7–11 mm out would be in the table) do not.
+    let at = |pts: &[(Real, Vec3)]| {
+        let points: Vec<Point3> = pts.iter().map(|(h, _)| Point3::new(0.0, 0.0, *h)).collect();
+        let normals: Vec<Vec3> = pts.iter().map(|(_, n)| *n).collect();
+        reachable_friction_floor(&scene, &points, &normals).unwrap()
+    };
+    let low = [
+        (0.06, Vec3::z()),
+        (0.03, Vec3::x()),
+        (0.0, -Vec3::z()),
+        (0.005, -Vec3::x()),
+    ];
+    // Inward normals −z and −x: within 45° of (−1, 0, −1)/√2, so μ* = tan 45°.
+    let f = at(&low);
+    assert!((f.mu - 1.0).abs() < 1e-4, "{f:?}");
+    // The same wall 2 cm up faces the first one: the forces balance without friction.
+    let mut high = low;
+    high[3].0 = 0.02;
+    assert!(at(&high).mu < 1e-4);
+    // A downward-sloping face is reached from below only with room for the tip under it.
+    let slope = Vec3::new(-1.0, 0.0, -1.0).normalize();
+    let mut under = low;
+    under[3] = (0.012, slope);
+    assert!((at(&under).mu - 1.0).abs() < 1e-4);
+    under[3] = (0.03, slope);
+    assert!(at(&under).mu < 1e-4);
+}

@@ -426,17 +426,20 @@ pub fn lowest_contact_height(scene: &Scene, refine: &RefineConfig) -> Real {
 }
 
 /// The friction floor ([`friction_floor`]) of the observed points (world frame, outward
-/// normals) that a planner tip can touch: those at height h above the table with
-/// h + r·max(n_z, 0) ≥ r/2, r the smallest planner tip radius. A tip touching a point sits
-/// 0.8–0.9 r out along its normal (the band) and must clear the table by about its radius,
-/// so the points dropped (the face the object stands on, a rim at the table) are out of
-/// every tip's reach, with 0.3 r to spare; what stays is a superset of the reachable surface,
-/// and a floor above μ means no grasp. `None` when no point is left or a normal is bad.
+/// normals) that a planner tip could touch in a certified grasp. The certificate puts the tip
+/// centre D out along the normal, D in its band [d_min, d_max], and the tip sphere (radius r,
+/// the smallest planner tip's) at most `clearance_tol` into the table; so a point at height h
+/// with normal n is kept only when h + D·n_z ≥ r − `clearance_tol` for some such D, less
+/// [`REACH_SLACK`]·r for normals that differ a little from the sampled ones. The points dropped
+/// (the face the object stands on, a rim or a lower front at the table) are out of every
+/// tip's reach; what stays holds the reachable surface, and a floor above μ means no grasp.
+/// `None` when no point is left or the floor cannot be computed.
 pub fn reachable_friction_floor(
     scene: &Scene,
     points: &[Point3],
     normals: &[Vec3],
 ) -> Option<FrictionFloor> {
+    let cert = CertifyConfig::for_scene(scene);
     let model = scene.model;
     let r = model
         .planner_fingers
@@ -444,12 +447,15 @@ pub fn reachable_friction_floor(
         .map(|&t| model.fingertips[t].radius)
         .fold(Real::INFINITY, Real::min);
     let table = scene.collider.config.table_height;
+    let (d_lo, d_hi) = (cert.d_min - cert.band_tol, cert.d_max + cert.band_tol);
+    let lowest_centre = r - cert.clearance_tol - REACH_SLACK * r;
     let reachable: Vec<Vec3> = points
         .iter()
         .zip(normals)
         .filter_map(|(p, n)| {
             let n = n.try_normalize(1e-12)?;
-            (p.z - table + r * n.z.max(0.0) >= 0.5 * r).then_some(n)
+            let d = if n.z >= 0.0 { d_hi } else { d_lo };
+            (p.z - table + d * n.z >= lowest_centre).then_some(n)
         })
         .collect();
     if !r.is_finite() || reachable.is_empty() {
@@ -457,6 +463,10 @@ pub fn reachable_friction_floor(
     }
     friction_floor(&reachable).ok()
 }
+
+/// [`reachable_friction_floor`] keeps points whose tip centre would sit up to this fraction
+/// of the tip radius too low.
+pub const REACH_SLACK: Real = 0.1;
 
 /// Placements from the pruning chain of `gen_dataset`, run on an observed cloud (module docs).
 pub struct AnalyticProposer<'s, 'a> {
