@@ -274,11 +274,7 @@ impl CertifyConfig {
     /// [`WrenchTolerances::default`] (ε = 1e-7, ratios ≤ 1 %), a 4 mm patch with at most 20°
     /// of normal variation, margin ≥ [`DEFAULT_MIN_MARGIN`] and a [`DEFAULT_GRIP_FORCE`] grip.
     pub fn for_scene(scene: &Scene) -> Self {
-        let r = scene
-            .model
-            .planner_tips()
-            .map(|t| t.radius)
-            .fold(Real::INFINITY, Real::min);
+        let r = scene.model.smallest_planner_tip_radius();
         let r = if r.is_finite() { r } else { 0.0 };
         let mut wrench = WrenchConfig::refinement(scene.object_radius);
         wrench.mu = DEFAULT_FRICTION;

@@ -425,4 +425,12 @@ impl HandModel {
     pub fn planner_tips(&self) -> impl Iterator<Item = &Fingertip> {
         self.planner_fingers.iter().map(|&i| &self.fingertips[i])
     }
+
+    /// The smallest planner tip radius, metres (+∞ without planner fingers): the band and
+    /// the reach rules hold for every tip when they hold for it.
+    pub fn smallest_planner_tip_radius(&self) -> Real {
+        self.planner_tips()
+            .map(|t| t.radius)
+            .fold(Real::INFINITY, Real::min)
+    }
 }

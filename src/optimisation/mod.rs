@@ -176,11 +176,7 @@ impl RefineConfig {
     /// the true surface, so the tips press that much deeper into it; for a complete cloud,
     /// both moved in by [`CLOUD_SURFACE_ERROR`], its surface's error either side.
     pub fn band(&self, scene: &Scene) -> (Real, Real) {
-        let r = scene
-            .model
-            .planner_tips()
-            .map(|t| t.radius)
-            .fold(Real::INFINITY, Real::min);
+        let r = scene.model.smallest_planner_tip_radius();
         let (lo, hi) = (self.band_min_ratio * r, self.band_max_ratio * r);
         if scene.object.observed.is_some() {
             (lo - VIEW_SURFACE_ERROR, hi - VIEW_SURFACE_ERROR)

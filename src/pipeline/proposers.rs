@@ -390,12 +390,7 @@ const PAIR_DISTANCE_STEP: Real = 0.75;
 /// are 3 cm apart, yet grasps certify with contacts 1.4–2.8 cm apart (a 3.2 × 4.4 cm cone).
 /// `chain.prune` keeps the distance used, for a [`PlacementScreen`] of the same scene.
 fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> Vec<Survivor> {
-    let model = scene.model;
-    let floor = model
-        .planner_fingers
-        .iter()
-        .map(|&t| model.fingertips[t].radius)
-        .fold(Real::INFINITY, Real::min);
+    let floor = scene.model.smallest_planner_tip_radius();
     loop {
         let (survivors, _) = enumerate_triples(cands, &chain.span, &chain.prune);
         let next = chain.prune.min_pair_distance * PAIR_DISTANCE_STEP;
@@ -440,12 +435,7 @@ pub fn reachable_friction_floor(
     normals: &[Vec3],
 ) -> Option<FrictionFloor> {
     let cert = CertifyConfig::for_scene(scene);
-    let model = scene.model;
-    let r = model
-        .planner_fingers
-        .iter()
-        .map(|&t| model.fingertips[t].radius)
-        .fold(Real::INFINITY, Real::min);
+    let r = scene.model.smallest_planner_tip_radius();
     let table = scene.collider.config.table_height;
     let (d_lo, d_hi) = (cert.d_min - cert.band_tol, cert.d_max + cert.band_tol);
     let lowest_centre = r - cert.clearance_tol - REACH_SLACK * r;

@@ -38,9 +38,10 @@
 //! `verbose = false`, gap and feasibility tolerances 1e-9).
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 use crate::math::{Real, Vec3};
+use crate::wrench::margin::tight_settings;
 
 /// [`FrictionFloor::excludes`] rules a friction out only beyond this round-off allowance (the
 /// bounds are measured at the returned direction, so the solver's accuracy does not enter).
@@ -159,14 +160,7 @@ pub fn friction_floor(normals: &[Vec3]) -> Result<FrictionFloor, BalanceError> {
         SupportedConeT::NonnegativeConeT(m),
         SupportedConeT::SecondOrderConeT(4),
     ];
-    let settings = DefaultSettings {
-        verbose: false,
-        tol_gap_abs: 1e-9,
-        tol_gap_rel: 1e-9,
-        tol_feas: 1e-9,
-        ..DefaultSettings::default()
-    };
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, tight_settings())
         .map_err(|e| BalanceError::Solver(e.to_string()))?;
     solver.solve();
     match solver.solution.status {

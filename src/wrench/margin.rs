@@ -410,6 +410,18 @@ impl Triplets {
     }
 }
 
+/// clarabel's defaults with `verbose = false` and gap and feasibility tolerances 1e-9 (module
+/// docs), for this module's SOCPs and [`crate::wrench::balance`]'s.
+pub(crate) fn tight_settings() -> DefaultSettings<Real> {
+    DefaultSettings {
+        verbose: false,
+        tol_gap_abs: 1e-9,
+        tol_gap_rel: 1e-9,
+        tol_feas: 1e-9,
+        ..DefaultSettings::default()
+    }
+}
+
 /// Solves min qᵀx s.t. Ax + s = b, s ∈ cones (P = 0); Ok(x) when clarabel reports Solved, else
 /// `on_status(status)`; a refused setup is [`MarginError::Setup`].
 fn solve(
@@ -422,14 +434,7 @@ fn solve(
 ) -> Result<Vec<Real>, MarginError> {
     let a = CscMatrix::new_from_triplets(m, n, a.rows, a.cols, a.vals);
     let p = CscMatrix::zeros((n, n));
-    let settings = DefaultSettings {
-        verbose: false,
-        tol_gap_abs: 1e-9,
-        tol_gap_rel: 1e-9,
-        tol_feas: 1e-9,
-        ..DefaultSettings::default()
-    };
-    let mut solver = DefaultSolver::new(&p, q, &a, b, cones, settings)
+    let mut solver = DefaultSolver::new(&p, q, &a, b, cones, tight_settings())
         .map_err(|e| MarginError::Setup(e.to_string()))?;
     solver.solve();
     match solver.solution.status {
