@@ -183,9 +183,9 @@ fn an_exhausted_analytic_proposer_ends_the_run() {
     assert!(report.budget_exhausted);
 }
 
-/// Runs `infer` with `args` plus `--out` and `--report` in a fresh folder; asserts success and
-/// returns its stdout and the parsed report.
-fn infer_with_report(args: &[&str]) -> (String, serde_json::Value) {
+/// Runs `infer` with `args` plus `--out` and `--report` in a fresh folder; asserts it exits
+/// with `code` and returns its stdout and the parsed report.
+fn infer_exiting_with(code: i32, args: &[&str]) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("grasps.json");
     let report = dir.path().join("report.json");
@@ -196,13 +196,19 @@ fn infer_with_report(args: &[&str]) -> (String, serde_json::Value) {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert!(
-        output.status.success(),
+    assert_eq!(
+        output.status.code(),
+        Some(code),
         "{stdout}{}",
         String::from_utf8_lossy(&output.stderr)
     );
     let j = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     (stdout, j)
+}
+
+/// [`infer_exiting_with`] success.
+fn infer_with_report(args: &[&str]) -> (String, serde_json::Value) {
+    infer_exiting_with(0, args)
 }
 
 #[test]
@@ -509,9 +515,13 @@ fn two_analytic_grasps_certify(
 /// long, lying on its side.
 fn lying_cone() -> (Object, dexgrasp::math::Iso3) {
     let cone = dexgrasp::geometry::procedural::procedural_shape(0, 242).to_object();
-    let pose =
-        stable_rest_poses(&cone.mesh, &cone.com, &Default::default()).unwrap()[0].body_to_world;
+    let pose = likeliest_pose(&cone);
     (cone, pose)
+}
+
+/// The body-to-world pose of `object`'s most probable rest pose on the table.
+fn likeliest_pose(object: &Object) -> dexgrasp::math::Iso3 {
+    stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world
 }
 
 #[test]
@@ -729,17 +739,8 @@ fn the_analytic_candidates_leave_out_the_lid_just_inside_the_rim_of_the_real_can
     }
 }
 
-/// A 9 cm regular tetrahedron resting on a face, with its analytic proposer at friction `mu`
-/// (the default 0.01 margin).
-fn tetrahedron_at(
-    mu: Real,
-) -> (
-    Object,
-    dexgrasp::math::Iso3,
-    Vec<Point3>,
-    Vec<dexgrasp::math::Vec3>,
-    CertifyOptions,
-) {
+/// A 9 cm regular tetrahedron and its most probable rest pose, on a face.
+fn resting_tetrahedron() -> (Object, dexgrasp::math::Iso3) {
     use dexgrasp::geometry::primitives::regular_tetrahedron;
     let mesh = regular_tetrahedron("tetrahedron", 0.09);
     let volume = mesh.volume();
@@ -749,16 +750,8 @@ fn tetrahedron_at(
         dexgrasp::math::Iso3::identity(),
         500.0 * volume,
     );
-    let pose =
-        stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world;
-    let hand = HandModel::allegro_right();
-    let scene = Scene::new(&hand, &object, pose);
-    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
-    let cert = CertifyOptions {
-        friction: mu,
-        ..CertifyOptions::default()
-    };
-    (object, pose, points, normals, cert)
+    let pose = likeliest_pose(&object);
+    (object, pose)
 }
 
 #[test]
@@ -767,9 +760,14 @@ fn below_the_tetrahedrons_friction_floor_nothing_is_proposed_and_above_it_placem
     let hand = HandModel::allegro_right();
     // (μ, whether the chain may propose): balance from 1/(2√2) ≈ 0.354, the 0.01 margin
     // from 0.364.
+    let (object, pose) = resting_tetrahedron();
+    let scene = Scene::new(&hand, &object, pose);
+    let (points, normals) = observed_cloud(&scene, 2048, 0).unwrap();
     for (mu, admits) in [(0.3, false), (0.36, false), (0.4, true)] {
-        let (object, pose, points, normals, cert) = tetrahedron_at(mu);
-        let scene = Scene::new(&hand, &object, pose);
+        let cert = CertifyOptions {
+            friction: mu,
+            ..CertifyOptions::default()
+        };
         let config = AnalyticConfig::default();
         let mut analytic =
             AnalyticProposer::new(&scene, &points, &normals, &cert, &config, 0).unwrap();
@@ -801,9 +799,7 @@ fn no_real_scan_has_a_friction_floor_at_the_default_friction() {
     let hand = HandModel::allegro_right();
     for entry in dexgrasp::geometry::catalogue::catalogue() {
         let object = Object::from_catalogue(entry.name, Some(&common::ycb_dir())).unwrap();
-        let pose = stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0]
-            .body_to_world;
-        let scene = Scene::new(&hand, &object, pose);
+        let scene = Scene::new(&hand, &object, likeliest_pose(&object));
         let analytic = common::default_analytic(&scene);
         let floor = analytic.chain().friction_floor.expect("a floor on a cloud");
         // Opposite sides face each other: the forces balance without friction.
@@ -821,20 +817,10 @@ fn infer_names_the_friction_a_tetrahedron_needs_and_plans_nothing_below_it() {
         &mesh,
     )
     .unwrap();
-    let report = dir.path().join("report.json");
-    let output = Command::new(env!("CARGO_BIN_EXE_infer"))
-        .args(["--mesh", mesh.to_str().unwrap(), "--friction", "0.3"])
-        .args(["--out", dir.path().join("grasps.json").to_str().unwrap()])
-        .args(["--report", report.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert_eq!(
-        output.status.code(),
-        Some(i32::from(dexgrasp::cli::EXIT_NO_GRASP)),
-        "{stdout}"
+    let (stdout, j) = infer_exiting_with(
+        i32::from(dexgrasp::cli::EXIT_NO_GRASP),
+        &["--mesh", mesh.to_str().unwrap(), "--friction", "0.3"],
     );
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert!(
         stdout.contains("no grasp at μ = 0.3 with --min-margin 0.01")
             && stdout.contains("cancel only from μ = 0.354")

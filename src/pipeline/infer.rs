@@ -395,10 +395,8 @@ fn run_plan(
                 a.survivors(),
                 1e3 * a.chain().prune.min_pair_distance
             );
-            if let Some(f) = a.chain().friction_floor {
-                if !a.chain().admits_balance() {
-                    println!("{}", no_balance(&f, &config.refine.certificate));
-                }
+            if let Some(f) = a.chain().excluding_floor() {
+                println!("{}", no_balance(&f, &config.refine.certificate));
             }
             Some(a)
         }
@@ -530,10 +528,7 @@ fn run_plan(
             ended_with(&report, config.grasps)
         );
     } else if report.budget_exhausted && ran_out {
-        let floor = analytic.as_ref().and_then(|a| {
-            let chain = a.chain();
-            chain.friction_floor.filter(|_| !chain.admits_balance())
-        });
+        let floor = analytic.as_ref().and_then(|a| a.chain().excluding_floor());
         let hint = if let Some(f) = floor {
             let m = config.refine.certificate.min_margin;
             format!(

@@ -307,11 +307,16 @@ impl Chain {
         }
     }
 
-    /// False when the friction floor says that no contacts on the surface can balance at the
+    /// The friction floor when it says that no contacts on the surface can balance at the
     /// certificate's friction with its smallest margin, so no placement can certify.
-    pub fn admits_balance(&self) -> bool {
+    pub fn excluding_floor(&self) -> Option<FrictionFloor> {
         self.friction_floor
-            .is_none_or(|f| !f.excludes(self.qps.certificate.mu, self.min_margin))
+            .filter(|f| f.excludes(self.qps.certificate.mu, self.min_margin))
+    }
+
+    /// False when [`Chain::excluding_floor`] rules every placement out.
+    pub fn admits_balance(&self) -> bool {
+        self.excluding_floor().is_none()
     }
 
     /// Whether a tip centred [`Chain::tip_offset`] out from `point` (world) touches a stable
@@ -434,8 +439,11 @@ pub fn reachable_friction_floor(
     points: &[Point3],
     normals: &[Vec3],
 ) -> Option<FrictionFloor> {
-    let cert = CertifyConfig::for_scene(scene);
     let r = scene.model.smallest_planner_tip_radius();
+    if !r.is_finite() {
+        return None;
+    }
+    let cert = CertifyConfig::for_scene(scene);
     let table = scene.collider.config.table_height;
     let (d_lo, d_hi) = (cert.d_min - cert.band_tol, cert.d_max + cert.band_tol);
     let lowest_centre = r - cert.clearance_tol - REACH_SLACK * r;
@@ -448,7 +456,7 @@ pub fn reachable_friction_floor(
             (p.z - table + d * n.z >= lowest_centre).then_some(n)
         })
         .collect();
-    if !r.is_finite() || reachable.is_empty() {
+    if reachable.is_empty() {
         return None;
     }
     friction_floor(&reachable).ok()
