@@ -435,6 +435,41 @@ fn a_pad_pressed_deeper_than_the_band_fails_object_clearance() {
     assert!(!has(&cert.failures, &["thumb pad"]) && !has(&cert.failures, &["middle pad"]));
 }
 
+/// A sample counted on some checks only (one IK rejects) counts as evaluated on those alone:
+/// a check every evaluated sample failed is never met, whatever the other samples did.
+#[test]
+fn checks_never_met_are_those_every_evaluated_sample_failed() {
+    use dexgrasp::grasp::certify::CheckCounts;
+    let ik = [Check::Band, Check::ObjectClearance, Check::TableClearance];
+    let mut counts = CheckCounts::default();
+    counts.add_checks(&ik, |c| c == Check::Band);
+    counts.add_checks(&ik, |c| c == Check::ObjectClearance);
+    // A sample IK solved, failing the wrench and the margin.
+    counts.add_checks(&Check::ALL, |c| matches!(c, Check::Wrench | Check::Margin));
+    assert_eq!(counts.samples, 3);
+    assert_eq!(
+        (counts.get(Check::Band), counts.evaluated(Check::Band)),
+        (1, 3)
+    );
+    assert_eq!(
+        (counts.get(Check::Wrench), counts.evaluated(Check::Wrench)),
+        (1, 1)
+    );
+    assert_eq!(counts.never_met(), vec![Check::Wrench, Check::Margin]);
+    assert_eq!(
+        counts.to_string(),
+        "band 1, object clearance 1, wrench 1 of 1, margin 1 of 1 (of 3)"
+    );
+    let mut merged = CheckCounts::default();
+    merged.merge(&counts);
+    merged.merge(&counts);
+    assert_eq!(merged.evaluated(Check::Margin), 2);
+    assert_eq!(merged.never_met(), vec![Check::Wrench, Check::Margin]);
+    // One evaluated sample meeting the margin: it is no longer never met.
+    merged.add_checks(&Check::ALL, |c| c == Check::Wrench);
+    assert_eq!(merged.never_met(), vec![Check::Wrench]);
+}
+
 /// `CheckCounts` indexes its counts by discriminant: `Check::ALL` must list every check in
 /// declaration order.
 #[test]

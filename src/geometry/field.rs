@@ -33,6 +33,12 @@ impl SdfQuery {
 pub trait SignedDistanceField: Send + Sync {
     /// Signed distance, closest surface point and outward normal at `p`.
     fn query(&self, p: &Point3) -> SdfQuery;
+
+    /// The signed distance at `p` alone, equal to `query(p).distance`: a field may answer it
+    /// for less (a probe needs the normal only where it ends up deepest).
+    fn distance(&self, p: &Point3) -> Real {
+        self.query(p).distance
+    }
 }
 
 /// The exact signed distance of a ball.

@@ -324,6 +324,27 @@ impl SdfGrid {
         value - error * self.spacing - largest * 1e-7 - 1e-9
     }
 
+    /// D̃ at `p`, with the lower bound outside the grid: [`SdfGrid::value_and_gradient`]'s
+    /// value by the same arithmetic, so the two agree to the bit.
+    pub fn value(&self, p: &Point3) -> Real {
+        let ([x, y, z], t) = match self.locate(p) {
+            Ok(cell) => cell,
+            Err(out) => return self.outside_floor + out.norm(),
+        };
+        let (dx, dxy) = (self.dims[0], self.dims[0] * self.dims[1]);
+        let base = (z * self.dims[1] + y) * dx + x;
+        let n = &self.values[base..=base + dxy + dx + 1];
+        let v = |k: usize| n[k] as Real;
+        let (c000, c100, c010, c110) = (v(0), v(1), v(dx), v(dx + 1));
+        let (c001, c101, c011, c111) = (v(dxy), v(dxy + 1), v(dxy + dx), v(dxy + dx + 1));
+        let [u, s, w] = t;
+        let lerp = |a: Real, b: Real, t: Real| a + (b - a) * t;
+        let (x00, x10) = (lerp(c000, c100, u), lerp(c010, c110, u));
+        let (x01, x11) = (lerp(c001, c101, u), lerp(c011, c111, u));
+        let (y0, y1) = (lerp(x00, x10, s), lerp(x01, x11, s));
+        lerp(y0, y1, w)
+    }
+
     /// D̃ and ∇D̃ at `p` (module docs), with the lower bound outside the grid.
     pub fn value_and_gradient(&self, p: &Point3) -> (Real, Vec3) {
         let ([x, y, z], t) = match self.locate(p) {
@@ -358,6 +379,10 @@ impl SdfGrid {
 }
 
 impl SignedDistanceField for SdfGrid {
+    fn distance(&self, p: &Point3) -> Real {
+        self.value(p)
+    }
+
     /// D̃, the normal ∇D̃/‖∇D̃‖ and the closest point estimate x − D̃·n̂.
     fn query(&self, p: &Point3) -> SdfQuery {
         let (distance, g) = self.value_and_gradient(p);
@@ -404,6 +429,35 @@ mod tests {
                 assert!(q.distance <= exact + 1e-6 && q.distance >= exact - far_slack(0.003));
             }
         }
+    }
+
+    /// The value-only read is the full read's value to the bit, inside the grid and beyond it
+    /// (a probe's distance and its witness's, queried apart, must agree).
+    #[test]
+    fn the_value_alone_is_the_full_reads_value() {
+        let ball = SphereField {
+            center: Point3::new(0.003, -0.002, 0.001),
+            radius: 0.012,
+        };
+        let lo = Point3::new(-0.02, -0.02, -0.02);
+        let grid = SdfGrid::build(&ball, lo, Point3::new(0.02, 0.02, 0.02), 0.002, 0.004).unwrap();
+        let mut outside = 0;
+        for k in 0..400 {
+            let t = k as Real;
+            let p = Point3::new(
+                0.03 * (0.37 * t).sin(),
+                0.03 * (0.91 * t).cos(),
+                0.026 * (0.53 * t).sin(),
+            );
+            outside += usize::from(grid.locate(&p).is_err());
+            let (v, _) = grid.value_and_gradient(&p);
+            assert_eq!(grid.value(&p).to_bits(), v.to_bits(), "{p:?}");
+            assert_eq!(
+                grid.distance(&p).to_bits(),
+                grid.query(&p).distance.to_bits()
+            );
+        }
+        assert!(outside > 0 && outside < 400, "{outside} of 400 outside");
     }
 
     /// The most a node beyond the band undercuts D (module docs): √3·H for H = 4h.

@@ -162,20 +162,30 @@ impl std::fmt::Display for Check {
     }
 }
 
-/// How many rejected samples failed each [`Check`] (a sample failing several counts in each).
+/// How many rejected samples failed each [`Check`] (a sample failing several counts in each),
+/// and on how many each was evaluated: a sample IK rejects is read only on the checks IK
+/// enforces ([`CheckCounts::add_checks`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct CheckCounts {
     /// Samples counted.
     pub samples: usize,
     counts: [usize; Check::ALL.len()],
+    evaluated: [usize; Check::ALL.len()],
 }
 
 impl CheckCounts {
-    /// Counts the checks `cert` failed (once each), as one sample.
+    /// Counts the checks `cert` failed (once each), as one sample evaluated on every check.
     pub fn add(&mut self, cert: &Certificate) {
+        self.add_checks(&Check::ALL, |c| cert.fails(c));
+    }
+
+    /// Counts one sample evaluated on the checks `evaluated` only, of which `fails` says
+    /// which failed.
+    pub fn add_checks(&mut self, evaluated: &[Check], fails: impl Fn(Check) -> bool) {
         self.samples += 1;
-        for (k, c) in Check::ALL.iter().enumerate() {
-            self.counts[k] += usize::from(cert.fails(*c));
+        for &c in evaluated {
+            self.evaluated[c as usize] += 1;
+            self.counts[c as usize] += usize::from(fails(c));
         }
     }
 
@@ -183,6 +193,9 @@ impl CheckCounts {
     pub fn merge(&mut self, other: &CheckCounts) {
         self.samples += other.samples;
         for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
+        for (a, b) in self.evaluated.iter_mut().zip(&other.evaluated) {
             *a += b;
         }
     }
@@ -193,22 +206,31 @@ impl CheckCounts {
         self.counts[check as usize]
     }
 
-    /// The checks every counted sample failed: the constraints no sample met.
+    /// Samples on which `check` was evaluated.
+    pub fn evaluated(&self, check: Check) -> usize {
+        self.evaluated[check as usize]
+    }
+
+    /// The checks every sample evaluated on them failed: the constraints no sample met.
     pub fn never_met(&self) -> Vec<Check> {
         Check::ALL
             .into_iter()
-            .filter(|c| self.samples > 0 && self.get(*c) == self.samples)
+            .filter(|c| self.evaluated(*c) > 0 && self.get(*c) == self.evaluated(*c))
             .collect()
     }
 }
 
 impl std::fmt::Display for CheckCounts {
-    /// "band 3, wrench 12, margin 40 (of 52)": only the checks some sample failed.
+    /// "band 3, wrench 12 of 20, margin 15 of 20 (of 52)": only the checks some sample
+    /// failed, with the samples evaluated on a check where that is not all of them.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let parts: Vec<String> = Check::ALL
             .into_iter()
             .filter(|c| self.get(*c) > 0)
-            .map(|c| format!("{c} {}", self.get(c)))
+            .map(|c| match self.evaluated(c) {
+                n if n == self.samples => format!("{c} {}", self.get(c)),
+                n => format!("{c} {} of {n}", self.get(c)),
+            })
             .collect();
         if parts.is_empty() {
             write!(f, "none (of {})", self.samples)

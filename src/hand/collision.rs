@@ -315,6 +315,16 @@ impl<'a> ObjectCollider<'a> {
         )
     }
 
+    /// The field's signed distance at a world point: `query_world(p).0`, for less.
+    #[inline]
+    fn distance_world(&self, p: &Point3) -> Real {
+        let local = self.to_body(p);
+        match &self.field {
+            FieldRef::Borrowed(f) => f.distance(&local),
+            FieldRef::Shared(f) => f.distance(&local),
+        }
+    }
+
     /// The field queried at a world point, answered in the world frame.
     pub fn query_world(&self, p: &Point3) -> (Real, Point3, Vec3) {
         let local = self.to_body(p);
@@ -631,6 +641,9 @@ impl HandCollider {
         //    whose screen bound already reaches t is stepped over the same way on the bound.
         // The screened probe with the lowest bound, queried if no probe was.
         let mut lowest_screened: Option<(Real, Point3)> = None;
+        // Probes read the distance alone; the deepest one's closest point and normal are
+        // queried once the walk is done (the same answer as querying each in full).
+        let mut probe_best = false;
         for [a, b] in &shape.probe_edges {
             let (a, b) = (pose * a, pose * b);
             let n = ((b - a).norm() / self.config.probe_spacing).ceil().max(1.0) as usize;
@@ -647,14 +660,11 @@ impl HandCollider {
                         lb
                     }
                     _ => {
-                        let (d, on_obj, normal) = object.query_world(&y);
+                        let d = object.distance_world(&y);
                         if d < best.distance {
-                            best = Witness {
-                                distance: d,
-                                on_hand: y,
-                                on_obstacle: on_obj,
-                                normal,
-                            };
+                            best.distance = d;
+                            best.on_hand = y;
+                            probe_best = true;
                         }
                         d
                     }
@@ -663,6 +673,15 @@ impl HandCollider {
                 // Non-negative, so truncation is the floor.
                 k += 1 + ((d - threshold).max(0.0) / step) as usize;
             }
+        }
+        if probe_best {
+            let (d, on_obj, normal) = object.query_world(&best.on_hand);
+            best = Witness {
+                distance: d,
+                on_hand: best.on_hand,
+                on_obstacle: on_obj,
+                normal,
+            };
         }
         if let (Real::INFINITY, Some((_, y))) = (best.distance, lowest_screened) {
             // Every probe screened at or beyond the margin: the probes' answer is at least the
@@ -789,6 +808,7 @@ fn capsule_witness(
         on_obstacle: center_query.map_or(center, |q| q.1),
         normal: center_query.map_or(Vec3::z(), |q| q.2),
     };
+    let mut deepest = None;
     for k in 0..=n {
         let z = -h + 2.0 * h * (k as Real / n as Real);
         let x = pose * Point3::new(0.0, 0.0, z);
@@ -799,15 +819,21 @@ fn capsule_witness(
         {
             continue;
         }
-        let (d, on_obj, normal) = object.query_world(&x);
+        let d = object.distance_world(&x);
         if d - r < best.distance {
-            best = Witness {
-                distance: d - r,
-                on_hand: x - normal * r,
-                on_obstacle: on_obj,
-                normal,
-            };
+            best.distance = d - r;
+            deepest = Some(x);
         }
+    }
+    // The deepest axis point's closest point and normal, queried once (as each in full).
+    if let Some(x) = deepest {
+        let (d, on_obj, normal) = object.query_world(&x);
+        best = Witness {
+            distance: d - r,
+            on_hand: x - normal * r,
+            on_obstacle: on_obj,
+            normal,
+        };
     }
     best
 }

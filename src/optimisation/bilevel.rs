@@ -88,7 +88,8 @@ impl ResidualProblem for BilevelProblem<'_, '_> {
             true,
             &mut rows,
             None,
-        );
+        )
+        .hold();
         Ok(rows.into_residuals(
             model.dof(),
             ok && j.is_finite() && j <= self.config.j_target,
@@ -154,7 +155,8 @@ pub fn solve_bilevel(
         true,
         &mut Rows::default(),
         None,
-    );
+    )
+    .hold();
     Ok(BilevelOutcome {
         config: q,
         j: hw.solution.j,

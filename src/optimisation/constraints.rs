@@ -24,6 +24,27 @@ use crate::math::{Iso3, Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
 use nalgebra::{DVector, Matrix3xX};
 
+/// Which groups of [`push_constraints`]' hinges exceed the tolerance: IK's own reading of
+/// why a configuration fails, on the solvers' field.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Violations {
+    /// A planner tip's signed distance outside the inset band.
+    pub band: bool,
+    /// A shape into the object (a pad deeper than its floor or than its tip sphere).
+    pub object: bool,
+    /// A shape into the table.
+    pub table: bool,
+    /// Two hand shapes that no joint connects.
+    pub hand: bool,
+}
+
+impl Violations {
+    /// Every hinge within the tolerance.
+    pub fn hold(&self) -> bool {
+        !(self.band || self.object || self.table || self.hand)
+    }
+}
+
 /// Rows of a residual vector under construction.
 #[derive(Default)]
 pub(crate) struct Rows {
@@ -169,7 +190,8 @@ fn store<T: Clone>(slots: &mut Vec<Option<T>>, k: usize, value: T) {
     slots[k] = Some(value);
 }
 
-/// Adds the band (when `band`) and clearance hinges; returns whether they all hold. With a
+/// Adds the band (when `band`) and clearance hinges; returns which groups of them exceed the
+/// tolerance ([`Violations::hold`]: none). With a
 /// `memory`, shapes that cannot have reached the hinge threshold since their last
 /// measurement in it are skipped ([`ClearanceMemory`]); the rows are the same.
 #[allow(clippy::too_many_arguments)]
@@ -183,19 +205,19 @@ pub(crate) fn push_constraints(
     band: bool,
     rows: &mut Rows,
     mut memory: Option<&mut ClearanceMemory>,
-) -> bool {
+) -> Violations {
     let (lo, hi) = config.inset_band(scene);
-    let mut ok = true;
+    let mut violated = Violations::default();
     for (tc, jac) in tips.iter().zip(jacobians).filter(|_| band) {
         let s = tc.signed_distance;
         let grad = jac.tr_mul(&tc.contact.normal);
         let wb = config.band_weight;
         if s < lo {
             rows.push(wb * (lo - s), -wb * grad);
-            ok &= lo - s <= config.tolerance;
+            violated.band |= lo - s > config.tolerance;
         } else if s > hi {
             rows.push(wb * (s - hi), wb * grad);
-            ok &= s - hi <= config.tolerance;
+            violated.band |= s - hi > config.tolerance;
         }
     }
     let wc = config.clearance_weight;
@@ -254,7 +276,11 @@ pub(crate) fn push_constraints(
             };
             let gap = floor - c.distance;
             if gap > 0.0 {
-                ok &= gap <= config.tolerance;
+                let over = gap > config.tolerance;
+                match c.obstacle {
+                    Obstacle::Object => violated.object |= over,
+                    Obstacle::Table => violated.table |= over,
+                }
                 rows.push(wc * gap, -wc * gradient(&c));
             }
             // The pad presses in no deeper than its tip sphere (plus a slack): the contact
@@ -267,7 +293,7 @@ pub(crate) fn push_constraints(
                     let sphere_gap = tips[i].signed_distance - r;
                     let gap = sphere_gap - slack - c.distance;
                     if gap > 0.0 && band {
-                        ok &= gap <= config.tolerance;
+                        violated.object |= gap > config.tolerance;
                         let gs = jacobians[i].tr_mul(&tips[i].contact.normal);
                         rows.push(wc * gap, wc * (gs - gradient(&c)));
                     }
@@ -300,7 +326,7 @@ pub(crate) fn push_constraints(
         }
         let gap = config.clearance_margin - c.distance;
         if gap > 0.0 {
-            ok &= gap <= config.tolerance;
+            violated.hand |= gap > config.tolerance;
             let g = if collider.config.gradients {
                 pair_gradient(model, collider, kin, &c)
             } else {
@@ -309,7 +335,7 @@ pub(crate) fn push_constraints(
             rows.push(wc * gap, -wc * g);
         }
     }
-    ok
+    violated
 }
 
 /// The collider the solvers use: the scene's, with boxes refined only while their cheap bound
@@ -344,7 +370,7 @@ mod tests {
     use super::*;
     use crate::geometry::object::Object;
     use crate::geometry::rest_pose::{stable_rest_poses, RestPoseConfig};
-    use crate::hand::HandModel;
+    use crate::hand::{HandConfig, HandModel};
     use crate::math::Vec3;
     use crate::optimisation::wrist_seeds;
 
@@ -365,6 +391,53 @@ mod tests {
             c + Vec3::new(-0.04, 0.012, 0.01),
             c + Vec3::new(-0.04, -0.012, -0.01),
         ]
+    }
+
+    /// The hinge groups name what is wrong: a hand sunk through the table far from the can
+    /// violates the band and the table, not the object; the same hand lifted high violates
+    /// the band alone.
+    #[test]
+    fn violations_name_the_failing_groups() {
+        let (model, object, pose) = soup_can();
+        let scene = Scene::new(&model, &object, pose);
+        let config = RefineConfig::default();
+        let collider = solver_collider(&scene, &config);
+        let away = |z: Real| HandConfig::neutral(&model, Iso3::translation(0.5, 0.0, z));
+        let violated = |q: &HandConfig| {
+            let kin = Kinematics::new(&model, q);
+            let (t, j) = tips(&scene, &kin);
+            push_constraints(
+                &scene,
+                &collider,
+                &config,
+                &kin,
+                &t,
+                &j,
+                true,
+                &mut Rows::default(),
+                None,
+            )
+        };
+        let sunk = violated(&away(0.0));
+        assert_eq!(
+            sunk,
+            Violations {
+                band: true,
+                object: false,
+                table: true,
+                hand: false
+            }
+        );
+        assert!(!sunk.hold());
+        let high = violated(&away(0.5));
+        assert_eq!(
+            high,
+            Violations {
+                band: true,
+                ..Violations::default()
+            }
+        );
+        assert!(Violations::default().hold());
     }
 
     /// The values-only collider and tips give the same hinge values and verdict as the full

@@ -56,6 +56,7 @@
 
 use super::constraints::{
     push_constraints, solver_collider, tip_values, tips, values_only, ClearanceMemory, Rows,
+    Violations,
 };
 use super::solver::{
     free_directions, FeasibilitySolver, LevenbergMarquardt, ResidualProblem, Residuals, SolveStats,
@@ -79,6 +80,8 @@ pub struct IkOutcome {
     pub seed: usize,
     /// The band and clearance constraints hold at q′ (solver's view; certify separately).
     pub constraints_hold: bool,
+    /// Which constraint groups fail at q′ (solver's view): why IK rejects a placement.
+    pub violations: Violations,
     /// maxᵢ ‖Kᵢ(q′) − tᵢ‖, metres.
     pub position_error: Real,
     /// One entry per seed tried, in seed order.
@@ -345,7 +348,8 @@ impl ResidualProblem for IkProblem<'_, '_> {
             band,
             &mut rows,
             Some(&mut self.memory),
-        );
+        )
+        .hold();
         let close = position_error(&tcs, self.targets, self.normals, band) <= tol;
         Ok(rows.into_residuals(model.dof(), ok && close))
     }
@@ -441,6 +445,14 @@ fn kabsch(a: &[Point3], b: &[Point3]) -> Option<Iso3> {
 /// ones miss, and took a third of phase 2's time on the lying cracker box.
 const PHASE2_SEEDS: usize = 5;
 
+/// Spacing of the box-edge probes in the basin scores' clearances ([`violation`]), metres:
+/// coarser than the solvers' 3 mm. Phase 1 ignores collisions, so its results mostly leave
+/// links deep in the object, whose deepest probe is a box corner (every edge's ends are
+/// probed at any spacing); the score only ranks the basins. On the lying cracker box
+/// (`infer --seed 0` … `3`) 38 of 40 grasps came out the same as with 3 mm, the same samples
+/// certified, and the scores took 1.2 % of the refinement time instead of about 10 %.
+const RANK_PROBE_SPACING: Real = 0.01;
+
 /// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
 /// [`values_only`] collider.
 fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &HandConfig) -> Real {
@@ -461,8 +473,8 @@ fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &Ha
     rows.values.iter().map(|v| v * v).sum()
 }
 
-/// Whether the band and clearance constraints hold at `q`, and the tip position error;
-/// `scorer` is a [`values_only`] collider.
+/// Which groups of the band and clearance constraints fail at `q`, and the tip position
+/// error; `scorer` is a [`values_only`] collider.
 fn assess(
     scene: &Scene,
     scorer: &HandCollider,
@@ -470,15 +482,15 @@ fn assess(
     q: &HandConfig,
     targets: &[Point3],
     normals: &[Vec3],
-) -> (bool, Real) {
+) -> (Violations, Real) {
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tip_values(scene, &kin);
     let mut rows = Rows::default();
     let band = config.ik_band;
-    let ok = push_constraints(
+    let violated = push_constraints(
         scene, scorer, config, &kin, &tcs, &jacs, band, &mut rows, None,
     );
-    (ok, position_error(&tcs, targets, normals, band))
+    (violated, position_error(&tcs, targets, normals, band))
 }
 
 /// Phase 1 of [`solve_ik`] for one placement: every wrist seed solved for reach (forward
@@ -563,6 +575,8 @@ fn reach_seeded(
     let free = free_directions(model);
     let collider = solver_collider(scene, config);
     let scorer = values_only(&collider);
+    let mut ranker = scorer.clone();
+    ranker.config.probe_spacing = ranker.config.probe_spacing.max(RANK_PROBE_SPACING);
     let warm = seed.is_some();
     let seeds = match seed {
         Some(q) => vec![q.clone()],
@@ -607,7 +621,7 @@ fn reach_seeded(
             .any(|r: &HandConfig| same_basin(&q1, r, config.ik_basin_tolerance))
         {
             reached.push(q1.clone());
-            let score = s1.cost + violation(scene, &scorer, config, &q1);
+            let score = s1.cost + violation(scene, &ranker, config, &q1);
             basins.push((score, k, q1));
         }
         attempts.push(s1);
@@ -698,7 +712,7 @@ impl Reach {
             scorer,
             free,
         } = self;
-        let mut best: Option<(HandConfig, usize, bool, Real)> = None;
+        let mut best: Option<(HandConfig, usize, Violations, Real)> = None;
         let tol = config.ik_position_tolerance;
         let reach = IkProblem {
             scene,
@@ -730,21 +744,22 @@ impl Reach {
         // holds (it becomes the best: nothing before it held).
         let fallback = |seeds_in_rank: &[usize],
                         attempts: &mut Vec<SolveStats>,
-                        best: &mut Option<(HandConfig, usize, bool, Real)>|
+                        best: &mut Option<(HandConfig, usize, Violations, Real)>|
          -> Result<(), OptimisationError> {
             for &k in seeds_in_rank {
                 let (q3, s3) = solve_full(FALLBACK_WEIGHT_FACTOR, &seeds[k])?;
                 attempts[k] = attempts[k].then(&s3);
-                let (ok, err) = assess(scene, &scorer, config, &q3, &targets, &normals);
-                if ok {
-                    *best = Some((q3, k, ok, err));
+                let (violated, err) = assess(scene, &scorer, config, &q3, &targets, &normals);
+                if violated.hold() {
+                    *best = Some((q3, k, violated, err));
                     break;
                 }
             }
             Ok(())
         };
-        let holds =
-            |best: &Option<(HandConfig, usize, bool, Real)>| best.as_ref().is_some_and(|b| b.2);
+        let holds = |best: &Option<(HandConfig, usize, Violations, Real)>| {
+            best.as_ref().is_some_and(|b| b.2.hold())
+        };
         let use_fallback = !config.ik_targets_required;
         // Seeds whose continuation ran, in rank order; those before `fallen` had their fallback.
         let mut tried = Vec::with_capacity(PHASE2_SEEDS);
@@ -769,13 +784,13 @@ impl Reach {
             let mut stats = attempts[k];
             // (constraints hold, position error) of `q`, kept in step with it; the loop below
             // runs at least once (the factor list is a non-empty constant).
-            let mut verdict = (false, Real::INFINITY);
+            let mut verdict = (Violations::default(), Real::INFINITY);
             for factor in PHASE2_WEIGHT_FACTORS {
                 let (q2, s2) = solve_full(factor, &q)?;
                 q = q2;
                 stats = stats.then(&s2);
                 verdict = assess(scene, &scorer, config, &q, &targets, &normals);
-                if verdict.0 || (config.ik_targets_required && verdict.1 > tol) {
+                if verdict.0.hold() || (config.ik_targets_required && verdict.1 > tol) {
                     break;
                 }
                 // The hinges fail with a tip well beyond the give-up distance: a weaker pull
@@ -787,7 +802,8 @@ impl Reach {
                 }
             }
             attempts[k] = stats;
-            let (ok, err) = verdict;
+            let (violated, err) = verdict;
+            let ok = violated.hold();
             let success = ok && err <= tol;
             let within_abandon =
                 config.ik_abandon_distance <= 0.0 || err <= config.ik_abandon_distance;
@@ -795,13 +811,14 @@ impl Reach {
                 || (ok && within_abandon && config.ik_accept_held && !config.ik_targets_required);
             let better = match &best {
                 None => true,
-                Some((_, _, bok, berr)) => {
-                    let bsuccess = *bok && *berr <= tol;
-                    (success, ok, -err) > (bsuccess, *bok, -*berr)
+                Some((_, _, bviolated, berr)) => {
+                    let bok = bviolated.hold();
+                    let bsuccess = bok && *berr <= tol;
+                    (success, ok, -err) > (bsuccess, bok, -*berr)
                 }
             };
             if better {
-                best = Some((q, k, ok, err));
+                best = Some((q, k, violated, err));
             }
             if accepted && config.ik_first_success {
                 break;
@@ -814,14 +831,15 @@ impl Reach {
         if use_fallback && !holds(&best) && !abandoned {
             fallback(&tried[fallen..], &mut attempts, &mut best)?;
         }
-        let (config_q, seed, constraints_hold, position_error) = best.ok_or_else(|| {
+        let (config_q, seed, violations, position_error) = best.ok_or_else(|| {
             OptimisationError::BadInput("no wrist seed for this placement".into())
         })?;
         Ok(IkOutcome {
             config: config_q,
             targets,
             seed,
-            constraints_hold,
+            constraints_hold: violations.hold(),
+            violations,
             position_error,
             attempts,
             abandoned,

@@ -26,6 +26,7 @@ pub mod project;
 pub mod solver;
 
 pub use bilevel::{solve_bilevel, BilevelOutcome};
+pub use constraints::Violations;
 pub use ik::{
     best_by, best_by_score, reach, reach_from, reach_placement, solve_ik, wrist_seeds, IkOutcome,
     Reach,

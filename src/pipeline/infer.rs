@@ -314,7 +314,7 @@ fn run_refine(
         report.records.len(),
         config.out.display()
     );
-    print_checks(&report.rejections);
+    print_checks(&report.rejections, true);
     if outputs.mcap.is_some() || outputs.png.is_some() {
         let pictures = write_views(scene, &report.records, outputs)?;
         print_views(outputs, report.records.len(), pictures.len());
@@ -506,7 +506,7 @@ fn run_plan(
         })
         .collect();
     println!("by source: {}", per_source.join("; "));
-    print_checks(&r.by_check);
+    print_checks(&r.by_check, report.budget_exhausted);
     if !report.grasps.is_empty() {
         let mut t: Vec<f64> = report.grasps.iter().map(|g| g.seconds).collect();
         t.sort_by(f64::total_cmp);
@@ -597,14 +597,15 @@ fn count_phrase(distinct: usize, spares: usize, wanted: usize) -> String {
     }
 }
 
-/// Prints how many rejected samples failed each constraint, and the constraints none met.
-fn print_checks(counts: &CheckCounts) {
+/// Prints how many rejected samples failed each constraint and, for a run that ended `short`
+/// of its grasps, the constraints no rejected sample met (what to relax).
+fn print_checks(counts: &CheckCounts, short: bool) {
     if counts.samples == 0 {
         return;
     }
     println!("rejected samples by failed constraint: {counts}");
     let never = counts.never_met();
-    if !never.is_empty() {
+    if short && !never.is_empty() {
         let names: Vec<&str> = never.iter().map(|c| c.name()).collect();
         // Near the friction at which an object first admits a grasp the disturbance margin
         // is small for every grasp (a regular tetrahedron: 2√2/3·μ − 1/3, under 0.01 up to

@@ -29,7 +29,7 @@ use crate::grasp::Scene;
 use crate::hand::HandConfig;
 use crate::math::{least_aligned_axis, Point3, Real, Vec3};
 use crate::model::Proposer;
-use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig};
+use crate::optimisation::{project_placement, solve_bilevel, solve_ik, RefineConfig, Violations};
 use crate::parallel::ordered_until;
 use crate::pipeline::proposers::{MixPolicy, ProposalSource};
 use crate::viz::foxglove::write_scene;
@@ -258,8 +258,8 @@ pub struct Rejections {
     pub certify: usize,
     /// Certified, but too close to an accepted grasp.
     pub duplicate: usize,
-    /// The constraints the rejected samples failed, by [`Check`]: certification failures,
-    /// and IK failures certified at the IK configuration to say why.
+    /// The constraints the rejected samples failed, by [`Check`]: certification failures on
+    /// every check, IK failures on the groups IK enforces ([`IK_CHECKS`]).
     pub by_check: CheckCounts,
 }
 
@@ -367,19 +367,40 @@ fn contact_points(record: &GraspRecord) -> Vec<Point3> {
         .collect()
 }
 
+/// The certificate's checks that IK's own constraint groups read ([`Violations`]): a sample
+/// IK rejects is counted on these alone. Certifying its configuration to read the others cost
+/// as much as the IK itself (on the lying cracker box 6.0 ms a sample against IK's 9.6 ms).
+const IK_CHECKS: [Check; 4] = [
+    Check::Band,
+    Check::ObjectClearance,
+    Check::TableClearance,
+    Check::SelfCollision,
+];
+
+/// Whether IK's groups `v` fail `check` (one of [`IK_CHECKS`]).
+fn ik_fails(v: &Violations, check: Check) -> bool {
+    match check {
+        Check::Band => v.band,
+        Check::ObjectClearance => v.object,
+        Check::TableClearance => v.table,
+        Check::SelfCollision => v.hand,
+        _ => false,
+    }
+}
+
 /// What refining one placement gave ([`refine_one`]).
 enum Refined {
     /// Projection or IK returned an error.
     Error,
-    /// IK ended with a constraint violated; its configuration's certificate says which (when
-    /// it could be computed).
-    IkFailed(Option<Certificate>),
+    /// IK ended with a constraint violated or its tips out of reach; which of its constraint
+    /// groups fail at its configuration.
+    IkFailed(Violations),
     /// The bilevel step (or, after it, the certificate's set-up) returned an error.
     BilevelError,
     /// The final configuration and its certificate (certified or not), and the seconds spent.
     Finished {
         q: HandConfig,
-        cert: Certificate,
+        cert: Box<Certificate>,
         seconds: Real,
     },
 }
@@ -399,7 +420,7 @@ fn refine_one(
         return Refined::Error;
     };
     if !ik.constraints_hold || ik.abandoned {
-        return Refined::IkFailed(certify(scene, &ik.config, cert_cfg).ok());
+        return Refined::IkFailed(ik.violations);
     }
     let q = if config.bilevel {
         match solve_bilevel(scene, &ik.config, &ik.targets, &config.refine) {
@@ -414,7 +435,7 @@ fn refine_one(
     match certify(scene, &q, cert_cfg) {
         Ok(cert) => Refined::Finished {
             q,
-            cert,
+            cert: Box::new(cert),
             seconds: start.elapsed().as_secs_f64(),
         },
         Err(_) if config.bilevel => Refined::BilevelError,
@@ -576,11 +597,11 @@ pub fn plan_sources(
                     progress(grasps.len(), z_samples);
                     return ControlFlow::Continue(());
                 }
-                Refined::IkFailed(cert) => {
+                Refined::IkFailed(violations) => {
                     rejections.ik += 1;
-                    if let Some(cert) = cert {
-                        rejections.by_check.add(&cert);
-                    }
+                    rejections
+                        .by_check
+                        .add_checks(&IK_CHECKS, |c| ik_fails(&violations, c));
                     progress(grasps.len(), z_samples);
                     return ControlFlow::Continue(());
                 }
@@ -592,7 +613,7 @@ pub fn plan_sources(
                 }
                 Refined::Finished { q, cert, seconds } => {
                     bl_run += usize::from(config.bilevel);
-                    (q, cert, seconds)
+                    (q, *cert, seconds)
                 }
             };
             if !cert.certified {
