@@ -369,7 +369,7 @@ fn contact_points(record: &GraspRecord) -> Vec<Point3> {
 
 /// The certificate's checks that IK's own constraint groups read ([`Violations`]): a sample
 /// IK rejects is counted on these alone. Certifying its configuration to read the others cost
-/// as much as the IK itself (on the lying cracker box 6.0 ms a sample against IK's 9.6 ms).
+/// 6.0 ms a sample on the lying cracker box, against 9.5 ms for its IK.
 const IK_CHECKS: [Check; 4] = [
     Check::Band,
     Check::ObjectClearance,
