@@ -486,7 +486,19 @@ impl HandCollider {
         s: usize,
         gradient: bool,
     ) -> ShapeClearance {
-        let pose = self.shape_pose(kin, s);
+        self.table_clearance_at(model, kin, s, &self.shape_pose(kin, s), gradient)
+    }
+
+    /// [`HandCollider::table_clearance_with`] with shape `s` at `pose` ([`HandCollider::shape_pose`]).
+    pub(crate) fn table_clearance_at(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        s: usize,
+        pose: &Iso3,
+        gradient: bool,
+    ) -> ShapeClearance {
+        let pose = *pose;
         let h = self.config.table_height;
         let (low, reach) = match self.shapes[s].geometry {
             CollisionGeometry::Sphere { radius } => (Point3::from(pose.translation.vector), radius),
@@ -563,11 +575,25 @@ impl HandCollider {
         s: usize,
         gradient: bool,
     ) -> Option<ShapeClearance> {
+        self.object_clearance_at(model, kin, object, s, &self.shape_pose(kin, s), gradient)
+    }
+
+    /// [`HandCollider::object_clearance_with`] with shape `s` at `pose`
+    /// ([`HandCollider::shape_pose`]).
+    pub(crate) fn object_clearance_at(
+        &self,
+        model: &HandModel,
+        kin: &Kinematics,
+        object: &ObjectCollider,
+        s: usize,
+        pose: &Iso3,
+        gradient: bool,
+    ) -> Option<ShapeClearance> {
         let shape = &self.shapes[s];
         if shape.planner_tip.is_some() {
             return None;
         }
-        let pose = self.shape_pose(kin, s);
+        let pose = *pose;
         let center = Point3::from(pose.translation.vector);
         let half_extents = match shape.geometry {
             CollisionGeometry::Sphere { radius } => {

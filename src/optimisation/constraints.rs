@@ -230,16 +230,20 @@ pub(crate) fn push_constraints(
             DVector::zeros(0)
         }
     };
+    // Each shape's pose once, for its object and table tests and its self-collision pairs.
+    let poses: Vec<Iso3> = (0..collider.shapes.len())
+        .map(|k| collider.shape_pose(kin, k))
+        .collect();
     for (k, shape) in collider.shapes.iter().enumerate() {
         // Cheap lower bounds first: a shape whose bound clears the margin adds no hinge, so
         // its exact clearance (and Jacobian) is never computed.
-        let pose = collider.shape_pose(kin, k);
+        let pose = poses[k];
         let center = pose.translation.vector;
         let bound = shape.bounding_radius();
         let table_bound = center.z - bound - collider.config.table_height;
         let object_bound =
             (Point3::from(center) - scene.com_world).norm() - scene.object_radius - bound;
-        let mut entries = Vec::with_capacity(2);
+        let mut entries: [Option<ShapeClearance>; 2] = [None, None];
         if object_bound < reach {
             // A pad's distance enters its press hinge at any value, so it is always measured.
             let remembered = shape.pad_of.is_none()
@@ -251,25 +255,26 @@ pub(crate) fn push_constraints(
                     m.skipped += 1;
                 }
             } else {
-                let c = collider.object_clearance_with(
+                let c = collider.object_clearance_at(
                     scene.model,
                     kin,
                     scene.solver_object_collider(),
                     k,
+                    &pose,
                     false,
                 );
                 if let (Some(m), Some(c)) = (memory.as_mut(), &c) {
                     m.remember(k, pose, c.distance);
                 }
-                entries.extend(c);
+                entries[0] = c;
             }
         }
         if table_bound < reach {
-            entries.push(collider.table_clearance_with(scene.model, kin, k, false));
+            entries[1] = Some(collider.table_clearance_at(scene.model, kin, k, &pose, false));
         }
         // A planner tip's pad may press into the object as deep as its sphere may.
         let pad_floor = shape.pad_of.map(|t| lo - scene.model.fingertips[t].radius);
-        for c in entries {
+        for c in entries.into_iter().flatten() {
             let floor = match (c.obstacle, pad_floor) {
                 (Obstacle::Object, Some(f)) => f,
                 _ => config.clearance_margin,
@@ -306,7 +311,7 @@ pub(crate) fn push_constraints(
     // reach (each shape's points move at most its own motion bound).
     let (model, pairs) = (scene.model, &scene.self_collision.pairs);
     for (k, &(a, b)) in pairs.iter().enumerate() {
-        let (pa, pb) = (collider.shape_pose(kin, a), collider.shape_pose(kin, b));
+        let (pa, pb) = (poses[a], poses[b]);
         if ball_gap(collider, a, b, &pa, &pb) >= reach {
             continue;
         }
