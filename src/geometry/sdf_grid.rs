@@ -325,7 +325,9 @@ impl SdfGrid {
     }
 
     /// D̃ at `p`, with the lower bound outside the grid: [`SdfGrid::value_and_gradient`]'s
-    /// value by the same arithmetic, so the two agree to the bit.
+    /// value by the same arithmetic, so the two agree to the bit. Written out twice: a shared
+    /// cell-reading helper returning the eight nodes made the lying cracker box's refinement
+    /// 7 % slower.
     pub fn value(&self, p: &Point3) -> Real {
         let ([x, y, z], t) = match self.locate(p) {
             Ok(cell) => cell,
