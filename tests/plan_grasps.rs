@@ -103,6 +103,14 @@ fn rejects_resamples_keeps_distinct_certified_grasps_and_reports_the_run() {
     assert_eq!(j["rejections"]["errors"].as_u64().unwrap(), 1);
     let by_check = j["rejections"]["by_check"].as_object().unwrap();
     assert_eq!(by_check.len(), 10, "every check named");
+    // Every rejected sample is read on the band; only those IK solved on the wrench.
+    let evaluated = &j["rejections"]["by_check_evaluated"];
+    let rejected = report.rejections.ik + report.rejections.certify;
+    assert_eq!(evaluated["band"].as_u64().unwrap() as usize, rejected);
+    assert_eq!(
+        evaluated["wrench"].as_u64().unwrap() as usize,
+        report.rejections.certify
+    );
     let per = j["per_grasp"].as_array().unwrap();
     assert_eq!(per.len(), report.grasps.len());
     let samples: u64 = per.iter().map(|g| g["samples"].as_u64().unwrap()).sum();

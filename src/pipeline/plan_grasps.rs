@@ -292,7 +292,9 @@ pub struct PlanReport {
 impl PlanReport {
     /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
     /// (wall), `budget_exhausted` and `saturated` (fewer than N distinct grasps, and why),
-    /// `rejections` (by kind and by failed constraint), `sources` (per proposer:
+    /// `rejections` (by kind, by failed constraint in `by_check` and, in `by_check_evaluated`,
+    /// on how many rejected samples each was evaluated: IK failures only on [`IK_CHECKS`]),
+    /// `sources` (per proposer:
     /// `samples`, `certified`, and `drawn`: placements drawn, a screen's rejects included) and per grasp its `source`, `seconds` (refinement time of the
     /// samples since the previous accepted grasp, [`PlannedGrasp::seconds`]), `samples` (drawn since then) and `proposal_distance_cm`: the mean
     /// over the fingers of the distance from the proposed position to the final contact.
@@ -301,6 +303,10 @@ impl PlanReport {
         let by_check: serde_json::Map<String, serde_json::Value> = Check::ALL
             .iter()
             .map(|c| (c.name().to_string(), r.by_check.get(*c).into()))
+            .collect();
+        let evaluated: serde_json::Map<String, serde_json::Value> = Check::ALL
+            .iter()
+            .map(|c| (c.name().to_string(), r.by_check.evaluated(*c).into()))
             .collect();
         let per_grasp: Vec<serde_json::Value> = self
             .grasps
@@ -351,6 +357,7 @@ impl PlanReport {
                 "certify": r.certify,
                 "duplicate": r.duplicate,
                 "by_check": by_check,
+                "by_check_evaluated": evaluated,
             },
             "sources": sources,
             "per_grasp": per_grasp,
