@@ -359,7 +359,7 @@ fn main() {
         let setup = Instant::now();
         let scene = Scene::new(&hand, object, poses[0].body_to_world);
         let _ = observed_cloud(&scene, 2048, 0).unwrap();
-        let _ = scene.solver_object_collider();
+        scene.prepare();
         let setup = setup.elapsed().as_secs_f64();
         for s in 0..seeds {
             let config = PlanConfig {
@@ -383,7 +383,7 @@ fn main() {
             let setup = Instant::now();
             let scene = Scene::new(&hand, &object, Iso3::identity());
             let _ = observed_cloud(&scene, 2048, 0).unwrap();
-            let _ = scene.solver_object_collider();
+            scene.prepare();
             let setup = setup.elapsed().as_secs_f64();
             for s in 0..seeds {
                 let config = PlanConfig {

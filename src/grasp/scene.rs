@@ -140,6 +140,16 @@ impl<'a> Scene<'a> {
             .as_ref()
     }
 
+    /// Builds now what the solvers and the certificate otherwise build on first use: the
+    /// solvers' collider with its grid ([`Scene::solver_object_collider`]) and the
+    /// certificate's screened exact collider with the mesh's boundary test
+    /// ([`Scene::exact_object_collider`]; 6.6 ms on the cracker box scan, which the first
+    /// certified sample of a run paid before). A set-up is then timed apart from the samples.
+    pub fn prepare(&self) {
+        let _ = self.solver_object_collider();
+        let _ = self.exact_object_collider();
+    }
+
     /// The exact object collider, screened by the solvers' grid of its field
     /// ([`ObjectCollider::with_screen`]: the same answers below the margin, far fewer exact
     /// queries) when the mesh has no boundary ([`is_boundary_free`]), so that its signed

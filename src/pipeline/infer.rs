@@ -341,13 +341,13 @@ fn run_plan(
     outputs: &PlanOutputs,
 ) -> Result<PlanReport, InferError> {
     let choice = sources.choice;
-    // The solvers' collider (for a mesh with its signed-distance grid) is built once, on
-    // first use; built here, its time is reported apart from the planning's, as
-    // `cargo bench --bench infer` reports it.
+    // The solvers' collider (for a mesh with its signed-distance grid) and the certificate's
+    // are built once, on first use; built here, their time is reported apart from the
+    // planning's, as `cargo bench --bench infer` reports it.
     let setup = std::time::Instant::now();
-    let _ = scene.solver_object_collider();
+    scene.prepare();
     println!(
-        "scene set-up (the solvers' collider of the object, with its signed-distance grid for a mesh): {:.2} s",
+        "scene set-up (the solvers' and the certificate's colliders of the object, with the signed-distance grid for a mesh): {:.2} s",
         setup.elapsed().as_secs_f64()
     );
     let model = match choice {
