@@ -489,7 +489,8 @@ impl HandCollider {
         self.table_clearance_at(model, kin, s, &self.shape_pose(kin, s), gradient)
     }
 
-    /// [`HandCollider::table_clearance_with`] with shape `s` at `pose` ([`HandCollider::shape_pose`]).
+    /// [`HandCollider::table_clearance_with`] with shape `s` at `pose`
+    /// ([`HandCollider::shape_pose`]).
     pub(crate) fn table_clearance_at(
         &self,
         model: &HandModel,

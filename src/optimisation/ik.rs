@@ -449,8 +449,8 @@ const PHASE2_SEEDS: usize = 5;
 /// coarser than the solvers' 3 mm. Phase 1 ignores collisions, so its results mostly leave
 /// links deep in the object, whose deepest probe is a box corner (every edge's ends are
 /// probed at any spacing); the score only ranks the basins. On the lying cracker box
-/// (`infer --seed 0` … `3`) 38 of 40 grasps came out the same as with 3 mm, the same samples
-/// certified, and the scores took 1.2 % of the refinement time instead of about 10 %.
+/// (`infer --seed 0` … `3`) 38 of 40 grasps came out the same as with 3 mm; over seeds 0–7
+/// the same 173 samples, and the refinement took 11 % less CPU (2978 against 3364 ms).
 const RANK_PROBE_SPACING: Real = 0.01;
 
 /// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
