@@ -453,13 +453,19 @@ const PHASE2_SEEDS: usize = 5;
 /// the same 173 samples, and the refinement took 11 % less CPU (2978 against 3364 ms).
 const RANK_PROBE_SPACING: Real = 0.01;
 
-/// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
-/// [`values_only`] collider.
-fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &HandConfig) -> Real {
+/// The band and clearance hinges at `q` without a memory: their rows, which groups fail, and
+/// the tips' contacts; `scorer` is a [`values_only`] collider. [`violation`] and [`assess`]
+/// read them.
+fn hinges(
+    scene: &Scene,
+    scorer: &HandCollider,
+    config: &RefineConfig,
+    q: &HandConfig,
+) -> (Rows, Violations, Vec<TipContact>) {
     let kin = Kinematics::new(scene.model, q);
     let (tcs, jacs) = tip_values(scene, &kin);
     let mut rows = Rows::default();
-    push_constraints(
+    let violated = push_constraints(
         scene,
         scorer,
         config,
@@ -470,6 +476,13 @@ fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &Ha
         &mut rows,
         None,
     );
+    (rows, violated, tcs)
+}
+
+/// Σ of the squared band and clearance hinges at `q` (0 when they all hold); `scorer` is a
+/// [`values_only`] collider.
+fn violation(scene: &Scene, scorer: &HandCollider, config: &RefineConfig, q: &HandConfig) -> Real {
+    let (rows, _, _) = hinges(scene, scorer, config, q);
     rows.values.iter().map(|v| v * v).sum()
 }
 
@@ -483,14 +496,11 @@ fn assess(
     targets: &[Point3],
     normals: &[Vec3],
 ) -> (Violations, Real) {
-    let kin = Kinematics::new(scene.model, q);
-    let (tcs, jacs) = tip_values(scene, &kin);
-    let mut rows = Rows::default();
-    let band = config.ik_band;
-    let violated = push_constraints(
-        scene, scorer, config, &kin, &tcs, &jacs, band, &mut rows, None,
-    );
-    (violated, position_error(&tcs, targets, normals, band))
+    let (_, violated, tcs) = hinges(scene, scorer, config, q);
+    (
+        violated,
+        position_error(&tcs, targets, normals, config.ik_band),
+    )
 }
 
 /// Phase 1 of [`solve_ik`] for one placement: every wrist seed solved for reach (forward
