@@ -111,7 +111,7 @@ fn spread_placements_certify_after_the_bilevel_step() {
         let c = recompute(&scene, &b.config, &config);
         eprintln!(
             "offset {offset}: ik seed {} ok {} err {:.4} {:.2} ms ({} evals) | bilevel J {:.2e} conv {} {:.2} ms ({} it, {} evals) | recomputed band {} clr {:.4} lim {:.1e} J {:.2e}",
-            out.ik.seed, out.ik.constraints_hold, out.ik.position_error, 1e3 * out.ik.seconds(), out.ik.evaluations(),
+            out.ik.seed, out.ik.constraints_hold(), out.ik.position_error, 1e3 * out.ik.seconds(), out.ik.evaluations(),
             b.j, b.stats.converged, 1e3 * b.stats.seconds, b.stats.iterations, b.stats.evaluations,
             c.band_ok, c.clearance, c.limits, c.j
         );
@@ -151,7 +151,7 @@ fn ik_alone_reaches_band_and_clearances_and_is_deterministic() {
         let projected = project_placement(&scene, &p).unwrap();
         let ik = solve_ik(&scene, &projected, &config).unwrap();
         let c = recompute(&scene, &ik.config, &config);
-        assert!(ik.constraints_hold);
+        assert!(ik.constraints_hold());
         assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0);
         assert!(held_unchanged(&model, &ik.config));
         let again = solve_ik(&scene, &projected, &config).unwrap();
@@ -209,12 +209,12 @@ fn ik_reaches_the_targets_and_the_bilevel_step_certifies() {
             .fold(0.0, Real::max);
         eprintln!(
             "offset {offset}: ik seed {} ok {} err {:.4} (3-D {full:.4}) {:.1} ms ({} evals) | J {:.2e} band {} clr {:.4} pass {pass}",
-            out.ik.seed, out.ik.constraints_hold, out.ik.position_error, 1e3 * out.ik.seconds(),
+            out.ik.seed, out.ik.constraints_hold(), out.ik.position_error, 1e3 * out.ik.seconds(),
             out.ik.evaluations(), c.j, c.band_ok, c.clearance
         );
         // IK's own rule: every tip within 2 mm of its target in the tangent plane (the band
         // bounds the normal part, so in 3-D within 2 mm plus the band's half-width).
-        assert!(out.ik.constraints_hold);
+        assert!(out.ik.constraints_hold());
         assert!(out.ik.position_error <= config.ik_position_tolerance);
         let (lo, hi) = config.band(&scene);
         assert!(
@@ -288,7 +288,7 @@ fn ik_without_the_band_is_collision_free_and_near_the_targets() {
     let p = ring(&scene, [40.0, 160.0, 280.0]);
     let out = refine(&scene, &p, &config, false).unwrap();
     assert!(out.bilevel.is_none());
-    assert!(out.ik.constraints_hold);
+    assert!(out.ik.constraints_hold());
     let c = recompute(&scene, &out.ik.config, &config);
     assert!(
         c.clearance >= config.clearance_margin - config.tolerance - 1e-3,
@@ -362,7 +362,7 @@ fn ik_accepts_the_first_held_basin_unless_told_to_seek_the_targets() {
     let held = RefineConfig::default();
     assert!(held.ik_accept_held);
     let first = solve_ik(&scene, &placement, &held).unwrap();
-    assert!(first.constraints_hold && !first.abandoned);
+    assert!(first.constraints_hold() && !first.abandoned);
     assert!(
         first.position_error > held.ik_position_tolerance,
         "{}",
@@ -376,7 +376,7 @@ fn ik_accepts_the_first_held_basin_unless_told_to_seek_the_targets() {
         ..RefineConfig::default()
     };
     let closest = solve_ik(&scene, &placement, &seek).unwrap();
-    assert!(closest.constraints_hold);
+    assert!(closest.constraints_hold());
     assert!(
         closest.position_error <= first.position_error,
         "{} against {}",
@@ -408,7 +408,7 @@ fn a_warm_start_from_a_neighbouring_solution_reaches_a_moved_placement_cheaply()
         &config,
     )
     .unwrap();
-    assert!(cold.constraints_hold);
+    assert!(cold.constraints_hold());
     // The index contact moved by 20° (1.4 cm on the 4 cm ring).
     let moved = project_placement(&scene, &ring(&scene, [0.0, 140.0, 240.0])).unwrap();
     let warm = reach_from(&scene, &moved, &config, &cold.config)
@@ -416,7 +416,7 @@ fn a_warm_start_from_a_neighbouring_solution_reaches_a_moved_placement_cheaply()
         .finish(&scene, &config)
         .unwrap();
     let c = recompute(&scene, &warm.config, &config);
-    assert!(warm.constraints_hold, "{warm:?}");
+    assert!(warm.constraints_hold(), "{warm:?}");
     assert!(warm.position_error <= config.ik_position_tolerance);
     assert!(c.band_ok && c.clearance >= 0.0 && c.limits == 0.0);
     assert!(held_unchanged(&model, &warm.config));

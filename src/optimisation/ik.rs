@@ -78,9 +78,8 @@ pub struct IkOutcome {
     pub targets: Vec<Point3>,
     /// Index of the chosen seed in [`wrist_seeds`].
     pub seed: usize,
-    /// The band and clearance constraints hold at q′ (solver's view; certify separately).
-    pub constraints_hold: bool,
-    /// Which constraint groups fail at q′ (solver's view): why IK rejects a placement.
+    /// Which constraint groups fail at q′ (solver's view; certify separately): why IK
+    /// rejects a placement.
     pub violations: Violations,
     /// maxᵢ ‖Kᵢ(q′) − tᵢ‖, metres.
     pub position_error: Real,
@@ -92,6 +91,11 @@ pub struct IkOutcome {
 }
 
 impl IkOutcome {
+    /// The band and clearance constraints hold at q′ (solver's view; certify separately).
+    pub fn constraints_hold(&self) -> bool {
+        self.violations.hold()
+    }
+
     /// Total seconds over all seeds.
     pub fn seconds(&self) -> Real {
         self.attempts.iter().map(|a| a.seconds).sum()
@@ -848,7 +852,6 @@ impl Reach {
             config: config_q,
             targets,
             seed,
-            constraints_hold: violations.hold(),
             violations,
             position_error,
             attempts,

@@ -426,7 +426,7 @@ fn refine_one(
     else {
         return Refined::Error;
     };
-    if !ik.constraints_hold || ik.abandoned {
+    if !ik.constraints_hold() || ik.abandoned {
         return Refined::IkFailed(ik.violations);
     }
     let q = if config.bilevel {

@@ -367,7 +367,7 @@ fn run_attempt(
     stats: &mut UnitStats,
 ) -> crate::Result<Option<(Certificate, HandConfig)>> {
     let ik = reach.finish(scene, refine)?;
-    if !(ik.constraints_hold && ik.position_error <= refine.ik_position_tolerance) {
+    if !(ik.constraints_hold() && ik.position_error <= refine.ik_position_tolerance) {
         tracing::debug!("attempt {a:?}: IK failed");
         return Ok(None);
     }
