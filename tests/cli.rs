@@ -2,6 +2,10 @@
 
 use std::process::Command;
 
+/// The store of derived data the binaries use here (not the user's cache folder).
+const CACHE: &str = concat!(env!("CARGO_TARGET_TMPDIR"), "/derived-cache");
+use dexgrasp::geometry::cache::CACHE_ENV;
+
 /// Runs `bin` with `args`: exit code (-1 when killed by a signal), stdout, stderr.
 fn run(bin: &str, args: &[&str]) -> (i32, String, String) {
     let exe = match bin {
@@ -10,7 +14,11 @@ fn run(bin: &str, args: &[&str]) -> (i32, String, String) {
         "view" => env!("CARGO_BIN_EXE_view"),
         _ => env!("CARGO_BIN_EXE_gen_dataset"),
     };
-    let out = Command::new(exe).args(args).output().expect("binary runs");
+    let out = Command::new(exe)
+        .args(args)
+        .env(CACHE_ENV, CACHE)
+        .output()
+        .expect("binary runs");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -448,4 +456,56 @@ fn negative_contacts_parse_and_exit_codes_say_what_happened() {
         ],
     );
     assert!(code == 0 || code == 3, "{code} {err}");
+}
+
+/// A second run on the same mesh reads the set-up's grid and samples back from the store and
+/// plans the very same grasps; `--no-cache` plans them too and stores nothing.
+#[test]
+fn a_second_run_reads_the_set_up_back_and_plans_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let c = cache.to_str().unwrap();
+    let go = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "--object",
+            "009_gelatin_box",
+            "--grasps",
+            "3",
+            "--proposer",
+            "analytic",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (code, stdout, err) = run("infer", &args);
+        assert_eq!(code, 0, "{stdout}{err}");
+        let grasps = dexgrasp::grasp::json::read(&out).unwrap().grasps;
+        // Everything but the time each took.
+        let plans: Vec<String> = grasps
+            .iter()
+            .map(|g| format!("{:?} {:?} {:?}", g.wrist, g.joints, g.contacts))
+            .collect();
+        (stdout, plans)
+    };
+    let (first, a) = go("a.json", &["--cache-dir", c]);
+    assert!(first.contains(&format!("stored in {c}")), "{first}");
+    let mut names: Vec<String> = std::fs::read_dir(&cache)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 2, "{names:?}");
+    assert!(names[0].starts_with("grid-") && names[1].starts_with("samples-"));
+    let (second, b) = go("b.json", &["--cache-dir", c]);
+    assert!(second.contains(&format!("read back from {c}")), "{second}");
+    assert_eq!(a, b);
+    let (third, nc) = go("c.json", &["--no-cache"]);
+    assert!(
+        !third.contains("stored in") && !third.contains("read back"),
+        "{third}"
+    );
+    assert_eq!(a, nc);
+    let (code, _, err) = run("infer", &["--no-cache", "--cache-dir", c]);
+    assert_eq!(code, 2, "{err}");
 }

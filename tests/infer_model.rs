@@ -16,6 +16,10 @@ use std::process::Command;
 fn infer(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_infer"))
         .args(args)
+        .env(
+            dexgrasp::geometry::cache::CACHE_ENV,
+            concat!(env!("CARGO_TARGET_TMPDIR"), "/derived-cache"),
+        )
         .output()
         .unwrap();
     (

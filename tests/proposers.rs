@@ -193,6 +193,10 @@ fn infer_exiting_with(code: i32, args: &[&str]) -> (String, serde_json::Value) {
         .args(args)
         .args(["--out", out.to_str().unwrap()])
         .args(["--report", report.to_str().unwrap()])
+        .env(
+            dexgrasp::geometry::cache::CACHE_ENV,
+            concat!(env!("CARGO_TARGET_TMPDIR"), "/derived-cache"),
+        )
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();

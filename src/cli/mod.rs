@@ -6,6 +6,7 @@ pub mod infer;
 pub mod train;
 pub mod view;
 
+use crate::geometry::cache::DerivedCache;
 use crate::geometry::object::{Object, ObjectError};
 use crate::grasp::certify::{
     CertifyOptions, DEFAULT_FRICTION, DEFAULT_GRIP_FORCE, DEFAULT_MIN_MARGIN,
@@ -14,6 +15,7 @@ use crate::hand::{HandError, HandModel};
 use crate::math::Real;
 use clap::Args;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Which object to grasp.
 #[derive(Args, Debug, Clone)]
@@ -54,6 +56,17 @@ pub struct ObjectArgs {
     /// taken as one view when 90 % of them face that point, else as a whole surface.
     #[arg(long, value_name = "X Y Z", requires = "cloud", value_parser = parse_camera, allow_hyphen_values = true)]
     pub camera: Option<crate::math::Point3>,
+    /// Folder where the set-up keeps what it derives from a mesh alone (the solvers'
+    /// signed-distance grid and the clearance tests' surface samples, about 6 MB for a
+    /// scan), so that a later run on the same mesh reads them back in milliseconds instead
+    /// of building them for about a second. Entries are checked when read and the oldest
+    /// removed beyond 1 GiB. Default: $DEXGRASP_CACHE, else `dexgrasp` in the platform's
+    /// cache folder (~/.cache/dexgrasp on Linux).
+    #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
+    pub cache_dir: Option<PathBuf>,
+    /// Build the grid and the samples on every run and keep nothing (as DEXGRASP_CACHE=off).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// A `value_parser` for a camera position "x y z": three finite numbers, metres (commas
@@ -75,8 +88,28 @@ pub fn parse_camera(s: &str) -> Result<crate::math::Point3, FlagValueError> {
 }
 
 impl ObjectArgs {
-    /// Loads the selected object.
+    /// Loads the selected object, with the store of [`ObjectArgs::cache`].
     pub fn load(&self) -> Result<Object, ObjectError> {
+        let object = self.load_object()?;
+        Ok(match self.cache() {
+            Some(cache) => object.with_derived_cache(Arc::new(cache)),
+            None => object,
+        })
+    }
+
+    /// The store of derived data these flags ask for: --cache-dir, else none with
+    /// --no-cache, else [`DerivedCache::default_dir`].
+    pub fn cache(&self) -> Option<DerivedCache> {
+        if self.no_cache {
+            return None;
+        }
+        self.cache_dir
+            .clone()
+            .or_else(DerivedCache::default_dir)
+            .map(DerivedCache::new)
+    }
+
+    fn load_object(&self) -> Result<Object, ObjectError> {
         match (&self.mesh, &self.cloud) {
             (Some(path), _) => Object::from_file(path, self.scale, self.mass),
             (None, Some(path)) => {

@@ -1,6 +1,7 @@
 //! Object geometry: meshes, point clouds, the YCB catalogue, signed distance, surface
 //! sampling, rest poses, and the stable contact normal over a pad's patch ([`patch`]).
 
+pub mod cache;
 pub mod camera;
 pub mod catalogue;
 pub mod cloud;

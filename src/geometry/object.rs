@@ -17,6 +17,7 @@
 //! a closed mesh the hand must stay out of, with the observed points kept in
 //! [`Object::observed`] for the contacts must lie on them.
 
+use super::cache::DerivedCache;
 use super::catalogue::{find, CatalogueError};
 use super::cloud::reconstruct::reconstruct;
 use super::cloud::shadow::{
@@ -107,6 +108,9 @@ pub(crate) struct Derived {
     /// Whether the mesh has no boundary ([`crate::geometry::topology::is_boundary_free`]), so
     /// that its signed distance is 1-Lipschitz everywhere.
     pub(crate) boundary_free: OnceLock<bool>,
+    /// Where the solvers' grid and the surface samples are kept between runs
+    /// ([`Object::with_derived_cache`]); `None`: built every time.
+    pub(crate) cache: Option<Arc<DerivedCache>>,
 }
 
 impl Derived {
@@ -206,6 +210,23 @@ impl Object {
             .solver_grid
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = None;
+    }
+
+    /// The same object, keeping what its scenes derive from the mesh alone (the solvers'
+    /// grid and the clearance tests' surface samples) in `cache` and reading it back from
+    /// there on later runs ([`crate::geometry::cache`]). Only an object whose signed distance
+    /// is its mesh's is stored; a cloud's fitted surface is built every time.
+    pub fn with_derived_cache(mut self, cache: Arc<DerivedCache>) -> Self {
+        self.derived.cache = Some(cache);
+        self
+    }
+
+    /// The store given to [`Object::with_derived_cache`], when it applies to this object.
+    pub fn derived_cache(&self) -> Option<&DerivedCache> {
+        self.derived
+            .cache
+            .as_deref()
+            .filter(|_| self.sdf.mesh().is_some() && !self.mesh.faces.is_empty())
     }
 }
 

@@ -57,7 +57,7 @@ pub enum SampleError {
 /// Most candidates [`sample_poisson_disk`] draws; a smaller spacing thins coverage.
 pub const MAX_POISSON_CANDIDATES: usize = 4_000_000;
 /// Candidates per `r²` of area in [`sample_poisson_disk`].
-const CANDIDATE_DENSITY: Real = 30.0;
+pub const CANDIDATE_DENSITY: Real = 30.0;
 /// Candidates per output point in [`sample_poisson_count`].
 const ELIMINATION_RATIO: usize = 5;
 

@@ -68,6 +68,14 @@ pub enum SdfGridError {
         /// The limit.
         max: usize,
     },
+    /// Stored node values do not fill the grid.
+    #[error("signed-distance grid: {got} node values for a grid of {expected} nodes")]
+    WrongCount {
+        /// Values given.
+        got: usize,
+        /// Nodes of the grid.
+        expected: usize,
+    },
     /// The field returned a non-finite value at a node.
     #[error("signed-distance grid: the field is not finite at node ({x}, {y}, {z}) m")]
     NonFinite {
@@ -84,8 +92,13 @@ pub enum SdfGridError {
 /// bound of it (module docs, "Far from the surface"), metres.
 pub const EXACT_BAND: Real = 0.02;
 
+/// Bumped whenever [`SdfGrid::build`] would store other node values for the same field and
+/// parameters (a new band, pass or rounding), so that grids kept on disk by
+/// [`crate::geometry::cache`] from an earlier build are not read back.
+pub const BUILD_VERSION: u32 = 1;
+
 /// The first pass samples every `COARSE`-th node along each axis.
-const COARSE: usize = 4;
+pub(crate) const COARSE: usize = 4;
 
 /// Largest grid accepted (16 M nodes, 64 MiB of `f32`).
 pub const MAX_NODES: usize = 1 << 24;
@@ -120,33 +133,7 @@ impl SdfGrid {
         pad: Real,
         spacing: Real,
     ) -> Result<Self, SdfGridError> {
-        for (name, value) in [("spacing", spacing), ("pad", pad)] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(SdfGridError::BadLength { name, value });
-            }
-        }
-        if !(lo
-            .coords
-            .iter()
-            .chain(hi.coords.iter())
-            .all(|x| x.is_finite()))
-            || (0..3).any(|a| lo[a] > hi[a])
-        {
-            return Err(SdfGridError::BadBounds);
-        }
-        let origin = lo - Vec3::repeat(pad);
-        let extent = hi - lo + Vec3::repeat(2.0 * pad);
-        let dims = [0, 1, 2].map(|a| (extent[a] / spacing).ceil() as usize + 1);
-        let nodes = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
-        let nodes = match nodes {
-            Some(n) if n <= MAX_NODES => n,
-            n => {
-                return Err(SdfGridError::TooLarge {
-                    nodes: n.unwrap_or(usize::MAX),
-                    max: MAX_NODES,
-                })
-            }
-        };
+        let (origin, dims, nodes) = Self::layout(lo, hi, pad, spacing)?;
         let position =
             |n: [usize; 3]| origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing;
         let node = |i: usize| position(node_indices(i, dims));
@@ -226,6 +213,122 @@ impl SdfGrid {
                 z: p.z,
             });
         }
+        Ok(Self::assemble(origin, spacing, dims, values))
+    }
+
+    /// The grid [`SdfGrid::build`] gives for `lo`, `hi`, `pad` and `spacing`, with its node
+    /// values (x fastest) read back from storage ([`crate::geometry::cache`]); an error when
+    /// their count differs from the grid's or one is not finite.
+    pub(crate) fn from_values(
+        lo: Point3,
+        hi: Point3,
+        pad: Real,
+        spacing: Real,
+        values: Vec<f32>,
+    ) -> Result<Self, SdfGridError> {
+        let (origin, dims, nodes) = Self::layout(lo, hi, pad, spacing)?;
+        if values.len() != nodes {
+            return Err(SdfGridError::WrongCount {
+                got: values.len(),
+                expected: nodes,
+            });
+        }
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let n = node_indices(i, dims);
+            let p = origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing;
+            return Err(SdfGridError::NonFinite {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
+        }
+        Ok(Self::assemble(origin, spacing, dims, values))
+    }
+
+    /// The node values, x fastest then y then z.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// Reads the field again at `checks` nodes spread over the grid (a fixed pseudo-random
+    /// choice) and at as many nodes of the first pass, and returns the first that disagrees
+    /// with what [`SdfGrid::build`] stores there: the first pass's nodes and every node within
+    /// [`EXACT_BAND`] of the surface hold the field's value to the bit, the others at most it.
+    /// A grid read back from storage is checked so before it is used.
+    pub fn disagreement(&self, field: &dyn SignedDistanceField, checks: usize) -> Option<String> {
+        let dims = self.dims;
+        let nodes = self.values.len();
+        let position = |n: [usize; 3]| {
+            self.origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * self.spacing
+        };
+        let cdims = dims.map(|d| (d - 1).div_ceil(COARSE) + 1);
+        let coarse_nodes = cdims[0] * cdims[1] * cdims[2];
+        // Knuth's multiplicative step: distinct, spread indices without a generator.
+        let pick = |k: usize, n: usize| (k.wrapping_mul(2_654_435_761) ^ (k >> 3)) % n;
+        for k in 0..checks {
+            let c = node_indices(pick(k, coarse_nodes), cdims);
+            let n = [0, 1, 2].map(|a| (c[a] * COARSE).min(dims[a] - 1));
+            let exact = field.query(&position(n)).distance as f32;
+            let stored = self.at(n[0], n[1], n[2]) as f32;
+            if stored.to_bits() != exact.to_bits() {
+                return Some(format!(
+                    "node {n:?} holds {stored} m, the field gives {exact} m"
+                ));
+            }
+            let n = node_indices(pick(k + checks, nodes), dims);
+            let exact = field.query(&position(n)).distance;
+            let stored = self.at(n[0], n[1], n[2]);
+            let agrees = if exact.abs() <= EXACT_BAND {
+                (stored as f32).to_bits() == (exact as f32).to_bits()
+            } else {
+                stored <= (exact as f32) as Real
+            };
+            if !agrees {
+                return Some(format!(
+                    "node {n:?} holds {stored} m, the field gives {exact} m"
+                ));
+            }
+        }
+        None
+    }
+
+    /// The origin, node counts and node total of the grid over `[lo − pad, hi + pad]` at
+    /// `spacing`.
+    fn layout(
+        lo: Point3,
+        hi: Point3,
+        pad: Real,
+        spacing: Real,
+    ) -> Result<(Point3, [usize; 3], usize), SdfGridError> {
+        for (name, value) in [("spacing", spacing), ("pad", pad)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SdfGridError::BadLength { name, value });
+            }
+        }
+        if !(lo
+            .coords
+            .iter()
+            .chain(hi.coords.iter())
+            .all(|x| x.is_finite()))
+            || (0..3).any(|a| lo[a] > hi[a])
+        {
+            return Err(SdfGridError::BadBounds);
+        }
+        let origin = lo - Vec3::repeat(pad);
+        let extent = hi - lo + Vec3::repeat(2.0 * pad);
+        let dims = [0, 1, 2].map(|a| (extent[a] / spacing).ceil() as usize + 1);
+        let nodes = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+        match nodes {
+            Some(n) if n <= MAX_NODES => Ok((origin, dims, n)),
+            n => Err(SdfGridError::TooLarge {
+                nodes: n.unwrap_or(usize::MAX),
+                max: MAX_NODES,
+            }),
+        }
+    }
+
+    /// The grid of finite node `values` laid out as `origin`, `spacing`, `dims`.
+    fn assemble(origin: Point3, spacing: Real, dims: [usize; 3], values: Vec<f32>) -> Self {
         let mut outside_floor = Real::INFINITY;
         for (i, v) in values.iter().enumerate() {
             let on_boundary = node_indices(i, dims)
@@ -242,14 +345,14 @@ impl SdfGrid {
                 (dims[1] - 1) as Real,
                 (dims[2] - 1) as Real,
             ) * spacing;
-        Ok(Self {
+        Self {
             origin,
             spacing,
             dims,
             values,
             outside_floor,
             top,
-        })
+        }
     }
 
     /// Node spacing h, metres.
@@ -614,6 +717,57 @@ mod tests {
         assert!(matches!(
             SdfGrid::build(&ball, lo, hi, 10.0, 1e-4),
             Err(SdfGridError::TooLarge { .. })
+        ));
+    }
+
+    #[test]
+    fn a_grid_read_back_is_the_built_one_and_a_changed_node_is_found() {
+        // A ball far larger than the exact band, so both kinds of node are checked.
+        let ball = SphereField {
+            center: Point3::new(0.001, -0.002, 0.0005),
+            radius: 0.06,
+        };
+        let (lo, hi) = (
+            Point3::new(-0.06, -0.06, -0.06),
+            Point3::new(0.06, 0.06, 0.06),
+        );
+        let built = SdfGrid::build(&ball, lo, hi, 0.01, 0.004).unwrap();
+        assert_eq!(built.disagreement(&ball, 500), None);
+        let back = SdfGrid::from_values(lo, hi, 0.01, 0.004, built.values().to_vec()).unwrap();
+        assert_eq!(back.bounds(), built.bounds());
+        assert_eq!(back.dims(), built.dims());
+        for k in 0..40 {
+            let t = k as Real;
+            let p = Point3::new(
+                0.07 * (0.9 * t).sin(),
+                0.07 * (1.7 * t).cos(),
+                0.05 * (0.4 * t).sin(),
+            );
+            assert_eq!(back.value_and_gradient(&p), built.value_and_gradient(&p));
+            assert_eq!(
+                back.lower_bound(&p).to_bits(),
+                built.lower_bound(&p).to_bits()
+            );
+        }
+        // One first-pass node off by a micrometre, then every node: found.
+        let mut values = built.values().to_vec();
+        values[0] += 1e-6;
+        let one = SdfGrid::from_values(lo, hi, 0.01, 0.004, values).unwrap();
+        // The first check reads the first node.
+        assert!(one.disagreement(&ball, 1).is_some());
+        let raised: Vec<f32> = built.values().iter().map(|v| v + 1e-6).collect();
+        let all = SdfGrid::from_values(lo, hi, 0.01, 0.004, raised).unwrap();
+        assert!(all.disagreement(&ball, 1).is_some());
+        // Values that do not fill the grid, or are not finite.
+        assert!(matches!(
+            SdfGrid::from_values(lo, hi, 0.01, 0.004, vec![0.0; 7]),
+            Err(SdfGridError::WrongCount { got: 7, .. })
+        ));
+        let mut nan = built.values().to_vec();
+        nan[3] = f32::NAN;
+        assert!(matches!(
+            SdfGrid::from_values(lo, hi, 0.01, 0.004, nan),
+            Err(SdfGridError::NonFinite { .. })
         ));
     }
 }

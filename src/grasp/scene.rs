@@ -56,14 +56,28 @@ pub struct Scene<'a> {
 
 impl<'a> Scene<'a> {
     /// Builds the scene. Surface samples for the clearance test are the mesh vertices plus a
-    /// Poisson-disk set at [`SURFACE_SAMPLE_SPACING`] (deterministic).
+    /// Poisson-disk set at [`SURFACE_SAMPLE_SPACING`] (deterministic; read back from the
+    /// object's store when it has one, [`Object::with_derived_cache`]).
     pub fn new(model: &'a HandModel, object: &'a Object, body_to_world: Iso3) -> Self {
         // Body frame, so built once per object and shared by its rest poses.
         let samples = object.derived.surface_samples.get_or_init(|| {
+            let poisson = || {
+                sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0)
+                    .map(|extra| extra.iter().map(|s| s.point).collect())
+                    .unwrap_or_default()
+            };
+            let extra = match object.derived_cache() {
+                Some(cache) => cache.surface_samples(
+                    &object.mesh,
+                    &object.sdf,
+                    SURFACE_SAMPLE_SPACING,
+                    0,
+                    poisson,
+                ),
+                None => poisson(),
+            };
             let mut samples = object.mesh.vertices.clone();
-            if let Ok(extra) = sample_poisson_disk(&object.mesh, SURFACE_SAMPLE_SPACING, None, 0) {
-                samples.extend(extra.iter().map(|s| s.point));
-            }
+            samples.extend(extra);
             Arc::new(samples)
         });
         let object_radius = object
@@ -108,7 +122,8 @@ impl<'a> Scene<'a> {
 
     /// The solvers' grid of this scene's object, built on first use and then held by the
     /// scene (so that [`crate::geometry::object::Object::release_solver_grid`] never takes it
-    /// from a scene in use); `None` when it cannot be built.
+    /// from a scene in use), or read back from the object's store when it has one
+    /// ([`Object::with_derived_cache`]); `None` when it cannot be built.
     fn solver_grid(&self) -> Option<&Arc<SdfGrid>> {
         self.solver_grid
             .get_or_init(|| {
@@ -122,17 +137,31 @@ impl<'a> Scene<'a> {
                         .then(|| mesh.aabb())
                         .flatten()
                         .and_then(|(lo, hi)| {
-                            SdfGrid::build(
-                                &object.sdf,
-                                lo,
-                                hi,
-                                SOLVER_GRID_PAD,
-                                SOLVER_GRID_SPACING,
-                            )
-                            .map_err(|e| {
-                                tracing::warn!("solver grid not built, using the exact field: {e}")
-                            })
-                            .ok()
+                            let build = || {
+                                SdfGrid::build(
+                                    &object.sdf,
+                                    lo,
+                                    hi,
+                                    SOLVER_GRID_PAD,
+                                    SOLVER_GRID_SPACING,
+                                )
+                                .map_err(|e| {
+                                    tracing::warn!(
+                                        "solver grid not built, using the exact field: {e}"
+                                    )
+                                })
+                                .ok()
+                            };
+                            match object.derived_cache() {
+                                Some(cache) => cache.grid(
+                                    mesh,
+                                    &object.sdf,
+                                    SOLVER_GRID_PAD,
+                                    SOLVER_GRID_SPACING,
+                                    build,
+                                ),
+                                None => build(),
+                            }
                         })
                         .map(Arc::new)
                 })

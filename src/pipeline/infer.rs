@@ -9,6 +9,7 @@
 //! grasps file, the Foxglove scene and the pictures, and returns the pipeline's report.
 
 use crate::cli::{describe_hand, describe_object, rest_pose_table};
+use crate::geometry::cache::DerivedCache;
 use crate::geometry::object::Object;
 use crate::geometry::rest_pose::{stable_rest_poses, RestPose, RestPoseConfig, RestPoseError};
 use crate::grasp::certify::{CertifyOptions, CheckCounts};
@@ -322,6 +323,20 @@ fn run_refine(
     Ok(report)
 }
 
+/// What the set-up line says of the store: whether the grid and the samples were read back
+/// from it, stored in it, or could not be stored.
+fn cache_phrase(cache: &DerivedCache) -> String {
+    let stats = cache.stats();
+    let dir = cache.dir().display();
+    if stats.write_failures > 0 {
+        format!("; not stored in {dir} (see the warning; --no-cache builds without it)")
+    } else if stats.misses > 0 {
+        format!("; stored in {dir} for the next run on this mesh (--no-cache: keep nothing)")
+    } else {
+        format!("; grid and surface samples read back from {dir}")
+    }
+}
+
 /// Which proposers a planning run uses.
 #[derive(Clone, Copy, Debug)]
 struct Sources {
@@ -347,8 +362,9 @@ fn run_plan(
     let setup = std::time::Instant::now();
     scene.prepare();
     println!(
-        "scene set-up (the solvers' and the certificate's colliders of the object, with the signed-distance grid for a mesh): {:.2} s",
-        setup.elapsed().as_secs_f64()
+        "scene set-up (the solvers' and the certificate's colliders of the object, with the signed-distance grid for a mesh): {:.2} s{}",
+        setup.elapsed().as_secs_f64(),
+        scene.object.derived_cache().map_or_else(String::new, cache_phrase)
     );
     let model = match choice {
         ProposerChoice::Analytic => None,
