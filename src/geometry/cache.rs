@@ -28,7 +28,8 @@
 //!
 //! # Size
 //! After each write the oldest entries (by modification time, which a read refreshes) are
-//! removed until the folder holds at most [`DerivedCache::limit`] bytes of entries.
+//! removed until the folder holds at most [`DerivedCache::limit`] bytes of entries, and so
+//! are temporary files of writes killed over an hour before. Other files are left alone.
 
 use super::field::SignedDistanceField;
 use super::mesh::Mesh;
@@ -52,6 +53,8 @@ pub const SAMPLES_VERSION: u32 = 1;
 const SPOT_CHECKS: usize = 64;
 /// The environment variable naming the store's folder; `off` (or empty) turns it off.
 pub const CACHE_ENV: &str = "DEXGRASP_CACHE";
+/// Age beyond which a write's temporary file is taken for one whose process was killed.
+const STALE_TEMP: std::time::Duration = std::time::Duration::from_secs(3600);
 /// Default size limit of the store's entries, bytes.
 pub const DEFAULT_LIMIT: u64 = 1 << 30;
 
@@ -253,19 +256,33 @@ impl DerivedCache {
         }
     }
 
-    /// Removes the oldest entries until those left hold at most `limit` bytes.
+    /// Removes the oldest entries until those left hold at most `limit` bytes, and the
+    /// temporary files of writes killed more than [`STALE_TEMP`] ago.
     fn trim(&self) {
         let Ok(dir) = std::fs::read_dir(&self.dir) else {
             return;
         };
-        let mut entries: Vec<(SystemTime, u64, PathBuf)> = dir
-            .filter_map(Result::ok)
-            .filter(|e| is_entry_name(&e.file_name().to_string_lossy()))
-            .filter_map(|e| {
-                let m = e.metadata().ok()?;
-                Some((m.modified().ok()?, m.len(), e.path()))
-            })
-            .collect();
+        let now = SystemTime::now();
+        let mut entries: Vec<(SystemTime, u64, PathBuf)> = Vec::new();
+        for e in dir.filter_map(Result::ok) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some((modified, len)) = e
+                .metadata()
+                .ok()
+                .and_then(|m| Some((m.modified().ok()?, m.len())))
+            else {
+                continue;
+            };
+            if is_entry_name(&name) {
+                entries.push((modified, len, e.path()));
+            } else if is_temp_name(&name)
+                && now
+                    .duration_since(modified)
+                    .is_ok_and(|age| age > STALE_TEMP)
+            {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
         let mut total: u64 = entries.iter().map(|e| e.1).sum();
         entries.sort();
         for (_, len, path) in entries {
@@ -277,6 +294,15 @@ impl DerivedCache {
             }
         }
     }
+}
+
+/// Whether `name` is the temporary file of an entry's write (`.NAME.PID.N.tmp`,
+/// [`crate::atomic_file::temp_path_beside`]).
+fn is_temp_name(name: &str) -> bool {
+    name.strip_prefix('.')
+        .and_then(|n| n.strip_suffix(".tmp"))
+        .and_then(|n| n.split_once(".bin."))
+        .is_some_and(|(entry, _)| is_entry_name(&format!("{entry}.bin")))
 }
 
 /// Whether `name` is an entry's file name (`grid-` or `samples-`, 32 hex digits, `.bin`).
@@ -651,6 +677,23 @@ mod tests {
         );
         assert!(paths[1].exists() && paths[2].exists());
         assert!(other.exists(), "a file that is not an entry was removed");
+        // A killed write's temporary file goes once it is an hour old, not before.
+        let name = paths[2].file_name().unwrap().to_string_lossy().into_owned();
+        let (old_tmp, new_tmp) = (
+            dir.path().join(format!(".{name}.1.0.tmp")),
+            dir.path().join(format!(".{name}.1.1.tmp")),
+        );
+        std::fs::write(&old_tmp, b"partial").unwrap();
+        std::fs::write(&new_tmp, b"partial").unwrap();
+        let two_hours_ago = SystemTime::now() - std::time::Duration::from_secs(7200);
+        std::fs::File::options()
+            .write(true)
+            .open(&old_tmp)
+            .unwrap()
+            .set_modified(two_hours_ago)
+            .unwrap();
+        cache.trim();
+        assert!(!old_tmp.exists() && new_tmp.exists());
     }
 
     #[test]
@@ -677,5 +720,10 @@ mod tests {
         assert!(!is_entry_name(
             "grid-0123456789abcdef0123456789abcdef.bin.tmp"
         ));
+        assert!(is_temp_name(
+            ".grid-0123456789abcdef0123456789abcdef.bin.4242.0.tmp"
+        ));
+        assert!(!is_temp_name(".notes.txt.4242.0.tmp"));
+        assert!(!is_temp_name("grid-0123456789abcdef0123456789abcdef.bin"));
     }
 }

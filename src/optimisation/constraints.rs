@@ -24,7 +24,7 @@ use crate::math::{Iso3, Point3, Real};
 use crate::wrench::contact::{tip_contact, TipContact};
 use nalgebra::{DVector, Matrix3xX};
 
-/// Which groups of [`push_constraints`]' hinges exceed the tolerance: IK's own reading of
+/// Which groups of `push_constraints`' hinges exceed the tolerance: IK's own reading of
 /// why a configuration fails, on the solvers' field.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Violations {

@@ -259,7 +259,7 @@ pub struct Rejections {
     /// Certified, but too close to an accepted grasp.
     pub duplicate: usize,
     /// The constraints the rejected samples failed, by [`Check`]: certification failures on
-    /// every check, IK failures on the groups IK enforces ([`IK_CHECKS`]).
+    /// every check, IK failures on the groups IK enforces (`IK_CHECKS`).
     pub by_check: CheckCounts,
 }
 
@@ -293,7 +293,7 @@ impl PlanReport {
     /// The run as `dexgrasp.infer-report/1` JSON: `grasps`, `samples`, `certified`, `seconds`
     /// (wall), `budget_exhausted` and `saturated` (fewer than N distinct grasps, and why),
     /// `rejections` (by kind, by failed constraint in `by_check` and, in `by_check_evaluated`,
-    /// on how many rejected samples each was evaluated: IK failures only on [`IK_CHECKS`]),
+    /// on how many rejected samples each was evaluated: IK failures only on `IK_CHECKS`),
     /// `sources` (per proposer:
     /// `samples`, `certified`, and `drawn`: placements drawn, a screen's rejects included) and per grasp its `source`, `seconds` (refinement time of the
     /// samples since the previous accepted grasp, [`PlannedGrasp::seconds`]), `samples` (drawn since then) and `proposal_distance_cm`: the mean
