@@ -385,6 +385,10 @@ fn infer_camera_flag_errors_are_clear() {
             .arg(&path)
             .args(["--camera", camera, "--proposer", "analytic", "--out"])
             .arg(dir.path().join("g.json"))
+            .env(
+                dexgrasp::geometry::cache::CACHE_ENV,
+                concat!(env!("CARGO_TARGET_TMPDIR"), "/derived-cache"),
+            )
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);

@@ -37,6 +37,10 @@ fn grasps_file(dir: &Path) -> PathBuf {
         .arg(&list)
         .arg("--out")
         .arg(&out)
+        .env(
+            dexgrasp::geometry::cache::CACHE_ENV,
+            concat!(env!("CARGO_TARGET_TMPDIR"), "/derived-cache"),
+        )
         .output()
         .unwrap();
     assert!(
