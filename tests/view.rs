@@ -460,6 +460,37 @@ fn observed_normals_turning_across_a_patch_are_measured_exactly() {
         .is_nan());
 }
 
+/// `ViewContact::bounded` on points 3 mm apart in the plane z = 0: a contact in the plane
+/// between them is bounded by the plane however far its nearest point, one 1.2 mm above a
+/// point by the point, and one 1.1 mm above the plane and 1.73 mm from its nearest point by
+/// neither, so `holds` refuses it too.
+#[test]
+fn a_contact_off_the_front_and_away_from_every_point_is_not_bounded() {
+    let mut points = Vec::new();
+    for i in -5..=5 {
+        for j in -5..=5 {
+            points.push(Point3::new(3e-3 * i as Real, 3e-3 * j as Real, 0.0));
+        }
+    }
+    let normals = vec![Vec3::z(); points.len()];
+    let view = ObservedView::new(Point3::new(0.0, 0.0, 0.4), points, normals, 7.5e-3).unwrap();
+    let r = 4e-3;
+    let between = view.measure(&Point3::new(1.5e-3, 1.5e-3, 0.0), &Vec3::z(), r);
+    assert!((between.distance - 1.5e-3 * 2f64.sqrt()).abs() < 1e-12);
+    assert!(between.bounded() && between.holds(view.tolerance, 20f64.to_radians()));
+    let above = view.measure(&Point3::new(0.0, 0.0, 1.2e-3), &Vec3::z(), r);
+    assert!((above.offset - 1.2e-3).abs() < 1e-12 && above.bounded());
+    let off = view.measure(&Point3::new(1.2e-3, 0.6e-3, 1.1e-3), &Vec3::z(), r);
+    assert!(
+        (off.distance - 3.01e-6f64.sqrt()).abs() < 1e-12,
+        "{}",
+        off.distance
+    );
+    assert!((off.offset - 1.1e-3).abs() < 1e-12);
+    assert!(off.near(view.tolerance) && off.on_surface() && off.steady(0.1) && off.agrees());
+    assert!(!off.bounded() && !off.holds(view.tolerance, 20f64.to_radians()));
+}
+
 #[test]
 fn the_proposers_view_checks_keep_seen_contacts_and_drop_hidden_ones() {
     use dexgrasp::pipeline::proposers::Chain;

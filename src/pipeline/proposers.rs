@@ -362,7 +362,7 @@ impl Chain {
     }
 
     /// On a single view ([`crate::geometry::object::Object::observed`]), the certificate's
-    /// four view checks at a contact (world frame,
+    /// five view checks at a contact (world frame,
     /// [`crate::geometry::cloud::shadow::ViewContact::holds`]); on a complete cloud
     /// ([`crate::geometry::object::Object::cloud_surface`]) its two checks against the cloud's
     /// points ([`crate::geometry::cloud::CloudSurface::data_support`]); always true for a

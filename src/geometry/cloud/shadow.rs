@@ -366,8 +366,22 @@ pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 /// pads did not touch.
 pub const MAX_OBSERVED_NORMAL_OFFSET: Real = 1.5e-3;
 
+/// How far a contact may lie from its nearest observed point when it lies more than
+/// [`FRONT_PLANE_OFFSET`] off that point's tangent plane, metres: the outside judge's tolerance
+/// for a contact off the true surface. An observed point lies on the true surface, so a
+/// contact this close to one is at most this far from it; a contact farther away but within
+/// [`FRONT_PLANE_OFFSET`] of the plane is on the front between the points. On the lying
+/// mustard bottle seen from 90° a contact on the outline 1.59 mm from its nearest point and
+/// 1.11 mm off its plane lay 1.60 mm off the true surface; of 360 contacts of 12 view runs
+/// that held in both judges, 6 break this bound (10 would break 1.5 mm alone).
+pub const MAX_OBSERVED_POINT_DISTANCE: Real = 1.5e-3;
+
+/// How far off the plane through its nearest observed point, along its normal, a contact
+/// counts as lying on the front between the points, metres ([`MAX_OBSERVED_POINT_DISTANCE`]).
+pub const FRONT_PLANE_OFFSET: Real = 0.5e-3;
+
 /// What a single view says of a contact ([`ObservedView::measure`]): the four measures the
-/// certificate bounds, in metres and radians, NaN where no observed point is near enough to
+/// certificate bounds (five tests), in metres and radians, NaN where no observed point is near enough to
 /// tell (every test then fails).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewContact {
@@ -392,6 +406,12 @@ impl ViewContact {
         self.offset <= MAX_OBSERVED_NORMAL_OFFSET
     }
 
+    /// Within [`MAX_OBSERVED_POINT_DISTANCE`] of the nearest observed point, or within
+    /// [`FRONT_PLANE_OFFSET`] of the plane through it: either way near the true surface.
+    pub fn bounded(&self) -> bool {
+        self.distance <= MAX_OBSERVED_POINT_DISTANCE || self.offset <= FRONT_PLANE_OFFSET
+    }
+
     /// No observed normal in the patch turns more than `max_variation` from the contact's.
     pub fn steady(&self, max_variation: Real) -> bool {
         self.spread <= max_variation
@@ -402,9 +422,13 @@ impl ViewContact {
         self.turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
     }
 
-    /// All four tests.
+    /// All five tests.
     pub fn holds(&self, tolerance: Real, max_variation: Real) -> bool {
-        self.near(tolerance) && self.on_surface() && self.steady(max_variation) && self.agrees()
+        self.near(tolerance)
+            && self.on_surface()
+            && self.bounded()
+            && self.steady(max_variation)
+            && self.agrees()
     }
 }
 
