@@ -53,6 +53,13 @@ pub const SAMPLES_VERSION: u32 = 1;
 const SPOT_CHECKS: usize = 64;
 /// The environment variable naming the store's folder; `off` (or empty) turns it off.
 pub const CACHE_ENV: &str = "DEXGRASP_CACHE";
+/// The largest file read as an entry, bytes: a grid of `sdf_grid::MAX_NODES` `f32` values or
+/// `MAX_POISSON_CANDIDATES` points, and the frame.
+const MAX_ENTRY_BYTES: u64 = {
+    let grid = 4 * crate::geometry::sdf_grid::MAX_NODES as u64;
+    let samples = 24 * MAX_POISSON_CANDIDATES as u64;
+    (if grid > samples { grid } else { samples }) + 64
+};
 /// Age beyond which a write's temporary file is taken for one whose process was killed.
 const STALE_TEMP: std::time::Duration = std::time::Duration::from_secs(3600);
 /// Default size limit of the store's entries, bytes.
@@ -225,6 +232,14 @@ impl DerivedCache {
     /// checksum tests; refreshes its modification time (the size limit removes the oldest).
     fn read(&self, kind: Kind, key: &[u8; 16]) -> Option<Vec<u8>> {
         let path = self.path(kind, key);
+        let len = std::fs::metadata(&path).ok()?.len();
+        if len > MAX_ENTRY_BYTES {
+            tracing::warn!(
+                "{}: {len} bytes, more than any entry holds; rebuilding it",
+                path.display()
+            );
+            return None;
+        }
         let bytes = std::fs::read(&path).ok()?;
         match unframe(&bytes, kind, key) {
             Ok(payload) => {
@@ -568,6 +583,16 @@ mod tests {
         assert!(rebuilds(&original[..original.len() - 13]));
         // Not an entry at all.
         assert!(rebuilds(b"hello"));
+        // Larger than any entry: not read at all.
+        let huge = std::fs::File::create(&path).unwrap();
+        huge.set_len(MAX_ENTRY_BYTES + 1).unwrap();
+        drop(huge);
+        let mut built = false;
+        cache.grid(&mesh, &sdf, PAD, SPACING, || {
+            built = true;
+            Some(good.clone())
+        });
+        assert!(built && std::fs::metadata(&path).unwrap().len() < MAX_ENTRY_BYTES);
         // A well-formed entry whose values are not the field's: the spot checks.
         let wrong: Vec<f32> = good.values().iter().map(|v| v + 1e-3).collect();
         let (lo, hi) = mesh.aabb().unwrap();
