@@ -460,35 +460,40 @@ fn observed_normals_turning_across_a_patch_are_measured_exactly() {
         .is_nan());
 }
 
-/// `ViewContact::bounded` on points 3 mm apart in the plane z = 0: a contact in the plane
-/// between them is bounded by the plane however far its nearest point, one 1.2 mm above a
-/// point by the point, and one 1.1 mm above the plane and 1.73 mm from its nearest point by
-/// neither, so `holds` refuses it too.
+/// `ViewContact::bounded` on points 1 mm apart in the plane z = 0, one of them (under the
+/// contacts) raised 0.3 mm as a noisy depth would: 1.2 mm above the plane a contact is bounded,
+/// 1.3 mm above it is not, though its nearest point, the raised one, puts it only 1.0 mm off
+/// (well within `MAX_OBSERVED_NORMAL_OFFSET`); the patch's 45 points average the noise away.
 #[test]
-fn a_contact_off_the_front_and_away_from_every_point_is_not_bounded() {
+fn a_contact_off_the_patch_mean_is_refused_whatever_its_nearest_point_says() {
     let mut points = Vec::new();
-    for i in -5..=5 {
-        for j in -5..=5 {
-            points.push(Point3::new(3e-3 * i as Real, 3e-3 * j as Real, 0.0));
+    for i in -10..=10 {
+        for j in -10..=10 {
+            let z = if i == 0 && j == 0 { 0.3e-3 } else { 0.0 };
+            points.push(Point3::new(1e-3 * i as Real, 1e-3 * j as Real, z));
         }
     }
     let normals = vec![Vec3::z(); points.len()];
-    let view = ObservedView::new(Point3::new(0.0, 0.0, 0.4), points, normals, 7.5e-3).unwrap();
+    let view = ObservedView::new(Point3::new(0.0, 0.0, 0.4), points, normals, 2.5e-3).unwrap();
     let r = 4e-3;
-    let between = view.measure(&Point3::new(1.5e-3, 1.5e-3, 0.0), &Vec3::z(), r);
-    assert!((between.distance - 1.5e-3 * 2f64.sqrt()).abs() < 1e-12);
-    assert!(between.bounded() && between.holds(view.tolerance, 20f64.to_radians()));
-    let above = view.measure(&Point3::new(0.0, 0.0, 1.2e-3), &Vec3::z(), r);
-    assert!((above.offset - 1.2e-3).abs() < 1e-12 && above.bounded());
-    let off = view.measure(&Point3::new(1.2e-3, 0.6e-3, 1.1e-3), &Vec3::z(), r);
+    // 45 points lie within 4 mm of a contact 1.2 or 1.3 mm up (i² + j² ≤ 14), the raised
+    // one among them.
+    let mean_z = 0.3e-3 / 45.0;
+    let low = view.measure(&Point3::new(0.0, 0.0, 1.2e-3), &Vec3::z(), r);
     assert!(
-        (off.distance - 3.01e-6f64.sqrt()).abs() < 1e-12,
+        (low.patch_offset - (1.2e-3 - mean_z)).abs() < 1e-12,
         "{}",
-        off.distance
+        low.patch_offset
     );
-    assert!((off.offset - 1.1e-3).abs() < 1e-12);
-    assert!(off.near(view.tolerance) && off.on_surface() && off.steady(0.1) && off.agrees());
-    assert!(!off.bounded() && !off.holds(view.tolerance, 20f64.to_radians()));
+    assert!(low.bounded() && low.holds(view.tolerance, 20f64.to_radians()));
+    let high = view.measure(&Point3::new(0.0, 0.0, 1.3e-3), &Vec3::z(), r);
+    assert!((high.offset - 1.0e-3).abs() < 1e-12, "{}", high.offset);
+    assert!(high.on_surface() && high.near(view.tolerance) && high.agrees());
+    assert!((high.patch_offset - (1.3e-3 - mean_z)).abs() < 1e-12);
+    assert!(!high.bounded() && !high.holds(view.tolerance, 20f64.to_radians()));
+    // No observed point in the patch: nothing to bound it by.
+    let away = view.measure(&Point3::new(0.05, 0.0, 0.0), &Vec3::z(), r);
+    assert!(away.patch_offset.is_nan() && !away.bounded());
 }
 
 #[test]

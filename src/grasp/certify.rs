@@ -18,7 +18,7 @@
 //! | normal stability | the surface normal varies by at most `patch.max_variation` over the pad's patch (radius `patch.radius`) at each contact; the QP uses the patch normal |
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
-//! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point, and at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] from the nearest one along its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_offset`]); and within [`crate::geometry::cloud::shadow::MAX_OBSERVED_POINT_DISTANCE`] of that point or within [`crate::geometry::cloud::shadow::FRONT_PLANE_OFFSET`] of its plane ([`crate::geometry::cloud::shadow::ViewContact::bounded`]) |
+//! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point, and at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] from the nearest one along its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_offset`]); and at most [`crate::geometry::cloud::shadow::MAX_PATCH_OFFSET`] along it from the mean observed point within `patch.radius` ([`crate::geometry::cloud::shadow::ViewContact::bounded`]) |
 //! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`]) |
 //! | unobserved contact, on a complete cloud | for an object fitted to a complete cloud ([`crate::geometry::object::Object::cloud_surface`]): each contact lies at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] along its normal from the nearest cloud point ([`crate::geometry::cloud::CloudSurface::data_support`]) |
 //! | normal stability, on a complete cloud | and the mean normal of the cloud points within `patch.radius` of it lies within [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] of its normal: the fitted surface rounds edges off over its support radius, and a contact on the rounding lies off the true face |
@@ -32,8 +32,7 @@
 use super::approach::{approach, Approach, ApproachConfig};
 use super::scene::Scene;
 use crate::geometry::cloud::shadow::{
-    FRONT_PLANE_OFFSET, MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG,
-    MAX_OBSERVED_POINT_DISTANCE, VIEW_SURFACE_ERROR,
+    MAX_OBSERVED_NORMAL_OFFSET, MAX_OBSERVED_NORMAL_TURN_DEG, MAX_PATCH_OFFSET, VIEW_SURFACE_ERROR,
 };
 use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
@@ -515,11 +514,10 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                 fail(
                     Check::Unobserved,
                     format!(
-                        "{finger} contact {:.2} mm from the nearest observed point > {:.2} mm and {:.2} mm off its plane > {:.2} mm: nothing seen bounds how far it lies off the object",
-                        1e3 * seen.distance,
-                        1e3 * MAX_OBSERVED_POINT_DISTANCE,
-                        1e3 * seen.offset,
-                        1e3 * FRONT_PLANE_OFFSET
+                        "{finger} contact {:.2} mm along its normal from the mean observed point within {:.1} mm > {:.2} mm: off the surface the view saw",
+                        1e3 * seen.patch_offset,
+                        1e3 * cfg.patch.radius,
+                        1e3 * MAX_PATCH_OFFSET
                     ),
                 );
             }

@@ -55,6 +55,16 @@ pub(crate) fn mean_normal_turn(normals: impl Iterator<Item = Vec3>, n: &Vec3) ->
         .map_or(Real::NAN, |mean| mean.dot(n).clamp(-1.0, 1.0).acos())
 }
 
+/// `|n·(p − ō)|`, the offset along the unit normal `n` of `p` from the mean `ō` of `points`;
+/// NaN when there are none ([`shadow::ViewContact::patch_offset`]).
+pub(crate) fn mean_offset(points: impl Iterator<Item = Point3>, p: &Point3, n: &Vec3) -> Real {
+    let (sum, count) = points.fold((Vec3::zeros(), 0usize), |(s, k), q| (s + q.coords, k + 1));
+    if count == 0 {
+        return Real::NAN;
+    }
+    n.dot(&(p.coords - sum / count as Real)).abs()
+}
+
 /// Most points a cloud may hold; thin a larger one first (e.g. a 1.5 mm voxel filter).
 pub const MAX_CLOUD_POINTS: usize = 5_000_000;
 /// Largest cloud file read, bytes.

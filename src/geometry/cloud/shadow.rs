@@ -366,22 +366,19 @@ pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 /// pads did not touch.
 pub const MAX_OBSERVED_NORMAL_OFFSET: Real = 1.5e-3;
 
-/// How far a contact may lie from its nearest observed point when it lies more than
-/// [`FRONT_PLANE_OFFSET`] off that point's tangent plane, metres: the outside judge's tolerance
-/// for a contact off the true surface. An observed point lies on the true surface, so a
-/// contact this close to one is at most this far from it; a contact farther away but within
-/// [`FRONT_PLANE_OFFSET`] of the plane is on the front between the points. On the lying
-/// mustard bottle seen from 90° a contact on the outline 1.59 mm from its nearest point and
-/// 1.11 mm off its plane lay 1.60 mm off the true surface; of 360 contacts of 12 view runs
-/// that held in both judges, 6 break this bound (10 would break 1.5 mm alone).
-pub const MAX_OBSERVED_POINT_DISTANCE: Real = 1.5e-3;
+/// How far a contact may lie along its normal from the mean of the observed points within
+/// its patch ([`ViewContact::patch_offset`]), metres. One point's depth is noisy (on the real
+/// scans' renders 0.34 mm rms, up to 1.1 mm), so the nearest point's offset
+/// ([`MAX_OBSERVED_NORMAL_OFFSET`]) may pass a contact the true surface lies farther from;
+/// the patch's mean (some 40 points) averages that away, and 1.25 mm leaves the outside
+/// judge's 1.5 mm a quarter millimetre for the patch's curvature. On the lying mustard
+/// bottle seen from 90° the two contacts that lay 1.50 and 1.60 mm off the true surface were
+/// 1.33 and 1.42 mm off their patch's mean, while 658 contacts of 22 view runs that held
+/// in both judges were at most 1.23 mm off theirs.
+pub const MAX_PATCH_OFFSET: Real = 1.25e-3;
 
-/// How far off the plane through its nearest observed point, along its normal, a contact
-/// counts as lying on the front between the points, metres ([`MAX_OBSERVED_POINT_DISTANCE`]).
-pub const FRONT_PLANE_OFFSET: Real = 0.5e-3;
-
-/// What a single view says of a contact ([`ObservedView::measure`]): the four measures the
-/// certificate bounds (five tests), in metres and radians, NaN where no observed point is near enough to
+/// What a single view says of a contact ([`ObservedView::measure`]): the five measures the
+/// certificate bounds, in metres and radians, NaN where no observed point is near enough to
 /// tell (every test then fails).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewContact {
@@ -393,6 +390,9 @@ pub struct ViewContact {
     pub spread: Real,
     /// Turn of the patch's mean observed normal ([`ObservedView::mean_normal_turn`]).
     pub turn: Real,
+    /// Offset along the contact's normal from the mean of the observed points in the patch,
+    /// `|n·(p − ō)|` ([`MAX_PATCH_OFFSET`]).
+    pub patch_offset: Real,
 }
 
 impl ViewContact {
@@ -406,10 +406,9 @@ impl ViewContact {
         self.offset <= MAX_OBSERVED_NORMAL_OFFSET
     }
 
-    /// Within [`MAX_OBSERVED_POINT_DISTANCE`] of the nearest observed point, or within
-    /// [`FRONT_PLANE_OFFSET`] of the plane through it: either way near the true surface.
+    /// Within [`MAX_PATCH_OFFSET`] of the mean observed point of the patch along the normal.
     pub fn bounded(&self) -> bool {
-        self.distance <= MAX_OBSERVED_POINT_DISTANCE || self.offset <= FRONT_PLANE_OFFSET
+        self.patch_offset <= MAX_PATCH_OFFSET
     }
 
     /// No observed normal in the patch turns more than `max_variation` from the contact's.
@@ -510,6 +509,7 @@ impl ObservedView {
             offset: self.offset_from(nearest, p, n),
             spread: self.spread_over(&near, n),
             turn: self.mean_turn_over(&near, n),
+            patch_offset: super::mean_offset(near.iter().map(|&i| self.points[i]), p, n),
         }
     }
 

@@ -325,6 +325,7 @@ impl CloudSurface {
                 turns.fold(0.0, Real::max)
             },
             turn: super::mean_normal_turn(near.iter().map(|&i| self.normals[i]), n),
+            patch_offset: super::mean_offset(near.iter().map(|&i| self.points[i]), p, n),
         }
     }
 
