@@ -161,8 +161,7 @@ impl DerivedCache {
         build: impl FnOnce() -> Option<SdfGrid>,
     ) -> Option<SdfGrid> {
         let (lo, hi) = mesh.aabb()?;
-        let params = [pad, spacing, EXACT_BAND, COARSE as Real];
-        let key = key(Kind::Grid, BUILD_VERSION, mesh, &params);
+        let key = grid_key(mesh, pad, spacing);
         if let Some(payload) = self.read(Kind::Grid, &key) {
             match decode_grid(&payload, lo, hi, pad, spacing) {
                 Ok(grid) => match grid.disagreement(field, SPOT_CHECKS) {
@@ -198,13 +197,7 @@ impl DerivedCache {
         seed: u64,
         build: impl FnOnce() -> Vec<Point3>,
     ) -> Vec<Point3> {
-        let params = [
-            spacing,
-            seed as Real,
-            CANDIDATE_DENSITY,
-            MAX_POISSON_CANDIDATES as Real,
-        ];
-        let key = key(Kind::Samples, SAMPLES_VERSION, mesh, &params);
+        let key = samples_key(mesh, spacing, seed);
         if let Some(payload) = self.read(Kind::Samples, &key) {
             match decode_points(&payload) {
                 Some(points) if on_surface(&points, field) => {
@@ -329,6 +322,24 @@ fn is_entry_name(name: &str) -> bool {
     hex.is_some_and(|h| h.len() == 32 && h.bytes().all(|b| b.is_ascii_hexdigit()))
 }
 
+/// The key of the grid of `mesh` padded by `pad` at `spacing`, with the build's constants.
+fn grid_key(mesh: &Mesh, pad: Real, spacing: Real) -> [u8; 16] {
+    let params = [pad, spacing, EXACT_BAND, COARSE as Real];
+    key(Kind::Grid, BUILD_VERSION, mesh, &params)
+}
+
+/// The key of the Poisson-disk samples of `mesh` at `spacing` with `seed`, with the
+/// sampler's constants.
+fn samples_key(mesh: &Mesh, spacing: Real, seed: u64) -> [u8; 16] {
+    let params = [
+        spacing,
+        seed as Real,
+        CANDIDATE_DENSITY,
+        MAX_POISSON_CANDIDATES as Real,
+    ];
+    key(Kind::Samples, SAMPLES_VERSION, mesh, &params)
+}
+
 /// The 128-bit key of an entry (module docs).
 fn key(kind: Kind, version: u32, mesh: &Mesh, params: &[Real]) -> [u8; 16] {
     let half = |salt: u8| {
@@ -431,12 +442,8 @@ fn decode_grid(
 fn encode_points(points: &[Point3]) -> Vec<u8> {
     points
         .iter()
-        .flat_map(|p| {
-            p.coords
-                .iter()
-                .flat_map(|c| c.to_le_bytes())
-                .collect::<Vec<_>>()
-        })
+        .flat_map(|p| p.coords.iter())
+        .flat_map(|c| c.to_le_bytes())
         .collect()
 }
 
@@ -597,12 +604,7 @@ mod tests {
         let wrong: Vec<f32> = good.values().iter().map(|v| v + 1e-3).collect();
         let (lo, hi) = mesh.aabb().unwrap();
         let shifted = SdfGrid::from_values(lo, hi, PAD, SPACING, wrong).unwrap();
-        let key = key(
-            Kind::Grid,
-            BUILD_VERSION,
-            &mesh,
-            &[PAD, SPACING, EXACT_BAND, COARSE as Real],
-        );
+        let key = grid_key(&mesh, PAD, SPACING);
         assert_eq!(cache.path(Kind::Grid, &key), path);
         let framed = frame(Kind::Grid, &key, &encode_grid(&shifted));
         assert!(rebuilds(&framed));
@@ -635,17 +637,7 @@ mod tests {
         });
         assert!(built);
         // Points off the surface under a valid frame are not used.
-        let key = key(
-            Kind::Samples,
-            SAMPLES_VERSION,
-            &mesh,
-            &[
-                0.003,
-                0.0,
-                CANDIDATE_DENSITY,
-                MAX_POISSON_CANDIDATES as Real,
-            ],
-        );
+        let key = samples_key(&mesh, 0.003, 0);
         let off: Vec<Point3> = points.iter().map(|p| p + Vec3::repeat(1e-4)).collect();
         std::fs::write(
             cache.path(Kind::Samples, &key),
@@ -676,12 +668,7 @@ mod tests {
             m.vertices[0].x += k as Real * 1e-9;
             let s = ObjectSdf::new(&m);
             cache.grid(&m, &s, PAD, SPACING, || Some(build(&m, &s)));
-            let key = key(
-                Kind::Grid,
-                BUILD_VERSION,
-                &m,
-                &[PAD, SPACING, EXACT_BAND, COARSE as Real],
-            );
+            let key = grid_key(&m, PAD, SPACING);
             let path = cache.path(Kind::Grid, &key);
             // Modification times one second apart, oldest first.
             let t = SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(1_000_000 + k);

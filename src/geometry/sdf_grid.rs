@@ -103,6 +103,27 @@ pub(crate) const COARSE: usize = 4;
 /// Largest grid accepted (16 M nodes, 64 MiB of `f32`).
 pub const MAX_NODES: usize = 1 << 24;
 
+/// The position of node `n` of the grid at `origin` with `spacing`.
+fn node_position(origin: Point3, spacing: Real, n: [usize; 3]) -> Point3 {
+    origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing
+}
+
+/// Nodes along each axis of the first pass over a grid of `dims` nodes: every `COARSE`-th
+/// and the last.
+fn coarse_dims(dims: [usize; 3]) -> [usize; 3] {
+    dims.map(|d| (d - 1).div_ceil(COARSE) + 1)
+}
+
+/// The grid index along axis `a` of the first pass's index `c`.
+fn fine_index(dims: [usize; 3], a: usize, c: usize) -> usize {
+    (c * COARSE).min(dims[a] - 1)
+}
+
+/// The grid node of the first pass's node `c`.
+fn coarse_node(dims: [usize; 3], c: [usize; 3]) -> [usize; 3] {
+    [0, 1, 2].map(|a| fine_index(dims, a, c[a]))
+}
+
 /// The (x, y, z) indices of node `i` of a grid of `dims` nodes, x varying fastest.
 fn node_indices(i: usize, dims: [usize; 3]) -> [usize; 3] {
     let (x, rest) = (i % dims[0], i / dims[0]);
@@ -134,13 +155,11 @@ impl SdfGrid {
         spacing: Real,
     ) -> Result<Self, SdfGridError> {
         let (origin, dims, nodes) = Self::layout(lo, hi, pad, spacing)?;
-        let position =
-            |n: [usize; 3]| origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing;
-        let node = |i: usize| position(node_indices(i, dims));
+        let position = |n: [usize; 3]| node_position(origin, spacing, n);
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         // Pass 1: the exact field at every COARSE-th node along each axis (and the last).
-        let cdims = dims.map(|d| (d - 1).div_ceil(COARSE) + 1);
-        let fine = |a: usize, c: usize| (c * COARSE).min(dims[a] - 1);
+        let cdims = coarse_dims(dims);
+        let fine = |a: usize, c: usize| fine_index(dims, a, c);
         let coarse_index = |c: [usize; 3]| (c[2] * cdims[1] + c[1]) * cdims[0] + c[0];
         let coarse_nodes = cdims[0] * cdims[1] * cdims[2];
         let mut coarse = vec![0.0 as Real; coarse_nodes];
@@ -150,9 +169,7 @@ impl SdfGrid {
                 s.spawn(move || {
                     for (k, v) in out.iter_mut().enumerate() {
                         let cn = node_indices(c * chunk + k, cdims);
-                        *v = field
-                            .query(&position([0, 1, 2].map(|a| fine(a, cn[a]))))
-                            .distance;
+                        *v = field.query(&position(coarse_node(dims, cn))).distance;
                     }
                 });
             }
@@ -195,7 +212,7 @@ impl SdfGrid {
                         // The coarse node at or after n along each axis: n itself when pass 1
                         // sampled it.
                         let cn = n.map(|x| x.div_ceil(COARSE));
-                        let d = if (0..3).all(|a| fine(a, cn[a]) == n[a]) {
+                        let d = if coarse_node(dims, cn) == n {
                             coarse[coarse_index(cn)]
                         } else {
                             far_bound(n).unwrap_or_else(|| field.query(&position(n)).distance)
@@ -205,15 +222,7 @@ impl SdfGrid {
                 });
             }
         });
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            let p = node(i);
-            return Err(SdfGridError::NonFinite {
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
-        }
-        Ok(Self::assemble(origin, spacing, dims, values))
+        Self::assemble(origin, spacing, dims, values)
     }
 
     /// The grid [`SdfGrid::build`] gives for `lo`, `hi`, `pad` and `spacing`, with its node
@@ -233,16 +242,7 @@ impl SdfGrid {
                 expected: nodes,
             });
         }
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            let n = node_indices(i, dims);
-            let p = origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * spacing;
-            return Err(SdfGridError::NonFinite {
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
-        }
-        Ok(Self::assemble(origin, spacing, dims, values))
+        Self::assemble(origin, spacing, dims, values)
     }
 
     /// The node values, x fastest then y then z.
@@ -258,16 +258,13 @@ impl SdfGrid {
     pub fn disagreement(&self, field: &dyn SignedDistanceField, checks: usize) -> Option<String> {
         let dims = self.dims;
         let nodes = self.values.len();
-        let position = |n: [usize; 3]| {
-            self.origin + Vec3::new(n[0] as Real, n[1] as Real, n[2] as Real) * self.spacing
-        };
-        let cdims = dims.map(|d| (d - 1).div_ceil(COARSE) + 1);
+        let position = |n: [usize; 3]| node_position(self.origin, self.spacing, n);
+        let cdims = coarse_dims(dims);
         let coarse_nodes = cdims[0] * cdims[1] * cdims[2];
         // Knuth's multiplicative step: distinct, spread indices without a generator.
         let pick = |k: usize, n: usize| (k.wrapping_mul(2_654_435_761) ^ (k >> 3)) % n;
         for k in 0..checks {
-            let c = node_indices(pick(k, coarse_nodes), cdims);
-            let n = [0, 1, 2].map(|a| (c[a] * COARSE).min(dims[a] - 1));
+            let n = coarse_node(dims, node_indices(pick(k, coarse_nodes), cdims));
             let exact = field.query(&position(n)).distance as f32;
             let stored = self.at(n[0], n[1], n[2]) as f32;
             if stored.to_bits() != exact.to_bits() {
@@ -327,8 +324,22 @@ impl SdfGrid {
         }
     }
 
-    /// The grid of finite node `values` laid out as `origin`, `spacing`, `dims`.
-    fn assemble(origin: Point3, spacing: Real, dims: [usize; 3], values: Vec<f32>) -> Self {
+    /// The grid of node `values` laid out as `origin`, `spacing`, `dims`; an error naming
+    /// the first node whose value is not finite.
+    fn assemble(
+        origin: Point3,
+        spacing: Real,
+        dims: [usize; 3],
+        values: Vec<f32>,
+    ) -> Result<Self, SdfGridError> {
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let p = node_position(origin, spacing, node_indices(i, dims));
+            return Err(SdfGridError::NonFinite {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
+        }
         let mut outside_floor = Real::INFINITY;
         for (i, v) in values.iter().enumerate() {
             let on_boundary = node_indices(i, dims)
@@ -339,20 +350,15 @@ impl SdfGrid {
                 outside_floor = outside_floor.min(*v as Real);
             }
         }
-        let top = origin
-            + Vec3::new(
-                (dims[0] - 1) as Real,
-                (dims[1] - 1) as Real,
-                (dims[2] - 1) as Real,
-            ) * spacing;
-        Self {
+        let top = node_position(origin, spacing, dims.map(|d| d - 1));
+        Ok(Self {
             origin,
             spacing,
             dims,
             values,
             outside_floor,
             top,
-        }
+        })
     }
 
     /// Node spacing h, metres.
