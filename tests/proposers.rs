@@ -69,7 +69,11 @@ fn analytic_placements_certify_on_the_sugar_box() {
     let rest = &stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0];
     let scene = Scene::new(&hand, &object, rest.body_to_world);
     let mut proposer = common::default_analytic(&scene);
-    assert!(proposer.survivors() > 1000, "{}", proposer.survivors());
+    // Enumerated when first asked for; the count stands then.
+    assert_eq!(proposer.survivors(), None);
+    proposer.enumerate();
+    let survivors = proposer.survivors().unwrap();
+    assert!(survivors > 1000, "{survivors}");
     let config = PlanConfig {
         grasps: 3,
         max_samples: 64,
@@ -444,7 +448,14 @@ fn the_analytic_pair_distance_relaxes_on_a_small_cone_only() {
     let mut a = common::default_analytic(&scene);
     let d = a.chain().prune.min_pair_distance;
     assert!((0.012..0.03).contains(&d), "relaxed to {d}");
-    assert!(a.survivors() >= MIN_SURVIVORS, "{} triples", a.survivors());
+    assert_eq!(
+        a.survivors(),
+        None,
+        "at least {MIN_SURVIVORS}, not yet enumerated"
+    );
+    a.enumerate();
+    let survivors = a.survivors().unwrap();
+    assert!(survivors >= MIN_SURVIVORS, "{survivors} triples");
     // At the dataset's 3 cm no triple passes; the relaxed chain proposes, and some certify.
     let strict = dexgrasp::dataset::triples::PruneConfig {
         min_pair_distance: 0.03,
@@ -496,7 +507,8 @@ fn the_analytic_candidates_go_down_the_sides_of_a_lying_plate_when_no_triple_pas
     let (high, _) = keep_candidates(a.candidates(), |p, n| (p.z >= margin).then_some(*n));
     let (none, _) = enumerate_triples(&high, &a.chain().span, &a.chain().prune);
     assert!(none.is_empty(), "{} triples above {margin} m", none.len());
-    assert!(a.survivors() > 0);
+    a.enumerate();
+    assert!(a.survivors().unwrap() > 0);
     two_analytic_grasps_certify(&scene, &mut a);
 }
 

@@ -571,7 +571,8 @@ fn mixed_leads_with_the_analytic_chain_on_a_view_and_with_the_cvae_on_a_whole_ob
         .iter()
         .all(|g| g.source == ProposalSource::Analytic));
     assert_eq!((report.sources[1].samples, cvae.0), (0, 0));
-    assert!(analytic.survivors() > report.z_samples);
+    // Proposing enumerated the triples.
+    assert!(analytic.survivors().is_some_and(|n| n > report.z_samples));
 }
 
 /// On a view the analytic proposer picks its candidates where the certificate's view checks

@@ -33,6 +33,7 @@ use crate::wrench::qp::WrenchStatus;
 use crate::wrench::{Contact, WrenchConfig, WrenchError, WrenchSolver};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The 6 assignments: `PERMUTATIONS[k][f]` is the position in the triple of finger f
 /// (contact order: thumb, index, middle).
@@ -197,16 +198,47 @@ pub fn enumerate_new_triples(
     cfg: &PruneConfig,
     first_new: usize,
 ) -> (Vec<Survivor>, PruneCounts) {
+    enumerate_below(cands, span, cfg, first_new, usize::MAX)
+}
+
+/// The survivors of [`enumerate_triples`] when fewer than `cap` triples pass stages 1–3;
+/// `None`, without enumerating the rest, once `cap` have. Telling a large set from a small one
+/// this way costs a few thousand triples instead of all of them.
+pub fn enumerate_triples_below(
+    cands: &SurfacePoints,
+    span: &HandSpan,
+    cfg: &PruneConfig,
+    cap: usize,
+) -> Option<Vec<Survivor>> {
+    let (survivors, _) = enumerate_below(cands, span, cfg, 0, cap);
+    (survivors.len() < cap).then_some(survivors)
+}
+
+/// [`enumerate_new_triples`], its workers stopping once `cap` triples have passed: then at
+/// least `cap` are returned. Below `cap` none stops early, so the answer is the full one
+/// whatever the threads.
+fn enumerate_below(
+    cands: &SurfacePoints,
+    span: &HandSpan,
+    cfg: &PruneConfig,
+    first_new: usize,
+    cap: usize,
+) -> (Vec<Survivor>, PruneCounts) {
     let n = cands.len();
     let d2 = cfg.min_pair_distance * cfg.min_pair_distance;
     let p = &cands.points;
     let inward: Vec<Vec3> = cands.normals.iter().map(|n| -n).collect();
+    let passed = AtomicUsize::new(0);
     let per_first: Vec<(Vec<Survivor>, PruneCounts)> = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut out = Vec::new();
             let mut c = PruneCounts::default();
             for j in i + 1..n {
+                if passed.load(Ordering::Relaxed) >= cap {
+                    break;
+                }
+                let row_start = out.len();
                 let far_ij = (p[i] - p[j]).norm_squared() >= d2;
                 // Triples are ascending, so the last index is the largest.
                 for k in (j + 1).max(first_new)..n {
@@ -239,6 +271,8 @@ pub fn enumerate_new_triples(
                         assignments: mask,
                     });
                 }
+                // Every survivor kept is counted, so past the cap the survivors kept reach it.
+                passed.fetch_add(out.len() - row_start, Ordering::Relaxed);
             }
             (out, c)
         })
@@ -354,9 +388,9 @@ mod tests {
         Vec3::new(x, y, z).normalize()
     }
 
-    #[test]
-    fn the_new_triples_of_appended_candidates_are_those_not_enumerated_before() {
-        // 40 points on a 4 cm sphere; the first 25, then all 40.
+    /// 40 points on a 4 cm sphere, and a span that admits some pairs and not others, so
+    /// stage 3 drops triples too.
+    fn sphere_points() -> (SurfacePoints, HandSpan) {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let mut all = SurfacePoints {
@@ -372,17 +406,23 @@ mod tests {
             all.points.push(Point3::from(n * 0.04));
             all.normals.push(n);
         }
-        let first = SurfacePoints {
-            points: all.points[..25].to_vec(),
-            normals: all.normals[..25].to_vec(),
-        };
-        // A span that admits some pairs and not others, so stage 3 drops triples too.
         let span = HandSpan {
             max: vec![
                 vec![0.0, 0.06, 0.07],
                 vec![0.06, 0.0, 0.05],
                 vec![0.07, 0.05, 0.0],
             ],
+        };
+        (all, span)
+    }
+
+    #[test]
+    fn the_new_triples_of_appended_candidates_are_those_not_enumerated_before() {
+        // The first 25, then all 40.
+        let (all, span) = sphere_points();
+        let first = SurfacePoints {
+            points: all.points[..25].to_vec(),
+            normals: all.normals[..25].to_vec(),
         };
         let cfg = PruneConfig::default();
         let key = |s: &Survivor| (s.triple, s.assignments);
@@ -397,6 +437,36 @@ mod tests {
         let mut expected: Vec<_> = whole.iter().map(key).collect();
         expected.sort_unstable();
         assert_eq!(union, expected);
+    }
+
+    #[test]
+    fn a_capped_enumeration_is_the_whole_one_below_its_cap_and_none_from_it() {
+        let (all, span) = sphere_points();
+        let cfg = PruneConfig::default();
+        let key = |s: &[Survivor]| {
+            s.iter()
+                .map(|s| (s.triple, s.assignments))
+                .collect::<Vec<_>>()
+        };
+        let (whole, _) = enumerate_triples(&all, &span, &cfg);
+        let n = whole.len();
+        assert!(n > 10, "{n} survivors");
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                for cap in [n + 1, 10 * n] {
+                    let below = enumerate_triples_below(&all, &span, &cfg, cap);
+                    assert_eq!(below.as_deref().map(key), Some(key(&whole)), "cap {cap}");
+                }
+                for cap in [0, 1, n / 2, n] {
+                    let below = enumerate_triples_below(&all, &span, &cfg, cap);
+                    assert!(below.is_none(), "cap {cap}, {threads} threads");
+                }
+            });
+        }
     }
 
     #[test]

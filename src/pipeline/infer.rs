@@ -25,7 +25,7 @@ use crate::pipeline::plan_grasps::{
 };
 use crate::pipeline::proposers::{
     AnalyticConfig, AnalyticProposer, Chain, PlacementScreen, ProposalSource, ProposerChoice,
-    ScreenedProposer,
+    ScreenedProposer, MIN_SURVIVORS,
 };
 use crate::pipeline::refine_contacts::{self, RefineContactsConfig, RefineContactsReport};
 use crate::wrench::balance::FrictionFloor;
@@ -408,7 +408,10 @@ fn run_plan(
             println!(
                 "analytic proposer: {} candidates, {} triples past distance ({:.1} mm), friction and span",
                 a.candidates().len(),
-                a.survivors(),
+                a.survivors().map_or_else(
+                    || format!("at least {MIN_SURVIVORS} (enumerated when first needed)"),
+                    |n| n.to_string()
+                ),
                 1e3 * a.chain().prune.min_pair_distance
             );
             if let Some(f) = a.chain().excluding_floor() {

@@ -9,7 +9,9 @@
 //!   single view, where the certificate's view checks fail ([`Chain::observed_ok`]), then
 //!   the triples of `gen_dataset` stages 1–3 ([`enumerate_triples`]: pair distance, friction
 //!   cones, hand span; the pair distance relaxed on small objects, [`MIN_SURVIVORS`]) are
-//!   shuffled by the seed and stage 4 ([`select_attempts`]: the wrench
+//!   enumerated when first asked for (under `mixed` on a mesh the CVAE often needs none of
+//!   them; which pair distance stands is settled before, from the first few thousand
+//!   triples), shuffled by the seed, and stage 4 ([`select_attempts`]: the wrench
 //!   QP about the scene's centre-of-mass estimate) runs lazily, [`QP_CHUNK`] survivors at a
 //!   time, only when the placements already selected run out. Each batch of `count` is the best
 //!   `count` of the next `screen × count` by IK's reach score
@@ -37,8 +39,8 @@ use crate::dataset::candidates::{
     fitting_candidates, keep_candidates, stable_candidates, tip_fits, HandSpan, SurfacePoints,
 };
 use crate::dataset::triples::{
-    assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples, select_attempts,
-    thumb_opposes, PruneConfig, QpStage, Survivor,
+    assignment_survives, candidate_j, enumerate_new_triples, enumerate_triples,
+    enumerate_triples_below, select_attempts, thumb_opposes, PruneConfig, QpStage, Survivor,
 };
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::grasp::certify::{CertifyConfig, CertifyOptions};
@@ -394,13 +396,19 @@ const PAIR_DISTANCE_STEP: Real = 0.75;
 /// the smallest planner tip radius: on an object a few centimetres across, no three contacts
 /// are 3 cm apart, yet grasps certify with contacts 1.4–2.8 cm apart (a 3.2 × 4.4 cm cone).
 /// `chain.prune` keeps the distance used, for a [`PlacementScreen`] of the same scene.
-fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> Vec<Survivor> {
+/// The survivors at that distance when fewer than [`MIN_SURVIVORS`] pass, else
+/// [`Survivors::Many`]: not enumerated, only known to be that many.
+fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> Survivors {
     let floor = scene.model.smallest_planner_tip_radius();
     loop {
-        let (survivors, _) = enumerate_triples(cands, &chain.span, &chain.prune);
+        let Some(survivors) =
+            enumerate_triples_below(cands, &chain.span, &chain.prune, MIN_SURVIVORS)
+        else {
+            return Survivors::Many;
+        };
         let next = chain.prune.min_pair_distance * PAIR_DISTANCE_STEP;
-        if survivors.len() >= MIN_SURVIVORS || next < floor || next.is_nan() {
-            return survivors;
+        if next < floor || next.is_nan() {
+            return Survivors::Few(survivors);
         }
         tracing::debug!(
             "{} triples past stages 1-3 at a pair distance of {:.1} mm; trying {:.1} mm",
@@ -409,6 +417,24 @@ fn relaxed_triples(scene: &Scene, cands: &SurfacePoints, chain: &mut Chain) -> V
             1e3 * next
         );
         chain.prune.min_pair_distance = next;
+    }
+}
+
+/// The triples past stages 1–3 of [`relaxed_triples`].
+enum Survivors {
+    /// Fewer than [`MIN_SURVIVORS`], all of them in order.
+    Few(Vec<Survivor>),
+    /// At least [`MIN_SURVIVORS`], enumerated when first asked for.
+    Many,
+}
+
+impl Survivors {
+    /// How many triples passed, in an order that ranks `Many` above every `Few`.
+    fn rank(&self) -> usize {
+        match self {
+            Survivors::Few(s) => s.len(),
+            Survivors::Many => usize::MAX,
+        }
     }
 }
 
@@ -481,7 +507,10 @@ pub struct AnalyticProposer<'s, 'a> {
     table_margin: Real,
     seed: u64,
     candidates: SurfacePoints,
+    /// Shuffled; empty until [`AnalyticProposer::enumerate`] when `pending`.
     survivors: Vec<Survivor>,
+    /// Stages 1–3 are still to be enumerated over `candidates` at `chain.prune`.
+    pending: bool,
     next_survivor: usize,
     queue: VecDeque<[u32; 3]>,
     /// Placements the reach screen passed over, with their keys ([`screen_key`]), in the
@@ -523,23 +552,27 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
         let (mut chain, mut candidates, mut survivors, mut table_margin) =
             pick(config.table_margin);
         let floor = lowest_contact_height(scene, &config.refine);
-        if survivors.len() < MIN_SURVIVORS && floor < table_margin {
+        if let (Survivors::Few(few), true) = (&survivors, floor < table_margin) {
             let low = pick(floor);
             tracing::debug!(
                 "{} triples past stages 1-3 with candidates {:.1} mm above the table, {} from {:.1} mm",
-                survivors.len(),
+                few.len(),
                 1e3 * table_margin,
-                low.2.len(),
+                match &low.2 {
+                    Survivors::Few(s) => s.len().to_string(),
+                    Survivors::Many => format!("at least {MIN_SURVIVORS}"),
+                },
                 1e3 * floor
             );
-            if low.2.len() > survivors.len() {
+            if low.2.rank() > few.len() {
                 (chain, candidates, survivors, table_margin) = low;
             }
         }
-        survivors.shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
-            seed, 2,
-        )));
-        Ok(Self {
+        let (survivors, pending) = match survivors {
+            Survivors::Few(s) => (s, false),
+            Survivors::Many => (Vec::new(), true),
+        };
+        let mut proposer = Self {
             scene,
             chain,
             screen: if scene.object.observed.is_some() {
@@ -557,12 +590,34 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
             seed,
             candidates,
             survivors,
+            pending,
             next_survivor: 0,
             queue: VecDeque::new(),
             reserve: Vec::new(),
             qp_passed: 0,
             deadline: None,
-        })
+        };
+        if !pending {
+            proposer.shuffle_survivors();
+        }
+        Ok(proposer)
+    }
+
+    /// Enumerates stages 1–3 when they are still pending (a no-op after the first call): the
+    /// survivors [`AnalyticProposer::new`] would have held, in the same shuffled order.
+    pub fn enumerate(&mut self) {
+        if std::mem::take(&mut self.pending) {
+            self.survivors =
+                enumerate_triples(&self.candidates, &self.chain.span, &self.chain.prune).0;
+            self.shuffle_survivors();
+        }
+    }
+
+    fn shuffle_survivors(&mut self) {
+        self.survivors
+            .shuffle(&mut ChaCha8Rng::seed_from_u64(crate::seed::indexed_seed(
+                self.seed, 2,
+            )));
     }
 
     /// Once every survivor is used: twice the farthest points of the cloud (up to
@@ -616,9 +671,10 @@ impl<'s, 'a> AnalyticProposer<'s, 'a> {
         &self.candidates
     }
 
-    /// Triples that passed stages 1–3, not all of them QP-tested yet.
-    pub fn survivors(&self) -> usize {
-        self.survivors.len()
+    /// Triples that passed stages 1–3, not all of them QP-tested yet; `None` before
+    /// [`AnalyticProposer::enumerate`] when there are at least [`MIN_SURVIVORS`].
+    pub fn survivors(&self) -> Option<usize> {
+        (!self.pending).then_some(self.survivors.len())
     }
 
     /// QP-passing placements scored by the reach screen so far (those proposed among them
@@ -662,6 +718,7 @@ impl PlacementProposer for AnalyticProposer<'_, '_> {
         if !self.chain.admits_balance() {
             return Ok(Vec::new());
         }
+        self.enumerate();
         let want = count.saturating_mul(self.screen);
         let late = |deadline: Option<Instant>| deadline.is_some_and(|d| Instant::now() >= d);
         loop {
