@@ -494,6 +494,9 @@ fn a_contact_off_the_patch_mean_is_refused_whatever_its_nearest_point_says() {
     // No observed point in the patch: nothing to bound it by.
     let away = view.measure(&Point3::new(0.05, 0.0, 0.0), &Vec3::z(), r);
     assert!(away.patch_offset.is_nan() && !away.bounded());
+    // The certificate says so in one message instead of three measures of NaN.
+    assert!(away.patch_empty() && !away.steady(1.0) && !away.agrees());
+    assert!(!low.patch_empty() && !high.patch_empty());
 }
 
 #[test]

@@ -510,38 +510,48 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                     ),
                 );
             }
-            if !seen.bounded() {
+            if seen.patch_empty() {
                 fail(
                     Check::Unobserved,
                     format!(
-                        "{finger} contact {:.2} mm along its normal from the mean observed point within {:.1} mm > {:.2} mm: off the surface the view saw",
-                        1e3 * seen.patch_offset,
-                        1e3 * cfg.patch.radius,
-                        1e3 * MAX_PATCH_OFFSET
-                    ),
-                );
-            }
-            if !seen.steady(cfg.patch.max_variation) {
-                fail(
-                    Check::NormalStability,
-                    format!(
-                        "{finger} contact: the observed normals within {:.1} mm turn by {:.1}° > {:.1}° from the contact normal (an edge the view rounds off)",
-                        1e3 * cfg.patch.radius,
-                        seen.spread.to_degrees(),
-                        cfg.patch.max_variation.to_degrees()
-                    ),
-                );
-            }
-            if !seen.agrees() {
-                fail(
-                    Check::NormalStability,
-                    format!(
-                        "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
-                        seen.turn.to_degrees(),
-                        MAX_OBSERVED_NORMAL_TURN_DEG,
+                        "{finger} contact: no observed point within {:.1} mm: the view saw no surface there",
                         1e3 * cfg.patch.radius
                     ),
                 );
+            } else {
+                if !seen.bounded() {
+                    fail(
+                        Check::Unobserved,
+                        format!(
+                            "{finger} contact {:.2} mm along its normal from the mean observed point within {:.1} mm > {:.2} mm: off the surface the view saw",
+                            1e3 * seen.patch_offset,
+                            1e3 * cfg.patch.radius,
+                            1e3 * MAX_PATCH_OFFSET
+                        ),
+                    );
+                }
+                if !seen.steady(cfg.patch.max_variation) {
+                    fail(
+                        Check::NormalStability,
+                        format!(
+                            "{finger} contact: the observed normals within {:.1} mm turn by {:.1}° > {:.1}° from the contact normal (an edge the view rounds off)",
+                            1e3 * cfg.patch.radius,
+                            seen.spread.to_degrees(),
+                            cfg.patch.max_variation.to_degrees()
+                        ),
+                    );
+                }
+                if !seen.agrees() {
+                    fail(
+                        Check::NormalStability,
+                        format!(
+                            "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
+                            seen.turn.to_degrees(),
+                            MAX_OBSERVED_NORMAL_TURN_DEG,
+                            1e3 * cfg.patch.radius
+                        ),
+                    );
+                }
             }
         }
         if let Some(fitted) = scene.object.cloud_surface() {

@@ -421,6 +421,12 @@ impl ViewContact {
         self.turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
     }
 
+    /// No observed point lies in the patch, so its three measures are NaN and none of
+    /// [`ViewContact::bounded`], [`ViewContact::steady`] and [`ViewContact::agrees`] holds.
+    pub fn patch_empty(&self) -> bool {
+        self.spread.is_nan()
+    }
+
     /// All five tests.
     pub fn holds(&self, tolerance: Real, max_variation: Real) -> bool {
         self.near(tolerance)
