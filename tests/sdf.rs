@@ -345,3 +345,57 @@ fn every_scan_is_covered() {
         );
     }
 }
+
+/// The shadow mesh of a single view holds slivers folded back over their neighbours where its
+/// front meets its walls (face normals at −0.999 across an edge). Their edges' pseudo-normals,
+/// the direction of a near-cancelling sum, gave points up to 46 mm off this view the inside
+/// sign, and IK on it failed every one of 704 placements; folded edges now take the winding
+/// number's sign. The cloud is what `camera::render` saw of a 10 × 7 × 6 cm ellipsoid (an
+/// icosphere of 1,280 faces lying on its 6 cm axis) from elevation 45° and azimuth 90° at
+/// 0.5 m (seed 7), coordinates rounded to 10 µm, without normals, as a depth camera gives it.
+#[test]
+fn a_views_folded_slivers_take_the_winding_numbers_sign() {
+    use dexgrasp::geometry::cloud::load_cloud;
+    use dexgrasp::geometry::object::Object;
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ellipsoid_view.xyz");
+    let cloud = load_cloud(&path, 1.0).unwrap();
+    let view = Object::from_view(
+        "ellipsoid view",
+        cloud,
+        None,
+        None,
+        Default::default(),
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(view.observed.is_some(), "read as one camera view");
+    assert!(view.sdf.defects().edges > 0, "the folds are flagged");
+    let (lo, hi) = view.mesh.aabb().unwrap();
+    let steps = 30;
+    let at =
+        |a: Real, b: Real, s: usize| a - 0.02 + (b - a + 0.04) * s as Real / (steps - 1) as Real;
+    let mut wrong = Vec::new();
+    for i in 0..steps {
+        for j in 0..steps {
+            for k in 0..steps {
+                let p = Point3::new(
+                    at(lo.x, hi.x, i),
+                    at(lo.y, hi.y, j),
+                    at(lo.z, hi.z, k).max(0.0),
+                );
+                let d = view.sdf.signed_distance(&p);
+                if d.abs() > 1e-6 && d.signum() != winding_sign(&view.sdf, &p) {
+                    wrong.push((p, d));
+                }
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "{} of {} signs differ from the winding number's: {:?}",
+        wrong.len(),
+        steps * steps * steps,
+        &wrong[..wrong.len().min(4)]
+    );
+}

@@ -95,7 +95,7 @@ pub const EXACT_BAND: Real = 0.02;
 /// Bumped whenever [`SdfGrid::build`] would store other node values for the same field and
 /// parameters (a new band, pass or rounding), so that grids kept on disk by
 /// [`crate::geometry::cache`] from an earlier build are not read back.
-pub const BUILD_VERSION: u32 = 1;
+pub const BUILD_VERSION: u32 = 2;
 
 /// The first pass samples every `COARSE`-th node along each axis.
 pub(crate) const COARSE: usize = 4;

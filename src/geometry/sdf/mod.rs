@@ -27,8 +27,10 @@
 //! The theorem needs a closed manifold around `c`. Every face, edge and vertex is flagged
 //! *unreliable* at build time when its triangle touches a defect: a boundary edge (one face), a
 //! non-manifold edge (three or more faces), an edge whose two faces traverse it in the same
-//! direction, a degenerate face, a vertex whose faces form more than one fan (a pinch), or a
-//! pseudo-normal that nearly cancels (a fold). A query whose closest feature is unreliable, or
+//! direction, a degenerate face, a vertex whose faces form more than one fan (a pinch), a
+//! pseudo-normal that nearly cancels, or an edge whose faces fold back over each other (their
+//! normals turn by more than about 154°: a sliver whose pseudo-normal is the direction of a
+//! near-cancelling sum). A query whose closest feature is unreliable, or
 //! whose `(p − c) · n` is within rounding of zero, takes its sign from the *generalized
 //! winding number* instead (Jacobson et al., 2013):
 //!

@@ -47,6 +47,13 @@ pub(super) const EDGE_CORNERS: [(usize, usize); 3] = [(0, 1), (1, 2), (0, 2)];
 const DEGENERATE_SIN: Real = 1e-10;
 /// A summed pseudo-normal shorter than this (for unit-length terms) is a fold.
 const FOLD_NORM: Real = 1e-6;
+/// An edge whose two face normals have a dot product below this (they turn by more than
+/// about 154°) folds one face back over the other. The shadow mesh of a single view held such
+/// slivers where its front meets its walls (a sliver of 0.06 mm² against a face of 31 mm²,
+/// normals at −0.999), and their edge's pseudo-normal, the direction of a near-cancelling
+/// sum, gave points 22 mm above an ellipsoid's view the inside sign. No face of the six YCB
+/// scans meets a neighbour below −0.5.
+const FOLD_COS: Real = -0.9;
 
 /// Finds `x`'s representative with path halving.
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
@@ -123,6 +130,9 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         if uses.len() == 2 && uses[0].1 == uses[1].1 {
             bad = true;
             uses.iter().for_each(|&(f, _)| face_bad[f as usize] = true);
+        }
+        if let &[(f0, _), (f1, _)] = uses.as_slice() {
+            bad |= face_n[f0 as usize].dot(face_n[f1 as usize]) < FOLD_COS;
         }
         bad |= sum.length() <= FOLD_NORM * PI;
         if bad {
