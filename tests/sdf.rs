@@ -213,13 +213,21 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
         }
     }
 
-    // Around every welded edge that is not shared by exactly two faces.
+    // Around every welded edge that is not shared by exactly two faces in opposite directions,
+    // or whose two faces fold back over each other (unit normals at a dot below −0.9).
     let weld = weld_map(&mesh);
     let mut defect_points = 0;
     let mut defect_mismatch = 0;
     let mut defect_fallback = 0;
+    let unit = |f: u32| mesh.face_cross(f as usize).try_normalize(1e-300);
     for ((a, b), uses) in edge_faces(&mesh, &weld) {
-        if uses.len() == 2 && uses[0].1 != uses[1].1 {
+        let folded = match uses[..] {
+            [(f0, _), (f1, _)] => unit(f0)
+                .zip(unit(f1))
+                .is_some_and(|(n0, n1)| n0.dot(&n1) < -0.9),
+            _ => false,
+        };
+        if uses.len() == 2 && uses[0].1 != uses[1].1 && !folded {
             continue;
         }
         let mid = Point3::from(

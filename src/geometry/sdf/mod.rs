@@ -41,7 +41,7 @@
 //! `w` is 1 inside and 0 outside a closed surface, and degrades gracefully across holes
 //! (a hole of solid angle `Ω_h` seen from `p` moves `w` by `Ω_h / 4π`), so `p` is inside when
 //! `w > 1/2`. It costs O(faces) per query, paid only where the closest feature is flagged:
-//! on the six YCB scans (16384 faces each) at most 4 faces, 8 welded edges and 8 welded
+//! on the six YCB scans (16384 faces each) at most 4 faces, 8 welded edges and 10 welded
 //! vertices are.
 //!
 //! # Normal

@@ -51,8 +51,9 @@ const FOLD_NORM: Real = 1e-6;
 /// about 154°) folds one face back over the other. The shadow mesh of a single view held such
 /// slivers where its front meets its walls (a sliver of 0.06 mm² against a face of 31 mm²,
 /// normals at −0.999), and their edge's pseudo-normal, the direction of a near-cancelling
-/// sum, gave points 22 mm above an ellipsoid's view the inside sign. No face of the six YCB
-/// scans meets a neighbour below −0.5.
+/// sum, gave points 22 mm above an ellipsoid's view the inside sign. Of the six YCB scans only
+/// the potted meat can has such edges (six, between slivers of 0.0005–0.06 mm²), where the
+/// pseudo-normals' sign and the winding number's agree.
 const FOLD_COS: Real = -0.9;
 
 /// Finds `x`'s representative with path halving.
