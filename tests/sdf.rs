@@ -203,10 +203,14 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
     let mut box_mismatch = 0;
     let mut box_inside = 0;
     let n_box = 300;
+    let exact = sdf.mesh().expect("a mesh's field");
+    let mut fast_error: Real = 0.0;
     for _ in 0..n_box {
         let p = Point3::from(Vec3::from_fn(|i, _| rng.random_range(blo[i]..bhi[i])));
         let d = sdf.signed_distance(&p);
         let w = winding_sign(&sdf, &p);
+        fast_error =
+            fast_error.max((exact.fast_winding_number(&p) - exact.winding_number(&p)).abs());
         box_inside += (d < 0.0) as usize;
         if d.signum() != w && d.abs() > 1e-4 {
             box_mismatch += 1;
@@ -219,6 +223,7 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
     let mut defect_points = 0;
     let mut defect_mismatch = 0;
     let mut defect_fallback = 0;
+    let (mut topological_edges, mut topological_fallback) = (0, 0);
     let unit = |f: u32| mesh.face_cross(f as usize).try_normalize(1e-300);
     for ((a, b), uses) in edge_faces(&mesh, &weld) {
         let folded = match uses[..] {
@@ -227,9 +232,11 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
                 .is_some_and(|(n0, n1)| n0.dot(&n1) < -0.9),
             _ => false,
         };
-        if uses.len() == 2 && uses[0].1 != uses[1].1 && !folded {
+        let manifold = uses.len() == 2 && uses[0].1 != uses[1].1;
+        if manifold && !folded {
             continue;
         }
+        topological_edges += usize::from(!manifold);
         let mid = Point3::from(
             (mesh.vertices[a as usize].coords + mesh.vertices[b as usize].coords) / 2.0,
         );
@@ -243,6 +250,7 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
             let d = q.distance;
             defect_points += 1;
             defect_fallback += (src == SignSource::WindingNumber) as usize;
+            topological_fallback += usize::from(!manifold && src == SignSource::WindingNumber);
             if d.signum() != winding_sign(&sdf, &p) && d.abs() > 1e-4 {
                 defect_mismatch += 1;
             }
@@ -293,11 +301,18 @@ fn check_mesh(mesh: dexgrasp::geometry::Mesh) {
         "{name}: gradient {grad_ok}/{grad_checked}"
     );
     assert!(box_inside > 0, "{name}: no bbox point inside");
+    // The sign fallback's tree against the exact sum (module docs of `sdf::winding`).
+    assert!(
+        fast_error < 0.02,
+        "{name}: fast winding number off by {fast_error}"
+    );
+    // Folds distrust their own features alone, which the probes may miss.
     assert_eq!(
-        defect_fallback > 0,
-        defects.edges > 0,
+        topological_fallback > 0,
+        topological_edges > 0,
         "{name}: the winding-number fallback runs exactly where there are defects"
     );
+    assert!(defect_fallback <= defect_points && topological_edges <= defects.edges);
 }
 
 #[test]
@@ -393,6 +408,12 @@ fn a_views_folded_slivers_take_the_winding_numbers_sign() {
                     at(lo.z, hi.z, k).max(0.0),
                 );
                 let d = view.sdf.signed_distance(&p);
+                let exact = view.sdf.mesh().unwrap();
+                let fast = exact.fast_winding_number(&p);
+                assert!(
+                    (fast - exact.winding_number(&p)).abs() < 0.02,
+                    "fast winding number at {p}"
+                );
                 if d.abs() > 1e-6 && d.signum() != winding_sign(&view.sdf, &p) {
                     wrong.push((p, d));
                 }

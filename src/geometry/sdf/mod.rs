@@ -77,6 +77,7 @@
 mod jacobian;
 mod mesh;
 mod pseudo_normal;
+mod winding;
 
 pub use jacobian::{ClosestFeature, SdfJacobian};
 pub use mesh::MeshSdf;

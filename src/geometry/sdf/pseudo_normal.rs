@@ -119,8 +119,12 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
     let mut parent: Vec<u32> = (0..3 * nf as u32).collect();
     let corner =
         |f: u32, v: u32| 3 * f + wf[f as usize].iter().position(|&w| w == v).unwrap_or(0) as u32;
-    let mut edge_info: std::collections::HashMap<(u32, u32), (GVec, bool)> =
+    let mut edge_info: std::collections::HashMap<(u32, u32), (GVec, bool, bool)> =
         std::collections::HashMap::with_capacity(edges.len());
+    // Features of folds (FOLD_COS), distrusted alone: a fold is manifold, and distrusting
+    // every feature of the triangles around it sent far more queries to the winding number,
+    // O(faces) each (the shadow of a single view: minutes of grid build).
+    let (mut fold_face, mut fold_vert) = (vec![false; nf], vec![false; nv]);
     for (&(lo, hi), uses) in &edges {
         let mut sum = GVec::ZERO;
         let mut bad = uses.len() != 2;
@@ -132,10 +136,16 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
             bad = true;
             uses.iter().for_each(|&(f, _)| face_bad[f as usize] = true);
         }
-        if let &[(f0, _), (f1, _)] = uses.as_slice() {
-            bad |= face_n[f0 as usize].dot(face_n[f1 as usize]) < FOLD_COS;
-        }
+        let folded = match uses.as_slice() {
+            &[(f0, _), (f1, _)] => face_n[f0 as usize].dot(face_n[f1 as usize]) < FOLD_COS,
+            _ => false,
+        };
         bad |= sum.length() <= FOLD_NORM * PI;
+        if folded && !bad {
+            uses.iter().for_each(|&(f, _)| fold_face[f as usize] = true);
+            fold_vert[lo as usize] = true;
+            fold_vert[hi as usize] = true;
+        }
         if bad {
             vert_bad[lo as usize] = true;
             vert_bad[hi as usize] = true;
@@ -149,7 +159,7 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
                 parent[r0 as usize] = r1;
             }
         }
-        edge_info.insert((lo, hi), (sum.normalize_or_zero(), bad));
+        edge_info.insert((lo, hi), (sum.normalize_or_zero(), bad, folded && !bad));
     }
     let mut fan = vec![u32::MAX; nv];
     for (f, w) in wf.iter().enumerate() {
@@ -180,12 +190,20 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         if face_bad[f] {
             unreliable |= 1;
         }
+        let mut folds = u8::from(fold_face[f]);
         for (i, &(s, t)) in EDGE_CORNERS.iter().enumerate() {
             let key = (w[s].min(w[t]), w[s].max(w[t]));
-            let (n, bad) = edge_info.get(&key).copied().unwrap_or((GVec::ZERO, true));
+            let (n, bad, folded) =
+                edge_info
+                    .get(&key)
+                    .copied()
+                    .unwrap_or((GVec::ZERO, true, false));
             normals[1 + i] = n;
             if bad {
                 unreliable |= 1 << (1 + i);
+            }
+            if folded {
+                folds |= 1 << (1 + i);
             }
         }
         for k in 0..3 {
@@ -200,6 +218,12 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
         if unreliable != 0 {
             unreliable = 0x7f;
         }
+        for k in 0..3 {
+            if fold_vert[w[k] as usize] {
+                folds |= 1 << (4 + k);
+            }
+        }
+        unreliable |= folds;
         // A feature without a direction borrows one for the on-surface normal; its sign
         // already comes from the winding number (it is flagged).
         let fallback = [
@@ -221,13 +245,14 @@ pub(super) fn pseudo_normals(mesh: &Mesh) -> (Vec<FaceFeatures>, DefectCounts) {
 
     let mut counted = vec![false; nv];
     let mut defects = DefectCounts {
-        faces: face_bad.iter().filter(|&&b| b).count(),
-        edges: edge_info.values().filter(|e| e.1).count(),
+        faces: (0..nf).filter(|&f| face_bad[f] || fold_face[f]).count(),
+        edges: edge_info.values().filter(|e| e.1 || e.2).count(),
         vertices: 0,
     };
     for w in &wf {
         for &v in w {
-            if vert_bad[v as usize] && !counted[v as usize] {
+            let v_bad = vert_bad[v as usize] || fold_vert[v as usize];
+            if v_bad && !counted[v as usize] {
                 counted[v as usize] = true;
                 defects.vertices += 1;
             }
