@@ -33,7 +33,9 @@
 //! With the real scans, rows `view NAME` follow: each scan in its most probable rest pose
 //! seen by one camera drawn from gen_dataset's view distribution (seed = the object's index),
 //! planned on that single view (`Object::from_view`: the hand kept out of the hidden space,
-//! contacts on the observed points), with a 20 s budget per run.
+//! contacts on the observed points), with a 20 s budget per run. Rows `depth view NAME` plan
+//! on the same points without the renderer's normals, estimated as for a depth camera's
+//! cloud (`infer --cloud` with `x y z` alone).
 
 use dexgrasp::geometry::camera::{render_object, sample_cameras, ViewConfig};
 use dexgrasp::geometry::catalogue::catalogue;
@@ -46,7 +48,7 @@ use dexgrasp::geometry::procedural::procedural_shape;
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::HandModel;
-use dexgrasp::math::{Iso3, Point3, Real};
+use dexgrasp::math::{Iso3, Point3, Real, Vec3};
 use dexgrasp::model::Proposer;
 use dexgrasp::optimisation::RefineConfig;
 use dexgrasp::pipeline::plan_grasps::{
@@ -248,6 +250,8 @@ fn rows(
             "seen YCB"
         } else if label.starts_with("view") {
             "single views"
+        } else if label.starts_with("depth view") {
+            "single views, depth only"
         } else if label.contains("procedural") {
             "unseen procedural"
         } else {
@@ -272,7 +276,7 @@ fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
         .iter()
         .map(|e| e.name)
         .enumerate()
-        .map(|(k, n)| {
+        .flat_map(|(k, n)| {
             let truth = Object::from_catalogue(n, Some(ycb)).unwrap();
             let pose = stable_rest_poses(&truth.mesh, &truth.com, &Default::default()).unwrap()[0]
                 .body_to_world;
@@ -282,17 +286,22 @@ fn views(ycb: &std::path::Path) -> Vec<(String, Object)> {
             let cam = sample_cameras(&centre, 1, &cfg, k as u64)[0];
             let view = render_object(&truth, &pose, &cam, &cfg.intrinsics, 0).unwrap();
             let eye = Point3::from(cam.translation.vector);
-            let cloud = PointCloud::new(format!("view of {n}"), view.points, Some(view.normals));
-            let object = Object::from_view(
-                n,
-                cloud,
-                Some(eye),
-                None,
-                CloudSurfaceConfig::default(),
-                &ShadowConfig::default(),
-            )
-            .unwrap();
-            (format!("view {n}"), object)
+            let plan_on = |normals: Option<Vec<Vec3>>| {
+                let cloud = PointCloud::new(format!("view of {n}"), view.points.clone(), normals);
+                Object::from_view(
+                    n,
+                    cloud,
+                    Some(eye),
+                    None,
+                    CloudSurfaceConfig::default(),
+                    &ShadowConfig::default(),
+                )
+                .unwrap()
+            };
+            [
+                (format!("view {n}"), plan_on(Some(view.normals.clone()))),
+                (format!("depth view {n}"), plan_on(None)),
+            ]
         })
         .collect()
 }

@@ -392,7 +392,9 @@ fn a_views_folded_slivers_take_the_winding_numbers_sign() {
         &Default::default(),
     )
     .unwrap();
-    assert!(view.observed.is_some(), "read as one camera view");
+    let observed = view.observed.as_ref().expect("read as one camera view");
+    // Normals estimated from the points: the looser bound on their mean's turn.
+    assert!(observed.turn_limit.to_degrees() > 12.0 + 1.0);
     assert!(view.sdf.defects().edges > 0, "the folds are flagged");
     let (lo, hi) = view.mesh.aabb().unwrap();
     let steps = 30;

@@ -654,3 +654,48 @@ fn the_cvae_screen_refines_only_passing_draws_on_a_view() {
         assert_eq!((screened.passed(), screened.drawn()), (0, Some(32)));
     }
 }
+
+/// Estimated normals (a depth camera's cloud) tilt towards the camera at grazing angles, so a
+/// view built from them bounds the mean normal's turn by 4° more than one given normals.
+#[test]
+fn a_view_with_estimated_normals_bounds_the_mean_normals_turn_more_loosely() {
+    use dexgrasp::geometry::cloud::shadow::{
+        ESTIMATED_NORMAL_TURN_SLACK_DEG, MAX_OBSERVED_NORMAL_TURN_DEG,
+    };
+    let mut points = Vec::new();
+    for i in -10..=10 {
+        for j in -10..=10 {
+            points.push(Point3::new(1e-3 * i as Real, 1e-3 * j as Real, 0.0));
+        }
+    }
+    let normals = vec![Vec3::z(); points.len()];
+    let eye = Point3::new(0.0, 0.0, 0.4);
+    let measured = ObservedView::new(eye, points.clone(), normals.clone(), 2.5e-3).unwrap();
+    let estimated = ObservedView::new(eye, points, normals, 2.5e-3)
+        .unwrap()
+        .with_estimated_normals();
+    let limit = MAX_OBSERVED_NORMAL_TURN_DEG + ESTIMATED_NORMAL_TURN_SLACK_DEG;
+    assert!((estimated.turn_limit.to_degrees() - limit).abs() < 1e-9);
+    let tilted = |deg: Real| {
+        let a = deg.to_radians();
+        Vec3::new(a.sin(), 0.0, a.cos())
+    };
+    let p = Point3::origin();
+    for (deg, by_measured, by_estimated) in [
+        (10.0, true, true),
+        (14.0, false, true),
+        (17.0, false, false),
+    ] {
+        let n = tilted(deg);
+        assert_eq!(
+            measured.measure(&p, &n, 4e-3).agrees(),
+            by_measured,
+            "{deg}°, measured"
+        );
+        assert_eq!(
+            estimated.measure(&p, &n, 4e-3).agrees(),
+            by_estimated,
+            "{deg}°, estimated"
+        );
+    }
+}

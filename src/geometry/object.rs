@@ -317,6 +317,7 @@ impl Object {
         if let Some(eye) = &camera {
             check_camera(eye, &cloud.points, "--camera")?;
         }
+        let estimated = cloud.normals.is_none();
         let (mut cloud, cell) = prepare(cloud, &config)?;
         let normals = cloud.normals.clone().unwrap_or_default();
         let eye = match camera {
@@ -360,6 +361,11 @@ impl Object {
             ObservedView::new(eye, cloud.points, normals, tolerance).ok_or_else(|| {
                 CloudError::BadParameter(format!("{}: no finite observed points", cloud.source))
             })?;
+        let observed = if estimated {
+            observed.with_estimated_normals()
+        } else {
+            observed
+        };
         let sdf = ObjectSdf::new(&mesh);
         Ok(Object {
             name,

@@ -547,7 +547,7 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                         format!(
                             "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
                             seen.turn.to_degrees(),
-                            MAX_OBSERVED_NORMAL_TURN_DEG,
+                            seen.turn_limit.to_degrees(),
                             1e3 * cfg.patch.radius
                         ),
                     );

@@ -358,6 +358,15 @@ pub const VIEW_SURFACE_ERROR: Real = 1.2e-3;
 /// 15.6–18.7° lay 1.2–2.0 mm off the true surface with its normal 15–18° away.
 pub const MAX_OBSERVED_NORMAL_TURN_DEG: Real = 12.0;
 
+/// Added to [`MAX_OBSERVED_NORMAL_TURN_DEG`] when the view's normals were estimated from its
+/// points (a depth camera's cloud, `x y z` alone), degrees. Those normals (k-NN PCA) tilt
+/// towards the camera where it sees the surface at a grazing angle, where opposing contacts
+/// lie: by a median 4.7–5.3° at 85–90° from the ray on rendered views of an ellipsoid and a
+/// cylinder (0.5 mm depth noise). With the bound at 12°, contacts there failed it by 12.1–14.1°
+/// (median 12.9°), and the potted meat can seen from 90° certified 4 grasps in 2,000 samples
+/// against 10 in 938 with the renderer's normals.
+pub const ESTIMATED_NORMAL_TURN_SLACK_DEG: Real = 4.0;
+
 /// The most a contact may lie along its normal from the nearest observed point
 /// ([`ObservedView::normal_offset`]), metres: the outside judge's tolerance for a contact
 /// point off the true surface. On the real scans' views, 219 contacts of 73 grasps that held
@@ -393,6 +402,8 @@ pub struct ViewContact {
     /// Offset along the contact's normal from the mean of the observed points in the patch,
     /// `|n·(p − ō)|` ([`MAX_PATCH_OFFSET`]).
     pub patch_offset: Real,
+    /// The bound on `turn`, radians ([`ObservedView::turn_limit`]).
+    pub turn_limit: Real,
 }
 
 impl ViewContact {
@@ -416,9 +427,9 @@ impl ViewContact {
         self.spread <= max_variation
     }
 
-    /// The mean observed normal lies within [`MAX_OBSERVED_NORMAL_TURN_DEG`] of the contact's.
+    /// The mean observed normal lies within [`ViewContact::turn_limit`] of the contact's.
     pub fn agrees(&self) -> bool {
-        self.turn <= MAX_OBSERVED_NORMAL_TURN_DEG.to_radians()
+        self.turn <= self.turn_limit
     }
 
     /// No observed point lies in the patch, so its three measures are NaN and none of
@@ -449,6 +460,10 @@ pub struct ObservedView {
     pub normals: Vec<Vec3>,
     /// Largest distance from a contact to the nearest observed point, metres.
     pub tolerance: Real,
+    /// Most a contact's normal may turn from the mean observed normal of its patch, radians:
+    /// [`MAX_OBSERVED_NORMAL_TURN_DEG`], plus [`ESTIMATED_NORMAL_TURN_SLACK_DEG`] for
+    /// estimated normals ([`ObservedView::with_estimated_normals`]).
+    pub turn_limit: Real,
     index: PointIndex,
 }
 
@@ -470,8 +485,17 @@ impl ObservedView {
             points,
             normals,
             tolerance,
+            turn_limit: MAX_OBSERVED_NORMAL_TURN_DEG.to_radians(),
             index,
         })
+    }
+
+    /// This view with normals estimated from its points rather than measured: the bound on
+    /// the mean normal's turn widens by [`ESTIMATED_NORMAL_TURN_SLACK_DEG`].
+    pub fn with_estimated_normals(mut self) -> Self {
+        self.turn_limit =
+            (MAX_OBSERVED_NORMAL_TURN_DEG + ESTIMATED_NORMAL_TURN_SLACK_DEG).to_radians();
+        self
     }
 
     /// Distance from `p` to the nearest observed point, metres.
@@ -516,6 +540,7 @@ impl ObservedView {
             spread: self.spread_over(&near, n),
             turn: self.mean_turn_over(&near, n),
             patch_offset: super::mean_offset(near.iter().map(|&i| self.points[i]), p, n),
+            turn_limit: self.turn_limit,
         }
     }
 
