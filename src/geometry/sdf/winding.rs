@@ -20,6 +20,10 @@ pub(super) const BETA: Real = 4.0;
 /// Triangles per leaf at most.
 const LEAF: usize = 8;
 
+/// Entries of [`WindingTree::winding_number`]'s stack, above the tree's depth for any `u32`
+/// triangle count.
+const STACK: usize = 64;
+
 #[derive(Clone, Debug)]
 struct Node {
     /// Area-weighted centroid of the cluster's triangles.
@@ -120,11 +124,15 @@ impl WindingTree {
         if self.nodes.is_empty() {
             return 0.0;
         }
-        // Σ Ω/2, by an explicit stack (the tree is about log₂(faces / 8) deep).
+        // Σ Ω/2, depth first on a fixed stack, so that a query allocates nothing (as every
+        // query of `MeshSdf`): median splits of at most 2³² triangles make a tree at most 30
+        // deep, and visiting it keeps at most one entry per level plus one.
         let mut half_angle = 0.0;
-        let mut stack = vec![0u32];
-        while let Some(id) = stack.pop() {
-            let node = &self.nodes[id as usize];
+        let mut stack = [0u32; STACK];
+        let mut len = 1;
+        while len > 0 {
+            len -= 1;
+            let node = &self.nodes[stack[len] as usize];
             let d = node.centre - q;
             let dist = d.length();
             if dist > BETA * node.radius {
@@ -134,8 +142,9 @@ impl WindingTree {
                     half_angle += exact_half_angle(&tris[t as usize], q);
                 }
             } else {
-                stack.push(node.left);
-                stack.push(node.right);
+                stack[len] = node.left;
+                stack[len + 1] = node.right;
+                len += 2;
             }
         }
         half_angle / std::f64::consts::TAU
