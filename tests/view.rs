@@ -15,6 +15,7 @@ use dexgrasp::geometry::object::Object;
 use dexgrasp::geometry::patch::{patch_normal, PatchConfig};
 use dexgrasp::geometry::rest_pose::stable_rest_poses;
 use dexgrasp::geometry::sample::sample_poisson_count;
+use dexgrasp::geometry::sdf::ObjectSdf;
 use dexgrasp::grasp::certify::{certify, CertifyConfig, CertifyOptions, Check};
 use dexgrasp::grasp::Scene;
 use dexgrasp::hand::collision::Obstacle;
@@ -52,13 +53,18 @@ impl Fixture {
 /// The scan `name` seen from elevation 45° and `azimuth_deg`, 0.5 m from its centre, with the
 /// renderer's default camera (640 × 480, 45° field of view, 0.5 mm depth noise).
 fn view_of(name: &str, azimuth_deg: Real) -> Fixture {
+    view_from(name, azimuth_deg, 45.0)
+}
+
+/// [`view_of`] from elevation `elevation_deg`.
+fn view_from(name: &str, azimuth_deg: Real, elevation_deg: Real) -> Fixture {
     let object = Object::from_catalogue(name, Some(&common::ycb_dir())).unwrap();
     let pose =
         stable_rest_poses(&object.mesh, &object.com, &Default::default()).unwrap()[0].body_to_world;
     let world = object.mesh.transformed(&pose);
     let (lo, hi) = world.aabb().unwrap();
     let centre = Point3::from((lo.coords + hi.coords) / 2.0);
-    let (el, az) = (45f64.to_radians(), azimuth_deg.to_radians());
+    let (el, az) = (elevation_deg.to_radians(), azimuth_deg.to_radians());
     let eye = centre + 0.5 * Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
     let view = render_object(
         &object,
@@ -698,4 +704,84 @@ fn a_view_with_estimated_normals_bounds_the_mean_normals_turn_more_loosely() {
             "{deg}°, estimated"
         );
     }
+}
+
+/// Normals estimated over 16 neighbours round a rim off. On the soup can seen from 120° at 30°
+/// elevation with depth alone, contacts beside the far lid's rim pass every view check on
+/// them, though the true surface there turns by more than 30°; the mean of the finer normals
+/// over 10 neighbours shows the rim at some of them, and the view check refuses those, while
+/// it refuses none of the contacts where the true surface agrees.
+#[test]
+fn a_rim_the_estimated_normals_round_off_shows_in_the_finer_normals() {
+    use dexgrasp::geometry::cloud::FINE_NORMAL_NEIGHBOURS;
+    let f = view_from("005_tomato_soup_can", 120.0, 30.0);
+    let depth_only = PointCloud::new("depth view", f.cloud.points.clone(), None);
+    let object = Object::from_view(
+        "depth view",
+        depth_only,
+        None,
+        None,
+        CloudSurfaceConfig::default(),
+        &ShadowConfig::default(),
+    )
+    .unwrap();
+    let view = object.observed.as_ref().unwrap();
+    assert_eq!(
+        view.fine_normals.as_ref().map(Vec::len),
+        Some(view.points.len()),
+        "estimated normals get a finer estimate over {FINE_NORMAL_NEIGHBOURS} neighbours"
+    );
+    let truth = ObjectSdf::new(&f.world);
+    let cfg = PatchConfig::default();
+    // Every observed point as a contact with the shadow's patch normal, as the certificate
+    // takes it, where the shadow's patch is stable and every view check on the 16-neighbour
+    // normals holds.
+    let (mut rim, mut rim_refused, mut agreeing, mut agreeing_refused) = (0, 0, 0, 0);
+    let mut widest_gap: Real = 0.0;
+    for p in &view.points {
+        let (Ok(shadow), Ok(true_patch)) = (
+            patch_normal(&object.sdf, p, cfg.radius),
+            patch_normal(&truth, p, cfg.radius),
+        ) else {
+            continue;
+        };
+        let n = shadow.normal;
+        let seen = view.measure(p, &n, cfg.radius);
+        if !(shadow.is_stable(&cfg)
+            && seen.near(view.tolerance)
+            && seen.on_surface()
+            && seen.bounded()
+            && seen.steady(cfg.max_variation)
+            && seen.turn <= seen.turn_limit)
+        {
+            continue;
+        }
+        let off = true_patch.normal.angle(&n).to_degrees();
+        if off > 30.0 {
+            rim += 1;
+            if !seen.agrees() {
+                rim_refused += 1;
+                widest_gap = widest_gap.max((seen.turn_limit - seen.turn).to_degrees());
+            }
+        } else if off < 10.0 {
+            agreeing += 1;
+            agreeing_refused += usize::from(!seen.agrees());
+        }
+    }
+    assert!(
+        rim > 0 && agreeing > 1000,
+        "{rim} rim, {agreeing} agreeing contacts"
+    );
+    assert!(
+        rim_refused >= 3,
+        "{rim_refused} of {rim} rim contacts refused by the finer normals"
+    );
+    assert!(
+        widest_gap > 4.0,
+        "a refused rim contact turned {widest_gap:.1}° inside the bound on 16 neighbours"
+    );
+    assert_eq!(
+        agreeing_refused, 0,
+        "of {agreeing} contacts where the true surface agrees"
+    );
 }

@@ -19,7 +19,7 @@
 //! | wrench | J ≤ ε, both ratios ≤ 1 %, forces inside the true cone and ≥ f_min |
 //! | margin | the disturbance margin ([`disturbance_margin`]) ≥ `min_margin`, and the squeeze forces lie in the cones |
 //! | unobserved contact | for a single camera view ([`crate::geometry::object::Object::observed`]): each contact lies within the view's tolerance of an observed point, and at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] from the nearest one along its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_offset`]); and at most [`crate::geometry::cloud::shadow::MAX_PATCH_OFFSET`] along it from the mean observed point within `patch.radius` ([`crate::geometry::cloud::shadow::ViewContact::bounded`]) |
-//! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`], or [`crate::geometry::cloud::shadow::ESTIMATED_NORMAL_TURN_SLACK_DEG`] more for normals estimated from the points ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`], [`crate::geometry::cloud::shadow::ObservedView::turn_limit`]) |
+//! | normal stability, on a view | and the observed points' normals within `patch.radius` of it turn at most `patch.max_variation` from its normal ([`crate::geometry::cloud::shadow::ObservedView::normal_spread`]), their mean at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`], or [`crate::geometry::cloud::shadow::ESTIMATED_NORMAL_TURN_SLACK_DEG`] more for normals estimated from the points, and then also the mean of a finer estimate over [`crate::geometry::cloud::FINE_NORMAL_NEIGHBOURS`] neighbours ([`crate::geometry::cloud::shadow::ObservedView::mean_normal_turn`], [`crate::geometry::cloud::shadow::ObservedView::turn_limit`], [`crate::geometry::cloud::shadow::ViewContact::fine_turn`]) |
 //! | unobserved contact, on a complete cloud | for an object fitted to a complete cloud ([`crate::geometry::object::Object::cloud_surface`]): each contact lies at most [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_OFFSET`] along its normal from the nearest cloud point ([`crate::geometry::cloud::CloudSurface::data_support`]) |
 //! | normal stability, on a complete cloud | and the mean normal of the cloud points within `patch.radius` of it lies within [`crate::geometry::cloud::shadow::MAX_OBSERVED_NORMAL_TURN_DEG`] of its normal: the fitted surface rounds edges off over its support radius, and a contact on the rounding lies off the true face |
 //! | approach | the pregrasp ([`approach`]: each planner finger opened along the reverse of its squeeze, 15 mm or else 5 mm) opens every planner tip ≥ `approach.min_opening`, and it and the half-closed hand overlap neither the object, the table nor the hand |
@@ -34,7 +34,7 @@ use super::scene::Scene;
 use crate::geometry::cloud::shadow::{
     MAX_OBSERVED_NORMAL_OFFSET, MAX_PATCH_OFFSET, VIEW_SURFACE_ERROR,
 };
-use crate::geometry::cloud::CLOUD_SURFACE_ERROR;
+use crate::geometry::cloud::{CLOUD_SURFACE_ERROR, FINE_NORMAL_NEIGHBOURS};
 use crate::geometry::patch::{patch_normal_world, PatchConfig};
 use crate::hand::collision::{Obstacle, ShapeClearance};
 use crate::hand::self_collision::PairClearance;
@@ -542,15 +542,21 @@ pub fn certify(scene: &Scene, q: &HandConfig, cfg: &CertifyConfig) -> crate::Res
                     );
                 }
                 if !seen.agrees() {
-                    fail(
-                        Check::NormalStability,
-                        format!(
+                    let message = match seen.fine_turn {
+                        Some(fine) if seen.turn <= seen.turn_limit => format!(
+                            "{finger} contact: its normal is {:.1}° > {:.1}° from the mean of the finer observed normals ({FINE_NORMAL_NEIGHBOURS} neighbours) within {:.1} mm (a rim the estimated normals round off)",
+                            fine.to_degrees(),
+                            seen.turn_limit.to_degrees(),
+                            1e3 * cfg.patch.radius
+                        ),
+                        _ => format!(
                             "{finger} contact: its normal is {:.1}° > {:.1}° from the mean observed normal within {:.1} mm (the view's surface runs on where the object turns away)",
                             seen.turn.to_degrees(),
                             seen.turn_limit.to_degrees(),
                             1e3 * cfg.patch.radius
                         ),
-                    );
+                    };
+                    fail(Check::NormalStability, message);
                 }
             }
         }

@@ -38,7 +38,9 @@ pub use index::{median_spacing, PointIndex};
 /// they certify on the mesh, and with 0.5 mm almost no placement refines into the band.
 pub const CLOUD_SURFACE_ERROR: crate::math::Real = 2e-4;
 pub use io::load_cloud;
-pub use normals::{estimate_normals, DEFAULT_NORMAL_NEIGHBOURS};
+pub use normals::{
+    estimate_normals, pca_normals_like, DEFAULT_NORMAL_NEIGHBOURS, FINE_NORMAL_NEIGHBOURS,
+};
 pub use shadow::{estimate_camera, shadow_mesh, CameraEstimate, ObservedView, ShadowConfig};
 pub use surface::{CloudQuery, CloudSurface, CloudSurfaceConfig, ImplicitValue};
 pub use voxel::{downsample_to, DEFAULT_MAX_SURFACE_POINTS};

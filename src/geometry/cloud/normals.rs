@@ -28,6 +28,10 @@ const RADIAL_ROOT: Real = 0.8;
 /// Neighbours used by [`estimate_normals`] by default (the point itself included).
 pub const DEFAULT_NORMAL_NEIGHBOURS: usize = 16;
 
+/// Neighbours of [`pca_normals_like`]'s finer normals in a single view's rim test
+/// ([`super::shadow::ObservedView::with_estimated_normals`]), the point itself included.
+pub const FINE_NORMAL_NEIGHBOURS: usize = 10;
+
 /// Unit normals by k-NN PCA, oriented outward by minimum-spanning-tree propagation (module
 /// docs). `k` counts the point itself and must be at least 3.
 pub fn estimate_normals(points: &[Point3], k: usize) -> Result<Vec<Vec3>, CloudError> {
@@ -50,6 +54,36 @@ pub fn estimate_normals(points: &[Point3], k: usize) -> Result<Vec<Vec3>, CloudE
     let mut normals: Vec<Vec3> = neighbours.iter().map(|nb| pca_normal(points, nb)).collect();
     orient_normals(points, &neighbours, &mut normals);
     Ok(normals)
+}
+
+/// Unit normals by k-NN PCA over `index` (built on `points`), each oriented to agree with
+/// `like` at the same point (`like[i]·n̂ᵢ ≥ 0`): a second estimate over a different support
+/// that keeps the first one's orientation. `k` counts the point itself; `None` when it is
+/// below 3, above the number of points, or `like` has another length.
+pub fn pca_normals_like(
+    points: &[Point3],
+    index: &PointIndex,
+    k: usize,
+    like: &[Vec3],
+) -> Option<Vec<Vec3>> {
+    if k < 3 || k > points.len() || like.len() != points.len() {
+        return None;
+    }
+    let kk = NonZeroUsize::new(k)?;
+    Some(
+        points
+            .iter()
+            .zip(like)
+            .map(|(p, l)| {
+                let n = pca_normal(points, &index.nearest_k(p, kk));
+                if n.dot(l) < 0.0 {
+                    -n
+                } else {
+                    n
+                }
+            })
+            .collect(),
+    )
 }
 
 /// The eigenvector of the smallest eigenvalue of the neighbourhood covariance.

@@ -52,6 +52,7 @@
 //! and calls the cloud a single view when at least [`SINGLE_VIEW_FACING`] of the normals
 //! face that point. A complete or fused cloud has normals facing every way and fails.
 
+use super::normals::{pca_normals_like, FINE_NORMAL_NEIGHBOURS};
 use super::{bounds, median_spacing, CloudError, CloudSurface, PointIndex};
 use crate::geometry::camera::look_at;
 use crate::geometry::mesh::Mesh;
@@ -404,6 +405,10 @@ pub struct ViewContact {
     pub patch_offset: Real,
     /// The bound on `turn`, radians ([`ObservedView::turn_limit`]).
     pub turn_limit: Real,
+    /// Turn of the patch's mean observed normal over the finer normals of a view whose
+    /// normals were estimated ([`ObservedView::with_estimated_normals`]); `None` for normals
+    /// given with the points.
+    pub fine_turn: Option<Real>,
 }
 
 impl ViewContact {
@@ -427,9 +432,10 @@ impl ViewContact {
         self.spread <= max_variation
     }
 
-    /// The mean observed normal lies within [`ViewContact::turn_limit`] of the contact's.
+    /// The mean observed normal lies within [`ViewContact::turn_limit`] of the contact's,
+    /// and so does the mean of the finer normals where there are any.
     pub fn agrees(&self) -> bool {
-        self.turn <= self.turn_limit
+        self.turn <= self.turn_limit && self.fine_turn.is_none_or(|t| t <= self.turn_limit)
     }
 
     /// No observed point lies in the patch, so its three measures are NaN and none of
@@ -464,6 +470,9 @@ pub struct ObservedView {
     /// [`MAX_OBSERVED_NORMAL_TURN_DEG`], plus [`ESTIMATED_NORMAL_TURN_SLACK_DEG`] for
     /// estimated normals ([`ObservedView::with_estimated_normals`]).
     pub turn_limit: Real,
+    /// For estimated normals, a second estimate over [`FINE_NORMAL_NEIGHBOURS`] neighbours
+    /// ([`ObservedView::with_estimated_normals`]).
+    pub fine_normals: Option<Vec<Vec3>>,
     index: PointIndex,
 }
 
@@ -486,15 +495,35 @@ impl ObservedView {
             normals,
             tolerance,
             turn_limit: MAX_OBSERVED_NORMAL_TURN_DEG.to_radians(),
+            fine_normals: None,
             index,
         })
     }
 
     /// This view with normals estimated from its points rather than measured: the bound on
-    /// the mean normal's turn widens by [`ESTIMATED_NORMAL_TURN_SLACK_DEG`].
+    /// the mean normal's turn widens by [`ESTIMATED_NORMAL_TURN_SLACK_DEG`], and the mean
+    /// of a second, finer estimate must keep within it too ([`ViewContact::fine_turn`]).
+    ///
+    /// The finer normals are k-NN PCA over [`FINE_NORMAL_NEIGHBOURS`] neighbours instead of
+    /// [`crate::geometry::cloud::DEFAULT_NORMAL_NEIGHBOURS`], oriented as the view's own
+    /// ([`pca_normals_like`]). Sixteen neighbours span about 2 mm on a camera's cloud, so
+    /// their normals round a rim off: on the soup can seen from 120° at 30° elevation, depth
+    /// alone, a contact 2 mm from the far lid's rim had its normal 8.8° from their mean and
+    /// 26.6° from the finer normals' mean, and the outside judge put the true mesh's normal
+    /// there 70° away (4 of 10 certified grasps failed it). One normal over 10 neighbours is
+    /// noisier, but the mean over a pad's patch (10–40 points) averages that out: on the
+    /// 885 contacts of the depth-only views' certified grasps that passed the judge (27
+    /// views of the real scans and of shapes of ours), it turned at most 15.6°, within the
+    /// bound, where the 16-neighbour mean turned at most 15.9°.
     pub fn with_estimated_normals(mut self) -> Self {
         self.turn_limit =
             (MAX_OBSERVED_NORMAL_TURN_DEG + ESTIMATED_NORMAL_TURN_SLACK_DEG).to_radians();
+        self.fine_normals = pca_normals_like(
+            &self.points,
+            &self.index,
+            FINE_NORMAL_NEIGHBOURS,
+            &self.normals,
+        );
         self
     }
 
@@ -541,6 +570,10 @@ impl ObservedView {
             turn: self.mean_turn_over(&near, n),
             patch_offset: super::mean_offset(near.iter().map(|&i| self.points[i]), p, n),
             turn_limit: self.turn_limit,
+            fine_turn: self
+                .fine_normals
+                .as_ref()
+                .map(|fine| super::mean_normal_turn(near.iter().map(|&i| fine[i]), n)),
         }
     }
 

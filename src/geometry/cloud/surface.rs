@@ -327,6 +327,7 @@ impl CloudSurface {
             turn: super::mean_normal_turn(near.iter().map(|&i| self.normals[i]), n),
             patch_offset: super::mean_offset(near.iter().map(|&i| self.points[i]), p, n),
             turn_limit: super::shadow::MAX_OBSERVED_NORMAL_TURN_DEG.to_radians(),
+            fine_turn: None,
         }
     }
 
