@@ -512,9 +512,9 @@ impl ObservedView {
     /// 26.6° from the finer normals' mean, and the outside judge put the true mesh's normal
     /// there 70° away (4 of 10 certified grasps failed it). One normal over 10 neighbours is
     /// noisier, but the mean over a pad's patch (10–40 points) averages that out: on the
-    /// 885 contacts of the depth-only views' certified grasps that passed the judge (27
-    /// views of the real scans and of shapes of ours), it turned at most 15.6°, within the
-    /// bound, where the 16-neighbour mean turned at most 15.9°.
+    /// 885 contacts of the depth-only views' certified grasps that passed the judge (31
+    /// views of the real scans, an ellipsoid and a cylinder), it turned at most 15.6°, within
+    /// the bound, where the 16-neighbour mean turned at most 15.9°.
     pub fn with_estimated_normals(mut self) -> Self {
         self.turn_limit =
             (MAX_OBSERVED_NORMAL_TURN_DEG + ESTIMATED_NORMAL_TURN_SLACK_DEG).to_radians();
