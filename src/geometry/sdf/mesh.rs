@@ -10,6 +10,7 @@ use crate::math::{point_from_glam, to_glam, vec_from_glam, GVec, Point3, Real};
 use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::{TriMesh, TrianglePointLocation};
 use std::f64::consts::TAU;
+use std::sync::OnceLock;
 
 /// Signed-distance oracle over one mesh.
 ///
@@ -22,8 +23,10 @@ pub struct MeshSdf {
     pub(super) features: Vec<FaceFeatures>,
     /// Corners of every kept triangle, for the winding number.
     pub(super) triangles: Vec<[GVec; 3]>,
-    /// Their cluster tree, for the sign fallback's winding number.
-    tree: WindingTree,
+    /// Their cluster tree, for the sign fallback's winding number; built at the first
+    /// query that needs it (7.5 ms on a 16,384-face scan, about a sixth of `MeshSdf::new`),
+    /// which a mesh without flagged features may never make.
+    tree: OnceLock<WindingTree>,
     /// Below this distance a point is on the surface.
     surface_eps: Real,
     /// Above this distance the normal is `(p − c)/|p − c|`.
@@ -91,7 +94,7 @@ impl MeshSdf {
         Self {
             trimesh,
             features,
-            tree: WindingTree::new(&triangles),
+            tree: OnceLock::new(),
             triangles,
             surface_eps: 1e-12 * scale,
             normal_eps: 1e-10 * scale,
@@ -179,7 +182,7 @@ impl MeshSdf {
             if reliable && dot.abs() > 1e-9 * dist {
                 (if dot < 0.0 { -1.0 } else { 1.0 }, SignSource::PseudoNormal)
             } else {
-                let inside = self.tree.winding_number(&self.triangles, q) > 0.5;
+                let inside = self.fast_winding_number_glam(q) > 0.5;
                 (if inside { -1.0 } else { 1.0 }, SignSource::WindingNumber)
             }
         };
@@ -214,7 +217,13 @@ impl MeshSdf {
     /// [`MeshSdf::winding_number`] by the cluster tree (`super::winding`): what the sign
     /// fallback reads, within 0.02 of the exact sum (0.013 measured on the scans), O(log faces).
     pub fn fast_winding_number(&self, p: &Point3) -> Real {
-        self.tree.winding_number(&self.triangles, to_glam(p))
+        self.fast_winding_number_glam(to_glam(p))
+    }
+
+    fn fast_winding_number_glam(&self, q: GVec) -> Real {
+        self.tree
+            .get_or_init(|| WindingTree::new(&self.triangles))
+            .winding_number(&self.triangles, q)
     }
 }
 
