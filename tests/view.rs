@@ -7,7 +7,9 @@
 mod common;
 
 use dexgrasp::geometry::camera::{look_at, render_object, CameraIntrinsics};
-use dexgrasp::geometry::cloud::shadow::{estimate_camera, shadow_mesh, ObservedView, ShadowConfig};
+use dexgrasp::geometry::cloud::shadow::{
+    estimate_camera, shadow_mesh, ObservedView, ShadowConfig, ViewContact,
+};
 use dexgrasp::geometry::cloud::{CloudSurfaceConfig, PointCloud};
 use dexgrasp::geometry::mesh::Mesh;
 use dexgrasp::geometry::mesh_io::validate;
@@ -747,13 +749,12 @@ fn a_rim_the_estimated_normals_round_off_shows_in_the_finer_normals() {
         };
         let n = shadow.normal;
         let seen = view.measure(p, &n, cfg.radius);
-        if !(shadow.is_stable(&cfg)
-            && seen.near(view.tolerance)
-            && seen.on_surface()
-            && seen.bounded()
-            && seen.steady(cfg.max_variation)
-            && seen.turn <= seen.turn_limit)
-        {
+        // Every view check as it stood before the finer normals.
+        let coarse = ViewContact {
+            fine_turn: None,
+            ..seen
+        };
+        if !(shadow.is_stable(&cfg) && coarse.holds(view.tolerance, cfg.max_variation)) {
             continue;
         }
         let off = true_patch.normal.angle(&n).to_degrees();
