@@ -23,7 +23,9 @@
 //! cloud; its set-up is the proposer's construction).
 //!
 //! The model is the shipped one in `data/model`, or the folder `$DEXGRASP_MODEL` names (a
-//! `train --out` folder), to compare a new model with it.
+//! `train --out` folder), to compare a new model with it; `$DEXGRASP_LATENT_PRIOR` picks where
+//! its z are drawn from, as `infer --latent-prior` (`standard`, the default, `fitted` or
+//! `posteriors`).
 //!
 //! `BENCH_SEEDS=N` runs every row under seeds 0 … N − 1 (the latent samples, the observed
 //! cloud's sampling and the analytic proposer, as `infer --seed`) and pools the group lines
@@ -314,7 +316,14 @@ fn main() {
     );
     let model = Proposer::load(&model_dir)
         .unwrap_or_else(|e| panic!("the model in {}: {e}", model_dir.display()));
-    println!("model: {}", model_dir.display());
+    let prior = std::env::var("DEXGRASP_LATENT_PRIOR").unwrap_or_else(|_| "standard".into());
+    let model = match prior.as_str() {
+        "standard" => model,
+        "fitted" => model.with_fitted_prior(),
+        "posteriors" => model.with_posterior_mixture(),
+        other => panic!("DEXGRASP_LATENT_PRIOR={other}: use standard, fitted or posteriors"),
+    };
+    println!("model: {} (z from the {prior} prior)", model_dir.display());
     let hand = HandModel::allegro_right();
     let ycb = ycb_dir();
     let mut objects: Vec<(String, Object)> = catalogue()

@@ -360,6 +360,14 @@ fn training_reduces_the_loss_and_round_trips_through_the_model_folder() {
         let fitted = a.clone().with_fitted_prior();
         assert_eq!(fitted.prior(), &prior);
         assert_ne!(sa, fitted.sample(&c.points, &c.normals, 10, 99).unwrap());
+        // It keeps every fitted grasp's posterior, and drawing from their mixture gives yet
+        // other placements, the same again for the same seed.
+        assert_eq!(prior.posteriors.len(), prior.grasps);
+        let mixture = a.clone().with_posterior_mixture();
+        let sm = mixture.sample(&c.points, &c.normals, 10, 99).unwrap();
+        assert_eq!(sm, mixture.sample(&c.points, &c.normals, 10, 99).unwrap());
+        assert_ne!(sm, sa);
+        assert_ne!(sm, fitted.sample(&c.points, &c.normals, 10, 99).unwrap());
         // The loaded weights give the validation figure training reported.
         // (Same net → same number; checked through a second run from the checkpoint below.)
     }

@@ -77,7 +77,9 @@ pub struct InferArgs {
     /// covariance of the encoder's posteriors over 4096 training grasps, kept in the model's
     /// config.json; N(0, I) for a model without one). `fitted` helps a model trained with a
     /// small --kl-weight a little (α = 0.001: 0.54 certified per sample on the six scans
-    /// against 0.51); at the default α the fit is close to N(0, I).
+    /// against 0.51); at the default α the fit is close to N(0, I). `posteriors`: the
+    /// aggregate posterior itself, a mixture of those 4096 posteriors N(μᵢ, diag σᵢ²), each
+    /// drawn with equal chance (N(0, I) for a model without them).
     #[arg(long, value_enum, default_value_t = LatentPriorChoice::Standard)]
     pub latent_prior: LatentPriorChoice,
     /// N: certified grasps wanted from the model.

@@ -24,6 +24,9 @@ pub struct Proposer {
     net: CvaeNet,
     device: Device,
     prior: LatentPrior,
+    /// Draw from `prior`'s kept posteriors ([`LatentPrior::draw_mixture`]) instead of its
+    /// Gaussian.
+    mixture: bool,
 }
 
 impl Proposer {
@@ -38,6 +41,7 @@ impl Proposer {
         let (file, net) = load_model(dir, &device)?;
         Ok(Self {
             prior: LatentPrior::standard(file.cvae.latent),
+            mixture: false,
             file,
             net: net.valid(),
             device,
@@ -49,6 +53,7 @@ impl Proposer {
         let device = device.clone().inner();
         Self {
             prior: LatentPrior::standard(file.cvae.latent),
+            mixture: false,
             file,
             net: net.valid().to_device(&device),
             device,
@@ -67,7 +72,22 @@ impl Proposer {
             self.file.cvae.latent
         );
         self.prior = prior;
+        self.mixture = false;
         self
+    }
+
+    /// The same model drawing `z` from the aggregate posterior itself, the mixture of the
+    /// training posteriors `train` kept ([`LatentPrior::draw_mixture`]), when its config.json
+    /// has them; else unchanged.
+    pub fn with_posterior_mixture(self) -> Self {
+        match self.file.latent_prior.clone() {
+            Some(p) if !p.posteriors.is_empty() => {
+                let mut s = self.with_prior(p);
+                s.mixture = true;
+                s
+            }
+            _ => self,
+        }
     }
 
     /// The same model drawing `z` from the prior `train` fitted to its training set's
@@ -140,7 +160,11 @@ impl Proposer {
         let (cloud, centroid) = subsample_centred(points, normals, cfg.num_points, &mut rng);
         let grouped = GroupedCloud::new(cloud, cfg);
         let mut eps = standard_normal(n * cfg.latent, &mut rng);
-        self.prior.transform(&mut eps);
+        if self.mixture {
+            self.prior.draw_mixture(&mut eps, &mut rng);
+        } else {
+            self.prior.transform(&mut eps);
+        }
         let mut out = Vec::with_capacity(n);
         for eps in eps.chunks(CHUNK * cfg.latent) {
             let m = eps.len() / cfg.latent;

@@ -35,6 +35,20 @@ pub struct LatentPrior {
     pub scale: Vec<Vec<f64>>,
     /// Training grasps it was fitted on.
     pub grasps: usize,
+    /// The aggregate posterior itself, `q(z) = (1/N) Σᵢ N(μᵢ, diag σᵢ²)` over the fitted
+    /// grasps, which [`LatentPrior::draw_mixture`] draws from; empty in models fitted
+    /// before it was kept.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub posteriors: Vec<Posterior>,
+}
+
+/// One training grasp's posterior `N(μ, diag σ²)`, a component of the aggregate posterior.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Posterior {
+    /// `μ`.
+    pub mu: Vec<f32>,
+    /// `σ`.
+    pub sigma: Vec<f32>,
 }
 
 impl LatentPrior {
@@ -46,6 +60,7 @@ impl LatentPrior {
                 .map(|i| (0..=i).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
                 .collect(),
             grasps: 0,
+            posteriors: Vec::new(),
         }
     }
 
@@ -80,6 +95,14 @@ impl LatentPrior {
                 .map(|i| (0..=i).map(|j| l[(i, j)]).collect())
                 .collect(),
             grasps: n,
+            posteriors: mu
+                .iter()
+                .zip(logvar)
+                .map(|(m, lv)| Posterior {
+                    mu: m.iter().map(|&v| v as f32).collect(),
+                    sigma: lv.iter().map(|&v| (0.5 * v).exp() as f32).collect(),
+                })
+                .collect(),
         })
     }
 
@@ -101,6 +124,21 @@ impl LatentPrior {
         }
     }
 
+    /// Turns standard normal draws (rows of [`LatentPrior::dims`] values) into draws of the
+    /// aggregate posterior, in place: row k becomes `μᵢ + σᵢ ⊙ εₖ` for a component `i` drawn
+    /// uniformly from `rng`. Leaves them alone when no posteriors were kept.
+    pub fn draw_mixture(&self, eps: &mut [f32], rng: &mut impl rand::Rng) {
+        if self.posteriors.is_empty() {
+            return;
+        }
+        for row in eps.chunks_mut(self.dims()) {
+            let c = &self.posteriors[rng.random_range(0..self.posteriors.len())];
+            for ((z, m), s) in row.iter_mut().zip(&c.mu).zip(&c.sigma) {
+                *z = m + s * *z;
+            }
+        }
+    }
+
     /// Whether this is a usable prior for `latent` dimensions: the right size, finite, `L`
     /// lower triangular with a positive diagonal.
     pub fn is_valid_for(&self, latent: usize) -> bool {
@@ -109,6 +147,12 @@ impl LatentPrior {
             && self.mean.iter().all(|v| v.is_finite())
             && self.scale.iter().enumerate().all(|(i, row)| {
                 row.len() == i + 1 && row.iter().all(|v| v.is_finite()) && row[i] > 0.0
+            })
+            && self.posteriors.iter().all(|c| {
+                c.mu.len() == latent
+                    && c.sigma.len() == latent
+                    && c.mu.iter().all(|v| v.is_finite())
+                    && c.sigma.iter().all(|v| v.is_finite() && *v >= 0.0)
             })
     }
 }
@@ -205,6 +249,38 @@ mod tests {
         }
     }
 
+    /// Two kept posteriors N((±1, 0), diag(0.1², 0.2²)): every mixture draw lies near one of
+    /// them, each taken about half the time, with its σ; without posteriors the draws stay.
+    #[test]
+    fn mixture_draws_come_from_the_kept_posteriors() {
+        let mu = vec![vec![1.0, 0.0], vec![-1.0, 0.0]];
+        let lv = vec![vec![2.0 * 0.1f64.ln(), 2.0 * 0.2f64.ln()]; 2];
+        let p = LatentPrior::fit(&mu, &lv).unwrap();
+        assert_eq!(p.posteriors.len(), 2);
+        assert!((p.posteriors[1].sigma[1] - 0.2).abs() < 1e-6);
+        assert!(p.is_valid_for(2));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut z = super::super::data::standard_normal(2 * 20_000, &mut rng);
+        p.draw_mixture(&mut z, &mut rng);
+        let (mut plus, mut spread) = (0usize, [0.0f64; 2]);
+        for row in z.chunks(2) {
+            let centre = if row[0] > 0.0 { 1.0 } else { -1.0 };
+            plus += usize::from(centre > 0.0);
+            spread[0] += (row[0] as Real - centre).powi(2);
+            spread[1] += (row[1] as Real).powi(2);
+        }
+        let n = (z.len() / 2) as Real;
+        assert!((plus as Real / n - 0.5).abs() < 0.02, "{plus}");
+        assert!(((spread[0] / n).sqrt() - 0.1).abs() < 0.005, "{spread:?}");
+        assert!(((spread[1] / n).sqrt() - 0.2).abs() < 0.01, "{spread:?}");
+        let mut same = vec![0.5f32; 6];
+        LatentPrior::standard(2).draw_mixture(&mut same, &mut rng);
+        assert_eq!(same, vec![0.5f32; 6]);
+        let mut bad = p.clone();
+        bad.posteriors[0].sigma[0] = f32::NAN;
+        assert!(!bad.is_valid_for(2));
+    }
+
     #[test]
     fn a_fit_without_a_covariance_is_refused() {
         assert!(LatentPrior::fit(&[], &[]).is_none());
@@ -229,6 +305,7 @@ mod tests {
             mean: vec![0.5, -1.0, 2.0],
             scale: vec![vec![0.3], vec![0.1, 2.0], vec![-0.2, 0.4, 0.05]],
             grasps: 1,
+            posteriors: Vec::new(),
         };
         assert!(p.is_valid_for(3) && !p.is_valid_for(2));
         let mut z = eps;

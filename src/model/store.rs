@@ -129,9 +129,9 @@ pub fn parse_model_file(text: &str, path: &Path) -> Result<ModelFile, ModelError
     if let Some(p) = &file.latent_prior {
         if !p.is_valid_for(file.cvae.latent) {
             return Err(config(format!(
-                "latent_prior: expected a finite mean of {0} values and a lower-triangular \
-                 scale of {0} rows with a positive diagonal; remove the field to draw from \
-                 N(0, I)",
+                "latent_prior: expected a finite mean of {0} values, a lower-triangular \
+                 scale of {0} rows with a positive diagonal and posteriors of {0} finite μ and \
+                 σ ≥ 0 each; remove the field to draw from N(0, I)",
                 file.cvae.latent
             )));
         }

@@ -89,6 +89,9 @@ pub enum LatentPriorChoice {
     /// The Gaussian `train` fitted to the training set's aggregate posterior, when the model
     /// has one; else N(0, I).
     Fitted,
+    /// The aggregate posterior itself: a uniformly drawn training grasp's posterior
+    /// `N(μᵢ, diag σᵢ²)`, from the posteriors `train` kept; else N(0, I).
+    Posteriors,
 }
 
 /// Everything one `infer` run needs.
@@ -376,6 +379,7 @@ fn run_plan(
             Some(match sources.latent_prior {
                 LatentPriorChoice::Standard => model,
                 LatentPriorChoice::Fitted => model.with_fitted_prior(),
+                LatentPriorChoice::Posteriors => model.with_posterior_mixture(),
             })
         }
     };
