@@ -24,8 +24,8 @@
 //!
 //! The model is the shipped one in `data/model`, or the folder `$DEXGRASP_MODEL` names (a
 //! `train --out` folder), to compare a new model with it; `$DEXGRASP_LATENT_PRIOR` picks where
-//! its z are drawn from, as `infer --latent-prior` (`standard`, the default, `fitted` or
-//! `posteriors`).
+//! its z are drawn from, as `infer --latent-prior` (`posteriors`, the default, `fitted` or
+//! `standard`).
 //!
 //! `BENCH_SEEDS=N` runs every row under seeds 0 … N − 1 (the latent samples, the observed
 //! cloud's sampling and the analytic proposer, as `infer --seed`) and pools the group lines
@@ -316,7 +316,7 @@ fn main() {
     );
     let model = Proposer::load(&model_dir)
         .unwrap_or_else(|e| panic!("the model in {}: {e}", model_dir.display()));
-    let prior = std::env::var("DEXGRASP_LATENT_PRIOR").unwrap_or_else(|_| "standard".into());
+    let prior = std::env::var("DEXGRASP_LATENT_PRIOR").unwrap_or_else(|_| "posteriors".into());
     let model = match prior.as_str() {
         "standard" => model,
         "fitted" => model.with_fitted_prior(),

@@ -431,11 +431,51 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
         j1["sources"]["cvae"]["drawn"],
         j1["sources"]["cvae"]["samples"]
     );
-    // The shipped config.json holds no fitted prior, so `fitted` draws N(0, I) as the default
-    // `standard` does: the same samples, rejections and grasps.
-    let (_, jf) = infer_with_report(&[&unscreened[..], &["--latent-prior", "fitted"]].concat());
-    for key in ["samples", "certified", "rejections", "sources"] {
-        assert_eq!(jf[key], j1[key], "{key}");
+    let same = |a: &serde_json::Value, b: &serde_json::Value| {
+        for key in ["samples", "certified", "rejections", "sources", "per_grasp"] {
+            let (a, b) = (&a[key], &b[key]);
+            let strip = |v: &serde_json::Value| {
+                let mut v = v.clone();
+                // Per-grasp wall time is the one field that differs between equal runs.
+                for g in v.as_array_mut().into_iter().flatten() {
+                    g.as_object_mut().map(|o| o.remove("seconds"));
+                }
+                v
+            };
+            if strip(a) != strip(b) {
+                return false;
+            }
+        }
+        true
+    };
+    // The default draws z from the shipped model's kept posteriors: the same run as naming
+    // them, and another than N(0, I).
+    let prior = |p: &'static str| [&unscreened[..], &["--latent-prior", p]].concat();
+    let (_, jp) = infer_with_report(&prior("posteriors"));
+    assert!(same(&jp, &j1));
+    let (_, js) = infer_with_report(&prior("standard"));
+    assert!(!same(&js, &j1));
+    // A model whose config.json holds no `latent_prior` draws N(0, I) under every choice:
+    // the same samples, rejections and grasps.
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/model");
+    std::fs::copy(shipped.join("weights.bpk"), dir.path().join("weights.bpk")).unwrap();
+    let mut config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shipped.join("config.json")).unwrap())
+            .unwrap();
+    assert!(config
+        .as_object_mut()
+        .unwrap()
+        .remove("latent_prior")
+        .is_some());
+    std::fs::write(dir.path().join("config.json"), config.to_string()).unwrap();
+    let bare =
+        |p: &'static str| [&prior(p)[..], &["--model", dir.path().to_str().unwrap()]].concat();
+    let (_, bs) = infer_with_report(&bare("standard"));
+    assert!(same(&bs, &js));
+    for p in ["fitted", "posteriors"] {
+        let (_, b) = infer_with_report(&bare(p));
+        assert!(same(&b, &bs), "{p}");
     }
 }
 

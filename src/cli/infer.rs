@@ -72,15 +72,16 @@ pub struct InferArgs {
     /// `--proposer mixed`, 1 with `cvae`.
     #[arg(long, value_name = "N", value_parser = positive_int::<usize>)]
     pub cvae_screen: Option<usize>,
-    /// Where the CVAE draws z from: `standard`, N(0, I) as in the paper, or `fitted`, the
-    /// Gaussian that `train` fitted to the training set's aggregate posterior (the mean and
-    /// covariance of the encoder's posteriors over 4096 training grasps, kept in the model's
-    /// config.json; N(0, I) for a model without one). `fitted` helps a model trained with a
-    /// small --kl-weight a little (α = 0.001: 0.54 certified per sample on the six scans
-    /// against 0.51); at the default α the fit is close to N(0, I). `posteriors`: the
-    /// aggregate posterior itself, a mixture of those 4096 posteriors N(μᵢ, diag σᵢ²), each
-    /// drawn with equal chance (N(0, I) for a model without them).
-    #[arg(long, value_enum, default_value_t = LatentPriorChoice::Standard)]
+    /// Where the CVAE draws z from. `posteriors` (default): the training set's aggregate
+    /// posterior itself, a mixture of the encoder's posteriors N(μᵢ, diag σᵢ²) over 4096
+    /// training grasps that `train` keeps in the model's config.json, each drawn with equal
+    /// chance. `standard`: N(0, I), as in the paper. `fitted`: the Gaussian with that mixture's
+    /// mean and covariance. A model without them in its config.json draws from N(0, I) under
+    /// all three. The shipped model is trained with a small KL weight (α = 0.0005), whose
+    /// posteriors leave gaps in N(0, I): on the six scans (bench, seeds 0–4) `mixed`
+    /// certifies 0.747 per sample with `posteriors`, 0.656 with `fitted` and 0.648 with
+    /// `standard`; the CVAE alone 0.323, 0.212 and 0.191.
+    #[arg(long, value_enum, default_value_t = LatentPriorChoice::Posteriors)]
     pub latent_prior: LatentPriorChoice,
     /// N: certified grasps wanted from the model.
     #[arg(long, default_value_t = 10, value_parser = positive_int::<usize>)]

@@ -17,7 +17,8 @@ use std::path::Path;
 const CHUNK: usize = 64;
 
 /// A loaded model that samples `P ~ D(P | Ô, z)`, `z ~ N(0, I)` (paper §3.3.2, inference), or
-/// `z` from the model's fitted prior ([`Proposer::with_fitted_prior`], [`super::prior`]).
+/// `z` from the model's fitted prior ([`Proposer::with_fitted_prior`], [`super::prior`]) or
+/// its training posteriors ([`Proposer::with_posterior_mixture`], `infer`'s default).
 #[derive(Debug, Clone)]
 pub struct Proposer {
     file: ModelFile,

@@ -1,6 +1,6 @@
 //! `infer --model`: N diverse certified grasps from proposed finger placements (paper Fig. 2).
 //!
-//! A [`PlacementProposer`] (the CVAE decoder D(P | Ô, z) with z ~ N(0, I), or any other source)
+//! A [`PlacementProposer`] (the CVAE decoder D(P | Ô, z) with z from its prior, or any other source)
 //! draws placements in batches. Each placement is projected onto the surface, solved by IK,
 //! refined by the bilevel step of Eq. (6) and certified from its final configuration alone; a
 //! placement whose IK does not satisfy its constraints is rejected before the bilevel step
@@ -55,7 +55,7 @@ pub trait PlacementProposer {
     fn set_deadline(&mut self, _deadline: Instant) {}
 }
 
-/// The CVAE as a [`PlacementProposer`]: z ~ N(0, I) decoded for one observed cloud.
+/// The CVAE as a [`PlacementProposer`]: z from the model's prior decoded for one observed cloud.
 pub struct CvaeProposer<'a> {
     /// The trained model.
     pub model: &'a Proposer,
