@@ -127,9 +127,10 @@ impl Proposer {
     /// use dexgrasp::math::{Point3, Vec3};
     /// use dexgrasp::model::Proposer;
     ///
-    /// // The shipped model and a soup can on the table: the side of a cylinder of radius
-    /// // 3.4 cm and height 10 cm, normals pointing out.
-    /// let proposer = Proposer::load("data/model".as_ref())?;
+    /// // The shipped model, drawing z from its training posteriors as `infer` does, and a
+    /// // soup can on the table: the side of a cylinder of radius 3.4 cm and height 10 cm,
+    /// // normals pointing out.
+    /// let proposer = Proposer::load("data/model".as_ref())?.with_posterior_mixture();
     /// let (mut points, mut normals) = (Vec::new(), Vec::new());
     /// for i in 0..64 {
     ///     let a = std::f64::consts::TAU * i as f64 / 64.0;
