@@ -53,6 +53,7 @@ use dexgrasp::hand::HandModel;
 use dexgrasp::math::{Iso3, Point3, Real, Vec3};
 use dexgrasp::model::Proposer;
 use dexgrasp::optimisation::RefineConfig;
+use dexgrasp::pipeline::infer::LatentPriorChoice;
 use dexgrasp::pipeline::plan_grasps::{
     diversity, observed_cloud, plan_sources, CvaeProposer, PlacementProposer, PlanConfig,
     PlanReport, Proposers, TaggedProposer,
@@ -317,12 +318,11 @@ fn main() {
     let model = Proposer::load(&model_dir)
         .unwrap_or_else(|e| panic!("the model in {}: {e}", model_dir.display()));
     let prior = std::env::var("DEXGRASP_LATENT_PRIOR").unwrap_or_else(|_| "posteriors".into());
-    let model = match prior.as_str() {
-        "standard" => model,
-        "fitted" => model.with_fitted_prior(),
-        "posteriors" => model.with_posterior_mixture(),
-        other => panic!("DEXGRASP_LATENT_PRIOR={other}: use standard, fitted or posteriors"),
-    };
+    let model = <LatentPriorChoice as clap::ValueEnum>::from_str(&prior, false)
+        .unwrap_or_else(|e| {
+            panic!("DEXGRASP_LATENT_PRIOR={prior}: {e}; use standard, fitted or posteriors")
+        })
+        .apply(model);
     println!("model: {} (z from the {prior} prior)", model_dir.display());
     let hand = HandModel::allegro_right();
     let ycb = ycb_dir();

@@ -94,6 +94,17 @@ pub enum LatentPriorChoice {
     Posteriors,
 }
 
+impl LatentPriorChoice {
+    /// `model` drawing its z as this choice says.
+    pub fn apply(self, model: Proposer) -> Proposer {
+        match self {
+            Self::Standard => model,
+            Self::Fitted => model.with_fitted_prior(),
+            Self::Posteriors => model.with_posterior_mixture(),
+        }
+    }
+}
+
 /// Everything one `infer` run needs.
 #[derive(Debug)]
 pub struct InferConfig {
@@ -376,11 +387,7 @@ fn run_plan(
                 dir: dir.to_path_buf(),
                 source,
             })?;
-            Some(match sources.latent_prior {
-                LatentPriorChoice::Standard => model,
-                LatentPriorChoice::Fitted => model.with_fitted_prior(),
-                LatentPriorChoice::Posteriors => model.with_posterior_mixture(),
-            })
+            Some(sources.latent_prior.apply(model))
         }
     };
     let observed = model
