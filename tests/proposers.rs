@@ -431,30 +431,24 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
         j1["sources"]["cvae"]["drawn"],
         j1["sources"]["cvae"]["samples"]
     );
-    let same = |a: &serde_json::Value, b: &serde_json::Value| {
+    // What two equal runs share: every count and each grasp's record, less its wall time.
+    let run = |j: &serde_json::Value| {
+        let mut v = serde_json::json!({});
         for key in ["samples", "certified", "rejections", "sources", "per_grasp"] {
-            let (a, b) = (&a[key], &b[key]);
-            let strip = |v: &serde_json::Value| {
-                let mut v = v.clone();
-                // Per-grasp wall time is the one field that differs between equal runs.
-                for g in v.as_array_mut().into_iter().flatten() {
-                    g.as_object_mut().map(|o| o.remove("seconds"));
-                }
-                v
-            };
-            if strip(a) != strip(b) {
-                return false;
-            }
+            v[key] = j[key].clone();
         }
-        true
+        for g in v["per_grasp"].as_array_mut().into_iter().flatten() {
+            g.as_object_mut().map(|o| o.remove("seconds"));
+        }
+        v
     };
     // The default draws z from the shipped model's kept posteriors: the same run as naming
     // them, and another than N(0, I).
     let prior = |p: &'static str| [&unscreened[..], &["--latent-prior", p]].concat();
     let (_, jp) = infer_with_report(&prior("posteriors"));
-    assert!(same(&jp, &j1));
+    assert_eq!(run(&jp), run(&j1));
     let (_, js) = infer_with_report(&prior("standard"));
-    assert!(!same(&js, &j1));
+    assert_ne!(run(&js), run(&j1));
     // A model whose config.json holds no `latent_prior` draws N(0, I) under every choice:
     // the same samples, rejections and grasps.
     let dir = tempfile::tempdir().unwrap();
@@ -472,10 +466,10 @@ fn infer_mixed_screens_the_cvae_and_reports_its_draws() {
     let bare =
         |p: &'static str| [&prior(p)[..], &["--model", dir.path().to_str().unwrap()]].concat();
     let (_, bs) = infer_with_report(&bare("standard"));
-    assert!(same(&bs, &js));
+    assert_eq!(run(&bs), run(&js));
     for p in ["fitted", "posteriors"] {
         let (_, b) = infer_with_report(&bare(p));
-        assert!(same(&b, &bs), "{p}");
+        assert_eq!(run(&b), run(&bs), "{p}");
     }
 }
 
