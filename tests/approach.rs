@@ -2,6 +2,7 @@
 //! of its squeeze, by the opening asked for, and a finger that cannot open fails.
 
 use dexgrasp::geometry::object::Object;
+use dexgrasp::grasp::approach::{check_approach, pregrasp, Approach};
 use dexgrasp::grasp::certify::{certify, CertifyConfig, Check};
 use dexgrasp::grasp::json::GraspRecord;
 use dexgrasp::grasp::Scene;
@@ -151,4 +152,88 @@ fn a_finger_that_cannot_open_fails_the_approach() {
         cert.failures.iter().all(|f| f.check == Check::Approach),
         "{words}"
     );
+}
+
+/// A grasp `infer --seed 0` certified on the lying mustard bottle (real scan) before the
+/// closing check, with the pregrasp it wrote: its thumb, opened along the reverse of its
+/// squeeze, swept 50 mm along the curved side to retreat 15 mm along the normal, and closing
+/// from there turned the bottle 69° in MuJoCo. The same grasp held from a 5 mm opening.
+#[test]
+fn a_tip_that_skims_the_surface_fails_the_closing_check() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("006_mustard_bottle", Some(&common::ycb_dir())).unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/mustard_skimming_thumb.json");
+    let file = dexgrasp::grasp::json::read(&path).unwrap();
+    let scene = Scene::new(&model, &object, file.object.pose.to_iso().unwrap());
+    let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+    let q = file.grasps[0].to_config(&names).unwrap();
+    let cfg = CertifyConfig::for_scene(&scene);
+    let cert = certify(&scene, &q, &cfg).unwrap();
+    assert!(cert.certified, "{}", cert.failure_summary());
+
+    // The full opening is the pregrasp the file recorded, and only its thumb fails, by closing.
+    let wide = pregrasp(
+        &scene,
+        &q,
+        &cert.contacts,
+        &cert.forces,
+        cfg.approach.opening,
+    );
+    let recorded = file.grasps[0].pregrasp_joints.as_ref().unwrap();
+    for (jt, v) in model.joints.iter().zip(&wide.pregrasp.joints) {
+        let r = recorded.get(&jt.name).unwrap();
+        assert!((r - v).abs() < 1e-9, "{}: {r} against {v}", jt.name);
+    }
+    let failures = check_approach(&scene, &q, &wide, &cfg.approach, cfg.clearance_tol);
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert_eq!(failures[0].check, Check::Approach);
+    let words = &failures[0].message;
+    assert!(
+        words.starts_with("closing") && words.contains("thumb tip"),
+        "{words}"
+    );
+
+    // The certificate falls back to the smallest opening, which closes in on every contact.
+    let used = cert.approach.as_ref().unwrap();
+    for &o in &used.opening {
+        assert!(o >= cfg.approach.min_opening - 1e-4 && o < cfg.approach.opening - 1e-3);
+    }
+    assert!(check_approach(&scene, &q, used, &cfg.approach, cfg.clearance_tol).is_empty());
+    let kin = Kinematics::new(&model, &q);
+    let kin_pre = Kinematics::new(&model, &used.pregrasp);
+    for &t in &model.planner_fingers {
+        let d = |k: &Kinematics| {
+            let c = k.fingertip_center(&model, t);
+            tip_contact(&object.sdf, &scene.body_to_world, &c).signed_distance
+        };
+        assert!(d(&kin_pre) - d(&kin) >= cfg.approach.min_closing_gap);
+    }
+}
+
+/// A pregrasp that leaves the tips where the grasp has them closes in on nothing: every
+/// planner tip fails the closing check at the start of the path, by 0 mm against the gap.
+#[test]
+fn a_pregrasp_at_the_grasp_fails_the_closing_check_for_every_tip() {
+    let model = HandModel::allegro_right();
+    let object = Object::from_catalogue("005_tomato_soup_can", None).unwrap();
+    let q = refined_ring(&model, &object, upright());
+    let scene = Scene::new(&model, &object, upright());
+    let cfg = CertifyConfig::for_scene(&scene);
+    let shut = Approach {
+        pregrasp: q.clone(),
+        opening: vec![cfg.approach.min_opening; model.planner_fingers.len()],
+    };
+    let closing: Vec<String> = check_approach(&scene, &q, &shut, &cfg.approach, cfg.clearance_tol)
+        .into_iter()
+        .map(|f| f.message)
+        .filter(|m| m.starts_with("closing"))
+        .collect();
+    assert_eq!(closing.len(), 3, "{closing:?}");
+    for (m, finger) in closing.iter().zip(["thumb", "index", "middle"]) {
+        assert!(
+            m.contains(&format!("0 % of the way: the {finger} tip is 0.0 mm")),
+            "{m}"
+        );
+    }
 }

@@ -27,7 +27,21 @@
 //! [`check_approach`] then requires, at θ_pre and at the midpoint of the closing path:
 //! every shape clear of the object and the table, and no two shapes that no joint connects
 //! overlapping; at θ_pre the planner fingers' tips and pads too, and each planner tip
-//! retreated at least `min_opening`. The wrist does not move. Object clearances come from the
+//! retreated at least `min_opening`. The wrist does not move.
+//!
+//! Each planner tip must also close in on its contact. With d(s) the signed distance of its
+//! centre at θ(s) = θ_pre + s (θ − θ_pre), sampled at s = 0, ¼, ½ and ¾,
+//!
+//! ```text
+//!   d(s) ≥ d(1) + (1 − s) · min_closing_gap
+//! ```
+//!
+//! The retreat is measured along the contact normal only, so on a curved or slanted surface a
+//! tip whose opening is mostly tangential can reach the full retreat while it still skims the
+//! surface. Closing, such a tip meets the object before its contact and shoves it aside: a
+//! mustard bottle grasp whose thumb swept 50 mm along the surface to open 15 mm turned the
+//! bottle 69° in MuJoCo before the push began, although the same grasp held from a pregrasp
+//! opened straight along the normals. Object clearances come from the
 //! solvers' sampled field ([`Scene::solver_object_collider`]) and, for any shape it puts
 //! within 5 mm of the surface, from the exact field and mesh, as in the grasp's own checks.
 
@@ -36,6 +50,7 @@ use super::scene::Scene;
 use crate::hand::collision::Obstacle;
 use crate::hand::{HandConfig, Kinematics};
 use crate::math::{Real, Vec3};
+use crate::wrench::contact::tip_contact;
 use crate::wrench::Contact;
 
 /// How far the pregrasp opens each finger and how far it must get.
@@ -46,16 +61,22 @@ pub struct ApproachConfig {
     /// The smallest retreat a certified pregrasp reaches, metres; the pregrasp falls back to
     /// it when the full opening overlaps something.
     pub min_opening: Real,
+    /// How much farther from the object than at the grasp each planner tip centre is at the
+    /// pregrasp, at least, metres; along the closing path the bound falls linearly to zero
+    /// (module docs).
+    pub min_closing_gap: Real,
 }
 
 impl Default for ApproachConfig {
     /// 15 mm aimed at (DexGraspBench's pregrasp distance), 5 mm required: a finger close to
     /// the table often has room for little more, and such grasps held in MuJoCo as well
-    /// (README, "Certification").
+    /// (README, "Certification"). A closing gap of half the least opening: a tip that opens
+    /// straight along its normal clears it twice over.
     fn default() -> Self {
         Self {
             opening: 0.015,
             min_opening: 0.005,
+            min_closing_gap: 0.0025,
         }
     }
 }
@@ -78,6 +99,9 @@ const NEAR: Real = 0.005;
 const MAX_STEP: Real = 2.0;
 /// Bisection steps after the bracket is found (the step to about MAX_STEP / 2¹⁰).
 const BISECTIONS: usize = 10;
+
+/// The fractions s of the closing path where each planner tip's distance is checked.
+const CLOSING_SAMPLES: [Real; 4] = [0.0, 0.25, 0.5, 0.75];
 
 /// The approach of grasp `q` with `contacts` and `forces` (on the object, world frame, in
 /// planner-finger order) and its failures: the pregrasp opened by `cfg.opening` when it
@@ -187,6 +211,66 @@ pub fn pregrasp(
     }
 }
 
+/// θ(s) = θ_pre + s (θ − θ_pre) on the closing path from `pregrasp` (s = 0) to `q` (s = 1),
+/// at `q`'s wrist pose.
+fn closing_config(q: &HandConfig, pregrasp: &HandConfig, s: Real) -> HandConfig {
+    HandConfig {
+        wrist: q.wrist,
+        joints: pregrasp
+            .joints
+            .iter()
+            .zip(&q.joints)
+            .map(|(a, b)| a + s * (b - a))
+            .collect(),
+    }
+}
+
+/// The planner tips that do not close in on their contacts: d(s) < d(1) + (1 − s) ·
+/// `min_closing_gap` at some sampled s (module docs), the first such s per tip.
+fn closing_failures(
+    scene: &Scene,
+    q: &HandConfig,
+    approach: &Approach,
+    cfg: &ApproachConfig,
+) -> Vec<Failure> {
+    let model = scene.model;
+    let distance = |kin: &Kinematics, t: usize| {
+        let center = kin.fingertip_center(model, t);
+        tip_contact(&scene.object.sdf, &scene.body_to_world, &center).signed_distance
+    };
+    let kin = Kinematics::new(model, q);
+    let at_grasp: Vec<Real> = model
+        .planner_fingers
+        .iter()
+        .map(|&t| distance(&kin, t))
+        .collect();
+    let mut failed = vec![false; at_grasp.len()];
+    let mut out = Vec::new();
+    for s in CLOSING_SAMPLES {
+        let kin = Kinematics::new(model, &closing_config(q, &approach.pregrasp, s));
+        for (i, &t) in model.planner_fingers.iter().enumerate() {
+            let above = distance(&kin, t) - at_grasp[i];
+            let need = (1.0 - s) * cfg.min_closing_gap;
+            // The 0.1 mm tolerance covers the bisection's resolution on a flat face.
+            if failed[i] || passes(above, need - 1e-4) {
+                continue;
+            }
+            failed[i] = true;
+            out.push(Failure {
+                check: Check::Approach,
+                message: format!(
+                    "closing, {:.0} % of the way: the {} tip is {:.1} mm farther from the object than at the grasp, < {:.1} mm (it skims the surface instead of closing on its contact)",
+                    100.0 * s,
+                    model.fingertips[t].finger,
+                    1e3 * above,
+                    1e3 * need
+                ),
+            });
+        }
+    }
+    out
+}
+
 /// The failures of `approach` for grasp `q` (module docs), each of kind [`Check::Approach`];
 /// `clearance_tol` is the certificate's. (The tolerance on the opening is 0.1 mm: the
 /// bisection stops within a few hundredths of a millimetre above the opening asked for.)
@@ -213,16 +297,8 @@ pub fn check_approach(
             });
         }
     }
-    let mid = HandConfig {
-        wrist: q.wrist,
-        joints: approach
-            .pregrasp
-            .joints
-            .iter()
-            .zip(&q.joints)
-            .map(|(a, b)| 0.5 * (a + b))
-            .collect(),
-    };
+    out.extend(closing_failures(scene, q, approach, cfg));
+    let mid = closing_config(q, &approach.pregrasp, 0.5);
     let exact = scene.exact_object_collider();
     for (stage, config, tips_too) in [
         ("pregrasp", &approach.pregrasp, true),
