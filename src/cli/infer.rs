@@ -77,10 +77,10 @@ pub struct InferArgs {
     /// training grasps that `train` keeps in the model's config.json, each drawn with equal
     /// chance. `standard`: N(0, I), as in the paper. `fitted`: the Gaussian with that mixture's
     /// mean and covariance. A model without them in its config.json draws from N(0, I) under
-    /// all three. The shipped model is trained with a small KL weight (α = 0.0005), whose
+    /// all three. The shipped model is trained with a small KL weight (α = 0.0003), whose
     /// posteriors leave gaps in N(0, I): on the six scans (bench, seeds 0–4) `mixed`
-    /// certifies 0.747 per sample with `posteriors`, 0.656 with `fitted` and 0.648 with
-    /// `standard`; the CVAE alone 0.323, 0.212 and 0.191.
+    /// certifies 0.754 per sample with `posteriors`, 0.633 with `fitted` and 0.621 with
+    /// `standard`; the CVAE alone 0.301, 0.223 and 0.193.
     #[arg(long, value_enum, default_value_t = LatentPriorChoice::Posteriors)]
     pub latent_prior: LatentPriorChoice,
     /// N: certified grasps wanted from the model.
