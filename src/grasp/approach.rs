@@ -27,7 +27,9 @@
 //! [`check_approach`] then requires, at θ_pre and at the midpoint of the closing path:
 //! every shape clear of the object and the table, and no two shapes that no joint connects
 //! overlapping; at θ_pre the planner fingers' tips and pads too, and each planner tip
-//! retreated at least `min_opening`. The wrist does not move.
+//! retreated at least `min_opening`. The wrist does not move. Object clearances come from the
+//! solvers' sampled field ([`Scene::solver_object_collider`]) and, for any shape it puts
+//! within 5 mm of the surface, from the exact field and mesh, as in the grasp's own checks.
 //!
 //! Each planner tip must also close in on its contact. With d(s) the signed distance of its
 //! centre at θ(s) = θ_pre + s (θ − θ_pre), sampled at s = 0, ¼, ½ and ¾,
@@ -41,9 +43,8 @@
 //! surface. Closing, such a tip meets the object before its contact and shoves it aside: a
 //! mustard bottle grasp whose thumb swept 50 mm along the surface to open 15 mm turned the
 //! bottle 69° in MuJoCo before the push began, although the same grasp held from a pregrasp
-//! opened straight along the normals. Object clearances come from the
-//! solvers' sampled field ([`Scene::solver_object_collider`]) and, for any shape it puts
-//! within 5 mm of the surface, from the exact field and mesh, as in the grasp's own checks.
+//! opened straight along the normals. The tip distances are read on the exact field, as the
+//! tip band's are.
 
 use super::certify::{clearance_failure, passes, self_collision_failure, Check, Failure};
 use super::scene::Scene;
@@ -251,7 +252,7 @@ fn closing_failures(
         for (i, &t) in model.planner_fingers.iter().enumerate() {
             let above = distance(&kin, t) - at_grasp[i];
             let need = (1.0 - s) * cfg.min_closing_gap;
-            // The 0.1 mm tolerance covers the bisection's resolution on a flat face.
+            // The same 0.1 mm slack as the opening check's.
             if failed[i] || passes(above, need - 1e-4) {
                 continue;
             }
